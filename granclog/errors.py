@@ -1,0 +1,22 @@
+"""Exception types shared by the library and the CLI error boundary."""
+
+
+class GranclogError(Exception):
+    """Base class of granclog's own errors."""
+
+
+class ConfigError(GranclogError):
+    """A bad configuration value. ``key`` names the offending key (dotted)."""
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        self.message = message
+        super().__init__(f"{key}: {message}")
+
+
+class EngineError(GranclogError):
+    """The simulation cannot go on (pile past Ly, no foot to delete, ...)."""
+
+
+class FileFormatError(GranclogError):
+    """A file that is not a (complete) granclog run file."""
