@@ -1,0 +1,312 @@
+"""The ``granclog`` command line: thin commands over the library, one error boundary.
+
+Exit status: 0 success; 2 bad config, bad arguments or a bad/foreign run file
+(one line ``Error: <key>: <problem>``, no traceback, nothing written);
+128 + signal (130 SIGINT, 143 SIGTERM) when interrupted after a checkpoint;
+1 for anything else.  ``--debug`` (anywhere on the command line) shows tracebacks.
+
+Heavy modules (numba, h5py, matplotlib, dask) are imported inside the commands,
+so ``granclog --help`` answers at once.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from granclog import __version__
+
+DEFAULT_OUT = "granclog_default.h5"
+
+
+class _State:
+    debug = False
+    quiet = False
+
+
+def _common(f):
+    """--quiet/--debug accepted on every command as well as on the group."""
+    f = click.option("--debug", is_flag=True, expose_value=False, is_eager=True,
+                     callback=_set_flag("debug"), help="Show tracebacks on errors.")(f)
+    f = click.option("-q", "--quiet", is_flag=True, expose_value=False, is_eager=True,
+                     callback=_set_flag("quiet"), help="No progress output.")(f)
+    return f
+
+
+def _set_flag(name):
+    def cb(ctx, param, value):
+        if value:
+            setattr(_State, name, True)
+        return value
+    return cb
+
+
+_set_option = click.option(
+    "--set", "overrides", multiple=True, metavar="KEY=VALUE",
+    help="Override a config key, e.g. --set hole.R=1.25 (repeatable; values are TOML).",
+)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="granclog")
+@_common
+def cli():
+    """granclog: grains draining through a hole, clogging and avalanching (Manna-Herrmann pseudo-dynamics)."""
+
+
+def _echo(msg: str) -> None:
+    if not _State.quiet:
+        click.echo(msg, err=True)
+
+
+def _print_summary(s: dict) -> None:
+    _echo(s.get("message") or f"{s['path']}: {s['status']}")
+
+
+def _load(config, overrides):
+    from granclog.config import load_config
+
+    return load_config(config, list(overrides))
+
+
+def _run(cfg, out: Path, until: str) -> dict:
+    from granclog.experiment import run_experiment
+
+    return run_experiment(cfg, out, quiet=_State.quiet, until=until)
+
+
+@cli.command()
+@click.argument("config", type=click.Path(dir_okay=False), required=False)
+@click.option("-o", "--out", type=click.Path(dir_okay=False), help="Run file (default: CONFIG's name with .h5).")
+@_set_option
+@click.option("--plot/--no-plot", "do_plot", default=None,
+              help="Draw figures next to OUT when done (default: only for the built-in scene).")
+@_common
+def run(config, out, overrides, do_plot):
+    """Deposit, burn in and measure; resume OUT if it exists.
+
+    Without CONFIG, run the built-in default scene (the paper's Fig. 1) into
+    granclog_default.h5 and draw its figures into granclog_default_figs/.
+    """
+    cfg = _load(config, overrides)
+    if cfg.is_sweep:
+        from granclog.errors import ConfigError
+
+        raise ConfigError("hole.R", f"a list of {len(cfg.R_values)} values makes a sweep; use "
+                          "`granclog sweep CONFIG -o DIR`, or pick one with --set hole.R=...")
+    out = Path(out) if out else (Path(Path(config).stem + ".h5") if config else Path(DEFAULT_OUT))
+    s = _run(cfg, out, "done")
+    _print_summary(s)
+    if do_plot if do_plot is not None else config is None:
+        figdir = out.with_name(out.stem + "_figs")
+        from granclog.plot import plot_paths
+
+        figs = plot_paths([out], figdir)
+        _echo(f"{len(figs)} figures in {figdir}/")
+
+
+@cli.command()
+@click.argument("config", type=click.Path(dir_okay=False), required=False)
+@click.option("-o", "--out", type=click.Path(dir_okay=False), required=True, help="Run file to create.")
+@_set_option
+@_common
+def init(config, out, overrides):
+    """Deposit the initial pile of CONFIG (default: built-in scene) into OUT."""
+    cfg = _load(config, overrides)
+    if cfg.is_sweep:
+        cfg._single_R()
+    _print_summary(_run(cfg, Path(out), "init"))
+
+
+@cli.command()
+@click.argument("path", type=click.Path(dir_okay=False))
+@_common
+def burnin(path):
+    """Advance the run file PATH through its burn-in to the steady state."""
+    from granclog.store import load_run
+
+    cfg = load_run(path, arrays=False).config_obj()
+    cfg.validate_physics()
+    _print_summary(_run(cfg, Path(path), "burnin"))
+
+
+@cli.command()
+@click.argument("path", type=click.Path())
+@_common
+def info(path):
+    """Print what the run file PATH holds and how far it got."""
+    from granclog.store import load_run
+
+    d = load_run(path, arrays=False)
+    c, cfg = d.counters, d.config
+    A = cfg["protocol"]["avalanches"]
+    lines = [
+        f"{d.path}: granclog run file (schema {d.schema_version})",
+        f"  scene     N={cfg['grains']['N']} Lx={cfg['bin']['Lx']:g} Ly={cfg['bin']['Ly']:g} "
+        f"r={cfg['grains']['radius']:.6g} R={cfg['hole']['R']} edge={cfg['hole']['edge']} "
+        f"seed={cfg['seed']} delta={cfg['dynamics']['delta']:g} epsilon={cfg['dynamics']['epsilon']:g} "
+        f"schedule={cfg['dynamics']['schedule']}",
+        f"  stage     {d.stage}" + {
+            "init": f" (deposited {c.get('deposited', 0)}/{cfg['grains']['N']})",
+            "burnin": (f" (hole {'open' if c.get('hole_open') else 'closed'}, "
+                       f"{c.get('burnin_avalanches', 0)}/{cfg['protocol']['burnin_avalanches']} avalanches, "
+                       f"{c.get('burnin_outflow', 0)}/{cfg['protocol']['burnin_outflow']} grains out)"),
+            "measure": f" (measuring)",
+            "done": " (finished)",
+        }[d.stage],
+        f"  measured  {d.n_measured}/{A} avalanches",
+    ]
+    if d.n_measured:
+        rho = d.observables["rho"]
+        lines.append(f"  <rho>     {rho.mean():.4f} (max {rho.max()}, P(1) = {(rho == 1).mean():.3f}, "
+                     f"truncated {int(d.observables['truncated'].sum())})")
+    lines.append(f"  burn-in   {len(d.burnin_steps)} records kept")
+    steps = ", ".join(str(int(s)) for s in d.snapshot_steps[:8]) + (" ..." if len(d.snapshot_steps) > 8 else "")
+    lines.append(f"  snapshots {len(d.snapshot_steps)}" + (f" at avalanches {steps}" if len(d.snapshot_steps) else ""))
+    eng = {k[7:]: v for k, v in c.items() if k.startswith("engine_")}
+    if eng:
+        lines.append("  engine    " + " ".join(f"{k}={v}" for k, v in eng.items()))
+    lines.append(f"  wall time {float(c.get('elapsed_s', 0.0)):.1f} s")
+    click.echo("\n".join(lines))
+
+
+@cli.command()
+@click.argument("paths", nargs=-1, required=True, type=click.Path())
+@click.option("-o", "--out", "figdir", required=True, type=click.Path(file_okay=False), help="Figure folder.")
+@_common
+def plot(paths, figdir):
+    """Draw the figures the data in PATH... allow (run files or sweep folders)."""
+    from granclog.store import check_file
+
+    for p in paths:
+        if not Path(p).is_dir():
+            check_file(p)
+    from granclog.plot import plot_paths
+
+    figs = plot_paths([Path(p) for p in paths], Path(figdir))
+    for f in figs:
+        click.echo(str(f))
+
+
+@cli.command()
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False), help="Sweep folder.")
+@click.option("--seeds", default=1, show_default=True, type=click.IntRange(min=1), help="Seeds per R.")
+@click.option("--scheduler", default=None, metavar="ADDRESS", help="Existing Dask scheduler (tcp://host:port).")
+@click.option("--workers", default=None, type=click.IntRange(min=1), help="Local cluster workers.")
+@_set_option
+@_common
+def sweep(config, outdir, seeds, scheduler, workers, overrides):
+    """Run every hole size R listed in CONFIG, times --seeds seeds, on Dask."""
+    cfg = _load(config, overrides)
+    from granclog.sweep import run_sweep
+
+    res = run_sweep(cfg, Path(outdir), seeds=seeds, scheduler=scheduler, workers=workers, quiet=_State.quiet)
+    failed = [r for r in (res or []) if isinstance(r, dict) and r.get("status") == "failed"]
+    if failed:
+        raise click.ClickException(f"{len(failed)} run(s) failed; rerun the same command to retry them")
+
+
+def _float_list(option: str, text: str) -> list[float]:
+    import math
+
+    from granclog.errors import ConfigError
+
+    try:
+        vals = [float(x) for x in text.replace(" ", "").strip("[]").split(",") if x]
+    except ValueError:
+        raise ConfigError(option, f"expected a comma-separated list of numbers, got {text!r}") from None
+    if not vals or not all(math.isfinite(v) and v > 0 for v in vals):
+        raise ConfigError(option, f"expected positive finite numbers, got {text!r}")
+    return vals
+
+
+@cli.command()
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("--delta", "deltas", required=True, metavar="LIST", help="Comma-separated delta values.")
+@click.option("--epsilon", "epsilons", required=True, metavar="LIST", help="Comma-separated epsilon values.")
+@click.option("--avalanches", default=None, type=click.IntRange(min=1), help="Avalanches per point.")
+@click.option("-o", "--out", type=click.Path(dir_okay=False), default=None, help="CSV file.")
+@_set_option
+@_common
+def tradeoff(config, deltas, epsilons, avalanches, out, overrides):
+    """Measure the speed/accuracy trade-off over delta and epsilon."""
+    cfg = _load(config, overrides)
+    d = _float_list("--delta", deltas)
+    e = _float_list("--epsilon", epsilons)
+    for dv in d:
+        for ev in e:  # same checks as a config with these values
+            cfg.with_values(**{"dynamics.delta": dv, "dynamics.epsilon": ev}).validate_physics()
+    from granclog.tradeoff import run_tradeoff
+
+    run_tradeoff(cfg, d, e, avalanches=avalanches, out=Path(out) if out else None)
+
+
+# ------------------------------------------------------------------ error boundary
+
+
+def _error(msg: str) -> None:
+    click.echo(f"Error: {msg}", err=True)
+
+
+def run_cli(argv=None) -> int:
+    """Run the CLI and return its exit status (the one error boundary)."""
+    from granclog.errors import ConfigError, FileFormatError, GranclogError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    _State.debug = "--debug" in argv
+    _State.quiet = False
+    try:
+        cli.main(args=argv, prog_name="granclog", standalone_mode=False)
+        return 0
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except click.UsageError as exc:
+        if _State.debug:
+            raise
+        msg = exc.format_message()
+        if exc.ctx is not None:
+            msg += f" (see `{exc.ctx.command_path} --help`)"
+        _error(msg)
+        return 2
+    except (ConfigError, FileFormatError) as exc:
+        if _State.debug:
+            raise
+        _error(str(exc))
+        return 2
+    except click.Abort:
+        _error("aborted")
+        return 1
+    except click.ClickException as exc:
+        if _State.debug:
+            raise
+        _error(exc.format_message())
+        return 1
+    except GranclogError as exc:
+        from granclog.experiment import Interrupted
+
+        if isinstance(exc, Interrupted):
+            _error(str(exc))
+            return 128 + int(exc.signum)
+        if _State.debug:
+            raise
+        _error(str(exc))
+        return 1
+    except KeyboardInterrupt:
+        _error("interrupted (the run file holds the last checkpoint)")
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the one boundary
+        if _State.debug:
+            raise
+        _error(f"{type(exc).__name__}: {exc} (run with --debug for the traceback)")
+        return 1
+
+
+def main(argv=None) -> None:
+    sys.exit(run_cli(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

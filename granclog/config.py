@@ -1,0 +1,530 @@
+"""Run configuration: TOML -> frozen dataclasses, with defaults and validation.
+
+Every error is a :class:`granclog.errors.ConfigError` whose ``key`` is the
+dotted name of the offending key (``"hole.R"``, ``"dynamics.delta"``, ...).
+
+The defaults of every key are the values of the built-in default scene
+(``granclog/configs/default.toml``, the paper's Fig. 1), so an empty config is
+the default scene.  ``hole.R`` may be a list of floats: such a config describes
+a sweep (see :meth:`Config.expand`); a single run needs one value.
+
+Keys beyond the DESIGN contract (all optional):
+
+``measure.angle_bin_deg``
+    contact-angle histogram bin width in degrees (default 1.0, must divide 360).
+``measure.arches``
+    collect arch statistics (default false).
+``measure.contact_angles_every``
+    measured avalanches between two steady-state ``P(phi)`` samples (default
+    100; 0 = no steady-state samples).
+``output.keep_burnin``
+    store the burn-in records under ``/observables/burnin/<name>`` (default true).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field, fields, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from granclog.errors import ConfigError
+
+__all__ = [
+    "Config",
+    "load_config",
+    "parse_config",
+    "parse_set",
+    "default_config_text",
+    "DEFAULT_CONFIG_NAME",
+]
+
+DEFAULT_CONFIG_NAME = "default.toml"
+
+#: keys that may differ between a file and the config that resumes it
+RESUME_EXEMPT = frozenset({"output.checkpoint_every_s"})
+
+
+# --------------------------------------------------------------------------
+# sections
+
+
+@dataclass(frozen=True)
+class BinConfig:
+    Lx: float = 50.0
+    Ly: float = 120.0
+
+
+@dataclass(frozen=True)
+class GrainsConfig:
+    N: int = 2000
+    radius: float = 0.7071067811865476  # 1/sqrt(2)
+
+
+@dataclass(frozen=True)
+class HoleConfig:
+    R: float | tuple[float, ...] = 1.5
+    edge: str = "corner"
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    delta: float = 0.1
+    epsilon: float = 1e-6
+    schedule: str = "active"
+    max_steps: int = 1_000_000
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    burnin_avalanches: int = 200
+    burnin_outflow: int = 0
+    avalanches: int = 3000
+
+
+@dataclass(frozen=True)
+class MeasureConfig:
+    contact_angles: bool = True
+    displacements: bool = False
+    snapshot_every: int = 1000
+    angle_bin_deg: float = 1.0
+    arches: bool = False
+    contact_angles_every: int = 100
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    checkpoint_every_s: float = 60.0
+    keep_burnin: bool = True
+
+
+SECTIONS: dict[str, type] = {
+    "bin": BinConfig,
+    "grains": GrainsConfig,
+    "hole": HoleConfig,
+    "dynamics": DynamicsConfig,
+    "protocol": ProtocolConfig,
+    "measure": MeasureConfig,
+    "output": OutputConfig,
+}
+
+# value kinds: "int", "float", "bool", "str", "R" (float or non-empty list of floats)
+KINDS: dict[str, str] = {
+    "seed": "int",
+    "bin.Lx": "float",
+    "bin.Ly": "float",
+    "grains.N": "int",
+    "grains.radius": "float",
+    "hole.R": "R",
+    "hole.edge": "str",
+    "dynamics.delta": "float",
+    "dynamics.epsilon": "float",
+    "dynamics.schedule": "str",
+    "dynamics.max_steps": "int",
+    "protocol.burnin_avalanches": "int",
+    "protocol.burnin_outflow": "int",
+    "protocol.avalanches": "int",
+    "measure.contact_angles": "bool",
+    "measure.displacements": "bool",
+    "measure.snapshot_every": "int",
+    "measure.angle_bin_deg": "float",
+    "measure.arches": "bool",
+    "measure.contact_angles_every": "int",
+    "output.checkpoint_every_s": "float",
+    "output.keep_burnin": "bool",
+}
+
+CHOICES = {
+    "hole.edge": ("corner", "line"),
+    "dynamics.schedule": ("active", "sweep"),
+}
+
+#: random-close-ish packing fraction bound used for the "pile fits in Ly" check
+PACKING_BOUND = 0.9
+#: refuse cell grids larger than this (memory)
+MAX_CELLS = 50_000_000
+
+
+@dataclass(frozen=True)
+class Config:
+    """A complete, validated run configuration (immutable)."""
+
+    seed: int = 1
+    bin: BinConfig = field(default_factory=BinConfig)
+    grains: GrainsConfig = field(default_factory=GrainsConfig)
+    hole: HoleConfig = field(default_factory=HoleConfig)
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
+    measure: MeasureConfig = field(default_factory=MeasureConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+    #: the TOML text this config was read from (before ``--set``), for provenance
+    source_toml: str = field(default="", compare=False, repr=False)
+
+    # ---------------------------------------------------------------- views
+    @property
+    def is_sweep(self) -> bool:
+        return isinstance(self.hole.R, tuple)
+
+    @property
+    def R_values(self) -> tuple[float, ...]:
+        return self.hole.R if isinstance(self.hole.R, tuple) else (self.hole.R,)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Nested plain dict (``hole.R`` as float or list)."""
+        out: dict[str, Any] = {"seed": self.seed}
+        for name in SECTIONS:
+            sec = getattr(self, name)
+            d = {}
+            for f in fields(sec):
+                v = getattr(sec, f.name)
+                d[f.name] = list(v) if isinstance(v, tuple) else v
+            out[name] = d
+        return out
+
+    def flat(self) -> dict[str, Any]:
+        """Flat dict of dotted keys."""
+        d = self.to_dict()
+        out: dict[str, Any] = {"seed": d.pop("seed")}
+        for sec, vals in d.items():
+            for k, v in vals.items():
+                out[f"{sec}.{k}"] = v
+        return out
+
+    def to_toml(self) -> str:
+        """The full config as TOML text; ``parse_config(cfg.to_toml()) == cfg``."""
+        d = self.to_dict()
+        lines = [f"seed = {_toml_value(d.pop('seed'))}"]
+        for sec, vals in d.items():
+            lines.append("")
+            lines.append(f"[{sec}]")
+            for k, v in vals.items():
+                lines.append(f"{k} = {_toml_value(v)}")
+        return "\n".join(lines) + "\n"
+
+    def with_values(self, **dotted: Any) -> "Config":
+        """A copy with some dotted keys replaced (``cfg.with_values(**{"hole.R": 1.0})``), validated."""
+        data = self.to_dict()
+        for key, value in dotted.items():
+            _set_dotted(data, key, value)
+        return _build(data, self.source_toml)
+
+    def replace_seed(self, seed: int) -> "Config":
+        return self.with_values(seed=seed)
+
+    def expand(self) -> list["Config"]:
+        """One config per value of every list-valued key (``hole.R``)."""
+        if not self.is_sweep:
+            return [self]
+        return [replace(self, hole=replace(self.hole, R=float(R))) for R in self.hole.R]
+
+    def _single_R(self) -> float:
+        if self.is_sweep:
+            raise ConfigError(
+                "hole.R",
+                f"a list of {len(self.hole.R)} values makes a sweep; run it with "
+                "`granclog sweep`, or pick one value with --set hole.R=...",
+            )
+        return float(self.hole.R)
+
+    def engine_params(self):
+        """The engine's :class:`EngineParams` (needs a single ``hole.R``)."""
+        from granclog.engine import EngineParams
+
+        return EngineParams(
+            Lx=float(self.bin.Lx),
+            Ly=float(self.bin.Ly),
+            N=int(self.grains.N),
+            radius=float(self.grains.radius),
+            R=self._single_R(),
+            edge=self.hole.edge,
+            delta=float(self.dynamics.delta),
+            epsilon=float(self.dynamics.epsilon),
+            max_steps=int(self.dynamics.max_steps),
+            schedule=self.dynamics.schedule,
+        )
+
+    def measure_spec(self):
+        from granclog.engine import MeasureSpec
+
+        return MeasureSpec(
+            displacements=bool(self.measure.displacements),
+            contact_angles=bool(self.measure.contact_angles),
+            angle_bin_deg=float(self.measure.angle_bin_deg),
+            arches=bool(self.measure.arches),
+        )
+
+    def validate_physics(self) -> None:
+        """Run the engine's own consistency checks for every expanded config."""
+        for c in self.expand():
+            c.engine_params().validate()
+
+    def diff(self, other: "Config", exempt=RESUME_EXEMPT) -> list[str]:
+        """Dotted keys whose values differ (ignoring ``exempt``)."""
+        a, b = self.flat(), other.flat()
+        return [k for k in a if k not in exempt and a[k] != b.get(k)]
+
+
+# --------------------------------------------------------------------------
+# parsing
+
+
+def default_config_text() -> str:
+    return resources.files("granclog").joinpath("configs", DEFAULT_CONFIG_NAME).read_text()
+
+
+def parse_toml_text(text: str, origin: str = "config") -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(origin, f"not valid TOML: {exc}") from None
+
+
+def parse_set(item: str) -> tuple[str, Any]:
+    """Parse one ``--set key=value``; the value is read as a TOML value.
+
+    A value that is not valid TOML (``--set hole.edge=line``) is taken as a
+    bare string, so quoting is optional for strings.
+    """
+    if "=" not in item:
+        raise ConfigError(item.strip() or "--set", "expected --set key=value")
+    key, _, raw = item.partition("=")
+    key = key.strip()
+    raw = raw.strip()
+    if not key:
+        raise ConfigError("--set", f"missing key in {item!r}")
+    if key not in KINDS:
+        raise ConfigError(key, _unknown_key_message(key))
+    if raw == "":
+        raise ConfigError(key, "empty value in --set")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def parse_config(text: str, overrides: list[str] | tuple[str, ...] = (), origin: str = "config") -> Config:
+    """Parse and validate TOML text (+ ``--set`` overrides); no engine checks."""
+    data = parse_toml_text(text, origin)
+    for item in overrides:
+        key, value = parse_set(item)
+        _set_dotted(data, key, value)
+    return _build(data, text)
+
+
+def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] = (), *, physics: bool = True) -> Config:
+    """Read a config file (``None``: the built-in default scene), apply ``--set``
+    overrides, validate everything, including the engine's checks when
+    ``physics`` is true."""
+    if path is None:
+        text = default_config_text()
+        origin = f"<built-in {DEFAULT_CONFIG_NAME}>"
+    else:
+        p = Path(path)
+        try:
+            text = p.read_text()
+        except FileNotFoundError:
+            raise ConfigError(str(path), "config file not found") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(str(path), f"cannot read config file: {exc}") from None
+        origin = str(path)
+    cfg = parse_config(text, overrides, origin)
+    if physics:
+        cfg.validate_physics()
+    return cfg
+
+
+# --------------------------------------------------------------------------
+# internals
+
+
+def _unknown_key_message(key: str) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(key, list(KINDS), n=1)
+    hint = f" (did you mean {close[0]}?)" if close else ""
+    return "unknown key" + hint
+
+
+def _set_dotted(data: dict, key: str, value: Any) -> None:
+    if key not in KINDS:
+        raise ConfigError(key, _unknown_key_message(key))
+    parts = key.split(".")
+    d = data
+    for p in parts[:-1]:
+        sub = d.setdefault(p, {})
+        if not isinstance(sub, dict):
+            raise ConfigError(p, "must be a table")
+        d = sub
+    d[parts[-1]] = value
+
+
+def _type_name(v: Any) -> str:
+    if isinstance(v, bool):
+        return "boolean"
+    if isinstance(v, int):
+        return "integer"
+    if isinstance(v, float):
+        return "float"
+    if isinstance(v, str):
+        return "string"
+    if isinstance(v, list):
+        return "array"
+    if isinstance(v, dict):
+        return "table"
+    return type(v).__name__
+
+
+def _check_float(key: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(key, f"expected a number, got {_type_name(v)} {v!r}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise ConfigError(key, f"must be finite, got {v!r}")
+    return f
+
+
+def _coerce(key: str, kind: str, v: Any) -> Any:
+    if kind == "int":
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ConfigError(key, f"expected an integer, got {_type_name(v)} {v!r}")
+        return int(v)
+    if kind == "float":
+        return _check_float(key, v)
+    if kind == "bool":
+        if not isinstance(v, bool):
+            raise ConfigError(key, f"expected true or false, got {_type_name(v)} {v!r}")
+        return v
+    if kind == "str":
+        if not isinstance(v, str):
+            raise ConfigError(key, f"expected a string, got {_type_name(v)} {v!r}")
+        return v
+    if kind == "R":
+        if isinstance(v, list):
+            if not v:
+                raise ConfigError(key, "an empty list of values")
+            vals = tuple(_check_float(key, x) for x in v)
+            if len(set(vals)) != len(vals):
+                raise ConfigError(key, f"repeated values in {list(vals)}")
+            return vals
+        return _check_float(key, v)
+    raise AssertionError(kind)  # pragma: no cover
+
+
+def _build(data: dict, source: str) -> Config:
+    if not isinstance(data, dict):  # pragma: no cover
+        raise ConfigError("config", "must be a table")
+    kwargs: dict[str, Any] = {}
+    for top, value in data.items():
+        if top == "seed":
+            kwargs["seed"] = _coerce("seed", "int", value)
+            continue
+        if top not in SECTIONS:
+            raise ConfigError(top, _unknown_key_message(top) if top in KINDS else "unknown key or section")
+        if not isinstance(value, dict):
+            raise ConfigError(top, f"must be a table [{top}], got {_type_name(value)}")
+        sec_kwargs = {}
+        for k, v in value.items():
+            key = f"{top}.{k}"
+            if key not in KINDS:
+                raise ConfigError(key, _unknown_key_message(key))
+            sec_kwargs[k] = _coerce(key, KINDS[key], v)
+        kwargs[top] = SECTIONS[top](**sec_kwargs)
+    cfg = Config(**kwargs, source_toml=source)
+    _validate(cfg)
+    return cfg
+
+
+def _validate(c: Config) -> None:
+    def bad(key, msg):
+        raise ConfigError(key, msg)
+
+    if not 0 <= c.seed < 2**63:
+        bad("seed", f"must be in [0, 2^63), got {c.seed}")
+    Lx, Ly = c.bin.Lx, c.bin.Ly
+    if Lx <= 0:
+        bad("bin.Lx", f"must be > 0, got {Lx}")
+    if Ly <= 0:
+        bad("bin.Ly", f"must be > 0, got {Ly}")
+    N, r = c.grains.N, c.grains.radius
+    if N < 1:
+        bad("grains.N", f"must be >= 1, got {N}")
+    if r <= 0:
+        bad("grains.radius", f"must be > 0, got {r}")
+    if 2 * r >= Lx:
+        bad("grains.radius", f"a grain of diameter {2 * r:g} does not fit in bin.Lx = {Lx:g}")
+    if 2 * r >= Ly:
+        bad("grains.radius", f"a grain of diameter {2 * r:g} does not fit in bin.Ly = {Ly:g}")
+    for R in c.R_values:
+        if R < 0:
+            bad("hole.R", f"must be >= 0, got {R}")
+        if R >= Lx / 2:
+            bad("hole.R", f"hole half-width {R:g} must be < bin.Lx/2 = {Lx / 2:g}")
+    for key, choices in CHOICES.items():
+        sec, k = key.split(".")
+        v = getattr(getattr(c, sec), k)
+        if v not in choices:
+            bad(key, f"must be one of {', '.join(map(repr, choices))}, got {v!r}")
+    d = c.dynamics
+    if d.delta <= 0:
+        bad("dynamics.delta", f"must be > 0, got {d.delta}")
+    if d.epsilon <= 0:
+        bad("dynamics.epsilon", f"must be > 0, got {d.epsilon}")
+    if d.epsilon > 0.1 * r:
+        bad("dynamics.epsilon", f"must be <= 0.1 * grains.radius = {0.1 * r:g}, got {d.epsilon:g}")
+    if d.max_steps < 1:
+        bad("dynamics.max_steps", f"must be >= 1, got {d.max_steps}")
+    # cell grid (MODEL.md): ncols = floor(Lx sqrt2 / (2r - eps)) + 1, stencil 5x5
+    ncols = math.floor(Lx * math.sqrt(2.0) / (2 * r - d.epsilon)) + 1
+    side = Lx / ncols
+    nrows = math.ceil(Ly / side) + 1
+    if ncols * nrows > MAX_CELLS:
+        bad("grains.radius", f"radius {r:g} is too small for the cell grid: {ncols} x {nrows} cells "
+            f"exceed {MAX_CELLS:,}")
+    if 2 * r + d.delta + d.epsilon >= 2 * side:
+        bad("dynamics.delta", f"delta = {d.delta:g} is too large for the 5x5 neighbour stencil: need "
+            f"2r + delta + epsilon < 2 x cell side = {2 * side:g}")
+    # does the pile fit?  height ~ N pi r^2 / (phi Lx) with phi <= PACKING_BOUND
+    height = N * math.pi * r * r / (PACKING_BOUND * Lx)
+    if height >= Ly - 2 * r:
+        bad("grains.N", f"a pile of {N} grains (about {height:.4g} high) does not fit in "
+            f"bin.Ly = {Ly:g} (need height < Ly - 2r)")
+    p = c.protocol
+    for k in ("burnin_avalanches", "burnin_outflow", "avalanches"):
+        v = getattr(p, k)
+        if v < 0:
+            bad(f"protocol.{k}", f"must be >= 0, got {v}")
+    m = c.measure
+    if m.snapshot_every < 0:
+        bad("measure.snapshot_every", f"must be >= 0, got {m.snapshot_every}")
+    if m.contact_angles_every < 0:
+        bad("measure.contact_angles_every", f"must be >= 0, got {m.contact_angles_every}")
+    b = m.angle_bin_deg
+    if not 0 < b <= 360:
+        bad("measure.angle_bin_deg", f"must be in (0, 360], got {b}")
+    nb = 360.0 / b
+    if abs(nb - round(nb)) > 1e-9 * nb:
+        bad("measure.angle_bin_deg", f"must divide 360 into whole bins, got {b}")
+    if c.output.checkpoint_every_s < 0:
+        bad("output.checkpoint_every_s", f"must be >= 0, got {c.output.checkpoint_every_s}")
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(v)  # pragma: no cover

@@ -1,0 +1,403 @@
+"""The experiment runner: init -> burn-in -> measurement, with checkpoints and exact resume.
+
+Public entry points:
+
+* :func:`run_experiment` creates or resumes one run file (used by the CLI and
+  by the sweep runner);
+* :func:`is_complete` tells whether a file is a finished run of a config.
+
+Resumption is exact because the engine's randomness is counter based and its
+whole state is in ``Engine.state_dict()``: a resumed run recomputes the
+avalanches lost since the last checkpoint and produces the same records.
+
+Signals: on SIGINT/SIGTERM (main thread only) the runner finishes the current
+avalanche (or deposition chunk), writes a checkpoint and raises
+:class:`Interrupted`; the CLI then exits with status 128 + signal number
+(130 for SIGINT, 143 for SIGTERM).  A second SIGINT aborts at once with
+``KeyboardInterrupt`` (the file still holds the previous checkpoint).
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from granclog.errors import ConfigError, GranclogError
+from granclog.progress import Progress
+from granclog.store import (
+    STAGES,
+    Pending,
+    RunLock,
+    load_run,
+    remove_stale_tmp,
+    write_checkpoint,
+)
+
+__all__ = ["run_experiment", "is_complete", "Interrupted", "UNTIL"]
+
+#: how far run_experiment goes: "init" = deposited pile, "burnin" = steady state reached
+#: (measurement begun, none measured), "done" = all measured
+UNTIL = ("init", "burnin", "done")
+_DEPOSIT_CHUNK = 64
+
+
+class Interrupted(GranclogError):
+    """The run was stopped by a signal after writing a checkpoint."""
+
+    def __init__(self, signum: int, message: str):
+        self.signum = signum
+        super().__init__(message)
+
+
+class _StopRequested(Exception):
+    pass
+
+
+def _stage_index(stage: str) -> int:
+    return STAGES.index(stage)
+
+
+def config_mismatch(cfg, stored, path) -> ConfigError | None:
+    """A ConfigError naming the first key where ``cfg`` and the file's config differ."""
+    diffs = cfg.diff(stored)
+    if not diffs:
+        return None
+    key = diffs[0]
+    mine, theirs = cfg.flat()[key], stored.flat()[key]
+    more = f" (and {len(diffs) - 1} more keys)" if len(diffs) > 1 else ""
+    return ConfigError(
+        key,
+        f"{mine!r} differs from {theirs!r} stored in {path}{more}; resume with the same "
+        "config, or write to a new file with -o",
+    )
+
+
+def is_complete(path, cfg) -> bool:
+    """True if ``path`` is a readable, finished run of exactly ``cfg``."""
+    from granclog.errors import FileFormatError
+
+    try:
+        data = load_run(path, arrays=False)
+        stored = data.config_obj()
+    except (FileFormatError, ConfigError):
+        return False
+    if data.stage != "done" or cfg.diff(stored):
+        return False
+    A = cfg.protocol.avalanches
+    return (
+        data.n_measured == A
+        and int(data.counters.get("measured", -1)) == A
+        and len(data.snapshot_steps) > 0
+        and int(data.snapshot_steps[-1]) == A
+    )
+
+
+def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = None,
+                   until: str = "done", handle_signals: bool = True) -> dict:
+    """Create or resume the run ``out`` of ``cfg`` and advance it to ``until``.
+
+    ``stop_after``: checkpoint and return after that many avalanches (the
+    opening flow counts) in this call -- for tests and time-sliced workers.
+    Returns a summary dict (keys: path, status, stage, measured, avalanches,
+    rho_mean, elapsed_s, seed, R, N, message); status is "done", "reached"
+    (``until`` reached before "done"), "already-done" (nothing to do) or
+    "stopped" (``stop_after`` hit).  Raises ConfigError (bad config, or config
+    differs from the file), FileFormatError (bad file), RunLockedError
+    (another writer), Interrupted (signal), EngineError.
+    """
+    if until not in UNTIL:
+        raise ValueError(f"until must be one of {UNTIL}")
+    runner = Runner(cfg, Path(out), quiet=quiet)
+    return runner.run(until=until, stop_after=stop_after, handle_signals=handle_signals)
+
+
+class Runner:
+    """Drives one engine through the protocol and writes the run file."""
+
+    def __init__(self, cfg, out: Path, *, quiet: bool = True):
+        self.params = cfg.engine_params()  # ConfigError for a list-valued R
+        self.params.validate()
+        self.cfg = cfg
+        self.out = Path(out)
+        self.quiet = quiet
+        self._signal = None
+        self._t_start = time.monotonic()
+
+    # ----------------------------------------------------------- summary
+    def _summary(self, status: str, message: str = "") -> dict:
+        c = self.counters
+        measured = int(c.get("measured", 0))
+        rho_mean = c["measured_outflow"] / measured if measured else float("nan")
+        return dict(
+            path=str(self.out), status=status, stage=self.stage, measured=measured,
+            avalanches=self.cfg.protocol.avalanches, rho_mean=rho_mean,
+            elapsed_s=float(c.get("elapsed_s", 0.0)), seed=self.cfg.seed,
+            R=float(self.cfg.hole.R), N=self.cfg.grains.N, message=message,
+        )
+
+    # ----------------------------------------------------------- main
+    def run(self, until: str = "done", stop_after: int | None = None, handle_signals: bool = True) -> dict:
+        """Advance the run to ``until``.
+
+        Main loop (pseudocode)::
+
+            if OUT exists: check it (FileFormatError), compare its config (ConfigError)
+                           if it already reached `until`: return "already-done"
+            lock OUT.lock (RunLockedError if held); delete a stale OUT.tmp
+            engine = Engine.from_state(file state) if OUT exists else Engine(params, seed)
+            # stage "init"
+            while deposited < N:  deposit a chunk;  maybe_checkpoint()
+            angles_initial = engine.contact_angle_counts()      # once, when the fill completes
+            checkpoint(stage="burnin")                           # end of stage
+            if until == "init": return
+            # stage "burnin"
+            if hole closed: rec = engine.open_hole(); keep rec as burn-in record 0
+            while burnin avalanches < burnin_avalanches or burnin outflow < burnin_outflow:
+                rec = engine.avalanche(); keep rec as burn-in record k; after_avalanche()
+            engine.begin_measurement()                          # zero moved flags + histograms
+            checkpoint(stage="measure")
+            if until == "burnin": return
+            # stage "measure"
+            while measured < avalanches:
+                rec = engine.avalanche(); measured += 1; buffer rec with step = measured
+                if measured % snapshot_every == 0: buffer snapshot(step=measured)
+                if measured % contact_angles_every == 0: angles_steady += contact_angle_counts()
+                after_avalanche()
+            buffer the final snapshot (unless just taken); checkpoint(stage="done")
+
+            after_avalanche():
+                if stop_after avalanches ran in this call: checkpoint; return "stopped"
+                if SIGINT/SIGTERM arrived: checkpoint; raise Interrupted
+                if checkpoint_every_s elapsed since the last checkpoint: checkpoint
+
+        Records and snapshots are buffered in memory between checkpoints; a
+        checkpoint commits them and the full state atomically (see store.py).
+        """
+        self.until = until
+        self.stop_after = stop_after
+        self._n_this_call = 0
+        data = None
+        if self.out.exists():
+            data = self._check_existing()
+            if data is not None and self._reached(data.stage, data.counters, until):
+                self.stage, self.counters = data.stage, data.counters
+                return self._summary("already-done", self._done_message(data.stage))
+        lock = RunLock(self.out).acquire()
+        try:
+            remove_stale_tmp(self.out)
+            if self.out.exists():  # reload under the lock
+                data = self._check_existing()
+            self._setup(data)
+            old = self._install_signals() if handle_signals else None
+            try:
+                return self._loop()
+            except _StopRequested:
+                return self._summary("stopped", f"stopped after {self._n_this_call} avalanches")
+            finally:
+                if old is not None:
+                    for s, h in old.items():
+                        signal.signal(s, h)
+        finally:
+            lock.release()
+
+    def _done_message(self, stage: str) -> str:
+        if stage == "done":
+            return f"{self.out}: run already finished; nothing to do"
+        return f"{self.out}: already at stage {stage!r}; nothing to do for {self.until!r}"
+
+    def _reached(self, stage, counters, until) -> bool:
+        if until == "done":
+            return stage == "done"
+        if until == "burnin":
+            return _stage_index(stage) >= _stage_index("measure")
+        # init
+        return _stage_index(stage) >= _stage_index("burnin")
+
+    def _check_existing(self):
+        data = load_run(self.out)
+        err = config_mismatch(self.cfg, data.config_obj(), self.out)
+        if err is not None:
+            raise err
+        return data
+
+    def _setup(self, data) -> None:
+        from granclog.engine import Engine
+
+        m = self.cfg.measure_spec()
+        nb = int(round(360.0 / self.cfg.measure.angle_bin_deg))
+        self.pending = Pending()
+        if data is None:
+            self.engine = Engine(self.params, self.cfg.seed, m)
+            self.stage = "init"
+            self.counters = dict(
+                deposited=0, hole_open=0, burnin_avalanches=0, burnin_outflow=0,
+                measured=0, measured_outflow=0, snapshots=0, last_snapshot=-1,
+                angle_samples=0, elapsed_s=0.0,
+            )
+            self.own_hist = dict(
+                angles_initial=np.zeros(nb, np.int64),
+                angles_steady=np.zeros(nb, np.int64),
+                angles_steady_samples=np.zeros(1, np.int64),
+            )
+        else:
+            self.engine = Engine.from_state(self.params, self.cfg.seed, m, data.engine_state)
+            self.stage = data.stage
+            self.counters = {k: v for k, v in data.counters.items() if not k.startswith("engine_")}
+            self.own_hist = {k: np.array(data.histograms[k]) for k in
+                             ("angles_initial", "angles_steady", "angles_steady_samples")}
+        self._elapsed0 = float(self.counters["elapsed_s"])
+        self._t_start = time.monotonic()
+        self._last_ckpt = time.monotonic()
+
+    # ----------------------------------------------------------- signals
+    def _install_signals(self):
+        if threading.current_thread() is not threading.main_thread():
+            return None
+        old = {}
+
+        def handler(signum, frame):
+            if self._signal is not None and signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            self._signal = signum
+
+        for s in (signal.SIGINT, signal.SIGTERM):
+            old[s] = signal.signal(s, handler)
+        return old
+
+    # ----------------------------------------------------------- checkpoints
+    def checkpoint(self) -> None:
+        eng = self.engine
+        self.counters["deposited"] = int(eng.n_deposited)
+        self.counters["elapsed_s"] = self._elapsed0 + (time.monotonic() - self._t_start)
+        counters = dict(self.counters)
+        for k, v in eng.counters.items():
+            counters[f"engine_{k}"] = int(v)
+        hist = dict(eng.histograms())
+        hist.update(self.own_hist)
+        write_checkpoint(
+            self.out, self.cfg, stage=self.stage, counters=counters,
+            engine_state=eng.state_dict(), positions=eng.positions,
+            moved_since=eng.moved_since, histograms=hist, pending=self.pending,
+        )
+        self._last_ckpt = time.monotonic()
+
+    def _after_work(self, count_avalanche: bool = True) -> None:
+        if count_avalanche:
+            self._n_this_call += 1
+            if self.stop_after is not None and self._n_this_call >= self.stop_after:
+                self.checkpoint()
+                raise _StopRequested
+        if self._signal is not None:
+            self.checkpoint()
+            name = signal.Signals(self._signal).name
+            c = self.counters
+            raise Interrupted(
+                self._signal,
+                f"interrupted by {name}: checkpoint written to {self.out} at stage {self.stage!r} "
+                f"({c['measured']}/{self.cfg.protocol.avalanches} avalanches measured); "
+                "run the same command again to resume",
+            )
+        if time.monotonic() - self._last_ckpt >= self.cfg.output.checkpoint_every_s:
+            self.checkpoint()
+
+    # ----------------------------------------------------------- stages
+    def _loop(self) -> dict:
+        c = self.counters
+        if self.stage == "init":
+            self._deposit()
+            self.stage = "burnin"
+            self.checkpoint()
+        if self.until == "init":
+            return self._summary("reached", f"{self.out}: initial pile of {self.cfg.grains.N} grains deposited")
+        if self.stage == "burnin":
+            self._burnin()
+            self.engine.begin_measurement()
+            self.stage = "measure"
+            self.checkpoint()
+        if self.until == "burnin":
+            return self._summary("reached", f"{self.out}: burn-in finished after "
+                                 f"{c['burnin_avalanches']} avalanches, {c['burnin_outflow']} grains out")
+        if self.stage == "measure":
+            self._measure()
+            self.stage = "done"
+            self.checkpoint()
+        return self._summary("done", f"{self.out}: finished {c['measured']} avalanches, "
+                             f"<rho> = {c['measured_outflow'] / max(c['measured'], 1):.4f}")
+
+    def _deposit(self) -> None:
+        eng, N = self.engine, self.cfg.grains.N
+        with Progress("deposit", N, unit="grain", initial=eng.n_deposited, quiet=self.quiet) as bar:
+            while eng.n_deposited < N:
+                before = eng.n_deposited
+                eng.deposit(min(_DEPOSIT_CHUNK, N - before))
+                bar.update(eng.n_deposited - before)
+                self.counters["deposited"] = int(eng.n_deposited)
+                if eng.n_deposited < N:
+                    self._after_work(count_avalanche=False)
+        self.own_hist["angles_initial"] = np.asarray(eng.contact_angle_counts(), dtype=np.int64).copy()
+
+    def _burnin(self) -> None:
+        eng, c, p = self.engine, self.counters, self.cfg.protocol
+        keep = self.cfg.output.keep_burnin
+        if p.burnin_outflow > 0:
+            bar = Progress("burn-in", p.burnin_outflow, unit="grain",
+                           initial=min(c["burnin_outflow"], p.burnin_outflow), quiet=self.quiet)
+        else:
+            bar = Progress("burn-in", p.burnin_avalanches, unit="aval",
+                           initial=c["burnin_avalanches"], quiet=self.quiet)
+        with bar:
+            if not c["hole_open"]:
+                rec = eng.open_hole()
+                c["hole_open"] = 1
+                c["burnin_outflow"] += int(rec.rho)
+                if keep:
+                    self.pending.add(rec, 0, burnin=True)
+                self._after_work()
+            while c["burnin_avalanches"] < p.burnin_avalanches or c["burnin_outflow"] < p.burnin_outflow:
+                rec = eng.avalanche()
+                c["burnin_avalanches"] += 1
+                c["burnin_outflow"] += int(rec.rho)
+                if keep:
+                    self.pending.add(rec, c["burnin_avalanches"], burnin=True)
+                n = c["burnin_avalanches"]
+                if p.burnin_outflow > 0:
+                    bar.update(min(c["burnin_outflow"], p.burnin_outflow) - bar.n,
+                               rho=(c["burnin_outflow"]) / max(n, 1))
+                else:
+                    bar.update(1, rho=(c["burnin_outflow"]) / max(n, 1))
+                self._after_work()
+
+    def _measure(self) -> None:
+        eng, c = self.engine, self.counters
+        A = self.cfg.protocol.avalanches
+        m = self.cfg.measure
+        every = m.snapshot_every
+        angles_every = m.contact_angles_every if m.contact_angles else 0
+        with Progress("measure", A, unit="aval", initial=c["measured"], quiet=self.quiet) as bar:
+            while c["measured"] < A:
+                rec = eng.avalanche()
+                c["measured"] += 1
+                c["measured_outflow"] += int(rec.rho)
+                k = c["measured"]
+                self.pending.add(rec, k, burnin=False)
+                if every and k % every == 0:
+                    self._snapshot()
+                if angles_every and k % angles_every == 0:
+                    self.own_hist["angles_steady"] = self.own_hist["angles_steady"] + np.asarray(
+                        eng.contact_angle_counts(), dtype=np.int64)
+                    self.own_hist["angles_steady_samples"] = self.own_hist["angles_steady_samples"] + 1
+                    c["angle_samples"] += 1
+                bar.update(1, rho=c["measured_outflow"] / k)
+                self._after_work()
+            if c["last_snapshot"] != c["measured"]:
+                self._snapshot()
+
+    def _snapshot(self) -> None:
+        c = self.counters
+        self.pending.add_snapshot(c["measured"], self.engine.counters["step"], self.engine.positions)
+        c["snapshots"] += 1
+        c["last_snapshot"] = c["measured"]
