@@ -1,0 +1,728 @@
+"""Statistical analysis of granclog measurements.
+
+Pure numpy / scipy / powerlaw; no plotting here (see :mod:`granclog.plot`).
+
+What is in here, and which library does the work:
+
+- log-binned densities of raw samples (:func:`log_binned_density`, integer-aware
+  for discrete data such as the outflow ``rho``) and of histograms accumulated
+  by the engine (:func:`density_from_histogram`, for ``disp_s/x/y``);
+- maximum-likelihood tail fits with the ``powerlaw`` package (Clauset, Shalizi &
+  Newman 2009): power law above ``xmin`` against the exponential (geometric for
+  discrete data) alternative, with the normalised log-likelihood ratio test
+  (:func:`fit_tail`);
+- least-squares lines: slope of a log-log density (:func:`fit_loglog_slope`),
+  weighted straight lines (:func:`fit_linear`), the exponential law of the mean
+  outflow (:func:`fit_mean_outflow`, ``scipy.optimize.curve_fit``) and the
+  finite-size extrapolation in ``L**power`` (:func:`extrapolate_finite_size`);
+- bootstrap confidence intervals (:func:`bootstrap_ci`, ``scipy.stats.bootstrap``
+  for independent samples, a moving-block bootstrap for correlated series);
+- contact-angle peak heights and widths (:func:`contact_angle_summary`,
+  :func:`rebin`, :func:`l1_distance`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import warnings
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy import optimize, stats
+
+__all__ = [
+    "log_binned_density",
+    "density_from_histogram",
+    "TailFit",
+    "fit_tail",
+    "LineFit",
+    "fit_linear",
+    "fit_loglog_slope",
+    "bootstrap_ci",
+    "ExpLawFit",
+    "fit_mean_outflow",
+    "FiniteSizeFit",
+    "extrapolate_finite_size",
+    "PeakInfo",
+    "AngleSummary",
+    "contact_angle_summary",
+    "rebin",
+    "l1_distance",
+    "OutflowStats",
+    "outflow_stats",
+]
+
+
+# --------------------------------------------------------------------------
+# log-binned densities
+# --------------------------------------------------------------------------
+
+def _is_integer_valued(x: np.ndarray) -> bool:
+    return bool(np.all(np.isfinite(x)) and np.all(x == np.round(x)))
+
+
+def log_binned_density(samples, bins_per_decade: int = 10, xmin=None,
+                       discrete: bool | None = None):
+    """Log-binned probability density of positive samples.
+
+    Parameters
+    ----------
+    samples : array_like
+        1-D samples. Values ``<= 0`` (and non-finite ones) cannot sit on a log
+        axis; they are left out of the bins but still count in the total, so
+        that ``sum(density * width)`` is the fraction of samples that fall in
+        the bins.
+    bins_per_decade : int
+        Number of logarithmic bins per factor 10.
+    xmin : float, optional
+        Lower edge of the first bin; default the smallest positive sample.
+        Samples below ``xmin`` are left out of the bins (but counted in the
+        total, as above).
+    discrete : bool, optional
+        Integer data (e.g. ``rho``). Default: detected (all samples integers).
+        For discrete data the edges are integers and the bin *width* is the
+        number of integers the bin holds, so the density is the probability
+        mass per integer, ``P(k)``, directly comparable to a pmf. Narrow bins
+        that would hold no integer are merged away.
+
+    Returns
+    -------
+    centres : ndarray
+        Geometric centre of each bin (for discrete bins: the geometric mean of
+        the first and last integer in the bin, so a one-integer bin is centred
+        on that integer).
+    density : ndarray
+        ``counts / (n_total * width)``.
+    counts : ndarray of int
+        Number of samples in each bin. Bins can be empty (density 0).
+    """
+    x = np.asarray(samples, dtype=float).ravel()
+    if bins_per_decade <= 0:
+        raise ValueError("bins_per_decade must be positive")
+    n_total = x.size
+    if n_total == 0:
+        raise ValueError("no samples")
+    pos = x[np.isfinite(x) & (x > 0)]
+    if pos.size == 0:
+        raise ValueError("no positive samples to bin")
+    if discrete is None:
+        discrete = _is_integer_valued(pos)
+    lo = float(pos.min()) if xmin is None else float(xmin)
+    if lo <= 0:
+        raise ValueError("xmin must be positive")
+    hi = float(pos.max())
+    if discrete:
+        lo = math.ceil(lo)
+        hi = math.floor(hi)
+        ndec = max(math.log10((hi + 1) / lo), 0.0)
+        nb = max(int(math.ceil(ndec * bins_per_decade)), 1)
+        edges = np.unique(np.ceil(lo * 10.0 ** (np.arange(nb + 1) / bins_per_decade)))
+        if edges[-1] <= hi:
+            edges = np.append(edges, hi + 1)
+        # integer bin [e_i, e_{i+1}) holds e_i ... e_{i+1}-1
+        width = np.diff(edges)
+        centres = np.sqrt(edges[:-1] * (edges[1:] - 1))
+        counts, _ = np.histogram(pos, bins=edges - 0.5)
+    else:
+        ndec = max(math.log10(hi / lo), 0.0)
+        nb = max(int(math.ceil(ndec * bins_per_decade)), 1)
+        edges = lo * 10.0 ** (np.arange(nb + 1) / bins_per_decade)
+        edges[-1] = max(edges[-1], hi * (1 + 1e-12))
+        width = np.diff(edges)
+        centres = np.sqrt(edges[:-1] * edges[1:])
+        counts, _ = np.histogram(pos, bins=edges)
+    density = counts / (n_total * width)
+    return centres, density, counts.astype(np.int64)
+
+
+def density_from_histogram(edges, counts, total=None):
+    """Density from pre-accumulated histogram counts.
+
+    Parameters
+    ----------
+    edges : array_like, shape (nb+1,)
+        Bin edges (log-spaced for the engine's displacement histograms).
+    counts : array_like, shape (nb,)
+        Counts per bin.
+    total : int, optional
+        Normalisation. Default ``counts.sum()``, so that
+        ``sum(density * width) == 1``. Pass ``counts.sum() + zeros`` (e.g. the
+        engine's ``disp_zero``) to normalise over all displacements, exact zeros
+        included, which then integrate to ``1 - zeros/total``.
+
+    Returns
+    -------
+    centres, density, counts : ndarray
+        Geometric bin centres (arithmetic if an edge is 0), density
+        ``counts / (total * width)``, and the counts as int64.
+    """
+    e = np.asarray(edges, dtype=float)
+    c = np.asarray(counts)
+    if e.ndim != 1 or c.ndim != 1 or e.size != c.size + 1:
+        raise ValueError(f"edges ({e.shape}) must have one more entry than counts ({c.shape})")
+    if np.any(np.diff(e) <= 0):
+        raise ValueError("edges must increase strictly")
+    if np.any(c < 0):
+        raise ValueError("counts must be non-negative")
+    tot = float(c.sum()) if total is None else float(total)
+    if tot <= 0:
+        raise ValueError("total must be positive (empty histogram?)")
+    width = np.diff(e)
+    with np.errstate(invalid="ignore"):
+        centres = np.where(e[:-1] > 0, np.sqrt(np.abs(e[:-1] * e[1:])), 0.5 * (e[:-1] + e[1:]))
+    return centres, c / (tot * width), c.astype(np.int64)
+
+
+# --------------------------------------------------------------------------
+# straight-line fits
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class LineFit:
+    """``y = slope * x + intercept`` with 1-sigma standard errors.
+
+    ``chi2``/``dof`` are given for weighted fits (``nan`` when unweighted).
+    """
+
+    slope: float
+    slope_err: float
+    intercept: float
+    intercept_err: float
+    cov: tuple = field(repr=False)
+    n: int
+    chi2: float = float("nan")
+    dof: int = 0
+    weighted: bool = False
+
+    def __call__(self, x):
+        return self.slope * np.asarray(x, dtype=float) + self.intercept
+
+
+def fit_linear(x, y, err=None) -> LineFit:
+    """Straight-line least squares ``y = k x + b``.
+
+    With ``err`` (1-sigma errors of ``y``) the fit is weighted and the errors of
+    ``k, b`` come from the stated ``err`` (``absolute_sigma``); the reduced
+    chi-square tells whether the errors are consistent with the scatter.
+    Without ``err`` it is ordinary least squares (``scipy.stats.linregress``),
+    errors from the residual scatter.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError("x and y must be 1-D arrays of the same length")
+    if x.size < 2:
+        raise ValueError("need at least two points for a line")
+    if err is None:
+        if x.size == 2:
+            k = (y[1] - y[0]) / (x[1] - x[0])
+            b = y[0] - k * x[0]
+            return LineFit(k, float("nan"), b, float("nan"), ((np.nan, np.nan), (np.nan, np.nan)), 2)
+        r = stats.linregress(x, y)
+        sxx = np.sum((x - x.mean()) ** 2)
+        cov_kb = -x.mean() * r.stderr ** 2 if sxx > 0 else np.nan
+        cov = ((r.stderr ** 2, cov_kb), (cov_kb, r.intercept_stderr ** 2))
+        return LineFit(float(r.slope), float(r.stderr), float(r.intercept),
+                       float(r.intercept_stderr), cov, int(x.size), dof=int(x.size - 2))
+    s = np.broadcast_to(np.asarray(err, dtype=float), x.shape)
+    if np.any(~np.isfinite(s)) or np.any(s <= 0):
+        raise ValueError("errors must be positive and finite")
+    w = 1.0 / s ** 2
+    # closed-form weighted least squares (same as curve_fit with absolute_sigma)
+    S, Sx, Sy = w.sum(), (w * x).sum(), (w * y).sum()
+    Sxx, Sxy = (w * x * x).sum(), (w * x * y).sum()
+    D = S * Sxx - Sx ** 2
+    if D <= 0:
+        raise ValueError("degenerate x values")
+    k = (S * Sxy - Sx * Sy) / D
+    b = (Sxx * Sy - Sx * Sxy) / D
+    cov = ((S / D, -Sx / D), (-Sx / D, Sxx / D))
+    chi2 = float(np.sum(w * (y - k * x - b) ** 2))
+    return LineFit(float(k), float(math.sqrt(S / D)), float(b), float(math.sqrt(Sxx / D)),
+                   cov, int(x.size), chi2, int(x.size - 2), True)
+
+
+def fit_loglog_slope(centres, density, xrange, counts=None) -> LineFit:
+    """Least-squares slope of ``log10(density)`` against ``log10(x)``.
+
+    Only bins with ``xrange[0] <= centre <= xrange[1]`` and positive density
+    enter. With ``counts`` (the number of samples per bin) the fit is weighted
+    by the Poisson error of each bin, ``sigma(log10 P) = 1/(ln10 sqrt(counts))``;
+    otherwise all bins weigh the same and the slope error comes from the
+    scatter. The returned ``LineFit`` is in log10 units: ``P ~ 10**intercept *
+    x**slope``.
+    """
+    c = np.asarray(centres, dtype=float)
+    d = np.asarray(density, dtype=float)
+    lo, hi = xrange
+    m = (c >= lo) & (c <= hi) & (d > 0) & np.isfinite(d)
+    if counts is not None:
+        n = np.asarray(counts, dtype=float)
+        m &= n > 0
+    if m.sum() < 2:
+        raise ValueError(f"fewer than two non-empty bins in range {xrange}")
+    lx, ly = np.log10(c[m]), np.log10(d[m])
+    if counts is None:
+        return fit_linear(lx, ly)
+    return fit_linear(lx, ly, 1.0 / (math.log(10) * np.sqrt(n[m])))
+
+
+# --------------------------------------------------------------------------
+# tail fits with powerlaw
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TailFit:
+    """Maximum-likelihood fit of a distribution's tail above ``xmin``.
+
+    ``alpha`` is the power-law exponent (the paper's sigma for ``P(rho)``),
+    ``alpha_err`` its standard error ``(alpha-1)/sqrt(n_tail)`` (Clauset et al.
+    2009, eq. 3.2). ``lam`` is the exponential rate of the alternative,
+    ``p(x) ~ exp(-lam x)`` above ``xmin`` (for discrete data the geometric law
+    ``(1-e^-lam) e^{-lam (x-xmin)}``), ``lam_err`` its asymptotic standard
+    error from the Fisher information (``lam/sqrt(n_tail)`` for the continuous
+    law, ``(1-q)/sqrt(n_tail q)`` with ``q = e^-lam`` for the geometric one).
+    ``R`` is the normalised log-likelihood
+    ratio power law vs exponential (``R > 0``: power law more likely), ``p`` its
+    two-sided significance (Vuong test). ``verdict`` reads the test at
+    ``p < 0.1``.
+    """
+
+    alpha: float
+    alpha_err: float
+    xmin: float
+    xmin_fixed: bool
+    n_tail: int
+    n: int
+    lam: float
+    lam_err: float
+    R: float
+    p: float
+    verdict: str
+    discrete: bool
+    ks_D: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _verdict(R: float, p: float, threshold: float = 0.1) -> str:
+    if not np.isfinite(p) or p >= threshold:
+        return "cannot tell"
+    return "power law favoured" if R > 0 else "exponential favoured"
+
+
+def _pl_fit(powerlaw, x, discrete, xmin, xmax):
+    return powerlaw.Fit(x, discrete=discrete, xmin=xmin, xmax=xmax,
+                        estimate_discrete=False if discrete else None, verbose=0)
+
+
+def _xmin_candidates(x, xmin_range, max_candidates, min_tail):
+    """Candidate xmin values: unique samples (in range, leaving >= min_tail above),
+    thinned to about ``max_candidates`` values evenly spaced in log x."""
+    u = np.unique(x)
+    if xmin_range is not None:
+        u = u[(u >= min(xmin_range)) & (u < max(xmin_range))]
+    if u.size == 0:
+        return u
+    n_above = x.size - np.searchsorted(x, u, side="left")
+    u = u[n_above >= min_tail]
+    if u.size > max_candidates:
+        grid = np.geomspace(u[0], u[-1], max_candidates)
+        idx = np.unique(np.clip(np.searchsorted(u, grid), 0, u.size - 1))
+        u = u[idx]
+    return u
+
+
+def fit_tail(samples, discrete: bool = True, xmin=None, xmax=None,
+             xmin_range=None, max_candidates: int = 60, min_tail: int = 50) -> TailFit:
+    """Fit a power law above ``xmin`` and compare it with an exponential tail.
+
+    Uses ``powerlaw.Fit`` (Clauset, Shalizi & Newman 2009; Alstott et al. 2014)
+    for every fit and for the likelihood-ratio test.
+
+    Parameters
+    ----------
+    samples : array_like
+        Positive samples (non-positive ones are dropped).
+    discrete : bool
+        Integer data. The power law is then the discrete (Hurwitz-zeta
+        normalised) law fitted *exactly* by numerical maximum likelihood
+        (``estimate_discrete=False``), and the exponential alternative is the
+        discrete one ``powerlaw`` uses for ``discrete=True``, i.e. the geometric
+        law ``P(k) = (1 - e^-lam) e^{-lam (k - xmin)}``, ``k >= xmin``.
+    xmin : float, optional
+        Lower bound of the tail. Default: estimated as in Clauset et al. by
+        minimising the Kolmogorov-Smirnov distance ``D`` between the data above
+        ``xmin`` and its power-law fit. ``powerlaw`` tries every unique value,
+        which costs minutes for 10^5 distinct values; here, when there are more
+        than ``max_candidates`` candidates, they are thinned to about that many
+        unique values evenly spaced in ``log x``, each fitted by ``powerlaw``.
+        Candidates leave at least ``min_tail`` samples in the tail.
+    xmax : float, optional
+        Upper bound of the fitted range (default none).
+    xmin_range : (float, float), optional
+        Range searched for ``xmin`` when it is estimated.
+
+    Returns
+    -------
+    TailFit
+    """
+    import powerlaw  # imported here: it is slow to import
+
+    x = np.asarray(samples, dtype=float).ravel()
+    x = np.sort(x[np.isfinite(x) & (x > 0)])
+    if xmax is not None:
+        x = x[x <= xmax]
+    if x.size < 10:
+        raise ValueError(f"too few positive samples for a tail fit ({x.size})")
+    if discrete and not _is_integer_valued(x):
+        raise ValueError("discrete=True but the samples are not integers")
+    sink = io.StringIO()
+    with warnings.catch_warnings(), contextlib.redirect_stdout(sink), \
+            contextlib.redirect_stderr(sink), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        if xmin is None:
+            cands = _xmin_candidates(x, xmin_range, max_candidates, min(min_tail, x.size // 2))
+            if cands.size == 0:
+                raise ValueError("no candidate xmin leaves enough samples in the tail")
+            best, best_D = None, np.inf
+            for c in cands:
+                d = float(_pl_fit(powerlaw, x, discrete, float(c), xmax).power_law.D)
+                if np.isfinite(d) and d < best_D:
+                    best, best_D = float(c), d
+            if best is None:
+                raise ValueError("power-law fit failed for every candidate xmin")
+            use_xmin = best
+        else:
+            use_xmin = float(xmin)
+        fit = _pl_fit(powerlaw, x, discrete, use_xmin, xmax)
+        pl = fit.power_law
+        ex = fit.exponential
+        R, p = fit.distribution_compare("power_law", "exponential", normalized_ratio=True)
+        alpha, alpha_err, lam = float(pl.alpha), float(pl.standard_err), float(ex.Lambda)
+        D = float(pl.D)
+    R, p = float(R), float(p)
+    nt = int(fit.n_tail)
+    if discrete:
+        q = math.exp(-lam)
+        lam_err = (1 - q) / math.sqrt(nt * q) if 0 < q < 1 else float("nan")
+    else:
+        lam_err = lam / math.sqrt(nt)
+    return TailFit(alpha=alpha, alpha_err=alpha_err, xmin=float(fit.xmin),
+                   xmin_fixed=xmin is not None, n_tail=nt, n=int(x.size),
+                   lam=lam, lam_err=lam_err, R=R, p=p, verdict=_verdict(R, p), discrete=bool(discrete), ks_D=D)
+
+
+# --------------------------------------------------------------------------
+# bootstrap
+# --------------------------------------------------------------------------
+
+def _block_bootstrap_distribution(x, statistic, n_boot, block, rng):
+    """Moving-block (Kunsch 1989) bootstrap distribution of ``statistic``."""
+    n = x.size
+    nblocks = int(math.ceil(n / block))
+    starts = rng.integers(0, n - block + 1, size=(n_boot, nblocks))
+    idx = (starts[:, :, None] + np.arange(block)[None, None, :]).reshape(n_boot, -1)[:, :n]
+    out = np.empty(n_boot)
+    for b in range(n_boot):
+        out[b] = statistic(x[idx[b]])
+    return out
+
+
+def bootstrap_ci(samples, statistic=np.mean, n_boot: int = 1000, ci: float = 0.95,
+                 seed: int = 0, method: str | None = None, block=None):
+    """Bootstrap confidence interval of ``statistic(samples)``.
+
+    Parameters
+    ----------
+    samples : array_like
+        1-D sample.
+    statistic : callable
+        ``statistic(array) -> float``. If it takes an ``axis`` keyword (like
+        ``np.mean``) scipy evaluates it vectorised.
+    n_boot : int
+        Number of resamples.
+    ci : float
+        Confidence level of the two-sided interval.
+    seed : int
+        Seed of the resampling generator (results are reproducible).
+    method : {'BCa', 'percentile', 'basic'}, optional
+        For independent samples (``block=None``) the interval comes from
+        ``scipy.stats.bootstrap`` with this method. Default: ``'BCa'`` up to
+        5000 samples, ``'percentile'`` above (BCa needs a jackknife of the
+        statistic, which costs O(n) evaluations).
+    block : int or 'auto', optional
+        Use a moving-block bootstrap (Kunsch 1989) with blocks of this many
+        consecutive samples, for correlated series such as successive
+        avalanches of one run: each resample glues ``ceil(n/block)`` randomly
+        chosen blocks of consecutive samples, which keeps the correlations
+        shorter than a block. ``'auto'`` takes ``block = ceil(n**(1/3))``, the
+        usual rate for the variance of a mean. The interval is the percentile
+        interval of the block-bootstrap distribution. Choose the block longer
+        than the correlation time of the series; ``block=1`` is the ordinary
+        bootstrap.
+
+    Returns
+    -------
+    (estimate, lo, hi) : tuple of float
+        ``estimate = statistic(samples)`` and the interval bounds.
+    """
+    x = np.asarray(samples, dtype=float).ravel()
+    if x.size < 2:
+        raise ValueError("need at least two samples to bootstrap")
+    if not 0 < ci < 1:
+        raise ValueError("ci must be in (0, 1)")
+    est = float(statistic(x))
+    if block is None:
+        if method is None:
+            method = "BCa" if x.size <= 5000 else "percentile"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = stats.bootstrap((x,), statistic, n_resamples=n_boot, confidence_level=ci,
+                                  method=method, rng=np.random.default_rng(seed))
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        if not (np.isfinite(lo) and np.isfinite(hi)):  # degenerate BCa (e.g. constant data)
+            lo = hi = est if np.ptp(x) == 0 else float("nan")
+        return est, lo, hi
+    if block == "auto":
+        block = int(math.ceil(x.size ** (1.0 / 3.0)))
+    block = int(block)
+    if not 1 <= block <= x.size:
+        raise ValueError("block must be between 1 and len(samples)")
+    if method not in (None, "percentile"):
+        raise ValueError("the block bootstrap gives percentile intervals only")
+    dist = _block_bootstrap_distribution(x, statistic, n_boot, block, np.random.default_rng(seed))
+    a = (1 - ci) / 2
+    lo, hi = np.quantile(dist, [a, 1 - a])
+    return est, float(lo), float(hi)
+
+
+# --------------------------------------------------------------------------
+# laws in R: <rho>(R/r) and sigma(R/r)
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ExpLawFit:
+    """``<rho> = A exp(alpha (R/r - 1))`` with 1-sigma errors."""
+
+    alpha: float
+    alpha_err: float
+    A: float
+    A_err: float
+    chi2: float
+    dof: int
+    cov: tuple = field(repr=False)
+
+    def __call__(self, R_over_r):
+        return self.A * np.exp(self.alpha * (np.asarray(R_over_r, dtype=float) - 1.0))
+
+
+def fit_mean_outflow(R_over_r, mean_rho, err) -> ExpLawFit:
+    """Weighted fit of ``<rho> = A exp(alpha (R/r - 1))``.
+
+    ``err`` are the 1-sigma errors of the means; the parameter errors come from
+    them (``curve_fit(..., absolute_sigma=True)``). The start values come from
+    a weighted straight line through ``log <rho>``.
+    """
+    x = np.asarray(R_over_r, dtype=float)
+    y = np.asarray(mean_rho, dtype=float)
+    s = np.broadcast_to(np.asarray(err, dtype=float), x.shape).copy()
+    if x.size < 2 or x.shape != y.shape:
+        raise ValueError("need at least two (R/r, <rho>) points of equal length")
+    if np.any(y <= 0) or np.any(s <= 0) or not np.all(np.isfinite(s)):
+        raise ValueError("means and errors must be positive")
+    start = fit_linear(x - 1.0, np.log(y), s / y)
+
+    def model(xx, A, a):
+        return A * np.exp(a * (xx - 1.0))
+
+    p0 = (math.exp(start.intercept), start.slope)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optimize.OptimizeWarning)
+        popt, pcov = optimize.curve_fit(model, x, y, p0=p0, sigma=s, absolute_sigma=True,
+                                        maxfev=10000)
+    chi2 = float(np.sum(((y - model(x, *popt)) / s) ** 2))
+    perr = np.sqrt(np.diag(pcov))
+    return ExpLawFit(alpha=float(popt[1]), alpha_err=float(perr[1]), A=float(popt[0]),
+                     A_err=float(perr[0]), chi2=chi2, dof=int(x.size - 2),
+                     cov=tuple(map(tuple, pcov)))
+
+
+# --------------------------------------------------------------------------
+# finite-size extrapolation
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FiniteSizeFit:
+    """``slope(L) = value + b * L**power``; ``value`` is the L -> infinity limit."""
+
+    value: float
+    value_err: float
+    power: float
+    fit: LineFit
+
+    def __call__(self, L):
+        return self.fit(np.asarray(L, dtype=float) ** self.power)
+
+
+def extrapolate_finite_size(L, slopes, errs=None, power: float = -0.5) -> FiniteSizeFit:
+    """Extrapolate a size-dependent quantity to ``L -> infinity``.
+
+    Weighted straight line of ``slopes`` against ``L**power`` (``power < 0``);
+    the intercept is the limit and its error comes from ``errs`` (ordinary
+    least squares from the scatter if ``errs`` is None). With only two sizes the
+    line goes through both points and the error comes from ``errs`` alone.
+    """
+    if power >= 0:
+        raise ValueError("power must be negative, so that L**power -> 0")
+    L = np.asarray(L, dtype=float)
+    if np.any(L <= 0):
+        raise ValueError("sizes must be positive")
+    f = fit_linear(L ** power, slopes, errs)
+    return FiniteSizeFit(value=f.intercept, value_err=f.intercept_err, power=power, fit=f)
+
+
+# --------------------------------------------------------------------------
+# contact angles
+# --------------------------------------------------------------------------
+
+NOMINAL_PEAKS_DEG = (0.0, 60.0, 120.0, 180.0, 240.0, 300.0)
+
+
+@dataclass(frozen=True)
+class PeakInfo:
+    nominal_deg: float   # 0, 60, ...
+    at_deg: float        # centre of the highest bin within the window
+    height: float        # P of that bin (distribution normalised to sum 1)
+    fwhm_deg: float      # full width at half height above the baseline; nan if unresolved
+    contrast: float      # height / uniform level (bin_deg/360)
+
+
+@dataclass(frozen=True)
+class AngleSummary:
+    bin_deg: float
+    p: np.ndarray = field(repr=False)   # normalised distribution
+    centres_deg: np.ndarray = field(repr=False)
+    n_contacts: int
+    baseline: float                     # median of p
+    uniform: float                      # bin_deg / 360
+    peaks: tuple
+
+    def table(self) -> list[dict]:
+        return [asdict(pk) for pk in self.peaks]
+
+
+def rebin(counts, factor: int):
+    """Sum groups of ``factor`` adjacent bins (e.g. 1 deg -> 5 deg with 5)."""
+    c = np.asarray(counts)
+    factor = int(factor)
+    if factor < 1 or c.ndim != 1 or c.size % factor:
+        raise ValueError(f"cannot rebin {c.size} bins by {factor}")
+    return c.reshape(-1, factor).sum(axis=1)
+
+
+def l1_distance(p, q) -> float:
+    """L1 distance ``sum |p - q|`` of two histograms, each normalised to sum 1 (0..2)."""
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if p.shape != q.shape:
+        raise ValueError("histograms differ in shape")
+    return float(np.abs(p / p.sum() - q / q.sum()).sum())
+
+
+def _fwhm_periodic(p, i0, level, bin_deg, max_half_bins):
+    """Width at ``level`` around bin ``i0`` of a periodic histogram (linear interp.)."""
+    n = p.size
+    h = p[i0]
+    if h <= level:
+        return float("nan")
+
+    def walk(sign):
+        for k in range(1, max_half_bins + 1):
+            v = p[(i0 + sign * k) % n]
+            if v <= level:
+                prev = p[(i0 + sign * (k - 1)) % n]
+                return (k - 1) + (prev - level) / (prev - v)
+        return None
+
+    left, right = walk(-1), walk(+1)
+    if left is None or right is None:
+        return float("nan")
+    return float((left + right) * bin_deg)
+
+
+def contact_angle_summary(counts, bin_deg: float, window_deg: float | None = None,
+                          peaks=NOMINAL_PEAKS_DEG) -> AngleSummary:
+    """Peak heights and widths of a contact-angle histogram ``P(phi)``.
+
+    ``counts[i]`` counts the angles in ``[i bin_deg, (i+1) bin_deg)``. The
+    distribution is normalised to sum 1. For each nominal angle (0, 60, ...,
+    300 deg) the peak is the highest bin whose centre lies within
+    ``window_deg`` of it (periodically; default ``max(5 deg, 2 bin_deg)``), so
+    a peak split over the two bins next to an exact edge is still found. Its
+    FWHM is the full width, interpolated linearly, at half height above the
+    baseline (the median of ``P``), searched at most 30 deg to each side; it is
+    ``nan`` when the peak does not rise above the baseline or is not resolved.
+    ``contrast`` is the height over the uniform level ``bin_deg/360``.
+    """
+    c = np.asarray(counts, dtype=float)
+    nb = c.size
+    if nb == 0 or abs(nb * bin_deg - 360.0) > 1e-6 * 360:
+        raise ValueError(f"{nb} bins of {bin_deg} deg do not cover 360 deg")
+    tot = c.sum()
+    if tot <= 0:
+        raise ValueError("empty contact-angle histogram")
+    p = c / tot
+    centres = (np.arange(nb) + 0.5) * bin_deg
+    if window_deg is None:
+        window_deg = max(5.0, 2.0 * bin_deg)
+    baseline = float(np.median(p))
+    uniform = bin_deg / 360.0
+    out = []
+    for a in peaks:
+        d = np.abs((centres - a + 180.0) % 360.0 - 180.0)
+        idx = np.flatnonzero(d <= window_deg)
+        i0 = int(idx[np.argmax(p[idx])])
+        h = float(p[i0])
+        level = baseline + 0.5 * (h - baseline)
+        w = _fwhm_periodic(p, i0, level, bin_deg, max(1, int(round(30.0 / bin_deg))))
+        out.append(PeakInfo(float(a), float(centres[i0]), h, w, h / uniform))
+    return AngleSummary(bin_deg=float(bin_deg), p=p, centres_deg=centres, n_contacts=int(tot),
+                        baseline=baseline, uniform=uniform, peaks=tuple(out))
+
+
+# --------------------------------------------------------------------------
+# per-R outflow summary
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class OutflowStats:
+    n: int
+    mean: float
+    mean_lo: float
+    mean_hi: float
+    mean_err: float        # half-width of the CI / z, a 1-sigma equivalent
+    p1: float              # P(rho = 1)
+    p1_err: float          # binomial standard error
+
+
+def outflow_stats(rho, ci: float = 0.95, n_boot: int = 1000, seed: int = 0,
+                  block="auto") -> OutflowStats:
+    """Mean outflow with a (block-)bootstrap CI, and ``P(rho=1)``.
+
+    Successive avalanches of one run are correlated through the pile, so the
+    default is the moving-block bootstrap with ``block='auto'`` (see
+    :func:`bootstrap_ci`); pass ``block=None`` for independent samples.
+    """
+    r = np.asarray(rho, dtype=float).ravel()
+    if r.size < 2:
+        raise ValueError("need at least two avalanches")
+    m, lo, hi = bootstrap_ci(r, np.mean, n_boot=n_boot, ci=ci, seed=seed, block=block)
+    z = stats.norm.ppf(0.5 + ci / 2)
+    p1 = float(np.mean(r == 1))
+    return OutflowStats(n=int(r.size), mean=m, mean_lo=lo, mean_hi=hi,
+                        mean_err=(hi - lo) / (2 * z), p1=p1,
+                        p1_err=math.sqrt(p1 * (1 - p1) / r.size))
