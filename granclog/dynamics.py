@@ -1,0 +1,591 @@
+"""Kernels of the pseudo-dynamics: the cell grid, BDRM deposition, the arch
+feet, and the avalanche loop with its two schedulers.
+
+All functions are numba kernels on arrays and scalars. They report trouble by
+returning a status code (``OK`` or one of the ``ERR_*``); none raises, prints
+or does IO.
+
+One avalanche (``run_avalanche``)::
+
+    if breaking an arch: delete a foot, re-deposit it (BDRM), wake its neighbours
+    repeat (at most max_steps times):
+        t = global step counter; t += 1
+        visit the candidate grains in increasing key(seed, t, i):
+            move = grain_update(i)           # geometry.grain_update, delta
+            if it moved: apply it; wake the grains within reach of the old
+                         and new position (this step if their key is larger
+                         than i's, else the next); i stays a candidate
+            if it left:  rho += 1; re-deposit it at once (BDRM); wake likewise
+        if no grain moved in this step: the avalanche is over
+    accumulate the per-avalanche observables
+
+The *sweep* scheduler visits every grain in every step (candidates = all);
+the *active* scheduler visits only woken grains. A grain at rest stays at rest
+until something within ``reach`` of it changes, so both produce the same
+trajectory from the same keys.
+"""
+import math
+
+import numpy as np
+
+from . import geometry as geo
+from ._jit import jit
+from .kparams import CELL, DELTA, EPS, HOLE_R, K, LX, LY, MAX_STEPS, N, NCX, NCY, RAD, REACH, XC
+from .rng import STREAM_DEPOSIT, STREAM_FOOT, STREAM_ORDER, mix, stream_base, to_unit, uniform
+
+OK = 0
+ERR_COLLISION = 1     # two centres in one grid cell: an overlap beyond epsilon
+ERR_OVERFLOW = 2      # the pile grows past Ly
+ERR_NO_FOOT = 3       # no grain to delete on either side of the hole
+ERR_DEPOSIT = 4       # a deposited grain did not come to rest / never stayed in the bin
+ERR_NAN = 5
+
+ERROR_TEXT = {
+    ERR_COLLISION: "two grain centres in one grid cell (overlap beyond epsilon)",
+    ERR_OVERFLOW: "the pile grows past the top of the bin (bin.Ly too small)",
+    ERR_NO_FOOT: "no grain rests beside the hole on either side: cannot break an arch",
+    ERR_DEPOSIT: "a deposited grain found no resting place",
+    ERR_NAN: "a grain position became NaN",
+}
+
+DEP_OK = 0
+DEP_LEFT = 1
+
+# counters
+C_STEP, C_DEPOSITS, C_AVALANCHES, C_OUTFLOW, C_NEXT, C_VISITS, C_MOVES, NCOUNTERS = range(8)
+# rows of the int work array
+W_HEAP, W_INHEAP, W_NEXT, W_INNEXT, W_STAMP, W_MOVED, W_LEFT, NWORK = range(8)
+# per-avalanche record
+R_RHO, R_DURATION, R_MOVES, R_MOVED, R_FOOT, R_TRUNC, NREC = range(7)
+# measurement flags
+M_DISP, M_MOVED_SINCE, NMFLAGS = range(3)
+
+# displacement histograms: log10-spaced bins from 1e-15 to 1e3
+DISP_LOG10_MIN = -15.0
+DISP_LOG10_MAX = 3.0
+DISP_BPD = 10
+DISP_NB = int(round((DISP_LOG10_MAX - DISP_LOG10_MIN) * DISP_BPD))
+
+MAX_DEPOSIT_EVENTS = 100000
+MAX_REDEPOSITS = 1000000
+
+
+def disp_edges():
+    return 10.0 ** (DISP_LOG10_MIN + np.arange(DISP_NB + 1) / DISP_BPD)
+
+
+@jit
+def deposit_reach(fp, ip):
+    """Largest reach the stencil covers: grains m cells apart are more than
+    (m-1) cells apart, so k cells cover k * cell."""
+    return ip[K] * fp[CELL] * (1.0 - 1e-12)
+
+
+@jit
+def deposit_step(fp, ip):
+    """Longest roll chunk in deposition that the stencil still covers."""
+    return deposit_reach(fp, ip) / (1.0 + 1e-9) - 2.0 * fp[RAD] - fp[EPS]
+
+
+# ---------------------------------------------------------------- grid
+
+
+@jit
+def grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip):
+    if not (x == x and y == y):
+        return ERR_NAN
+    cx, cy = geo.cell_of(x, y, fp, ip)
+    if cy >= ip[NCY]:
+        return ERR_OVERFLOW
+    c = cy * ip[NCX] + cx
+    if cells[c] >= 0:
+        return ERR_COLLISION
+    cells[c] = i
+    gcell[i] = c
+    pos[i, 0] = x
+    pos[i, 1] = y
+    if cy > coltop[cx]:
+        coltop[cx] = cy
+    return OK
+
+
+@jit
+def grid_remove(i, cells, gcell):
+    c = gcell[i]
+    if c >= 0:
+        cells[c] = -1
+        gcell[i] = -1
+
+
+@jit
+def grid_build(pos, n, cells, gcell, coltop, fp, ip):
+    """(Re)build the grid from the first n positions."""
+    cells[:] = -1
+    gcell[:] = -1
+    coltop[:] = -1
+    for i in range(n):
+        st = grid_insert(i, pos[i, 0], pos[i, 1], pos, cells, gcell, coltop, fp, ip)
+        if st != OK:
+            return st
+    return OK
+
+
+@jit
+def drop_height(x, ytop, pos, cells, coltop, fp, ip):
+    """First contact height of a grain falling straight down at x from ytop,
+    against every grain below ytop, the floor and the edges (-inf: none).
+
+    Scans the columns within 2r from the highest occupied row down and stops
+    as soon as no lower row can give a higher contact.
+    """
+    r = fp[RAD]
+    d = 2.0 * r
+    s = fp[CELL]
+    ncx = ip[NCX]
+    Lx = fp[LX]
+    kc = int(math.ceil(d / s))
+    cx, cy = geo.cell_of(x, min(ytop, fp[LY]), fp, ip)
+    h = -np.inf
+    if geo.floor_under(x, fp, ip):
+        h = r
+    if geo.has_edges(fp, ip):
+        for side in range(2):
+            ex = geo.edge_dx(x, side, fp)
+            if abs(ex) < r:
+                hc = math.sqrt(r * r - ex * ex)
+                if hc > h:
+                    h = hc
+    top = -1
+    for dcx in range(-kc, kc + 1):
+        xx = (cx + dcx) % ncx
+        # tighten the upper bound of this column lazily
+        while coltop[xx] >= 0 and cells[coltop[xx] * ncx + xx] < 0:
+            coltop[xx] -= 1
+        if coltop[xx] > top:
+            top = coltop[xx]
+    start = min(top, cy)
+    for yy in range(start, -1, -1):
+        if (yy + 1) * s + d <= h:
+            break
+        row = yy * ncx
+        for dcx in range(-kc, kc + 1):
+            xx = (cx + dcx) % ncx
+            j = cells[row + xx]
+            if j < 0:
+                continue
+            yj = pos[j, 1]
+            if yj >= ytop:
+                continue
+            dx = geo.min_image(pos[j, 0] - x, Lx)
+            if abs(dx) >= d:
+                continue
+            hc = yj + math.sqrt(d * d - dx * dx)
+            if hc > h:
+                h = hc
+    return h
+
+
+@jit
+def deposit_grain(g, x0, pos, cells, gcell, coltop, fp, ip, bj, bdx, by):
+    """BDRM: drop grain g (not in the grid) at x0 and let it fall and roll,
+    event to event, with everything else frozen, until it rests.
+
+    Returns (status, left): left is 1 when it fell through the hole (it is
+    then not in the grid), 0 when it came to rest and was inserted.
+    """
+    reach = deposit_reach(fp, ip)
+    step = deposit_step(fp, ip)
+    x = x0
+    y = drop_height(x, np.inf, pos, cells, coltop, fp, ip)
+    if y == -np.inf:
+        return OK, DEP_LEFT
+    if y + fp[RAD] > fp[LY]:
+        return ERR_OVERFLOW, 0
+    if geo.leaves_after_move(x, y, fp, ip):
+        return OK, DEP_LEFT
+    for _ in range(MAX_DEPOSIT_EVENTS):
+        cnt = geo.gather(g, x, y, pos, cells, fp, ip, reach, bj, bdx, by)
+        st, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, step)
+        if st == geo.ST_REST or st == geo.ST_BLOCKED:
+            return grid_insert(g, x, y, pos, cells, gcell, coltop, fp, ip), 0
+        if st == geo.ST_LEAVE:
+            return OK, DEP_LEFT
+        if st == geo.ST_FALL:
+            ny = drop_height(x, y, pos, cells, coltop, fp, ip)
+            if ny == -np.inf:
+                return OK, DEP_LEFT
+            if geo.leaves_after_move(nx, ny, fp, ip):
+                return OK, DEP_LEFT
+        x = nx
+        y = ny
+    return ERR_DEPOSIT, 0
+
+
+@jit
+def redeposit(g, seed, pos, cells, gcell, coltop, fp, ip, counters, bj, bdx, by):
+    """Deposit grain g again and again until it stays in the bin.
+
+    Returns (status, extra_outflow): how many times it fell straight through.
+    """
+    extra = 0
+    for _ in range(MAX_REDEPOSITS):
+        x0 = uniform(seed, STREAM_DEPOSIT, counters[C_DEPOSITS], 0) * fp[LX]
+        counters[C_DEPOSITS] += 1
+        st, left = deposit_grain(g, x0, pos, cells, gcell, coltop, fp, ip, bj, bdx, by)
+        if st != OK:
+            return st, extra
+        if left == DEP_OK:
+            return OK, extra
+        extra += 1
+        counters[C_OUTFLOW] += 1
+    return ERR_DEPOSIT, extra
+
+
+@jit
+def deposit_many(n_from, n_to, seed, pos, cells, gcell, coltop, fp, ip, counters):
+    """Initial filling: BDRM-deposit grains n_from .. n_to-1."""
+    bj = np.empty((2 * ip[K] + 1) ** 2, dtype=np.int64)
+    bdx = np.empty(bj.size)
+    by = np.empty(bj.size)
+    for g in range(n_from, n_to):
+        st, _ = redeposit(g, seed, pos, cells, gcell, coltop, fp, ip, counters, bj, bdx, by)
+        if st != OK:
+            return st, g
+    return OK, n_to
+
+
+# ---------------------------------------------------------------- feet
+
+
+@jit
+def touches_edge(x, y, side, fp, ip):
+    if not geo.has_edges(fp, ip):
+        return False
+    ex = geo.edge_dx(x, side, fp)
+    r = fp[RAD] + fp[EPS]
+    return ex * ex + y * y <= r * r
+
+
+@jit
+def find_feet(pos, cells, fp, ip):
+    """The two feet of the arch (MODEL.md): the left foot is the grain with the
+    largest x <= xc that rests on the floor or touches the left edge, the
+    right foot the grain with the smallest x > xc resting on the floor or
+    touching the right edge. -1 where a side has none."""
+    ncx = ip[NCX]
+    xc = fp[XC]
+    rows = int((fp[RAD] + fp[EPS]) / fp[CELL]) + 1
+    left = -1
+    right = -1
+    xl = -np.inf
+    xr = np.inf
+    for yy in range(min(rows, ip[NCY])):
+        for xx in range(ncx):
+            j = cells[yy * ncx + xx]
+            if j < 0:
+                continue
+            x = pos[j, 0]
+            y = pos[j, 1]
+            on_floor = geo.floor_state(x, y, fp, ip) == geo.FLOOR_REST
+            if x <= xc:
+                if (on_floor or touches_edge(x, y, 0, fp, ip)) and (x > xl or (x == xl and j < left)):
+                    xl = x
+                    left = j
+            else:
+                if (on_floor or touches_edge(x, y, 1, fp, ip)) and (x < xr or (x == xr and j < right)):
+                    xr = x
+                    right = j
+    return left, right
+
+
+# ---------------------------------------------------------------- heap of (key, index)
+
+
+@jit
+def _less(ka, ia, kb, ib):
+    return ka < kb or (ka == kb and ia < ib)
+
+
+@jit
+def heap_push(hk, hi, size, key, idx):
+    p = size
+    hk[p] = key
+    hi[p] = idx
+    while p > 0:
+        q = (p - 1) >> 1
+        if _less(hk[p], hi[p], hk[q], hi[q]):
+            hk[p], hk[q] = hk[q], hk[p]
+            hi[p], hi[q] = hi[q], hi[p]
+            p = q
+        else:
+            break
+    return size + 1
+
+
+@jit
+def heap_pop(hk, hi, size):
+    key = hk[0]
+    idx = hi[0]
+    size -= 1
+    if size > 0:
+        hk[0] = hk[size]
+        hi[0] = hi[size]
+        p = 0
+        while True:
+            a = 2 * p + 1
+            if a >= size:
+                break
+            b = a + 1
+            m = a
+            if b < size and _less(hk[b], hi[b], hk[a], hi[a]):
+                m = b
+            if _less(hk[m], hi[m], hk[p], hi[p]):
+                hk[p], hk[m] = hk[m], hk[p]
+                hi[p], hi[m] = hi[m], hi[p]
+                p = m
+            else:
+                break
+    return key, idx, size
+
+
+# ---------------------------------------------------------------- avalanche
+
+
+@jit
+def _add_next(j, work, counters):
+    if work[W_INNEXT, j] == 0:
+        work[W_INNEXT, j] = 1
+        work[W_NEXT, counters[C_NEXT]] = j
+        counters[C_NEXT] += 1
+
+
+@jit
+def _wake(px, py, mover, in_step, base, cur_key, heap_key, hsize, pos, cells, fp, ip, work, counters):
+    """Make every grain within reach of (px, py) a candidate: in this step if
+    its key is larger than the current one, else in the next."""
+    ncx = ip[NCX]
+    ncy = ip[NCY]
+    k = ip[K]
+    Lx = fp[LX]
+    reach = fp[REACH] * (1.0 + 1e-9)
+    r2 = reach * reach
+    cx, cy = geo.cell_of(px, py, fp, ip)
+    for dcy in range(-k, k + 1):
+        yy = cy + dcy
+        if yy < 0 or yy >= ncy:
+            continue
+        row = yy * ncx
+        for dcx in range(-k, k + 1):
+            xx = cx + dcx
+            if xx < 0:
+                xx += ncx
+            elif xx >= ncx:
+                xx -= ncx
+            j = cells[row + xx]
+            if j < 0 or j == mover:
+                continue
+            dx = geo.min_image(pos[j, 0] - px, Lx)
+            dy = pos[j, 1] - py
+            if dx * dx + dy * dy > r2:
+                continue
+            if in_step:
+                kj = mix(base ^ np.uint64(j))
+                if _less(cur_key, mover, kj, j):
+                    if work[W_INHEAP, j] == 0:
+                        work[W_INHEAP, j] = 1
+                        hsize = heap_push(heap_key, work[W_HEAP], hsize, kj, j)
+                    continue
+            _add_next(j, work, counters)
+    return hsize
+
+
+@jit
+def _first_touch(g, av, pos, orig, work, rec):
+    if work[W_STAMP, g] != av:
+        work[W_STAMP, g] = av
+        orig[g, 0] = pos[g, 0]
+        orig[g, 1] = pos[g, 1]
+        work[W_MOVED, rec[R_MOVED]] = g
+        rec[R_MOVED] += 1
+
+
+@jit
+def _leave_and_redeposit(g, av, seed, pos, cells, gcell, coltop, fp, ip, counters, work, rec,
+                         moved_since, mflags, bj, bdx, by):
+    """Grain g leaves (already out of the grid): count it, deposit it again."""
+    rec[R_RHO] += 1
+    counters[C_OUTFLOW] += 1
+    work[W_LEFT, g] = av
+    if mflags[M_MOVED_SINCE]:
+        moved_since[g] = 1
+    st, extra = redeposit(g, seed, pos, cells, gcell, coltop, fp, ip, counters, bj, bdx, by)
+    rec[R_RHO] += extra
+    return st
+
+
+@jit
+def _bin(v):
+    b = int(math.floor((math.log10(v) - DISP_LOG10_MIN) * DISP_BPD))
+    if b < 0:
+        return 0
+    if b >= DISP_NB:
+        return DISP_NB - 1
+    return b
+
+
+@jit
+def _accumulate_displacements(av, pos, orig, work, rec, hist, hzero, fp, ip):
+    Lx = fp[LX]
+    n_left = 0
+    nz = np.zeros(3, dtype=np.int64)
+    n_moved_kept = 0
+    for m in range(rec[R_MOVED]):
+        g = work[W_MOVED, m]
+        if work[W_LEFT, g] == av:
+            n_left += 1
+            continue
+        n_moved_kept += 1
+        dx = geo.min_image(pos[g, 0] - orig[g, 0], Lx)
+        dy = pos[g, 1] - orig[g, 1]
+        ds = math.sqrt(dx * dx + dy * dy)
+        vals = (ds, abs(dx), abs(dy))
+        for c in range(3):
+            v = vals[c]
+            if v == 0.0:
+                nz[c] += 1
+            else:
+                hist[c, _bin(v)] += 1
+    untouched = ip[N] - n_left - n_moved_kept
+    for c in range(3):
+        hzero[c] += untouched + nz[c]
+
+
+@jit
+def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_key, orig,
+                  moved_since, mflags, hist, hzero, rec, break_arch, all_candidates, active):
+    """One avalanche, from the arch break (or the hole opening) to rest.
+
+    Fills rec (rho, duration, moves, moved_grains, foot, truncated) and
+    returns a status code. ``all_candidates`` makes every grain a candidate of
+    the first step (the opening of the hole). ``active`` picks the scheduler.
+    """
+    n = ip[N]
+    av = counters[C_AVALANCHES]
+    counters[C_AVALANCHES] += 1
+    for q in range(NREC):
+        rec[q] = 0
+    rec[R_FOOT] = -1
+    bj = np.empty((2 * ip[K] + 1) ** 2, dtype=np.int64)
+    bdx = np.empty(bj.size)
+    by = np.empty(bj.size)
+    delta = fp[DELTA]
+    reach = fp[REACH]
+    hsize = 0
+    if all_candidates:
+        for j in range(n):
+            _add_next(j, work, counters)
+    if break_arch:
+        left, right = find_feet(pos, cells, fp, ip)
+        if left < 0 and right < 0:
+            return ERR_NO_FOOT
+        u = uniform(seed, STREAM_FOOT, av, 0)
+        if left >= 0 and (right < 0 or u < 0.5):
+            foot = left
+            rec[R_FOOT] = 0
+        else:
+            foot = right
+            rec[R_FOOT] = 1
+        ox = pos[foot, 0]
+        oy = pos[foot, 1]
+        _first_touch(foot, av, pos, orig, work, rec)
+        grid_remove(foot, cells, gcell)
+        hsize = _wake(ox, oy, foot, False, np.uint64(0), np.uint64(0), heap_key, hsize,
+                      pos, cells, fp, ip, work, counters)
+        st = _leave_and_redeposit(foot, av, seed, pos, cells, gcell, coltop, fp, ip, counters,
+                                  work, rec, moved_since, mflags, bj, bdx, by)
+        if st != OK:
+            return st
+        _add_next(foot, work, counters)
+        hsize = _wake(pos[foot, 0], pos[foot, 1], foot, False, np.uint64(0), np.uint64(0),
+                      heap_key, hsize, pos, cells, fp, ip, work, counters)
+    order = np.empty(0, dtype=np.int64)
+    keys = np.empty(0 if active else n, dtype=np.uint64)
+    steps = 0
+    while True:
+        if steps >= ip[MAX_STEPS]:
+            rec[R_TRUNC] = 1
+            break
+        steps += 1
+        t = counters[C_STEP]
+        counters[C_STEP] += 1
+        base = stream_base(seed, STREAM_ORDER, t)
+        if active:
+            for m in range(counters[C_NEXT]):
+                j = work[W_NEXT, m]
+                work[W_INNEXT, j] = 0
+                work[W_INHEAP, j] = 1
+                hsize = heap_push(heap_key, work[W_HEAP], hsize, mix(base ^ np.uint64(j)), j)
+            counters[C_NEXT] = 0
+            nvisit = 0
+        else:
+            for j in range(n):
+                keys[j] = mix(base ^ np.uint64(j))
+            order = np.argsort(keys, kind="mergesort")
+            nvisit = n
+            for m in range(counters[C_NEXT]):
+                work[W_INNEXT, work[W_NEXT, m]] = 0
+            counters[C_NEXT] = 0
+        moved_any = False
+        m = 0
+        while True:
+            if active:
+                if hsize == 0:
+                    break
+                kg, g, hsize = heap_pop(heap_key, work[W_HEAP], hsize)
+                work[W_INHEAP, g] = 0
+            else:
+                if m >= nvisit:
+                    break
+                g = order[m]
+                m += 1
+                kg = keys[g]
+            counters[C_VISITS] += 1
+            x = pos[g, 0]
+            y = pos[g, 1]
+            cnt = geo.gather(g, x, y, pos, cells, fp, ip, reach, bj, bdx, by)
+            st, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, delta)
+            if st == geo.ST_REST or st == geo.ST_BLOCKED:
+                continue
+            moved_any = True
+            rec[R_MOVES] += 1
+            counters[C_MOVES] += 1
+            _first_touch(g, av, pos, orig, work, rec)
+            if mflags[M_MOVED_SINCE]:
+                moved_since[g] = 1
+            grid_remove(g, cells, gcell)
+            if active:
+                hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, pos, cells, fp, ip, work,
+                              counters)
+            if st == geo.ST_LEAVE:
+                st2 = _leave_and_redeposit(g, av, seed, pos, cells, gcell, coltop, fp, ip,
+                                           counters, work, rec, moved_since, mflags, bj, bdx, by)
+            else:
+                st2 = grid_insert(g, nx, ny, pos, cells, gcell, coltop, fp, ip)
+            if st2 != OK:
+                return st2
+            if active:
+                _add_next(g, work, counters)
+                hsize = _wake(pos[g, 0], pos[g, 1], g, True, base, kg, heap_key, hsize, pos,
+                              cells, fp, ip, work, counters)
+        if not moved_any:
+            break
+        rec[R_DURATION] += 1
+    if not active:
+        # the sweep keeps no candidates; after a truncation the active
+        # scheduler would carry every grain over, which the sweep does anyway
+        for m in range(counters[C_NEXT]):
+            work[W_INNEXT, work[W_NEXT, m]] = 0
+        counters[C_NEXT] = 0
+    if mflags[M_DISP]:
+        _accumulate_displacements(av, pos, orig, work, rec, hist, hzero, fp, ip)
+    return OK

@@ -1,0 +1,432 @@
+"""Pure contact geometry of one grain against its neighbours.
+
+Every routine works on a *neighbour buffer*: for grain ``i`` at ``(x, y)``,
+``bdx[k]`` is the minimum-image x offset of neighbour ``k`` and ``by[k]`` its
+absolute y (absolute, so that a roll that ends on the horizontal through a
+grain pivot lands exactly at the pivot's stored height). The floor and the
+two hole edges come from the parameters. Nothing here touches the grid, the
+schedule or IO; ``tests/reference.py`` has brute-force versions of each.
+
+Conventions (MODEL.md): contact within ``epsilon`` of ``2r`` (grains) or of
+``r`` (hole edges); a support is a contact whose contact point lies strictly
+below the centre; it is a *left* support when the contact point's x is <= the
+centre's x. With several supports on a side the grain rolls over the one whose
+contact direction is nearest the downward vertical.
+"""
+import math
+
+import numpy as np
+
+from ._jit import jit
+from .kparams import (CELL, DELTA, EDGE, EDGE_CORNER, EPS, ETA, HOLE_R, K, LX,
+                      NCX, NCY, RAD, XC)
+
+KIND_NONE = 0
+KIND_GRAIN = 1
+KIND_EDGE = 2
+
+FLOOR_NONE = 0
+FLOOR_REST = 1
+FLOOR_LEAVE = 2
+
+# grain_update statuses
+ST_REST = 0      # both supports, or the floor
+ST_BLOCKED = 1   # a move shorter than eta: not made, counts as at rest
+ST_FALL = 2
+ST_ROLL = 3
+ST_LEAVE = 4     # the grain leaves through the hole (new position given)
+
+LIM_DELTA = 0
+LIM_HORIZON = 1
+LIM_OBSTACLE = 2
+
+TWO_PI = 2.0 * math.pi
+INF = np.inf
+
+
+@jit
+def min_image(dx, Lx):
+    if dx > 0.5 * Lx:
+        dx -= Lx
+    elif dx < -0.5 * Lx:
+        dx += Lx
+    return dx
+
+
+@jit
+def wrap_x(x, Lx):
+    if x >= Lx:
+        x -= Lx
+    elif x < 0.0:
+        x += Lx
+        if x >= Lx:  # -tiny + Lx rounds to Lx
+            x = 0.0
+    return x
+
+
+@jit
+def cell_of(x, y, fp, ip):
+    s = fp[CELL]
+    cx = int(x / s)
+    if cx >= ip[NCX]:
+        cx = ip[NCX] - 1
+    elif cx < 0:
+        cx = 0
+    cy = int(y / s) if y > 0.0 else 0
+    return cx, cy
+
+
+@jit
+def gather(skip, x, y, pos, cells, fp, ip, reach, bj, bdx, by):
+    """Neighbours of the point (x, y) within ``reach`` (grain ``skip`` excluded).
+
+    Fills bj (index), bdx (min-image dx) and by (absolute y); returns the count.
+    Neighbours are listed in stencil order (rows bottom-up, columns left-right).
+    """
+    ncx = ip[NCX]
+    ncy = ip[NCY]
+    k = ip[K]
+    Lx = fp[LX]
+    r2 = reach * reach
+    cx, cy = cell_of(x, y, fp, ip)
+    cnt = 0
+    for dcy in range(-k, k + 1):
+        yy = cy + dcy
+        if yy < 0 or yy >= ncy:
+            continue
+        row = yy * ncx
+        for dcx in range(-k, k + 1):
+            xx = cx + dcx
+            if xx < 0:
+                xx += ncx
+            elif xx >= ncx:
+                xx -= ncx
+            j = cells[row + xx]
+            if j < 0 or j == skip:
+                continue
+            dx = min_image(pos[j, 0] - x, Lx)
+            dy = pos[j, 1] - y
+            if dx * dx + dy * dy <= r2:
+                bj[cnt] = j
+                bdx[cnt] = dx
+                by[cnt] = pos[j, 1]
+                cnt += 1
+    return cnt
+
+
+@jit
+def edge_dx(x, side, fp):
+    """Min-image x offset from x to the left (side 0) or right (side 1) hole edge."""
+    if side == 0:
+        ex = fp[XC] - fp[HOLE_R]
+    else:
+        ex = fp[XC] + fp[HOLE_R]
+    return min_image(ex - x, fp[LX])
+
+
+@jit
+def has_edges(fp, ip):
+    return ip[EDGE] == EDGE_CORNER and fp[HOLE_R] > 0.0
+
+
+@jit
+def floor_under(x, fp, ip):
+    """Does the floor exist under a centre at x? (line model: everywhere)."""
+    if ip[EDGE] != EDGE_CORNER:
+        return True
+    return abs(x - fp[XC]) >= fp[HOLE_R]
+
+
+@jit
+def floor_state(x, y, fp, ip):
+    """FLOOR_REST when the grain rests on the floor; FLOOR_LEAVE when, in the
+    line model, it touches the floor line inside the hole; else FLOOR_NONE."""
+    r = fp[RAD]
+    if y - r > fp[EPS]:
+        return FLOOR_NONE
+    if ip[EDGE] == EDGE_CORNER:
+        if abs(x - fp[XC]) >= fp[HOLE_R]:
+            return FLOOR_REST
+        return FLOOR_NONE
+    if abs(x - fp[XC]) < fp[HOLE_R]:
+        return FLOOR_LEAVE
+    return FLOOR_REST
+
+
+@jit
+def leaves_after_move(x, y, fp, ip):
+    """Outflow test after a move: corner model, centre at y <= 0; line model,
+    touching the floor line with the centre inside the hole."""
+    if ip[EDGE] == EDGE_CORNER:
+        return y <= 0.0
+    return y - fp[RAD] <= fp[EPS] and abs(x - fp[XC]) < fp[HOLE_R]
+
+
+@jit
+def supports(x, y, bdx, by, cnt, fp, ip):
+    """Best left and right support: (lkind, lref, rkind, rref).
+
+    kind is KIND_NONE, KIND_GRAIN (ref = buffer index) or KIND_EDGE (ref = 0
+    left edge, 1 right edge). The floor is handled by ``floor_state``.
+    Among several supports on one side the one nearest the downward vertical
+    wins (largest -dy/d); ties keep the first found.
+    """
+    r = fp[RAD]
+    eps = fp[EPS]
+    c2 = (2.0 * r + eps) ** 2
+    lkind = KIND_NONE
+    rkind = KIND_NONE
+    lref = -1
+    rref = -1
+    lbest = -2.0
+    rbest = -2.0
+    for k in range(cnt):
+        dy = by[k] - y
+        if dy >= 0.0:
+            continue
+        dx = bdx[k]
+        d2 = dx * dx + dy * dy
+        if d2 > c2:
+            continue
+        score = -dy / math.sqrt(d2)
+        if dx <= 0.0:
+            if score > lbest:
+                lbest = score
+                lkind = KIND_GRAIN
+                lref = k
+        else:
+            if score > rbest:
+                rbest = score
+                rkind = KIND_GRAIN
+                rref = k
+    if has_edges(fp, ip) and y > 0.0:
+        ce2 = (r + eps) ** 2
+        for side in range(2):
+            ex = edge_dx(x, side, fp)
+            d2 = ex * ex + y * y
+            if d2 > ce2:
+                continue
+            score = y / math.sqrt(d2)
+            if ex <= 0.0:
+                if score > lbest:
+                    lbest = score
+                    lkind = KIND_EDGE
+                    lref = side
+            else:
+                if score > rbest:
+                    rbest = score
+                    rkind = KIND_EDGE
+                    rref = side
+    return lkind, lref, rkind, rref
+
+
+@jit
+def fall_target(x, y, bdx, by, cnt, fp, ip):
+    """Height at which a grain falling straight down from (x, y) first touches
+    an obstacle among the buffer, the floor and the hole edges; -inf if none.
+
+    Grains count when |dx| < 2r and they lie below (y_j < y); their contact
+    height is y_j + sqrt(4r^2 - dx^2). The floor stops the centre at y = r
+    where it exists; an edge at sqrt(r^2 - dx_e^2) when |dx_e| < r.
+    """
+    r = fp[RAD]
+    d = 2.0 * r
+    h = -INF
+    for k in range(cnt):
+        dx = bdx[k]
+        if abs(dx) >= d or by[k] >= y:
+            continue
+        hc = by[k] + math.sqrt(d * d - dx * dx)
+        if hc > h:
+            h = hc
+    if floor_under(x, fp, ip):
+        if r > h:
+            h = r
+    if has_edges(fp, ip):
+        for side in range(2):
+            ex = edge_dx(x, side, fp)
+            if abs(ex) < r:
+                hc = math.sqrt(r * r - ex * ex)
+                if hc > h:
+                    h = hc
+    return h
+
+
+@jit
+def mod2pi(v):
+    """v reduced to [0, 2 pi)."""
+    v = v - TWO_PI * math.floor(v / TWO_PI)
+    if v >= TWO_PI:
+        v = 0.0
+    return v
+
+
+@jit
+def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps):
+    """Rotation t >= 0 after which a centre rolling on the circle (pivot P,
+    radius a), starting at angle theta0 and turning with sign sigma, first
+    comes within distance c of the obstacle centre O. Coordinates are relative
+    to the rolling grain's centre. Returns inf when it never does.
+
+    An obstacle already touched (|current distance - c| <= eps) blocks at once
+    (t = 0) if the roll moves into it, and is ignored if it moves away.
+    """
+    Dx = pdx - ox
+    Dy = pdy - oy
+    D2 = Dx * Dx + Dy * Dy
+    if D2 == 0.0:
+        return INF
+    D = math.sqrt(D2)
+    A = D2 + a * a - c * c
+    B = 2.0 * a * D
+    cs = -A / B
+    # f(theta) = |C(theta) - O|^2 - c^2 = A + B cos(theta - psi); overlap where f < 0
+    if cs <= -1.0:
+        return INF
+    psi = math.atan2(Dy, Dx)
+    phi = mod2pi(theta0 - psi)
+    touching = math.sqrt(ox * ox + oy * oy) - c <= eps
+    if touching:
+        dfdt = -sigma * B * math.sin(phi)
+        if dfdt < 0.0:
+            return 0.0
+    if cs >= 1.0:
+        return 0.0 if not touching else INF
+    beta = math.acos(cs)
+    if sigma > 0.0:
+        te = mod2pi(beta - phi)
+    else:
+        te = mod2pi(phi - (TWO_PI - beta))
+    if touching and te > math.pi:
+        # the root just behind us (we are leaving the contact): no obstacle ahead
+        # within a half turn, which is more than any roll can reach
+        return INF
+    return te
+
+
+@jit
+def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax):
+    """How far a grain at (x, y) rolls on its pivot (relative x pdx, absolute
+    y py, radius a) in direction sigma (-1: over a left support, turning
+    clockwise towards the horizontal on the right; +1: the mirror image).
+
+    Returns (t, lim): the rotation angle and what limited it (LIM_DELTA: the
+    step tmax = delta / a; LIM_HORIZON: the centre reaches the horizontal
+    through the pivot; LIM_OBSTACLE: first contact with a grain, an edge or
+    the floor). The pivot itself (pkind, pref) is not an obstacle.
+    """
+    r = fp[RAD]
+    eps = fp[EPS]
+    pdy = py - y
+    theta0 = math.atan2(-pdy, -pdx)
+    if sigma < 0.0:
+        th = theta0
+    else:
+        th = math.pi - theta0
+    if th < 0.0:
+        th = 0.0
+    t = tmax
+    lim = LIM_DELTA
+    if th <= t:
+        t = th
+        lim = LIM_HORIZON
+    d = 2.0 * r
+    for k in range(cnt):
+        if pkind == KIND_GRAIN and k == pref:
+            continue
+        te = entry_angle(pdx, pdy, a, bdx[k], by[k] - y, d, theta0, sigma, eps)
+        if te < t:
+            t = te
+            lim = LIM_OBSTACLE
+    if has_edges(fp, ip):
+        for side in range(2):
+            if pkind == KIND_EDGE and side == pref:
+                continue
+            ex = edge_dx(x, side, fp)
+            te = entry_angle(pdx, pdy, a, ex, -y, r, theta0, sigma, eps)
+            if te < t:
+                t = te
+                lim = LIM_OBSTACLE
+    # the floor line y = r, where it exists, when the pivot lies below it
+    if py < r:
+        s = (r - py) / a
+        if s < 1.0:
+            ts = math.asin(s)
+            if sigma < 0.0:
+                tf = theta0 - ts
+                thf = ts
+            else:
+                tf = (math.pi - ts) - theta0
+                thf = math.pi - ts
+            if tf >= 0.0 and tf < t:
+                xf = x + pdx + a * math.cos(thf)
+                if floor_under(wrap_x(xf, fp[LX]), fp, ip):
+                    t = tf
+                    lim = LIM_OBSTACLE
+    return t, lim
+
+
+@jit
+def grain_update(x, y, bdx, by, cnt, fp, ip, delta):
+    """One grain's move by the paper's rule. Returns (status, new_x, new_y).
+
+    ST_REST: both supports or the floor. ST_BLOCKED: the move would be
+    shorter than eta. ST_FALL / ST_ROLL: the new position. ST_LEAVE: the grain
+    leaves through the hole (the new position is where it left).
+    """
+    r = fp[RAD]
+    eta = fp[ETA]
+    Lx = fp[LX]
+    fs = floor_state(x, y, fp, ip)
+    if fs == FLOOR_REST:
+        return ST_REST, x, y
+    if fs == FLOOR_LEAVE:
+        return ST_LEAVE, x, y
+    lkind, lref, rkind, rref = supports(x, y, bdx, by, cnt, fp, ip)
+    if lkind != KIND_NONE and rkind != KIND_NONE:
+        return ST_REST, x, y
+    if lkind == KIND_NONE and rkind == KIND_NONE:
+        h = fall_target(x, y, bdx, by, cnt, fp, ip)
+        gap = y - h
+        if gap < 0.0:
+            gap = 0.0
+        if gap <= delta:
+            if gap < eta:
+                return ST_BLOCKED, x, y
+            ny = h
+        else:
+            ny = y - delta
+        if leaves_after_move(x, ny, fp, ip):
+            return ST_LEAVE, x, ny
+        return ST_FALL, x, ny
+    # roll over the single-sided support
+    if lkind != KIND_NONE:
+        kind = lkind
+        ref = lref
+        sigma = -1.0
+    else:
+        kind = rkind
+        ref = rref
+        sigma = 1.0
+    if kind == KIND_GRAIN:
+        pdx = bdx[ref]
+        py = by[ref]
+        a = 2.0 * r
+    else:
+        pdx = edge_dx(x, ref, fp)
+        py = 0.0
+        a = r
+    t, lim = roll_limit(x, y, pdx, py, a, sigma, kind, ref, bdx, by, cnt, fp, ip, delta / a)
+    if lim == LIM_HORIZON:
+        # always made, however short: the centre lands exactly at pivot height
+        nx = wrap_x(x + pdx - sigma * a, Lx)
+        ny = py
+    else:
+        if a * t < eta:
+            return ST_BLOCKED, x, y
+        theta = math.atan2(y - py, -pdx) + sigma * t
+        nx = wrap_x(x + pdx + a * math.cos(theta), Lx)
+        ny = py + a * math.sin(theta)
+    if leaves_after_move(nx, ny, fp, ip):
+        return ST_LEAVE, nx, ny
+    return ST_ROLL, nx, ny
