@@ -85,7 +85,8 @@ def log_binned_density(samples, bins_per_decade: int = 10, xmin=None,
         For discrete data the edges are integers and the bin *width* is the
         number of integers the bin holds, so the density is the probability
         mass per integer, ``P(k)``, directly comparable to a pmf. Narrow bins
-        that would hold no integer are merged away.
+        that would hold no integer are merged away, and the last bin ends at
+        the largest sample.
 
     Returns
     -------
@@ -119,8 +120,9 @@ def log_binned_density(samples, bins_per_decade: int = 10, xmin=None,
         ndec = max(math.log10((hi + 1) / lo), 0.0)
         nb = max(int(math.ceil(ndec * bins_per_decade)), 1)
         edges = np.unique(np.ceil(lo * 10.0 ** (np.arange(nb + 1) / bins_per_decade)))
-        if edges[-1] <= hi:
-            edges = np.append(edges, hi + 1)
+        # the last bin ends at the largest sample: its width counts only the
+        # integers up to the data maximum
+        edges = np.append(edges[edges < hi + 1], hi + 1)
         # integer bin [e_i, e_{i+1}) holds e_i ... e_{i+1}-1
         width = np.diff(edges)
         centres = np.sqrt(edges[:-1] * (edges[1:] - 1))

@@ -1,0 +1,318 @@
+"""Tests of granclog.analysis on synthetic samples with a known law."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import special, stats
+
+from granclog import analysis as an
+
+
+# ---------------------------------------------------------------- generators
+
+def discrete_power_law(alpha, n, seed, xmin=1, kmax=200_000):
+    """Exact inverse-transform sampling of P(k) = k^-alpha / zeta(alpha, xmin)."""
+    rng = np.random.default_rng(seed)
+    ks = np.arange(xmin, kmax + 1)
+    ccdf = special.zeta(alpha, ks) / special.zeta(alpha, xmin)   # P(K >= k)
+    u = rng.random(n)
+    # K = largest k with P(K >= k) >= u
+    i = np.searchsorted(-ccdf, -u, side="right") - 1
+    return ks[np.clip(i, 0, ks.size - 1)]
+
+
+def geometric(q, n, seed):
+    """P(k) = (1-q) q^(k-1), k >= 1: rate lam = -ln q."""
+    return np.random.default_rng(seed).geometric(1 - q, n)
+
+
+# ---------------------------------------------------------------- densities
+
+def test_discrete_density_matches_pmf_and_integrates():
+    q = 0.7
+    k = geometric(q, 50_000, 1)
+    c, d, n = an.log_binned_density(k, bins_per_decade=10)
+    assert n.sum() == k.size
+    # bins are integer ranges; width = number of integers, so sum(d*width) = 1
+    width = n / (d * k.size)
+    assert np.allclose(width[n > 0], np.round(width[n > 0]))
+    assert np.isclose(np.sum(d * width), 1.0)
+    # first bins are single integers: density is the pmf there
+    pmf = (1 - q) * q ** (c[:3] - 1)
+    assert np.allclose(c[:3], [1, 2, 3])
+    se = np.sqrt(pmf * (1 - pmf) / k.size)
+    assert np.all(np.abs(d[:3] - pmf) < 4 * se)
+
+
+def test_discrete_wide_bins_count_integers():
+    # every integer 1..1000 once: the density per integer is exactly 1/1000
+    k = np.arange(1, 1001)
+    c, d, n = an.log_binned_density(k, bins_per_decade=5)
+    assert np.allclose(d, 1 / 1000)
+    assert n.sum() == 1000
+
+
+def test_continuous_density_bin_probabilities():
+    rng = np.random.default_rng(2)
+    x = rng.exponential(2.0, 40_000)
+    c, d, n = an.log_binned_density(x, bins_per_decade=8, discrete=False)
+    lo = x.min() * 10 ** (np.arange(c.size) / 8)
+    hi = lo * 10 ** (1 / 8)
+    hi[-1] = max(hi[-1], x.max())
+    prob = stats.expon(scale=2).cdf(hi) - stats.expon(scale=2).cdf(lo)
+    # renormalise by the mass above the smallest sample
+    prob /= stats.expon(scale=2).sf(x.min())
+    got = d * (hi - lo)
+    se = np.sqrt(prob * (1 - prob) / x.size) + 1e-12
+    ok = prob * x.size > 20
+    assert np.all(np.abs(got[ok] - prob[ok]) < 5 * se[ok])
+    assert np.isclose(got.sum(), 1.0)
+
+
+def test_density_normalisation_with_xmin_and_nonpositive():
+    x = np.array([0, 0, 1, 2, 3, 4, 5, 6, 7, 8])
+    c, d, n = an.log_binned_density(x, xmin=3)
+    width = np.where(n > 0, n / np.where(d > 0, d * x.size, 1), 0)
+    assert n.sum() == 6
+    assert np.isclose(np.sum(d * width), 0.6)
+
+
+def test_density_from_histogram():
+    edges = np.geomspace(1e-6, 1.0, 31)
+    rng = np.random.default_rng(3)
+    s = 10 ** rng.uniform(-6, 0, 100_000)        # log-uniform: P(s) ~ 1/s
+    counts, _ = np.histogram(s, edges)
+    c, d, n = an.density_from_histogram(edges, counts)
+    assert np.isclose(np.sum(d * np.diff(edges)), 1.0)
+    assert np.all(n == counts)
+    f = an.fit_loglog_slope(c, d, (1e-6, 1), counts=n)
+    assert abs(f.slope + 1) < 3 * f.slope_err + 1e-3
+    zeros = 25_000
+    _, d2, _ = an.density_from_histogram(edges, counts, total=counts.sum() + zeros)
+    assert np.isclose(np.sum(d2 * np.diff(edges)), 1 - zeros / (counts.sum() + zeros))
+    with pytest.raises(ValueError):
+        an.density_from_histogram(edges[:-1], counts)
+
+
+# ---------------------------------------------------------------- tail fits
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fit_tail_discrete_power_law_fixed_xmin(seed):
+    k = discrete_power_law(2.5, 20_000, seed)
+    f = an.fit_tail(k, discrete=True, xmin=1)
+    assert f.xmin == 1 and f.xmin_fixed and f.n_tail == k.size
+    assert abs(f.alpha - 2.5) < 3 * f.alpha_err
+    assert f.R > 0 and f.p < 0.1
+    assert f.verdict == "power law favoured"
+
+
+def test_fit_tail_discrete_power_law_estimated_xmin():
+    k = discrete_power_law(2.2, 20_000, 5)
+    f = an.fit_tail(k, discrete=True)
+    assert not f.xmin_fixed
+    assert abs(f.alpha - 2.2) < 3 * f.alpha_err
+    assert f.verdict == "power law favoured"
+
+
+def test_fit_tail_geometric_rate_and_verdict():
+    q = 0.8
+    k = geometric(q, 20_000, 7)
+    f = an.fit_tail(k, discrete=True, xmin=1)
+    lam = -math.log(q)
+    assert abs(f.lam - lam) < 3 * f.lam_err
+    assert f.R < 0 and f.p < 0.1
+    assert f.verdict == "exponential favoured"
+
+
+def test_fit_tail_discrete_exponential_is_geometric():
+    # with discrete=True the alternative must be the geometric law: its MLE
+    # rate at xmin=1 is -ln(m/(1+m)) with m the mean excess over xmin.
+    k = geometric(0.5, 5_000, 11)
+    f = an.fit_tail(k, discrete=True, xmin=1)
+    m = np.mean(k - 1)
+    assert math.isclose(f.lam, -math.log(m / (1 + m)), rel_tol=2e-3)
+    # the continuous exponential MLE would be 1/mean(k - xmin), clearly different
+    assert not math.isclose(f.lam, 1 / m, rel_tol=0.05)
+
+
+def test_fit_tail_continuous():
+    rng = np.random.default_rng(4)
+    x = (1 - rng.random(20_000)) ** (-1 / 1.5)       # Pareto alpha = 2.5, xmin = 1
+    f = an.fit_tail(x, discrete=False, xmin=1.0)
+    assert abs(f.alpha - 2.5) < 3 * f.alpha_err
+    assert f.verdict == "power law favoured"
+    e = rng.exponential(1.0, 20_000) + 1.0
+    g = an.fit_tail(e, discrete=False, xmin=1.0)
+    assert abs(g.lam - 1.0) < 3 * g.lam_err
+    assert g.verdict == "exponential favoured"
+
+
+def test_fit_tail_cannot_tell_on_tiny_sample():
+    k = discrete_power_law(2.5, 60, 3)
+    f = an.fit_tail(k, discrete=True, xmin=1)
+    assert f.verdict in {"cannot tell", "power law favoured"}
+    assert an._verdict(1.0, 0.5) == "cannot tell"
+    assert an._verdict(-2.0, 0.01) == "exponential favoured"
+
+
+def test_fit_tail_rejects_non_integers():
+    with pytest.raises(ValueError):
+        an.fit_tail(np.linspace(1.1, 9.3, 50), discrete=True)
+
+
+def test_fit_tail_is_quiet(capsys):
+    an.fit_tail(discrete_power_law(2.5, 2000, 9), discrete=True)
+    out = capsys.readouterr()
+    assert out.out == "" and out.err == ""
+
+
+# ---------------------------------------------------------------- lines and laws
+
+def test_fit_linear_weighted_recovers_truth():
+    rng = np.random.default_rng(5)
+    x = np.linspace(1, 3, 8)
+    err = np.full_like(x, 0.05)
+    y = 1.6 * x + 0.3 + rng.normal(0, err)
+    f = an.fit_linear(x, y, err)
+    assert abs(f.slope - 1.6) < 3 * f.slope_err
+    assert abs(f.intercept - 0.3) < 3 * f.intercept_err
+    assert f.weighted and f.dof == 6
+    g = an.fit_linear(x, y)
+    assert abs(g.slope - 1.6) < 4 * g.slope_err
+
+
+def test_fit_loglog_slope():
+    rng = np.random.default_rng(6)
+    c = np.geomspace(1e-5, 1, 40)
+    d = 3 * c ** -1.3 * np.exp(rng.normal(0, 0.05, c.size))
+    f = an.fit_loglog_slope(c, d, (1e-4, 1e-1))
+    assert abs(f.slope + 1.3) < 3 * f.slope_err
+    assert f.n == np.sum((c >= 1e-4) & (c <= 1e-1))
+    with pytest.raises(ValueError):
+        an.fit_loglog_slope(c, d, (2, 3))
+
+
+def test_fit_mean_outflow_recovers_alpha_and_coverage():
+    x = np.array([0.75, 1, 1.25, 1.5, 2]) / (1 / math.sqrt(2))
+    truth = 2.0 * np.exp(0.7 * (x - 1))
+    inside = 0
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        err = 0.04 * truth
+        y = truth + rng.normal(0, err)
+        f = an.fit_mean_outflow(x, y, err)
+        inside += abs(f.alpha - 0.7) < f.alpha_err
+        assert abs(f.alpha - 0.7) < 4 * f.alpha_err
+        assert abs(f.A - 2.0) < 4 * f.A_err
+    # 1-sigma coverage is 68%; allow for 40 trials
+    assert 0.45 < inside / 40 < 0.9
+
+
+def test_extrapolate_finite_size():
+    L = np.array([20, 40, 80, 160.0])
+    errs = np.array([0.02, 0.015, 0.012, 0.01])
+    rng = np.random.default_rng(8)
+    s = 0.97 - 0.9 * L ** -0.5 + rng.normal(0, errs)
+    f = an.extrapolate_finite_size(L, s, errs, power=-0.5)
+    assert abs(f.value - 0.97) < 3 * f.value_err
+    assert abs(f.fit.slope + 0.9) < 3 * f.fit.slope_err
+    assert np.isclose(f(np.inf), f.value)
+    with pytest.raises(ValueError):
+        an.extrapolate_finite_size(L, s, errs, power=0.5)
+
+
+# ---------------------------------------------------------------- bootstrap
+
+def test_bootstrap_ci_coverage_iid():
+    inside = 0
+    for seed in range(40):
+        x = np.random.default_rng(100 + seed).exponential(3.0, 300)
+        est, lo, hi = an.bootstrap_ci(x, np.mean, n_boot=500, ci=0.9, seed=seed)
+        assert lo < est < hi
+        inside += lo <= 3.0 <= hi
+    assert inside >= 30   # nominal 36/40
+
+
+def test_bootstrap_ci_statistic_without_axis():
+    x = np.random.default_rng(0).normal(5, 1, 400)
+    est, lo, hi = an.bootstrap_ci(x, lambda a: float(np.median(a)), n_boot=300)
+    assert lo < 5 < hi
+
+
+def test_block_bootstrap_widens_for_correlated_series():
+    phi, n = 0.8, 4000
+    rng = np.random.default_rng(12)
+    e = rng.normal(0, 1, n)
+    x = np.empty(n)
+    x[0] = e[0]
+    for i in range(1, n):
+        x[i] = phi * x[i - 1] + e[i]
+    _, lo1, hi1 = an.bootstrap_ci(x, np.mean, n_boot=500)
+    _, lo2, hi2 = an.bootstrap_ci(x, np.mean, n_boot=500, block=100)
+    ratio = (hi2 - lo2) / (hi1 - lo1)
+    # long-run / iid standard deviation of the mean of an AR(1): sqrt((1+phi)/(1-phi)) = 3
+    assert 2.2 < ratio < 3.8
+    _, lo3, hi3 = an.bootstrap_ci(x, np.mean, n_boot=300, block="auto")
+    assert hi3 > lo3
+    with pytest.raises(ValueError):
+        an.bootstrap_ci(x, np.mean, block=0)
+
+
+def test_outflow_stats():
+    k = geometric(0.6, 5000, 21)
+    s = an.outflow_stats(k, n_boot=300)
+    assert s.mean_lo < 2.5 < s.mean_hi          # mean of geometric = 1/(1-q)
+    assert abs(s.p1 - 0.4) < 4 * s.p1_err
+
+
+# ---------------------------------------------------------------- contact angles
+
+def _peaked_counts(bin_deg, sigma_deg, heights, n=2_000_000, background=0.2, seed=0):
+    rng = np.random.default_rng(seed)
+    angles = [rng.uniform(0, 360, int(background * n))]
+    centres = np.array([0, 60, 120, 180, 240, 300.0])
+    w = np.asarray(heights, float)
+    m = rng.multinomial(int((1 - background) * n), w / w.sum())
+    for a, k in zip(centres, m):
+        angles.append((a + rng.normal(0, sigma_deg, k)) % 360)
+    return np.histogram(np.concatenate(angles), bins=np.arange(0, 360 + bin_deg, bin_deg))[0]
+
+
+def test_contact_angle_summary_peaks_and_widths():
+    counts = _peaked_counts(1.0, 3.0, [1, 4, 4, 1, 4, 4])
+    s = an.contact_angle_summary(counts, 1.0)
+    assert np.isclose(s.p.sum(), 1.0)
+    assert [pk.nominal_deg for pk in s.peaks] == [0, 60, 120, 180, 240, 300]
+    big = [pk for pk in s.peaks if pk.nominal_deg % 180 != 0]
+    small = [pk for pk in s.peaks if pk.nominal_deg % 180 == 0]
+    assert min(p.height for p in big) > 2 * max(p.height for p in small)
+    for pk in big:
+        assert abs(pk.at_deg - pk.nominal_deg) <= 1.0
+        assert abs(pk.fwhm_deg - 2.3548 * 3.0) < 1.2      # Gaussian FWHM, bin-limited
+    # 0 deg peak wraps around 360
+    assert np.isfinite(s.peaks[0].fwhm_deg)
+
+
+def test_rebin_and_l1():
+    counts = _peaked_counts(1.0, 3.0, [1, 4, 4, 1, 4, 4], n=200_000)
+    r5 = an.rebin(counts, 5)
+    assert r5.size == 72 and r5.sum() == counts.sum()
+    s1 = an.contact_angle_summary(counts, 1.0)
+    s5 = an.contact_angle_summary(r5, 5.0)
+    # coarser bins collect more mass per bin
+    assert s5.peaks[1].height > s1.peaks[1].height
+    assert np.isclose(s5.uniform, 5 / 360)
+    flat = np.full(360, 10)
+    assert an.l1_distance(flat, flat) == 0
+    assert 0.5 < an.l1_distance(counts, flat) <= 2
+    with pytest.raises(ValueError):
+        an.rebin(counts, 7)
+    with pytest.raises(ValueError):
+        an.contact_angle_summary(counts[:-1], 1.0)
+
+
+def test_flat_angles_have_no_fwhm():
+    flat = np.random.default_rng(1).multinomial(1_000_000, np.full(360, 1 / 360))
+    s = an.contact_angle_summary(flat, 1.0)
+    assert all(abs(pk.contrast - 1) < 0.2 for pk in s.peaks)
