@@ -347,6 +347,9 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
             if te < t:
                 t = te
                 lim = LIM_OBSTACLE
+    # a roll about an edge away from the hole would go under the floor at once
+    if pkind == KIND_EDGE and ((pref == 1 and sigma < 0.0) or (pref == 0 and sigma > 0.0)):
+        return 0.0, LIM_OBSTACLE
     # the floor line y = r, where it exists, when the pivot lies below it
     if py < r:
         s = (r - py) / a

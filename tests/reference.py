@@ -1,0 +1,211 @@
+"""Brute-force, obviously-correct references for the engine's geometry.
+
+Everything here is O(N) or O(N^2) plain numpy over *all* grains (with the
+periodic image taken by minimum image), without cells, stencils or analytic
+shortcuts: the roll is found by sampling the arc finely and bisecting.
+"""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Scene:
+    Lx: float
+    r: float
+    R: float
+    edge: str
+    eps: float
+
+    @property
+    def xc(self):
+        return self.Lx / 2
+
+    def edges(self):
+        if self.edge != "corner" or self.R <= 0:
+            return []
+        return [(0, self.xc - self.R), (1, self.xc + self.R)]
+
+    def floor_under(self, x):
+        return self.edge != "corner" or abs(x - self.xc) >= self.R
+
+
+def mi(dx, Lx):
+    return (np.asarray(dx) + Lx / 2) % Lx - Lx / 2
+
+
+def neighbours(pos, x, y, Lx, reach, skip=-1):
+    dx = mi(pos[:, 0] - x, Lx)
+    dy = pos[:, 1] - y
+    ok = dx * dx + dy * dy <= reach * reach
+    if skip >= 0:
+        ok[skip] = False
+    return set(np.flatnonzero(ok).tolist())
+
+
+def supports(sc: Scene, x, y, others):
+    """-> (left, right, floor) where left/right are ('grain', j) / ('edge', side) / None."""
+    floor = y - sc.r <= sc.eps and sc.floor_under(x)
+    cands = []  # (side, score, kind, ref)
+    for j, (xj, yj) in enumerate(others):
+        dx = float(mi(xj - x, sc.Lx))
+        dy = yj - y
+        d = math.hypot(dx, dy)
+        if abs(d - 2 * sc.r) <= sc.eps and dy < 0:
+            cands.append(("L" if dx <= 0 else "R", -dy / d, "grain", j))
+    for side, ex in sc.edges():
+        dx = float(mi(ex - x, sc.Lx))
+        d = math.hypot(dx, y)
+        if abs(d - sc.r) <= sc.eps and y > 0:
+            cands.append(("L" if dx <= 0 else "R", y / d, "edge", side))
+    best = {}
+    for s, score, kind, ref in cands:
+        if s not in best or score > best[s][0]:
+            best[s] = (score, kind, ref)
+    left = best["L"][1:] if "L" in best else None
+    right = best["R"][1:] if "R" in best else None
+    return left, right, floor
+
+
+def fall_target(sc: Scene, x, y, others):
+    h = -math.inf
+    for xj, yj in others:
+        dx = float(mi(xj - x, sc.Lx))
+        if abs(dx) < 2 * sc.r and yj < y:
+            h = max(h, yj + math.sqrt(4 * sc.r**2 - dx * dx))
+    if sc.floor_under(x):
+        h = max(h, sc.r)
+    for _, ex in sc.edges():
+        dx = float(mi(ex - x, sc.Lx))
+        if abs(dx) < sc.r:
+            h = max(h, math.sqrt(sc.r**2 - dx * dx))
+    return h
+
+
+def _obstacles(sc, x, y, others, pivot):
+    """Circles (centre relative x, absolute y, contact distance) except the pivot."""
+    out = []
+    for j, (xj, yj) in enumerate(others):
+        if pivot == ("grain", j):
+            continue
+        out.append((float(mi(xj - x, sc.Lx)), yj, 2 * sc.r))
+    for side, ex in sc.edges():
+        if pivot == ("edge", side):
+            continue
+        out.append((float(mi(ex - x, sc.Lx)), 0.0, sc.r))
+    return out
+
+
+def roll(sc: Scene, x, y, others, pivot, sigma, tmax, samples=20001):
+    """First rotation angle at which the rolling grain touches something,
+    found by sampling the arc and bisecting. Returns (t, lim) with lim in
+    {'delta', 'horizon', 'obstacle'}."""
+    kind, ref = pivot
+    if kind == "grain":
+        px, py = float(mi(others[ref][0] - x, sc.Lx)), others[ref][1]
+        a = 2 * sc.r
+    else:
+        px, py = float(mi(dict(sc.edges())[ref] - x, sc.Lx)), 0.0
+        a = sc.r
+    theta0 = math.atan2(y - py, -px)
+    th = theta0 if sigma < 0 else math.pi - theta0
+    th = max(th, 0.0)
+    T, lim = (th, "horizon") if th <= tmax else (tmax, "delta")
+    obs = np.array(_obstacles(sc, x, y, others, pivot)).reshape(-1, 3)
+
+    def centre(t):
+        th_ = theta0 + sigma * np.asarray(t)
+        return px + a * np.cos(th_), py + a * np.sin(th_)
+
+    # obstacles touched at the start: blocking if the roll moves into them, else ignored
+    cx0, cy0 = centre(0.0)
+    d0 = np.hypot(obs[:, 0] - cx0, obs[:, 1] - cy0) - obs[:, 2]
+    touching = d0 <= sc.eps
+    if touching.any():
+        cx1, cy1 = centre(1e-7)
+        d1 = np.hypot(obs[:, 0] - cx1, obs[:, 1] - cy1) - obs[:, 2]
+        if np.any(touching & (d1 < d0)):
+            return 0.0, "obstacle"
+        obs = obs[~touching]
+
+    def bad(t):
+        cx, cy = centre(t)
+        cx = np.atleast_1d(cx)
+        cy = np.atleast_1d(cy)
+        over = np.zeros(cx.shape, bool)
+        if len(obs):
+            d = np.hypot(obs[:, 0][None] - cx[:, None], obs[:, 1][None] - cy[:, None])
+            over |= np.any(d < obs[:, 2][None], axis=1)
+        xa = (x + cx) % sc.Lx
+        fl = np.array([sc.floor_under(v) for v in xa])
+        over |= fl & (cy < sc.r)
+        return over
+
+    ts = np.linspace(0.0, T, samples)
+    b = bad(ts)
+    if not b.any():
+        return T, lim
+    k = int(np.argmax(b))
+    if k == 0:
+        return 0.0, "obstacle"
+    lo, hi = ts[k - 1], ts[k]
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if bad(mid)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return lo, "obstacle"
+
+
+def pair_min_distance(pos, Lx):
+    """Smallest centre distance over all pairs (min image)."""
+    n = len(pos)
+    best = math.inf
+    for i in range(n - 1):
+        dx = mi(pos[i + 1:, 0] - pos[i, 0], Lx)
+        dy = pos[i + 1:, 1] - pos[i, 1]
+        if len(dx):
+            best = min(best, float(np.sqrt(dx * dx + dy * dy).min()))
+    return best
+
+
+def is_at_rest(sc: Scene, pos, i, delta, eta):
+    """Does grain i stay where it is by the rules (both supports, the floor,
+    or a blocked move), judged by brute force over all grains?"""
+    x, y = pos[i]
+    others = np.delete(pos, i, axis=0)
+    left, right, floor = supports(sc, x, y, others)
+    if floor:
+        return not (sc.edge == "line" and abs(x - sc.xc) < sc.R)
+    if left and right:
+        return True
+    if not left and not right:
+        return y - fall_target(sc, x, y, others) < eta
+    pivot = left or right
+    sigma = -1.0 if left else 1.0
+    a = 2 * sc.r if pivot[0] == "grain" else sc.r
+    t, lim = roll(sc, x, y, others, pivot, sigma, delta / a, samples=2001)
+    return lim != "horizon" and a * t < eta * 10
+
+
+def check_invariants(eng, at_rest=True, check_rest_of=None):
+    """The invariants of MODEL.md after an avalanche, by brute force."""
+    p = eng.params
+    pos = eng.positions
+    assert pos.shape == (p.N, 2), "N not conserved"
+    assert np.all(np.isfinite(pos)), "NaN position"
+    assert np.all((pos[:, 0] >= 0) & (pos[:, 0] < p.Lx)), "grain outside the bin in x"
+    assert np.all((pos[:, 1] > 0) & (pos[:, 1] + p.radius <= p.Ly)), "grain outside the bin in y"
+    dmin = pair_min_distance(pos, p.Lx)
+    assert dmin >= 2 * p.radius - p.epsilon, f"overlap: min distance {dmin!r}"
+    sc = Scene(p.Lx, p.radius, p.R, p.edge, p.epsilon)
+    # nothing below the floor line where the floor exists
+    over_floor = np.array([sc.floor_under(x) for x in pos[:, 0]])
+    assert np.all(pos[over_floor, 1] >= p.radius - p.epsilon), "grain sunk into the floor"
+    if at_rest:
+        eta = eng.grid_info()["eta"]
+        idx = range(p.N) if check_rest_of is None else check_rest_of
+        for i in idx:
+            assert is_at_rest(sc, pos, i, p.delta, eta), f"grain {i} at {pos[i]} is not at rest"

@@ -1,0 +1,210 @@
+"""Fast geometry kernels against the brute-force references (hypothesis)."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from granclog import dynamics as dyn
+from granclog import geometry as geo
+from granclog import kparams as kp
+from tests import reference as ref
+
+R0 = 1 / math.sqrt(2)
+LX = 20.0
+EPS = 1e-6
+DELTA = 0.3
+
+
+def build(pos, R, edge, delta=DELTA, eps=EPS, Lx=LX, Ly=40.0):
+    fp, ip = kp.pack(Lx, Ly, len(pos), R0, R, edge, delta, eps, 1000)
+    ncx, ncy = ip[kp.NCX], ip[kp.NCY]
+    cells = np.full(ncx * ncy, -1, np.int32)
+    gcell = np.full(len(pos), -1, np.int64)
+    coltop = np.full(ncx, -1, np.int64)
+    pos = np.array(pos, dtype=float).reshape(-1, 2)
+    assert dyn.grid_build(pos, len(pos), cells, gcell, coltop, fp, ip) == dyn.OK
+    return pos, cells, coltop, fp, ip
+
+
+def valid_spot(x, y, placed, R, edge):
+    sc = ref.Scene(LX, R0, R, edge, EPS)
+    if y <= 0.05 or y > 30:
+        return False
+    if sc.floor_under(x) and y < R0:
+        return False
+    if edge == "line" and y < R0:
+        return False
+    for _, ex in sc.edges():
+        if math.hypot(float(ref.mi(ex - x, LX)), y) < R0:
+            return False
+    for (xj, yj) in placed:
+        if math.hypot(float(ref.mi(xj - x, LX)), yj - y) < 2 * R0 - 1e-12:
+            return False
+    return True
+
+
+@st.composite
+def scenes(draw):
+    edge = draw(st.sampled_from(["corner", "line"]))
+    R = draw(st.sampled_from([0.0, 0.5, 0.7, R0, 1.0, 1.5, 2.0]))
+    where = draw(st.sampled_from(["seam", "hole", "any"]))
+    if where == "seam":
+        x = draw(st.floats(-1.5, 1.5)) % LX
+    elif where == "hole":
+        x = LX / 2 + draw(st.sampled_from([-1, 1])) * (R + draw(st.floats(-1.0, 1.0)))
+    else:
+        x = draw(st.floats(0, LX, exclude_max=True))
+    y = draw(st.one_of(st.just(R0), st.floats(0.1, 4.0)))
+    assume(valid_spot(x, y, [], R, edge))
+    placed = []
+    n = draw(st.integers(0, 8))
+    for _ in range(n):
+        ang = draw(st.floats(0, 2 * math.pi))
+        gap = draw(st.one_of(st.just(0.0), st.floats(1e-3, 1.2)))
+        d = 2 * R0 + gap
+        xj = (x + d * math.cos(ang)) % LX
+        yj = y + d * math.sin(ang)
+        if valid_spot(xj, yj, placed, R, edge):
+            placed.append((xj, yj))
+    return x, y, placed, R, edge
+
+
+def kernel_view(x, y, placed, R, edge, delta=DELTA):
+    pos, cells, coltop, fp, ip = build(placed if placed else np.zeros((0, 2)), R, edge, delta)
+    m = (2 * ip[kp.K] + 1) ** 2
+    bj = np.empty(m, np.int64)
+    bdx = np.empty(m)
+    by = np.empty(m)
+    cnt = geo.gather(-1, x, y, pos, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
+    return pos, cells, coltop, fp, ip, bj[:cnt].copy(), bdx[:cnt].copy(), by[:cnt].copy(), cnt
+
+
+SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+
+
+@SETTINGS
+@given(scenes())
+def test_gather_matches_brute_force(sc):
+    x, y, placed, R, edge = sc
+    pos, cells, coltop, fp, ip, bj, bdx, by, cnt = kernel_view(x, y, placed, R, edge)
+    expect = ref.neighbours(pos, x, y, LX, fp[kp.REACH]) if len(pos) else set()
+    assert set(bj.tolist()) == expect
+    assert len(set(bj.tolist())) == cnt  # each neighbour once, even across the seam
+
+
+@SETTINGS
+@given(scenes())
+def test_supports_match_brute_force(sc):
+    x, y, placed, R, edge = sc
+    pos, cells, coltop, fp, ip, bj, bdx, by, cnt = kernel_view(x, y, placed, R, edge)
+    lk, lr, rk, rr = geo.supports(x, y, bdx, by, cnt, fp, ip)
+    left, right, floor = ref.supports(ref.Scene(LX, R0, R, edge, EPS), x, y, pos)
+
+    def conv(kind, r_):
+        if kind == geo.KIND_NONE:
+            return None
+        if kind == geo.KIND_GRAIN:
+            return ("grain", int(bj[r_]))
+        return ("edge", int(r_))
+
+    assert conv(lk, lr) == left
+    assert conv(rk, rr) == right
+    assert (geo.floor_state(x, y, fp, ip) != geo.FLOOR_NONE) == floor
+
+
+@SETTINGS
+@given(scenes())
+def test_fall_target_matches_brute_force(sc):
+    x, y, placed, R, edge = sc
+    pos, cells, coltop, fp, ip, bj, bdx, by, cnt = kernel_view(x, y, placed, R, edge)
+    h = geo.fall_target(x, y, bdx, by, cnt, fp, ip)
+    expect = ref.fall_target(ref.Scene(LX, R0, R, edge, EPS), x, y, pos)
+    if expect >= y - DELTA:  # within reach of one step the stencil must see it
+        assert h == pytest.approx(expect, abs=1e-12)
+    # drop_height scans whole columns: it must match the brute force always
+    hd = dyn.drop_height(x, y, pos, cells, coltop, fp, ip)
+    assert hd == pytest.approx(expect, abs=1e-12) or (hd == expect == -math.inf)
+
+
+@SETTINGS
+@given(scenes(), st.sampled_from([0.05, 0.3, 10.0]))
+def test_roll_matches_brute_force(sc, delta):
+    x, y, placed, R, edge = sc
+    pos, cells, coltop, fp, ip, bj, bdx, by, cnt = kernel_view(x, y, placed, R, edge)
+    scn = ref.Scene(LX, R0, R, edge, EPS)
+    left, right, floor = ref.supports(scn, x, y, pos)
+    assume(not floor and (left is None) != (right is None))
+    pivot = left or right
+    sigma = -1.0 if left else 1.0
+    lk, lr, rk, rr = geo.supports(x, y, bdx, by, cnt, fp, ip)
+    kind, kref = (lk, lr) if left else (rk, rr)
+    if kind == geo.KIND_GRAIN:
+        pdx, py, a = bdx[kref], by[kref], 2 * R0
+    else:
+        pdx, py, a = geo.edge_dx(x, kref, fp), 0.0, R0
+    # a large delta needs the whole neighbourhood: gather everything
+    m = len(pos) + 1
+    bj2, bdx2, by2 = np.empty(m, np.int64), np.empty(m), np.empty(m)
+    cnt2 = 0
+    for j in range(len(pos)):
+        bj2[cnt2], bdx2[cnt2], by2[cnt2] = j, float(ref.mi(pos[j, 0] - x, LX)), pos[j, 1]
+        cnt2 += 1
+    if kind == geo.KIND_GRAIN:
+        kref = int(np.flatnonzero(bj2[:cnt2] == bj[kref])[0])
+    t, lim = geo.roll_limit(x, y, pdx, py, a, sigma, kind, kref, bdx2, by2, cnt2, fp, ip, delta / a)
+    tr, limr = ref.roll(scn, x, y, pos, pivot, sigma, delta / a)
+    names = {geo.LIM_DELTA: "delta", geo.LIM_HORIZON: "horizon", geo.LIM_OBSTACLE: "obstacle"}
+    assert t == pytest.approx(tr, abs=2e-6)
+    if abs(t - tr) < 1e-9 or limr != "obstacle":
+        assert names[lim] == limr or t == pytest.approx(tr, abs=1e-12)
+
+
+def test_roll_over_edge_at_R_equal_r_reaches_floor_level():
+    """MODEL.md: at R = r a roll about one edge reaches y = 0 as it grazes the other."""
+    R = R0
+    xc = LX / 2
+    x, y = xc - R + R0 * math.cos(1.0), R0 * math.sin(1.0)
+    pos, cells, coltop, fp, ip = build(np.zeros((0, 2)), R, "corner")
+    e = np.empty(0)
+    stt, nx, ny = geo.grain_update(x, y, e, e, 0, fp, ip, 10.0)
+    assert stt == geo.ST_LEAVE and ny == 0.0
+
+
+def test_grain_balanced_on_top_rolls_right():
+    """Contact point exactly below the centre counts as a left support."""
+    placed = [(5.0, R0)]
+    pos, cells, coltop, fp, ip = build(placed, 0.0, "corner")
+    x, y = 5.0, R0 + 2 * R0
+    bj, bdx, by = np.empty(25, np.int64), np.empty(25), np.empty(25)
+    cnt = geo.gather(-1, x, y, pos, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
+    stt, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, 0.1)
+    assert stt == geo.ST_ROLL and nx > x and ny < y
+    assert math.hypot(nx - 5.0, ny - R0) == pytest.approx(2 * R0, abs=1e-12)
+
+
+def test_roll_ends_exactly_at_pivot_height():
+    placed = [(5.0, 3.0)]
+    pos, cells, coltop, fp, ip = build(placed, 0.0, "corner")
+    x, y = 5.0 + 2 * R0 * math.cos(1e-9), 3.0 + 2 * R0 * math.sin(1e-9)
+    bj, bdx, by = np.empty(25, np.int64), np.empty(25), np.empty(25)
+    cnt = geo.gather(-1, x, y, pos, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
+    stt, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, 0.1)
+    assert stt == geo.ST_ROLL and ny == 3.0   # exactly, however short the roll
+
+
+def test_grid_insert_reports_collision():
+    pos, cells, coltop, fp, ip = build([(3.0, 3.0)], 0.0, "corner")
+    gcell = np.zeros(2, np.int64)
+    pos2 = np.vstack([pos, [[3.0 + 1e-9, 3.0]]])
+    assert dyn.grid_insert(1, 3.0 + 1e-9, 3.0, pos2, cells, gcell, coltop, fp, ip) == dyn.ERR_COLLISION
+    assert cells[gcell[0]] == 0  # not overwritten
+
+
+def test_cell_holds_one_centre():
+    for Lx in (20.0, 50.0):
+        ncx, ncy, cell = kp.grid_shape(Lx, 10.0, R0, EPS)
+        assert cell * math.sqrt(2) < 2 * R0 - EPS
+    assert kp.grid_shape(50.0, 10, R0, 1e-6)[0] == 51
+    assert kp.grid_shape(20.0, 10, R0, 1e-6)[0] == 21
