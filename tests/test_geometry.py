@@ -199,7 +199,7 @@ def test_grid_insert_reports_collision():
     gcell = np.zeros(2, np.int64)
     pos2 = np.vstack([pos, [[3.0 + 1e-9, 3.0]]])
     assert dyn.grid_insert(1, 3.0 + 1e-9, 3.0, pos2, cells, gcell, coltop, fp, ip) == dyn.ERR_COLLISION
-    assert cells[gcell[0]] == 0  # not overwritten
+    assert np.count_nonzero(cells == 0) == 1 and not np.any(cells == 1)  # not overwritten
 
 
 def test_cell_holds_one_centre():
