@@ -11,12 +11,12 @@ a sweep (see :meth:`Config.expand`); a single run needs one value.
 Keys beyond the DESIGN contract (all optional):
 
 ``measure.angle_bin_deg``
-    contact-angle histogram bin width in degrees (default 1.0, must divide 360).
+    contact-angle histogram bin width in degrees (default 1.0, in (0, 90], must divide 360).
 ``measure.arches``
     collect arch statistics (default false).
 ``measure.contact_angles_every``
-    measured avalanches between two steady-state ``P(phi)`` samples (default
-    100; 0 = no steady-state samples).
+    measured avalanches between two steady-state ``P(phi)`` samples taken by
+    the engine (default 100, >= 1).
 ``output.keep_burnin``
     store the burn-in records under ``/observables/burnin/<name>`` (default true).
 """
@@ -146,8 +146,8 @@ CHOICES = {
     "dynamics.schedule": ("active", "sweep"),
 }
 
-#: random-close-ish packing fraction bound used for the "pile fits in Ly" check
-PACKING_BOUND = 0.9
+#: packing fraction assumed for the "pile fits in Ly" check (same bound as the engine's)
+PACKING_BOUND = 0.80
 #: refuse cell grids larger than this (memory)
 MAX_CELLS = 50_000_000
 
@@ -257,6 +257,7 @@ class Config:
             displacements=bool(self.measure.displacements),
             contact_angles=bool(self.measure.contact_angles),
             angle_bin_deg=float(self.measure.angle_bin_deg),
+            contact_angles_every=int(self.measure.contact_angles_every),
             arches=bool(self.measure.arches),
         )
 
@@ -491,11 +492,10 @@ def _validate(c: Config) -> None:
     if 2 * r + d.delta + d.epsilon >= 2 * side:
         bad("dynamics.delta", f"delta = {d.delta:g} is too large for the 5x5 neighbour stencil: need "
             f"2r + delta + epsilon < 2 x cell side = {2 * side:g}")
-    # does the pile fit?  height ~ N pi r^2 / (phi Lx) with phi <= PACKING_BOUND
-    height = N * math.pi * r * r / (PACKING_BOUND * Lx)
-    if height >= Ly - 2 * r:
-        bad("grains.N", f"a pile of {N} grains (about {height:.4g} high) does not fit in "
-            f"bin.Ly = {Ly:g} (need height < Ly - 2r)")
+    # does the pile fit?  (the engine's bound: a loose pile has packing fraction >= PACKING_BOUND)
+    height = N * math.pi * r * r / (PACKING_BOUND * Lx) + 2 * r
+    if height > Ly:
+        bad("bin.Ly", f"{Ly:g} too low for grains.N = {N} grains (the pile needs about {height:.4g})")
     p = c.protocol
     for k in ("burnin_avalanches", "burnin_outflow", "avalanches"):
         v = getattr(p, k)
@@ -504,11 +504,11 @@ def _validate(c: Config) -> None:
     m = c.measure
     if m.snapshot_every < 0:
         bad("measure.snapshot_every", f"must be >= 0, got {m.snapshot_every}")
-    if m.contact_angles_every < 0:
-        bad("measure.contact_angles_every", f"must be >= 0, got {m.contact_angles_every}")
+    if m.contact_angles_every < 1:
+        bad("measure.contact_angles_every", f"must be >= 1, got {m.contact_angles_every}")
     b = m.angle_bin_deg
-    if not 0 < b <= 360:
-        bad("measure.angle_bin_deg", f"must be in (0, 360], got {b}")
+    if not 0 < b <= 90:
+        bad("measure.angle_bin_deg", f"must be in (0, 90], got {b}")
     nb = 360.0 / b
     if abs(nb - round(nb)) > 1e-9 * nb:
         bad("measure.angle_bin_deg", f"must divide 360 into whole bins, got {b}")

@@ -165,7 +165,7 @@ class Runner:
             while measured < avalanches:
                 rec = engine.avalanche(); measured += 1; buffer rec with step = measured
                 if measured % snapshot_every == 0: buffer snapshot(step=measured)
-                if measured % contact_angles_every == 0: angles_steady += contact_angle_counts()
+                (the engine samples P(phi) every contact_angles_every measured avalanches)
                 after_avalanche()
             buffer the final snapshot (unless just taken); checkpoint(stage="done")
 
@@ -236,19 +236,14 @@ class Runner:
             self.counters = dict(
                 deposited=0, hole_open=0, burnin_avalanches=0, burnin_outflow=0,
                 measured=0, measured_outflow=0, snapshots=0, last_snapshot=-1,
-                angle_samples=0, elapsed_s=0.0,
+                elapsed_s=0.0,
             )
-            self.own_hist = dict(
-                angles_initial=np.zeros(nb, np.int64),
-                angles_steady=np.zeros(nb, np.int64),
-                angles_steady_samples=np.zeros(1, np.int64),
-            )
+            self.own_hist = dict(angles_initial=np.zeros(nb, np.int64))
         else:
             self.engine = Engine.from_state(self.params, self.cfg.seed, m, data.engine_state)
             self.stage = data.stage
             self.counters = {k: v for k, v in data.counters.items() if not k.startswith("engine_")}
-            self.own_hist = {k: np.array(data.histograms[k]) for k in
-                             ("angles_initial", "angles_steady", "angles_steady_samples")}
+            self.own_hist = {"angles_initial": np.array(data.histograms["angles_initial"])}
         self._elapsed0 = float(self.counters["elapsed_s"])
         self._t_start = time.monotonic()
         self._last_ckpt = time.monotonic()
@@ -376,7 +371,6 @@ class Runner:
         A = self.cfg.protocol.avalanches
         m = self.cfg.measure
         every = m.snapshot_every
-        angles_every = m.contact_angles_every if m.contact_angles else 0
         with Progress("measure", A, unit="aval", initial=c["measured"], quiet=self.quiet) as bar:
             while c["measured"] < A:
                 rec = eng.avalanche()
@@ -386,11 +380,6 @@ class Runner:
                 self.pending.add(rec, k, burnin=False)
                 if every and k % every == 0:
                     self._snapshot()
-                if angles_every and k % angles_every == 0:
-                    self.own_hist["angles_steady"] = self.own_hist["angles_steady"] + np.asarray(
-                        eng.contact_angle_counts(), dtype=np.int64)
-                    self.own_hist["angles_steady_samples"] = self.own_hist["angles_steady_samples"] + 1
-                    c["angle_samples"] += 1
                 bar.update(1, rho=c["measured_outflow"] / k)
                 self._after_work()
             if c["last_snapshot"] != c["measured"]:

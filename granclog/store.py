@@ -16,9 +16,9 @@ Layout (schema :data:`SCHEMA_VERSION`)::
     /granclog/state/counters       attrs: the runner's counters and the engine's counters (engine_*)
     /granclog/state/engine/<k>     every array of Engine.state_dict()
     /granclog/state/positions      (N, 2) current positions;  moved_since (N,) bool
-    /granclog/state/histograms/<k> Engine.histograms() plus angles_initial (the deposited pile's
-                                   contact-angle counts), angles_steady (sum of steady-state samples)
-                                   and angles_steady_samples (number of samples, shape (1,))
+    /granclog/state/histograms/<k> Engine.histograms() (displacement histograms, the steady-state
+                                   contact-angle sum "angles" over "angles_samples" samples, ...)
+                                   plus angles_initial: the deposited pile's contact-angle counts
 
 Atomicity: the run file is never modified in place.  A checkpoint copies the
 committed file to ``OUT.tmp``, appends the records buffered since the last
@@ -268,7 +268,7 @@ def write_checkpoint(
         raise ValueError(stage)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    N = int(np.asarray(positions).shape[0])
+    N = int(cfg.grains.N)
     if path.exists():
         shutil.copyfile(path, tmp)
         mode = "r+"
