@@ -1,0 +1,233 @@
+"""The command line: error boundary, bad configs and files, info, stage commands."""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from granclog.store import load_run
+from tests.conftest import SMALL_TOML, assert_same_run, cli_env, granclog_proc, snapshot_dir
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    """A finished small run (made once for this module)."""
+    from granclog.config import parse_config
+    from granclog.experiment import run_experiment
+
+    d = tmp_path_factory.mktemp("finished")
+    out = d / "done.h5"
+    s = run_experiment(parse_config(SMALL_TOML), out)
+    assert s["status"] == "done"
+    return out
+
+
+def test_help_is_light():
+    code = ("import sys; from granclog.cli import run_cli; rc = run_cli(['--help']); "
+            "heavy = [m for m in ('numba', 'h5py', 'matplotlib', 'dask', 'scipy') if m in sys.modules]; "
+            "print('HEAVY', heavy); sys.exit(rc)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(), timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert "HEAVY []" in p.stdout
+    for cmd in ("run", "init", "burnin", "info", "plot", "sweep", "tradeoff"):
+        assert cmd in p.stdout
+
+
+# (description, config text or None for "no config file", extra args, key expected in the message)
+BAD_CLI = [
+    ("toml syntax", "[bin\nLx = 3\n", [], "cfg.toml"),
+    ("unknown section", SMALL_TOML + "[extra]\na = 1\n", [], "extra"),
+    ("unknown key", SMALL_TOML.replace("N = 150", "N = 150\nNN = 3"), [], "grains.NN"),
+    ("negative Lx", SMALL_TOML.replace("Lx = 20.0", "Lx = -20.0"), [], "bin.Lx"),
+    ("nan delta", SMALL_TOML + "[dynamics]\ndelta = nan\n", [], "dynamics.delta"),
+    ("bool N", SMALL_TOML.replace("N = 150", "N = true"), [], "grains.N"),
+    ("R wider than bin", SMALL_TOML.replace("R = 1.0", "R = 10.0"), [], "hole.R"),
+    ("R list in run", SMALL_TOML.replace("R = 1.0", "R = [1.0, 1.5]"), [], "hole.R"),
+    ("negative count", SMALL_TOML.replace("avalanches = 40", "avalanches = -40"), [], "protocol.avalanches"),
+    ("pile too high", SMALL_TOML.replace("N = 150", "N = 5000"), [], "bin.Ly"),
+    ("set negative N", SMALL_TOML, ["--set", "grains.N=-5"], "grains.N"),
+    ("set float N", SMALL_TOML, ["--set", "grains.N=1.5"], "grains.N"),
+    ("set bool N", SMALL_TOML, ["--set", "grains.N=true"], "grains.N"),
+    ("set R list", SMALL_TOML, ["--set", "hole.R=[1,2]"], "hole.R"),
+    ("set R huge", SMALL_TOML, ["--set", "hole.R=100"], "hole.R"),
+    ("set R nan", SMALL_TOML, ["--set", "hole.R=nan"], "hole.R"),
+    ("set delta > stencil", SMALL_TOML, ["--set", "dynamics.delta=0.8"], "dynamics.delta"),
+    ("set delta inf", SMALL_TOML, ["--set", "dynamics.delta=inf"], "dynamics.delta"),
+    ("set epsilon 0", SMALL_TOML, ["--set", "dynamics.epsilon=0"], "dynamics.epsilon"),
+    ("set edge", SMALL_TOML, ["--set", "hole.edge=square"], "hole.edge"),
+    ("set unknown", SMALL_TOML, ["--set", "nosuch.key=1"], "nosuch.key"),
+    ("set without =", SMALL_TOML, ["--set", "grains.N"], "grains.N"),
+    ("set snapshot_every", SMALL_TOML, ["--set", "measure.snapshot_every=-1"], "measure.snapshot_every"),
+    ("set checkpoint str", SMALL_TOML, ["--set", "output.checkpoint_every_s=abc"], "output.checkpoint_every_s"),
+    ("set Ly too low", SMALL_TOML, ["--set", "bin.Ly=10"], "bin.Ly"),
+    ("set tiny radius", SMALL_TOML, ["--set", "grains.radius=0.0001"], "grains.radius"),
+    ("set seed", SMALL_TOML, ["--set", "seed=-1"], "seed"),
+    ("set angle bin", SMALL_TOML, ["--set", "measure.angle_bin_deg=0"], "measure.angle_bin_deg"),
+    ("set max_steps", SMALL_TOML, ["--set", "dynamics.max_steps=0"], "dynamics.max_steps"),
+    ("set schedule", SMALL_TOML, ["--set", "dynamics.schedule=fast"], "dynamics.schedule"),
+    ("set angles every", SMALL_TOML, ["--set", "measure.contact_angles_every=0"], "measure.contact_angles_every"),
+    ("missing config file", None, [], "cfg.toml"),
+]
+
+
+def _one_error_line(err: str, key: str) -> None:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("Error: "), err
+    assert key in lines[0], err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("desc,text,args,key", BAD_CLI, ids=[b[0] for b in BAD_CLI])
+def test_bad_config_exit_2_and_nothing_written(tmp_path, run_cli, finished_run, desc, text, args, key):
+    cfg = tmp_path / "cfg.toml"
+    if text is not None:
+        cfg.write_text(text)
+    # 1) output does not exist: no file may appear
+    before = snapshot_dir(tmp_path)
+    code, out, err = run_cli(["run", cfg, "-o", tmp_path / "new.h5", *args])
+    assert code == 2, (out, err)
+    _one_error_line(err, key)
+    assert snapshot_dir(tmp_path) == before
+    # 2) output is an existing run file: it stays byte-for-byte the same
+    existing = tmp_path / "existing.h5"
+    shutil.copy2(finished_run, existing)
+    before = snapshot_dir(tmp_path)
+    code, out, err = run_cli(["run", cfg, "-o", existing, *args])
+    assert code == 2, (out, err)
+    _one_error_line(err, key)
+    assert snapshot_dir(tmp_path) == before
+
+
+def test_resume_with_other_config_names_key(tmp_path, run_cli, finished_run):
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(SMALL_TOML)
+    existing = tmp_path / "existing.h5"
+    shutil.copy2(finished_run, existing)
+    before = snapshot_dir(tmp_path)
+    code, _, err = run_cli(["run", cfg, "-o", existing, "--set", "hole.R=1.5"])
+    assert code == 2
+    _one_error_line(err, "hole.R")
+    assert "differs" in err and "existing.h5" in err
+    assert snapshot_dir(tmp_path) == before
+
+
+@pytest.mark.parametrize("args,key", [
+    (["tradeoff", "{cfg}", "--delta", "abc", "--epsilon", "1e-6"], "--delta"),
+    (["tradeoff", "{cfg}", "--delta", "0.1", "--epsilon", "-1"], "--epsilon"),
+    (["sweep", "{cfg}", "-o", "{dir}/sw", "--seeds", "0"], "--seeds"),
+    (["run", "{cfg}", "--bogus"], "--bogus"),
+    (["info"], "PATH"),
+])
+def test_bad_arguments_exit_2(tmp_path, run_cli, args, key):
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(SMALL_TOML)
+    before = snapshot_dir(tmp_path)
+    argv = [a.format(cfg=cfg, dir=tmp_path) for a in args]
+    code, _, err = run_cli(argv)
+    assert code == 2, err
+    assert key in err and "Traceback" not in err
+    assert snapshot_dir(tmp_path) == before
+
+
+def test_bad_config_real_process(tmp_path):
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(SMALL_TOML)
+    p = granclog_proc("run", cfg, "-o", tmp_path / "x.h5", "--set", "dynamics.delta=-1")
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [p.stderr.strip()]
+    assert p.stderr.startswith("Error: dynamics.delta:")
+    assert not (tmp_path / "x.h5").exists()
+    p = granclog_proc("--debug", "run", cfg, "-o", tmp_path / "x.h5", "--set", "dynamics.delta=-1")
+    assert p.returncode != 0 and "Traceback" in p.stderr
+
+
+@pytest.fixture
+def bad_files(tmp_path, finished_run):
+    from tests.test_store import bad_files as make
+
+    return make(tmp_path)
+
+
+@pytest.mark.parametrize("kind", ["truncated", "random", "foreign", "empty"])
+def test_bad_files_exit_2(tmp_path, run_cli, bad_files, kind):
+    path = bad_files[kind]
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(SMALL_TOML)
+    before = snapshot_dir(tmp_path)
+    for argv in (["info", path], ["run", cfg, "-o", path], ["burnin", path], ["plot", path, "-o", tmp_path / "f"]):
+        code, _, err = run_cli(argv)
+        assert code == 2, (argv, err)
+        _one_error_line(err, str(path))
+    assert snapshot_dir(tmp_path) == before  # no lock file, no tmp, no figures
+
+
+def test_info(run_cli, finished_run):
+    code, out, err = run_cli(["info", finished_run])
+    assert code == 0, err
+    d = load_run(finished_run)
+    rho = d.observables["rho"].mean()
+    assert "stage     done" in out
+    assert "measured  40/40 avalanches" in out
+    assert f"<rho>     {rho:.4f}" in out
+    assert "snapshots 4 at avalanches 10, 20, 30, 40" in out
+    assert "N=150" in out and "R=1.0" in out
+
+
+def test_rerun_finished_does_nothing(tmp_path, run_cli, finished_run):
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(SMALL_TOML)
+    out = tmp_path / "done.h5"
+    shutil.copy2(finished_run, out)
+    before = snapshot_dir(tmp_path)
+    code, _, err = run_cli(["run", cfg, "-o", out])
+    assert code == 0
+    assert "already finished" in err and "nothing to do" in err
+    assert snapshot_dir(tmp_path) == before
+
+
+def test_stage_commands_equal_one_run(tmp_path, run_cli, finished_run):
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(SMALL_TOML)
+    out = tmp_path / "staged.h5"
+    code, _, err = run_cli(["init", cfg, "-o", out, "-q"])
+    assert code == 0, err
+    d = load_run(out)
+    assert d.stage == "burnin" and d.counters["hole_open"] == 0 and d.counters["deposited"] == 150
+    assert d.histograms["angles_initial"].sum() > 0
+    code, _, err = run_cli(["burnin", out, "-q"])
+    assert code == 0, err
+    d = load_run(out)
+    assert d.stage == "measure" and d.n_measured == 0 and len(d.burnin["rho"]) == 6  # opening + 5
+    code, _, err = run_cli(["burnin", out])
+    assert code == 0 and "nothing to do" in err
+    code, _, err = run_cli(["run", cfg, "-o", out, "-q"])
+    assert code == 0, err
+    assert_same_run(load_run(out), load_run(finished_run))
+
+
+def test_run_records_are_sane(finished_run):
+    d = load_run(finished_run)
+    assert d.stage == "done" and d.n_measured == 40
+    np.testing.assert_array_equal(d.observable_steps, np.arange(1, 41))
+    assert (d.observables["rho"] >= 1).all()
+    assert set(np.unique(d.observables["foot"])) <= {0, 1}
+    assert d.burnin["foot"][0] == -1  # the opening flow
+    assert d.snapshots.shape == (4, 150, 2)
+    np.testing.assert_array_equal(d.snapshots[-1], d.positions)
+    assert d.positions.shape == (150, 2) and d.moved_since.dtype == bool
+    assert d.counters["measured_outflow"] == d.observables["rho"].sum()
+    assert d.histograms["angles_samples"] == 8  # 40 avalanches, one sample every 5
+
+
+@pytest.mark.skipif(importlib.util.find_spec("granclog.plot") is None, reason="granclog.plot not written yet")
+def test_plot_command(tmp_path, run_cli, finished_run):
+    code, out, err = run_cli(["plot", finished_run, "-o", tmp_path / "figs"])
+    assert code == 0, err
+    figs = [ln for ln in out.splitlines() if ln.strip()]
+    assert figs and all((tmp_path / "figs").joinpath(f).exists() or __import__("os").path.exists(f) for f in figs)
