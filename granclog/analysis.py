@@ -316,9 +316,15 @@ def _verdict(R: float, p: float, threshold: float = 0.1) -> str:
     return "power law favoured" if R > 0 else "exponential favoured"
 
 
+#: Range searched for the power-law exponent. ``powerlaw`` defaults to
+#: ``[0, 3]``, which silently caps steep tails (such as P(rho) at small R) at 3.
+ALPHA_RANGE = (1.0 + 1e-6, 20.0)
+
+
 def _pl_fit(powerlaw, x, discrete, xmin, xmax):
     return powerlaw.Fit(x, discrete=discrete, xmin=xmin, xmax=xmax,
-                        estimate_discrete=False if discrete else None, verbose=0)
+                        estimate_discrete=False if discrete else None,
+                        parameter_ranges={"alpha": list(ALPHA_RANGE)}, verbose=0)
 
 
 def _xmin_candidates(x, xmin_range, max_candidates, min_tail):
@@ -371,6 +377,8 @@ def fit_tail(samples, discrete: bool = True, xmin=None, xmax=None,
     Returns
     -------
     TailFit
+        With ``alpha`` searched in :data:`ALPHA_RANGE` (not ``powerlaw``'s
+        default ``[0, 3]``).
     """
     import powerlaw  # imported here: it is slow to import
 
@@ -601,6 +609,7 @@ class PeakInfo:
     height: float        # P of that bin (distribution normalised to sum 1)
     fwhm_deg: float      # full width at half height above the baseline; nan if unresolved
     contrast: float      # height / uniform level (bin_deg/360)
+    mass: float          # sum of P over the bins whose centres lie within one bin width
 
 
 @dataclass(frozen=True)
@@ -617,12 +626,22 @@ class AngleSummary:
         return [asdict(pk) for pk in self.peaks]
 
 
-def rebin(counts, factor: int):
-    """Sum groups of ``factor`` adjacent bins (e.g. 1 deg -> 5 deg with 5)."""
+def rebin(counts, factor: int, offset: int = 0):
+    """Sum groups of ``factor`` adjacent bins (e.g. 1 deg -> 5 deg with 5).
+
+    With ``offset`` the groups start ``offset`` bins earlier, periodically:
+    group ``k`` sums bins ``k*factor - offset ... k*factor - offset + factor - 1``
+    (indices modulo the length). For angle histograms in ``[i b, (i+1) b)``
+    bins, ``rebin(c, 5, offset=2)`` gives 5-bin groups ``[5k-2, 5k+3)`` whose
+    centres sit half a fine bin from the multiples of 5: a peak at exactly 60 deg
+    is then not split between two coarse bins.
+    """
     c = np.asarray(counts)
     factor = int(factor)
     if factor < 1 or c.ndim != 1 or c.size % factor:
         raise ValueError(f"cannot rebin {c.size} bins by {factor}")
+    if offset:
+        c = np.roll(c, int(offset))
     return c.reshape(-1, factor).sum(axis=1)
 
 
@@ -657,10 +676,12 @@ def _fwhm_periodic(p, i0, level, bin_deg, max_half_bins):
 
 
 def contact_angle_summary(counts, bin_deg: float, window_deg: float | None = None,
-                          peaks=NOMINAL_PEAKS_DEG) -> AngleSummary:
+                          peaks=NOMINAL_PEAKS_DEG, start_deg: float = 0.0) -> AngleSummary:
     """Peak heights and widths of a contact-angle histogram ``P(phi)``.
 
-    ``counts[i]`` counts the angles in ``[i bin_deg, (i+1) bin_deg)``. The
+    ``counts[i]`` counts the angles in ``[start + i bin_deg, start + (i+1)
+    bin_deg)`` (``start_deg`` is 0 for the engine's histograms; use it for
+    histograms rebinned with an offset, see :func:`rebin`). The
     distribution is normalised to sum 1. For each nominal angle (0, 60, ...,
     300 deg) the peak is the highest bin whose centre lies within
     ``window_deg`` of it (periodically; default ``max(5 deg, 2 bin_deg)``), so
@@ -669,6 +690,10 @@ def contact_angle_summary(counts, bin_deg: float, window_deg: float | None = Non
     baseline (the median of ``P``), searched at most 30 deg to each side; it is
     ``nan`` when the peak does not rise above the baseline or is not resolved.
     ``contrast`` is the height over the uniform level ``bin_deg/360``.
+    ``mass`` sums ``P`` over the bins whose centres lie within one bin width
+    of the nominal angle: contacts at exactly 60 deg fall on a bin edge and are
+    split between the two bins beside it by rounding, which halves the
+    height of the highest bin but not the mass.
     """
     c = np.asarray(counts, dtype=float)
     nb = c.size
@@ -678,7 +703,7 @@ def contact_angle_summary(counts, bin_deg: float, window_deg: float | None = Non
     if tot <= 0:
         raise ValueError("empty contact-angle histogram")
     p = c / tot
-    centres = (np.arange(nb) + 0.5) * bin_deg
+    centres = (start_deg + (np.arange(nb) + 0.5) * bin_deg) % 360.0
     if window_deg is None:
         window_deg = max(5.0, 2.0 * bin_deg)
     baseline = float(np.median(p))
@@ -691,7 +716,8 @@ def contact_angle_summary(counts, bin_deg: float, window_deg: float | None = Non
         h = float(p[i0])
         level = baseline + 0.5 * (h - baseline)
         w = _fwhm_periodic(p, i0, level, bin_deg, max(1, int(round(30.0 / bin_deg))))
-        out.append(PeakInfo(float(a), float(centres[i0]), h, w, h / uniform))
+        mass = float(p[d <= bin_deg * (1 + 1e-9)].sum())
+        out.append(PeakInfo(float(a), float(centres[i0]), h, w, h / uniform, mass))
     return AngleSummary(bin_deg=float(bin_deg), p=p, centres_deg=centres, n_contacts=int(tot),
                         baseline=baseline, uniform=uniform, peaks=tuple(out))
 

@@ -107,6 +107,14 @@ def test_fit_tail_discrete_power_law_fixed_xmin(seed):
     assert f.verdict == "power law favoured"
 
 
+def test_fit_tail_steep_power_law_not_capped():
+    # powerlaw's default alpha range [0, 3] would return 3.0 here
+    k = discrete_power_law(3.6, 30_000, 4)
+    f = an.fit_tail(k, discrete=True, xmin=1)
+    assert abs(f.alpha - 3.6) < 3 * f.alpha_err
+    assert f.alpha > 3.2
+
+
 def test_fit_tail_discrete_power_law_estimated_xmin():
     k = discrete_power_law(2.2, 20_000, 5)
     f = an.fit_tail(k, discrete=True)

@@ -1,0 +1,783 @@
+"""Figures of the paper from granclog run files.
+
+The only module of granclog that imports matplotlib. It draws with the
+object-oriented API on Agg canvases (no pyplot, no GUI backend, no global
+state), and writes every figure as PNG and PDF.
+
+Entry point: :func:`plot_paths` (used by ``granclog plot``). Run files of the
+same physical parameters (all config keys but ``seed``) are combined: their
+avalanche records are concatenated and their histograms summed. A sweep folder
+(``DIR/R=1.25/seed=3.h5``) is searched recursively for ``*.h5`` files.
+
+Figures (each only when the data allow it):
+
+- ``fig1_snapshot_<tag>``: discs to scale, hole marked, never-disturbed grains
+  shaded, surface profile h(x);
+- ``fig2_angles_<tag>``: P(phi), initial against steady state, at the stored bin
+  width and rebinned to 5 deg;
+- ``fig3_displacements``: P(Delta s) on log-log axes for the family of sizes,
+  fitted slopes, and the slope against L^-1/2 with its extrapolation;
+  ``fig3_components``: the same for |Delta x| and |Delta y|;
+- ``fig4_outflow[_<family>]``: P(rho) on log-log axes for the R family, with
+  maximum-likelihood tail fits;
+- ``laws[_<family>]``: <rho> against R/r with the fit exp(alpha (R/r - 1)),
+  sigma(R) against R/r with a straight line, and P(1) against R/r.
+
+All numbers behind the figures go to ``summary.json`` in the figure folder.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import EllipseCollection
+from matplotlib.figure import Figure
+
+from granclog import analysis as an
+
+__all__ = [
+    "RunGroup",
+    "collect_runs",
+    "group_runs",
+    "plot_paths",
+    "plot_runs",
+    "fig_snapshot",
+    "fig_angles",
+    "fig_displacements",
+    "fig_outflow",
+    "fig_laws",
+    "DISP_FIT_DECADES",
+]
+
+#: Default fit window of P(Delta s), in units of epsilon (lower end) and of the
+#: grain diameter (upper end): from 100 epsilon to 0.1 d. Below, the lower
+#: cut-off set by epsilon bends the distribution; above, the upper cut-off of
+#: order one grain diameter.
+DISP_FIT_DECADES = (100.0, 0.1)
+
+#: Displacements below ``DISP_FLOOR * epsilon`` are rounding noise (the engine
+#: makes no move shorter than eta = max(1e-3 epsilon, 1e-12)); they are not
+#: drawn, and their number is reported in summary.json as ``below_floor``.
+DISP_FLOOR = 1e-3
+
+_MARKERS = "osD^v<>ph*"
+_COLORS = ["#1b4f9c", "#d1495b", "#2e8540", "#edae49", "#6a4c93", "#00798c", "#8c564b", "#444444"]
+
+
+# ---------------------------------------------------------------- data
+
+def _cfg(run, *keys, default=None):
+    d = run.config
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            return default
+        d = d[k]
+    return d
+
+
+def _hist(run, name):
+    h = getattr(run, "histograms", None) or {}
+    v = h.get(name)
+    return None if v is None else np.asarray(v)
+
+
+def _obs(run, name, burnin=False):
+    src = (getattr(run, "burnin", None) if burnin else getattr(run, "observables", None)) or {}
+    v = src.get(name)
+    return np.zeros(0) if v is None else np.asarray(v)
+
+
+def _freeze(x):
+    if isinstance(x, dict):
+        return tuple(sorted((k, _freeze(v)) for k, v in x.items()))
+    if isinstance(x, (list, tuple)):
+        return tuple(_freeze(v) for v in x)
+    return x
+
+
+@dataclass
+class RunGroup:
+    """Runs of one set of physical parameters (they differ only in the seed)."""
+
+    runs: list
+    key: tuple = field(repr=False)
+
+    @property
+    def first(self):
+        return self.runs[0]
+
+    def cfg(self, *keys, default=None):
+        return _cfg(self.first, *keys, default=default)
+
+    @property
+    def N(self):
+        return int(self.cfg("grains", "N", default=len(self.first.positions)))
+
+    @property
+    def Lx(self):
+        return float(self.cfg("bin", "Lx"))
+
+    @property
+    def R(self):
+        return float(self.cfg("hole", "R"))
+
+    @property
+    def r(self):
+        return float(self.cfg("grains", "radius"))
+
+    @property
+    def epsilon(self):
+        return float(self.cfg("dynamics", "epsilon", default=1e-6))
+
+    @property
+    def tag(self):
+        return f"N{self.N}_Lx{self.Lx:g}_R{self.R:g}"
+
+    @property
+    def family_tag(self):
+        return f"N{self.N}_Lx{self.Lx:g}"
+
+    def rho(self):
+        parts = [_obs(r, "rho") for r in self.runs]
+        return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
+
+    def rho_per_run(self):
+        return [_obs(r, "rho").astype(np.int64) for r in self.runs]
+
+    def hist_sum(self, name):
+        arrs = [_hist(r, name) for r in self.runs]
+        arrs = [a for a in arrs if a is not None]
+        if not arrs:
+            return None
+        if any(a.shape != arrs[0].shape for a in arrs):
+            raise ValueError(f"histogram {name!r} differs in shape between seeds of {self.tag}")
+        return np.sum(arrs, axis=0)
+
+    def disp_edges(self):
+        for r in self.runs:
+            e = _hist(r, "disp_edges")
+            if e is not None:
+                return e
+        return None
+
+    @property
+    def n_avalanches(self):
+        return int(sum(len(_obs(r, "rho")) for r in self.runs))
+
+
+_PHYSICS_KEYS = {"bin": None, "grains": None, "hole": None,
+                 "dynamics": ("delta", "epsilon"),
+                 "protocol": ("burnin_avalanches", "burnin_outflow")}
+
+
+def _physics_key(run):
+    """The config keys that set the physics and the steady state: not the seed,
+    the scheduler (exact either way), the run length or output options."""
+    keep = {}
+    for sect, names in _PHYSICS_KEYS.items():
+        d = run.config.get(sect)
+        if not isinstance(d, dict):
+            continue
+        keep[sect] = dict(d) if names is None else {k: d[k] for k in names if k in d}
+    return _freeze(keep)
+
+
+def group_runs(runs) -> list[RunGroup]:
+    """Group runs that differ only in the seed (and in output/measure options)."""
+    groups: dict = {}
+    for r in runs:
+        groups.setdefault(_physics_key(r), []).append(r)
+    out = [RunGroup(v, k) for k, v in groups.items()]
+    out.sort(key=lambda g: (g.N, g.Lx, g.R))
+    return out
+
+
+def collect_runs(paths, loader=None) -> list:
+    """Load every run file in ``paths`` (files, or folders searched for ``*.h5``)."""
+    if loader is None:
+        from granclog.store import load_run as loader
+    files: list[tuple[Path, bool]] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            files.extend((f, True) for f in sorted(p.rglob("*.h5")))
+        else:
+            files.append((p, False))
+    seen, runs = set(), []
+    for f, in_folder in files:
+        rp = f.resolve()
+        if rp in seen:
+            continue
+        seen.add(rp)
+        try:
+            runs.append(loader(f))
+        except Exception as exc:  # noqa: BLE001
+            if not in_folder:
+                raise
+            # a file of a folder that is being written or is damaged: say so, go on
+            warnings.warn(f"skipping {f}: {exc}", stacklevel=2)
+    return runs
+
+
+# ---------------------------------------------------------------- output
+
+def _new_fig(w, h):
+    fig = Figure(figsize=(w, h), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, figdir: Path, name: str) -> list[Path]:
+    figdir.mkdir(parents=True, exist_ok=True)
+    out = []
+    for ext in ("png", "pdf"):
+        p = figdir / f"{name}.{ext}"
+        fig.savefig(p, dpi=150 if ext == "png" else None)
+        out.append(p)
+    return out
+
+
+def _fmt(v, e, digits=2):
+    if e is None or not np.isfinite(e) or e <= 0:
+        return f"{v:.{digits}f}"
+    d = max(0, -int(math.floor(math.log10(e))) + 1)
+    d = min(d, 6)
+    return f"{v:.{d}f} ± {e:.{d}f}"
+
+
+# ---------------------------------------------------------------- fig 1
+
+def fig_snapshot(run, figdir: Path, name: str | None = None, profile: bool = True) -> list[Path]:
+    """Fig. 1: the discs to scale, the hole marked, never-disturbed grains shaded."""
+    pos = np.asarray(run.positions, dtype=float)
+    if pos.ndim != 2 or pos.shape[0] == 0:
+        return []
+    r = float(_cfg(run, "grains", "radius"))
+    Lx = float(_cfg(run, "bin", "Lx"))
+    R = float(_cfg(run, "hole", "R"))
+    edge = _cfg(run, "hole", "edge", default="corner")
+    xc = Lx / 2
+    stage = getattr(run, "stage", "")
+    moved = np.asarray(getattr(run, "moved_since", np.ones(len(pos), bool)), dtype=bool)
+    measured = stage in ("measure", "done") and len(_obs(run, "rho")) > 0
+    top = float(pos[:, 1].max() + r) if len(pos) else 1.0
+    ymax = top + 2 * r
+    w = 6.0
+    h = min(max(w * ymax / Lx * 0.92 + 0.8, 3.0), 11.0)
+    fig = _new_fig(w, h)
+    ax = fig.add_subplot()
+    # periodic images of grains cut by the x boundaries
+    xs, ys, idx = [pos[:, 0]], [pos[:, 1]], [np.arange(len(pos))]
+    lo = pos[:, 0] < r
+    hi = pos[:, 0] > Lx - r
+    xs += [pos[lo, 0] + Lx, pos[hi, 0] - Lx]
+    ys += [pos[lo, 1], pos[hi, 1]]
+    idx += [np.flatnonzero(lo), np.flatnonzero(hi)]
+    X, Y, I = np.concatenate(xs), np.concatenate(ys), np.concatenate(idx)
+    if measured:
+        colors = np.where(moved[I], "#e9c46a", "#264653")
+    else:
+        colors = np.full(len(I), "#e9c46a")
+    d = 2 * r
+    coll = EllipseCollection(np.full(len(I), d), np.full(len(I), d), np.zeros(len(I)),
+                             units="xy", offsets=np.column_stack([X, Y]),
+                             offset_transform=ax.transData, facecolors=colors,
+                             edgecolors="k", linewidths=0.25)
+    ax.add_collection(coll)
+    # floor and hole
+    ax.plot([0, xc - R], [0, 0], color="k", lw=2, solid_capstyle="butt")
+    ax.plot([xc + R, Lx], [0, 0], color="k", lw=2, solid_capstyle="butt")
+    if edge == "line":
+        ax.plot([xc - R, xc + R], [0, 0], color="#d62828", lw=3, ls=":", label=f"hole (2R = {2 * R:g}, line)")
+    else:
+        ax.plot([xc - R, xc + R], [0, 0], color="#d62828", lw=3, solid_capstyle="butt",
+                label=f"hole (2R = {2 * R:g})")
+        ax.plot([xc - R, xc + R], [0, 0], "o", color="#d62828", ms=3)
+    if profile:
+        try:
+            from granclog.observables import surface_profile
+            hx, hh = surface_profile(pos, Lx, r)
+            ax.step(hx, hh, where="mid", color="#2a9d8f", lw=1.0, label="surface h(x)")
+        except Exception:  # noqa: BLE001 - the profile is optional decoration
+            pass
+    if measured:
+        from matplotlib.patches import Patch
+        n_still = int((~moved).sum())
+        handles = [Patch(fc="#264653", ec="k", lw=0.3, label=f"never moved ({n_still})"),
+                   Patch(fc="#e9c46a", ec="k", lw=0.3, label="moved since measuring")]
+        h0, _ = ax.get_legend_handles_labels()
+        ax.legend(handles=handles + h0, loc="upper center", fontsize=7, framealpha=0.9)
+    else:
+        ax.legend(loc="upper center", fontsize=7, framealpha=0.9)
+    ax.set_xlim(0, Lx)
+    ax.set_ylim(-1.0, ymax)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    n_aval = len(_obs(run, "rho"))
+    ax.set_title(f"N = {len(pos)}, $L_x$ = {Lx:g}, R = {R:g}, r = {r:.4g}; "
+                 f"{n_aval} avalanches measured ({stage})", fontsize=8)
+    name = name or f"fig1_snapshot_N{len(pos)}_Lx{Lx:g}_R{R:g}"
+    return _save(fig, figdir, name)
+
+
+# ---------------------------------------------------------------- fig 2
+
+def _angle_panel(ax, p_init, p_steady, bin_deg, start_deg=0.0):
+    n = len(p_steady if p_steady is not None else p_init)
+    c = (start_deg + (np.arange(n) + 0.5) * bin_deg) % 360.0
+    o = np.argsort(c)
+    if p_init is not None:
+        ax.plot(c[o], p_init[o], "o", ms=2.2 if bin_deg < 3 else 3.5, color="k", label="initial (BDRM)")
+    if p_steady is not None:
+        ax.plot(c[o], p_steady[o], "o", ms=3.0 if bin_deg < 3 else 4.5, mfc="none", mec="#d1495b",
+                mew=0.8, label="steady state")
+    ax.axhline(bin_deg / 360.0, color="0.5", lw=0.7, ls=":", label="uniform")
+    ax.set_xlim(0, 360)
+    ax.set_xticks(np.arange(0, 361, 60))
+    ax.set_xlabel(r"$\phi$ (degrees)")
+    ax.set_ylabel(r"$P(\phi)$")
+    if start_deg:
+        ax.set_title(f"{bin_deg:g}° bins starting at {start_deg:g}° (peaks at 60° not split)", fontsize=9)
+    else:
+        ax.set_title(f"{bin_deg:g}° bins", fontsize=9)
+    ymax = max(np.max(p_init) if p_init is not None else 0, np.max(p_steady) if p_steady is not None else 0)
+    ax.set_ylim(0, max(0.03 if bin_deg <= 1.0 else 0.0, 1.08 * ymax))
+
+
+def fig_angles(group: RunGroup, figdir: Path, summary: dict | None = None) -> list[Path]:
+    """Fig. 2: P(phi) of the initial deposit and of the steady state."""
+    init = group.hist_sum("angles_initial")
+    steady = group.hist_sum("angles")
+    samples = group.hist_sum("angles_samples")
+    if steady is not None and (samples is not None and int(np.sum(samples)) == 0 or steady.sum() == 0):
+        steady = None
+    if init is not None and init.sum() == 0:
+        init = None
+    if init is None and steady is None:
+        return []
+    nb = len(init if init is not None else steady)
+    bin_deg = float(group.cfg("measure", "angle_bin_deg", default=360.0 / nb))
+    if abs(nb * bin_deg - 360) > 1e-6:
+        bin_deg = 360.0 / nb
+    panels = [(1, bin_deg, 0)]
+    factor = int(round(5.0 / bin_deg))
+    if factor > 1 and abs(factor * bin_deg - 5.0) < 1e-9 and nb % factor == 0:
+        # groups centred (to half a fine bin) on the multiples of 5 deg
+        panels.append((factor, 5.0, factor // 2))
+    fig = _new_fig(5.0 * len(panels), 3.6)
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    summ = {}
+    for ax, (fac, bd, off) in zip(axes, panels):
+        start = -off * bin_deg
+        pi = an.rebin(init, fac, offset=off) if init is not None else None
+        ps = an.rebin(steady, fac, offset=off) if steady is not None else None
+        pi = pi / pi.sum() if pi is not None else None
+        ps = ps / ps.sum() if ps is not None else None
+        _angle_panel(ax, pi, ps, bd, start)
+        entry = {"bin_start_deg": start}
+        for lab, cnt in (("initial", pi), ("steady", ps)):
+            if cnt is not None:
+                s = an.contact_angle_summary(cnt, bd, start_deg=start)
+                entry[lab] = {"baseline": s.baseline, "uniform": s.uniform, "peaks": s.table()}
+        if pi is not None and ps is not None:
+            entry["l1_initial_vs_steady"] = an.l1_distance(pi, ps)
+        summ[f"{bd:g}deg"] = entry
+    axes[0].legend(fontsize=7, loc="upper right")
+    n_s = int(np.sum(samples)) if samples is not None else 0
+    fig.suptitle(f"contact angles: N = {group.N}, $L_x$ = {group.Lx:g}, R = {group.R:g}; "
+                 f"steady state averaged over {n_s} configurations, {len(group.runs)} run(s)",
+                 fontsize=8)
+    if summary is not None:
+        summary.setdefault("angles", {})[group.tag] = summ
+    return _save(fig, figdir, f"fig2_angles_{group.tag}")
+
+
+# ---------------------------------------------------------------- fig 3
+
+def _disp_density(group: RunGroup, name: str, zero_index: int):
+    edges = group.disp_edges()
+    counts = group.hist_sum(name)
+    if edges is None or counts is None or counts.sum() == 0:
+        return None
+    zeros = group.hist_sum("disp_zero")
+    nz = int(zeros[zero_index]) if zeros is not None and len(zeros) > zero_index else 0
+    c, d, n = an.density_from_histogram(edges, counts, total=counts.sum() + nz)
+    keep = c >= DISP_FLOOR * group.epsilon
+    return c[keep], d[keep], n[keep], nz, int(n[~keep].sum())
+
+
+def _disp_fit_range(group: RunGroup, disp_range):
+    if disp_range is not None:
+        return disp_range
+    return (DISP_FIT_DECADES[0] * group.epsilon, DISP_FIT_DECADES[1] * 2 * group.r)
+
+
+def _slope_with_seed_scatter(group, name, zi, xr, base_fit):
+    """Error of the slope: the least-squares error of the pooled fit (from the
+    scatter of the bins about the line, so it includes curvature; Poisson
+    weights would ignore that displacements within an avalanche are
+    correlated), or the standard error of the per-seed slopes when there are
+    at least three seeds, whichever is larger."""
+    err = base_fit.slope_err
+    if len(group.runs) >= 3:
+        slopes = []
+        for r in group.runs:
+            sub = RunGroup([r], group.key)
+            dd = _disp_density(sub, name, zi)
+            if dd is None:
+                continue
+            try:
+                slopes.append(an.fit_loglog_slope(dd[0], dd[1], xr).slope)
+            except ValueError:
+                continue
+        if len(slopes) >= 3:
+            err = max(err, float(np.std(slopes, ddof=1) / math.sqrt(len(slopes))))
+    return err
+
+
+def fig_displacements(groups, figdir: Path, summary: dict | None = None,
+                      disp_range=None, power: float = -0.5) -> list[Path]:
+    """Fig. 3: P(Delta s) for the family of sizes, slopes, and their L^power extrapolation."""
+    fam = [(g, _disp_density(g, "disp_s", 0)) for g in groups]
+    fam = [(g, dd) for g, dd in fam if dd is not None]
+    if not fam:
+        return []
+    fam.sort(key=lambda t: (t[0].Lx, t[0].N))
+    written: list[Path] = []
+    summ = {}
+    fig = _new_fig(9.0, 4.0)
+    ax, ax2 = fig.subplots(1, 2, width_ratios=[1.6, 1.0])
+    Ls, slopes, errs = [], [], []
+    for i, (g, (c, d, n, nz, nfloor)) in enumerate(fam):
+        col, mk = _COLORS[i % len(_COLORS)], _MARKERS[i % len(_MARKERS)]
+        m = n > 0
+        xr = _disp_fit_range(g, disp_range)
+        lab = f"N = {g.N}, $L_x$ = {g.Lx:g}"
+        entry = {"N": g.N, "Lx": g.Lx, "R": g.R, "runs": len(g.runs), "avalanches": g.n_avalanches,
+                 "displacements": int(n.sum()), "zeros": nz, "below_floor": nfloor,
+                 "fit_range": list(xr)}
+        try:
+            f = an.fit_loglog_slope(c, d, xr)
+            err = _slope_with_seed_scatter(g, "disp_s", 0, xr, f)
+            lab += f": slope {_fmt(f.slope, err)}"
+            xx = np.geomspace(*xr, 20)
+            ax.plot(xx, 10 ** f(np.log10(xx)), "-", color="k", lw=2.2, zorder=4)
+            ax.plot(xx, 10 ** f(np.log10(xx)), "-", color=col, lw=1.2, zorder=5)
+            Ls.append(g.Lx)
+            slopes.append(-f.slope)
+            errs.append(err)
+            entry.update(slope=f.slope, slope_err=err, chi2=f.chi2, dof=f.dof)
+        except ValueError:
+            pass
+        ax.plot(c[m], d[m], mk, ms=3, color=col, mfc="none", mew=0.8, label=lab)
+        summ[g.tag] = entry
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"$\Delta s$")
+    ax.set_ylabel(r"$P(\Delta s)$")
+    ax.legend(fontsize=7, loc="lower left")
+    xr0 = _disp_fit_range(fam[0][0], disp_range)
+    ax.set_title(f"R = {fam[0][0].R:g}, r = {fam[0][0].r:.4g}; lines: least squares over "
+                 f"{xr0[0]:.0e} ≤ Δs ≤ {xr0[1]:.2g}", fontsize=8)
+    ax2.set_xlabel(rf"$L_x^{{{power:g}}}$")
+    ax2.set_ylabel(r"$-$slope of $P(\Delta s)$")
+    if len(Ls) >= 1:
+        Lp = np.asarray(Ls) ** power
+        ax2.errorbar(Lp, slopes, yerr=errs, fmt="o", color="k", ms=4, capsize=2, label="measured")
+        for L, x, y in zip(Ls, Lp, slopes):
+            ax2.annotate(f"{L:g}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    ext = None
+    if len(Ls) >= 2:
+        try:
+            ext = an.extrapolate_finite_size(Ls, slopes, errs if all(e > 0 and np.isfinite(e) for e in errs)
+                                             else None, power=power)
+        except ValueError:
+            ext = None
+    if ext is not None:
+        xx = np.linspace(0, max(np.asarray(Ls) ** power) * 1.1, 50)
+        ax2.plot(xx, ext.fit(xx), "-", color="#d1495b", lw=1)
+        ax2.errorbar([0], [ext.value], yerr=[ext.value_err] if np.isfinite(ext.value_err) else None,
+                     fmt="s", color="#d1495b", ms=5, capsize=3,
+                     label=rf"$L\to\infty$: {_fmt(ext.value, ext.value_err)}")
+        summ["extrapolation"] = {"power": power, "value": ext.value, "value_err": ext.value_err,
+                                 "slope": ext.fit.slope, "slope_err": ext.fit.slope_err,
+                                 "chi2": ext.fit.chi2, "dof": ext.fit.dof}
+    ax2.axhline(0.97, color="0.4", lw=0.8, ls="--", label="paper: 0.97 ± 0.05")
+    ax2.axhspan(0.92, 1.02, color="0.85", zorder=0)
+    ax2.set_xlim(left=-0.01)
+    ax2.legend(fontsize=7, loc="best")
+    ax2.set_title("finite-size extrapolation", fontsize=8)
+    written += _save(fig, figdir, "fig3_displacements")
+
+    # components |dx|, |dy|
+    comp = [(g, _disp_density(g, "disp_x", 1), _disp_density(g, "disp_y", 2)) for g, _ in fam]
+    comp = [t for t in comp if t[1] is not None or t[2] is not None]
+    if comp:
+        fig = _new_fig(9.0, 3.8)
+        axes = fig.subplots(1, 2, sharey=True)
+        for j, (lab, sym) in enumerate((("x", r"|\Delta x|"), ("y", r"|\Delta y|"))):
+            a = axes[j]
+            for i, t in enumerate(comp):
+                g, dd = t[0], t[1 + j]
+                if dd is None:
+                    continue
+                c, d, n = dd[:3]
+                col, mk = _COLORS[i % len(_COLORS)], _MARKERS[i % len(_MARKERS)]
+                xr = _disp_fit_range(g, disp_range)
+                txt = f"N = {g.N}"
+                try:
+                    f = an.fit_loglog_slope(c, d, xr)
+                    txt += f": slope {_fmt(f.slope, f.slope_err)}"
+                    summ[g.tag][f"slope_{lab}"] = f.slope
+                    summ[g.tag][f"slope_{lab}_err"] = f.slope_err
+                except ValueError:
+                    pass
+                a.plot(c[n > 0], d[n > 0], mk, ms=3, color=col, mfc="none", mew=0.8, label=txt)
+            a.set_xscale("log")
+            a.set_yscale("log")
+            a.set_xlabel(f"${sym}$")
+            a.set_ylabel(f"$P({sym})$")
+            a.legend(fontsize=7, loc="lower left")
+        written += _save(fig, figdir, "fig3_components")
+    if summary is not None:
+        summary["displacements"] = summ
+    return written
+
+
+# ---------------------------------------------------------------- fig 4 and laws
+
+def _families(groups):
+    fams: dict = {}
+    for g in groups:
+        rho = g.rho()
+        if len(rho) == 0 or rho.max() <= 1:   # R < r: only the deleted grain leaves
+            continue
+        fams.setdefault((g.N, g.Lx, g.r, g.cfg("hole", "edge")), []).append(g)
+    return [sorted(v, key=lambda g: g.R) for _, v in sorted(fams.items(), key=lambda kv: kv[0][:2])]
+
+
+def _tail_fit(rho, min_n=50):
+    if len(rho) < min_n or len(np.unique(rho)) < 3:
+        return None
+    try:
+        return an.fit_tail(rho, discrete=True)
+    except ValueError:
+        return None
+
+
+def fig_outflow(groups, figdir: Path, summary: dict | None = None, fits: dict | None = None) -> list[Path]:
+    """Fig. 4: P(rho) on log-log axes for each R family, with tail fits."""
+    written = []
+    fams = _families(groups)
+    for fam in fams:
+        fig = _new_fig(6.4, 4.6)
+        ax = fig.add_subplot()
+        summ = {}
+        dmin, dmax = np.inf, 0.0
+        for i, g in enumerate(fam):
+            rho = g.rho()
+            col, mk = _COLORS[i % len(_COLORS)], _MARKERS[i % len(_MARKERS)]
+            c, d, n = an.log_binned_density(rho, bins_per_decade=10, discrete=True)
+            m = n > 0
+            dmin, dmax = min(dmin, d[m].min()), max(dmax, d[m].max())
+            f = _tail_fit(rho)
+            if fits is not None:
+                fits[g.tag] = f
+            lab = f"R = {g.R:g} (R/r = {g.R / g.r:.2f})"
+            entry = {"R": g.R, "R_over_r": g.R / g.r, "avalanches": int(len(rho)), "runs": len(g.runs),
+                     "P1": float(np.mean(rho == 1)), "mean": float(np.mean(rho))}
+            if f is not None:
+                lab += rf": $\sigma$ = {_fmt(f.alpha, f.alpha_err)}"
+                entry["tail"] = f.as_dict()
+                # fitted laws, scaled to the fraction of samples in the tail
+                frac = f.n_tail / len(rho)
+                k = np.unique(np.round(np.geomspace(f.xmin, max(rho.max(), f.xmin + 1), 40)))
+                from scipy.special import zeta
+                pl = frac * k ** (-f.alpha) / zeta(f.alpha, f.xmin)
+                ax.plot(k, pl, "-", color=col, lw=1.0)
+                q = math.exp(-f.lam)
+                geo = frac * (1 - q) * q ** (k - f.xmin)
+                ax.plot(k, geo, ":", color=col, lw=1.0)
+            ax.plot(c[m], d[m], mk, ms=3.5, color=col, mfc="none", mew=0.9, label=lab)
+            summ[g.tag] = entry
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        if dmin < np.inf:
+            ax.set_ylim(0.2 * dmin, 2.0 * dmax)
+        ax.set_xlabel(r"$\rho$")
+        ax.set_ylabel(r"$P(\rho)$")
+        g0 = fam[0]
+        ax.set_title(f"N = {g0.N}, $L_x$ = {g0.Lx:g}, r = {g0.r:.4g}; solid: power law above "
+                     r"$\rho_{min}$, dotted: geometric", fontsize=8)
+        ax.legend(fontsize=7, loc="lower left")
+        name = "fig4_outflow" if len(fams) == 1 else f"fig4_outflow_{g0.family_tag}"
+        written += _save(fig, figdir, name)
+        if summary is not None:
+            summary.setdefault("outflow", {}).update(summ)
+    return written
+
+
+def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | None = None,
+             n_boot: int = 1000) -> list[Path]:
+    """<rho> vs R/r with exp(alpha (R/r-1)), sigma vs R/r with a line, P(1) vs R/r."""
+    written = []
+    fams = [f for f in _families(groups) if len({g.R for g in f}) >= 2]
+    for fam in fams:
+        x, mean, lo, hi, err, p1, p1e = [], [], [], [], [], [], []
+        xs, sig, sige = [], [], []
+        for g in fam:
+            rho = g.rho()
+            if len(rho) < 2:
+                continue
+            # block bootstrap inside each run (avalanches of one run are correlated),
+            # runs are independent: pool the per-run resampled means by their weights
+            s = an.outflow_stats(rho, n_boot=n_boot, block="auto") if len(g.runs) == 1 else \
+                _pooled_outflow(g, n_boot)
+            x.append(g.R / g.r)
+            mean.append(s.mean)
+            lo.append(s.mean_lo)
+            hi.append(s.mean_hi)
+            err.append(s.mean_err)
+            p1.append(s.p1)
+            p1e.append(s.p1_err)
+            f = fits.get(g.tag) if fits is not None and g.tag in fits else _tail_fit(rho)
+            if f is not None:
+                xs.append(g.R / g.r)
+                sig.append(f.alpha)
+                sige.append(f.alpha_err)
+        if len(x) < 2:
+            continue
+        x, mean, lo, hi, err = map(np.asarray, (x, mean, lo, hi, err))
+        fig = _new_fig(11.0, 3.6)
+        a1, a2, a3 = fig.subplots(1, 3)
+        a1.errorbar(x, mean, yerr=[mean - lo, hi - mean], fmt="o", color="k", ms=4, capsize=2,
+                    label="measured (95% CI)")
+        entry = {"R_over_r": x.tolist(), "mean_rho": mean.tolist(), "ci_lo": lo.tolist(),
+                 "ci_hi": hi.tolist(), "P1": p1, "P1_err": p1e,
+                 "sigma_R_over_r": xs, "sigma": sig, "sigma_err": sige}
+        try:
+            ef = an.fit_mean_outflow(x, mean, np.where(err > 0, err, np.max(err[err > 0], initial=1.0)))
+            xx = np.linspace(min(1.0, x.min()), x.max() * 1.03, 100)
+            a1.plot(xx, ef(xx), "-", color="#d1495b",
+                    label=rf"$A\,e^{{\alpha(R/r-1)}}$, $\alpha$ = {_fmt(ef.alpha, ef.alpha_err)}")
+            entry["exp_fit"] = {"alpha": ef.alpha, "alpha_err": ef.alpha_err, "A": ef.A,
+                                "A_err": ef.A_err, "chi2": ef.chi2, "dof": ef.dof}
+        except (ValueError, RuntimeError):
+            pass
+        a1.set_yscale("log")
+        a1.set_xlabel(r"$R/r$")
+        a1.set_ylabel(r"$\langle\rho\rangle$")
+        a1.legend(fontsize=7, loc="upper left")
+        a1.set_title(r"paper: $\alpha$ = 0.7", fontsize=8)
+        if xs:
+            a2.errorbar(xs, sig, yerr=sige, fmt="o", color="k", ms=4, capsize=2, label="ML tail fit")
+            if len(xs) >= 2:
+                try:
+                    lf = an.fit_linear(xs, sig, sige)
+                    xx = np.linspace(min(xs) * 0.97, max(xs) * 1.03, 10)
+                    a2.plot(xx, lf(xx), "-", color="#d1495b",
+                            label=rf"$k$ = {_fmt(lf.slope, lf.slope_err)}, "
+                                  rf"$\sigma_0$ = {_fmt(lf.intercept, lf.intercept_err)}")
+                    entry["sigma_fit"] = {"k": lf.slope, "k_err": lf.slope_err, "intercept": lf.intercept,
+                                          "intercept_err": lf.intercept_err, "chi2": lf.chi2, "dof": lf.dof}
+                except ValueError:
+                    pass
+            a2.legend(fontsize=7, loc="best")
+        a2.set_xlabel(r"$R/r$")
+        a2.set_ylabel(r"$\sigma$")
+        a2.set_title(r"$P(\rho)\sim\rho^{-\sigma}$; paper: $\sigma = k\,R/r$, $k$ = 1.6", fontsize=8)
+        a3.errorbar(x, p1, yerr=p1e, fmt="o", color="k", ms=4, capsize=2)
+        a3.set_xlabel(r"$R/r$")
+        a3.set_ylabel(r"$P(1)$")
+        a3.set_title("paper: P(1) decreases with R", fontsize=8)
+        name = "laws" if len(fams) == 1 else f"laws_{fam[0].family_tag}"
+        written += _save(fig, figdir, name)
+        if summary is not None:
+            summary.setdefault("laws", {})[fam[0].family_tag] = entry
+    return written
+
+
+def _pooled_outflow(group: RunGroup, n_boot: int):
+    """Mean outflow of several independent runs: block bootstrap within each run,
+    runs resampled jointly (the pooled mean weighs each run by its length)."""
+    per = [r for r in group.rho_per_run() if len(r) >= 2]
+    rho = np.concatenate(per) if per else group.rho()
+    if len(per) <= 1:
+        return an.outflow_stats(rho, n_boot=n_boot, block="auto")
+    rng_seed = 0
+    boots = []
+    ns = np.array([len(r) for r in per], dtype=float)
+    for j, r in enumerate(per):
+        block = int(math.ceil(len(r) ** (1 / 3)))
+        dist = an._block_bootstrap_distribution(r.astype(float), np.mean, n_boot, block,
+                                                np.random.default_rng(rng_seed + j))
+        boots.append(dist)
+    pooled = (np.array(boots) * ns[:, None]).sum(axis=0) / ns.sum()
+    lo, hi = np.quantile(pooled, [0.025, 0.975])
+    p1 = float(np.mean(rho == 1))
+    return an.OutflowStats(n=int(len(rho)), mean=float(np.mean(rho)), mean_lo=float(lo), mean_hi=float(hi),
+                           mean_err=float((hi - lo) / (2 * 1.959963984540054)), p1=p1,
+                           p1_err=math.sqrt(p1 * (1 - p1) / len(rho)))
+
+
+# ---------------------------------------------------------------- driver
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating, float)):
+        v = float(o)
+        return v if math.isfinite(v) else None
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    if isinstance(o, (np.bool_,)):
+        return bool(o)
+    return o
+
+
+def plot_runs(runs, figdir: Path) -> list[Path]:
+    """Draw every figure the runs allow into ``figdir``; return the files written."""
+    figdir = Path(figdir)
+    groups = group_runs(runs)
+    written: list[Path] = []
+    summary: dict = {"groups": {g.tag: {"runs": [str(getattr(r, "path", "")) for r in g.runs],
+                                        "avalanches": g.n_avalanches} for g in groups}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for g in groups:
+            written += fig_snapshot(g.first, figdir, name=f"fig1_snapshot_{g.tag}")
+            written += fig_angles(g, figdir, summary)
+        written += fig_displacements(groups, figdir, summary)
+        fits: dict = {}
+        written += fig_outflow(groups, figdir, summary, fits)
+        written += fig_laws(groups, figdir, summary, fits)
+    if written:
+        figdir.mkdir(parents=True, exist_ok=True)
+        sp = figdir / "summary.json"
+        sp.write_text(json.dumps(_jsonable(summary), indent=1))
+        written.append(sp)
+    return written
+
+
+def plot_paths(paths, figdir: Path, loader=None) -> list[Path]:
+    """Draw every figure the data in ``paths`` allow; return the files written.
+
+    Each path is a run file or a folder searched recursively for ``*.h5`` run
+    files (e.g. a sweep folder ``DIR/R=1.25/seed=3.h5``). Runs that differ only
+    in the seed are combined. ``loader`` (default :func:`granclog.store.load_run`)
+    reads one file.
+    """
+    runs = collect_runs(paths, loader)
+    if not runs:
+        return []
+    return plot_runs(runs, Path(figdir))
