@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import fcntl
 import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,7 +48,7 @@ SCHEMA_VERSION = 1
 CREATOR = "granclog"
 STAGES = ("init", "burnin", "measure", "done")
 RECORD_FIELDS = ("rho", "duration", "moves", "moved_grains", "foot", "truncated")
-_OBS_CHUNK = 4096
+_OBS_CHUNK = 1024
 
 
 class RunLockedError(GranclogError):
@@ -269,14 +268,19 @@ def write_checkpoint(
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     N = int(cfg.grains.N)
-    if path.exists():
-        shutil.copyfile(path, tmp)
-        mode = "r+"
-    else:
-        mode = "w"
+    old = h5py.File(path, "r") if path.exists() else None
     try:
-        with h5py.File(tmp, mode) as f:
-            if mode == "w":
+        with h5py.File(tmp, "w") as f:
+            if old is not None:
+                # object-level copy (not a byte copy): the new file is compact, so
+                # repeated checkpoints never accumulate freed space
+                for k, v in old.attrs.items():
+                    f.attrs[k] = v
+                for name in old:
+                    old.copy(old[name], f, name=name)
+                old.close()
+                old = None
+            else:
                 _create_layout(f, cfg, N)
             pos = f["particles/grains/position"]
             if pending.snapshots:
@@ -293,33 +297,53 @@ def write_checkpoint(
                 for name in RECORD_FIELDS:
                     _append(f[f"{group}/{name}/value"], np.array(recs[name], np.int64))
                     _append(f[f"{group}/{name}/step"], np.array(steps, np.int64))
-            gg = f["granclog"]
-            if "state" in gg:
-                del gg["state"]
-            st = gg.create_group("state")
-            st.attrs["stage"] = stage
-            cg = st.create_group("counters")
-            for k, v in counters.items():
-                cg.attrs[k] = v
-            eg = st.create_group("engine")
-            for k, v in engine_state.items():
-                eg.create_dataset(k, data=np.asarray(v))
-            st.create_dataset("positions", data=np.asarray(positions, dtype=np.float64))
-            st.create_dataset("moved_since", data=np.asarray(moved_since, dtype=bool))
-            hg = st.create_group("histograms")
-            for k, v in histograms.items():
-                hg.create_dataset(k, data=np.asarray(v))
+            _write_state(f["granclog"], stage, counters, engine_state, positions, moved_since, histograms)
             f.flush()
         _fsync_path(tmp)
         os.replace(tmp, path)
         _fsync_dir(path)
     except BaseException:
+        if old is not None:
+            old.close()
         try:
             tmp.unlink()
         except OSError:
             pass
         raise
     pending.__init__()
+
+
+def _put(g, name: str, value) -> None:
+    """Overwrite dataset ``name`` in place when shape and dtype allow, else recreate it."""
+    value = np.asarray(value)
+    ds = g.get(name)
+    if ds is not None and ds.shape == value.shape and ds.dtype == value.dtype:
+        if value.size:
+            ds[...] = value
+        return
+    if ds is not None:
+        del g[name]
+    g.create_dataset(name, data=value)
+
+
+def _write_state(gg, stage, counters, engine_state, positions, moved_since, histograms) -> None:
+    st = gg.require_group("state")
+    st.attrs["stage"] = stage
+    cg = st.require_group("counters")
+    for k in list(cg.attrs):
+        if k not in counters:
+            del cg.attrs[k]
+    for k, v in counters.items():
+        cg.attrs[k] = v
+    for sub, arrays in (("engine", engine_state), ("histograms", histograms)):
+        g = st.require_group(sub)
+        for k in list(g):
+            if k not in arrays:
+                del g[k]
+        for k, v in arrays.items():
+            _put(g, k, v)
+    _put(st, "positions", np.asarray(positions, dtype=np.float64))
+    _put(st, "moved_since", np.asarray(moved_since, dtype=bool))
 
 
 def remove_stale_tmp(path: Path) -> None:
