@@ -1,0 +1,235 @@
+"""Tests of granclog.plot on synthetic RunData-like objects (and one real run)."""
+
+import json
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from granclog import plot as gp
+
+R0 = 1 / math.sqrt(2)
+
+
+def _hex_pile(N, Lx, r, rng):
+    d = 2 * r
+    per_row = int(Lx // d)
+    pos = []
+    row = 0
+    while len(pos) < N:
+        off = (row % 2) * r
+        for k in range(per_row):
+            if len(pos) == N:
+                break
+            pos.append(((off + r + k * d) % Lx, r + row * d * math.sqrt(3) / 2))
+        row += 1
+    pos = np.array(pos) + rng.normal(0, 0.01, (N, 2))
+    pos[:, 1] = np.maximum(pos[:, 1], r)
+    return pos
+
+
+def _angles(n, peaks, rng, bin_deg=1.0, sigma=2.0, background=0.3):
+    a = [rng.uniform(0, 360, int(background * n))]
+    for c in (0, 60, 120, 180, 240, 300):
+        k = int((1 - background) * n * peaks.get(c, 0.0))
+        a.append((c + rng.normal(0, sigma, k)) % 360)
+    return np.histogram(np.concatenate(a), np.arange(0, 360 + bin_deg, bin_deg))[0].astype(np.int64)
+
+
+def fake_run(N=300, Lx=20.0, R=1.0, seed=1, n_aval=3000, displacements=True, angles=True,
+             outflow=True, stage="done", path="fake.h5"):
+    rng = np.random.default_rng(seed)
+    r = R0
+    cfg = {"seed": seed, "bin": {"Lx": Lx, "Ly": 200.0}, "grains": {"N": N, "radius": r},
+           "hole": {"R": R, "edge": "corner"},
+           "dynamics": {"delta": 0.1, "epsilon": 1e-6, "schedule": "active", "max_steps": 10 ** 6},
+           "protocol": {"burnin_avalanches": 5 * N, "burnin_outflow": 0, "avalanches": n_aval},
+           "measure": {"contact_angles": angles, "displacements": displacements, "angle_bin_deg": 1.0,
+                       "snapshot_every": 1000}}
+    pos = _hex_pile(N, Lx, r, rng)
+    moved = np.abs(pos[:, 0] - Lx / 2) < 0.25 * Lx + pos[:, 1] * 0.5
+    if outflow and R > r:
+        # geometric-ish outflow whose mean grows with R
+        q = min(0.95, 0.25 * R)
+        rho = rng.geometric(1 - q, n_aval)
+    else:
+        rho = np.ones(n_aval, dtype=np.int64)
+    obs = {"rho": rho.astype(np.int64), "duration": rng.integers(0, 50, n_aval),
+           "moves": rng.integers(0, 500, n_aval), "moved_grains": rng.integers(0, 100, n_aval),
+           "foot": rng.integers(0, 2, n_aval), "truncated": np.zeros(n_aval, np.int64)}
+    hist = {}
+    if displacements:
+        edges = 10.0 ** (-15 + np.arange(181) / 10)
+        # P(ds) ~ ds^-(0.97 - 1.2 L^-1/2) between 1e-6 and 1, plus rounding noise at 1e-15
+        tau = 0.97 - 1.2 * Lx ** -0.5
+        u = rng.random(200_000)
+        a, b = 1e-6, 1.0
+        s = (a ** (1 - tau) + u * (b ** (1 - tau) - a ** (1 - tau))) ** (1 / (1 - tau))
+        hs = np.histogram(s, edges)[0]
+        hs[0] += 50
+        hx = np.histogram(s * rng.random(s.size), edges)[0]
+        hy = np.histogram(s * rng.random(s.size), edges)[0]
+        hist.update(disp_edges=edges, disp_s=hs.astype(np.int64), disp_x=hx.astype(np.int64),
+                    disp_y=hy.astype(np.int64), disp_zero=np.array([1000, 5000, 2000], np.int64))
+    if angles:
+        hist["angles_initial"] = _angles(20_000, {60: .22, 120: .22, 240: .22, 300: .22, 0: .06, 180: .06},
+                                         rng, sigma=0.3)
+        hist["angles"] = _angles(200_000, {60: .1, 120: .1, 240: .1, 300: .1, 0: .05, 180: .05}, rng,
+                                 sigma=4.0, background=0.5)
+        hist["angles_samples"] = np.int64(30)
+    return SimpleNamespace(path=Path(path), config=cfg, config_toml="", stage=stage,
+                           counters={"avalanches": n_aval}, positions=pos, moved_since=moved,
+                           snapshots=pos[None], snapshot_steps=np.array([n_aval]),
+                           observables=obs, burnin={k: v[:10] for k, v in obs.items()},
+                           histograms=hist)
+
+
+def _nonempty(paths, exts=("png", "pdf")):
+    for p in paths:
+        assert p.exists() and p.stat().st_size > 1000, p
+    return {p.suffix[1:] for p in paths} >= set(exts)
+
+
+def _png_ok(p):
+    with open(p, "rb") as fh:
+        return fh.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_fig_snapshot(tmp_path):
+    run = fake_run(N=400, Lx=20)
+    out = gp.fig_snapshot(run, tmp_path, name="snap")
+    assert sorted(p.name for p in out) == ["snap.pdf", "snap.png"]
+    assert _nonempty(out) and _png_ok(tmp_path / "snap.png")
+
+
+def test_fig_snapshot_before_measurement_does_not_shade(tmp_path):
+    run = fake_run(N=100, Lx=20, stage="burnin", n_aval=0)
+    assert gp.fig_snapshot(run, tmp_path, name="s")
+
+
+def test_fig_angles_and_summary(tmp_path):
+    g = gp.group_runs([fake_run()])[0]
+    summary = {}
+    out = gp.fig_angles(g, tmp_path, summary)
+    assert _nonempty(out)
+    s = summary["angles"][g.tag]
+    assert set(s) == {"1deg", "5deg"}
+    init = {pk["nominal_deg"]: pk for pk in s["1deg"]["initial"]["peaks"]}
+    steady = {pk["nominal_deg"]: pk for pk in s["1deg"]["steady"]["peaks"]}
+    # synthetic truth: sharp initial peaks at 60.., broad low steady ones
+    assert init[60]["height"] > 3 * steady[60]["height"]
+    assert init[60]["fwhm_deg"] < steady[60]["fwhm_deg"]
+    assert s["5deg"]["bin_start_deg"] == -2
+    assert 0 < s["1deg"]["l1_initial_vs_steady"] <= 2
+
+
+def test_fig_angles_skipped_without_data(tmp_path):
+    g = gp.group_runs([fake_run(angles=False)])[0]
+    assert gp.fig_angles(g, tmp_path) == []
+
+
+def test_fig_displacements_family_and_extrapolation(tmp_path):
+    runs = [fake_run(N=N, Lx=L, R=0.7, outflow=False, angles=False)
+            for N, L in ((300, 20), (625, 40), (2500, 80), (10000, 160))]
+    summary = {}
+    out = gp.fig_displacements(gp.group_runs(runs), tmp_path, summary)
+    names = {p.name for p in out}
+    assert {"fig3_displacements.png", "fig3_displacements.pdf", "fig3_components.png"} <= names
+    assert _nonempty(out)
+    d = summary["displacements"]
+    for (N, L) in ((300, 20), (625, 40), (2500, 80), (10000, 160)):
+        e = d[f"N{N}_Lx{L:g}_R0.7"]
+        true = -(0.97 - 1.2 * L ** -0.5)
+        assert abs(e["slope"] - true) < 0.03
+        assert e["below_floor"] == 50 and e["zeros"] == 1000
+    ext = d["extrapolation"]
+    assert abs(ext["value"] - 0.97) < max(3 * ext["value_err"], 0.03)
+
+
+def test_fig_displacements_skipped_without_histograms(tmp_path):
+    assert gp.fig_displacements(gp.group_runs([fake_run(displacements=False)]), tmp_path) == []
+
+
+def test_fig_outflow_and_laws(tmp_path):
+    runs = [fake_run(N=1000, Lx=50, R=R, seed=s, n_aval=2000, displacements=False, angles=False)
+            for R in (0.75, 1.0, 1.25, 1.5, 2.0) for s in (1, 2)]
+    groups = gp.group_runs(runs)
+    assert len(groups) == 5 and all(len(g.runs) == 2 for g in groups)
+    summary, fits = {}, {}
+    out = gp.fig_outflow(groups, tmp_path, summary, fits)
+    assert {p.name for p in out} == {"fig4_outflow.png", "fig4_outflow.pdf"}
+    o = summary["outflow"]
+    assert o["N1000_Lx50_R2"]["avalanches"] == 4000
+    # synthetic geometric tails: the test must not favour the power law
+    assert all(v["tail"]["verdict"] != "power law favoured" for v in o.values() if "tail" in v)
+    out2 = gp.fig_laws(groups, tmp_path, summary, fits, n_boot=200)
+    assert {p.name for p in out2} == {"laws.png", "laws.pdf"}
+    law = summary["laws"]["N1000_Lx50"]
+    q = np.minimum(0.95, 0.25 * np.array([0.75, 1.0, 1.25, 1.5, 2.0]))
+    true_mean = 1 / (1 - q)
+    assert np.all(np.array(law["ci_lo"]) < true_mean * 1.05)
+    assert np.all(np.array(law["ci_hi"]) > true_mean * 0.95)
+    assert np.all(np.diff(law["P1"]) < 0)
+    assert "exp_fit" in law and "sigma_fit" in law
+
+
+def test_outflow_skipped_when_nothing_flows(tmp_path):
+    g = gp.group_runs([fake_run(R=0.7, outflow=False)])
+    assert gp.fig_outflow(g, tmp_path) == [] and gp.fig_laws(g, tmp_path) == []
+
+
+def test_plot_paths_on_sweep_folder(tmp_path):
+    sweep = tmp_path / "sweep"
+    fakes = {}
+    for R in (0.75, 1.25, 2.0):
+        for s in (3, 4):
+            p = sweep / f"R={R:g}" / f"seed={s}.h5"
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_bytes(b"")
+            fakes[p.resolve()] = fake_run(N=500, Lx=25, R=R, seed=s, n_aval=800, displacements=False,
+                                          path=str(p))
+    (sweep / "R=0.75" / "seed=3.h5.lock").write_text("")   # not a run file
+
+    def loader(path):
+        return fakes[Path(path).resolve()]
+
+    figdir = tmp_path / "figs"
+    out = gp.plot_paths([sweep], figdir, loader=loader)
+    names = {p.name for p in out}
+    for stem in ("fig4_outflow", "laws", "fig1_snapshot_N500_Lx25_R1.25", "fig2_angles_N500_Lx25_R2"):
+        assert f"{stem}.png" in names and f"{stem}.pdf" in names
+    assert "fig3_displacements.png" not in names     # no displacement data
+    summ = json.loads((figdir / "summary.json").read_text())
+    assert summ["groups"]["N500_Lx25_R1.25"]["avalanches"] == 1600     # seeds combined
+    assert all(p.exists() for p in out)
+
+
+def test_plot_paths_skips_damaged_file_in_folder(tmp_path):
+    d = tmp_path / "runs"
+    d.mkdir()
+    (d / "a.h5").write_bytes(b"")
+    (d / "b.h5").write_bytes(b"")
+    good = fake_run(displacements=False, angles=False)
+
+    def loader(path):
+        if Path(path).name == "b.h5":
+            raise OSError("truncated")
+        return good
+
+    with pytest.warns(UserWarning, match="skipping"):
+        out = gp.plot_paths([d], tmp_path / "f", loader=loader)
+    assert any(p.name.startswith("fig1_snapshot") for p in out)
+    with pytest.raises(OSError):
+        gp.plot_paths([d / "b.h5"], tmp_path / "f", loader=loader)
+
+
+def test_plot_module_is_the_only_matplotlib_user():
+    import re
+
+    import granclog
+    root = Path(granclog.__file__).parent
+    pat = re.compile(r"^\s*(import matplotlib|from matplotlib)", re.M)
+    users = sorted(p.name for p in root.rglob("*.py") if pat.search(p.read_text()))
+    assert users == ["plot.py"]
