@@ -233,3 +233,31 @@ def test_plot_module_is_the_only_matplotlib_user():
     pat = re.compile(r"^\s*(import matplotlib|from matplotlib)", re.M)
     users = sorted(p.name for p in root.rglob("*.py") if pat.search(p.read_text()))
     assert users == ["plot.py"]
+
+
+def test_plot_paths_on_real_sweep_folder(tmp_path):
+    """End to end with the real engine and store: a tiny two-R, two-seed sweep."""
+    pytest.importorskip("granclog.experiment")
+    from granclog.config import parse_config
+    from granclog.experiment import run_experiment
+    from granclog.store import load_run
+    from tests.conftest import SMALL_TOML
+
+    sweep = tmp_path / "sweep"
+    for R in (0.75, 1.25):
+        for s in (1, 2):
+            cfg = parse_config(SMALL_TOML, [f"hole.R={R}", f"seed={s}", "protocol.avalanches=25"])
+            p = sweep / f"R={R:g}" / f"seed={s}.h5"
+            p.parent.mkdir(parents=True, exist_ok=True)
+            run_experiment(cfg, p)
+    figdir = tmp_path / "figs"
+    out = gp.plot_paths([sweep], figdir)
+    names = {p.name for p in out}
+    for stem in ("fig1_snapshot_N150_Lx20_R0.75", "fig2_angles_N150_Lx20_R1.25",
+                 "fig3_displacements", "fig4_outflow"):
+        assert f"{stem}.png" in names and f"{stem}.pdf" in names, stem
+    assert _nonempty([p for p in out if p.suffix in (".png", ".pdf")])
+    summ = json.loads((figdir / "summary.json").read_text())
+    assert summ["groups"]["N150_Lx20_R1.25"]["avalanches"] == 50
+    rho = np.concatenate([load_run(sweep / "R=1.25" / f"seed={s}.h5").observables["rho"] for s in (1, 2)])
+    assert summ["outflow"]["N150_Lx20_R1.25"]["mean"] == pytest.approx(rho.mean())
