@@ -1,0 +1,168 @@
+"""Resume exactness: kill -9 at random moments, SIGINT/SIGTERM, stop/resume, second writer."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import time
+
+import pytest
+
+from granclog.config import parse_config
+from granclog.experiment import is_complete, run_experiment
+from granclog.store import load_run
+from tests.conftest import SMALL_TOML, assert_same_run, granclog_popen, granclog_proc
+
+#: long enough that a run takes a few seconds when checkpointing after every avalanche
+KILL_TOML = SMALL_TOML.replace("avalanches = 40", "avalanches = 300").replace(
+    "snapshot_every = 10", "snapshot_every = 50")
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """Uninterrupted runs of KILL_TOML (subprocess) and SMALL_TOML (in-process)."""
+    d = tmp_path_factory.mktemp("ref")
+    cfg = d / "kill.toml"
+    cfg.write_text(KILL_TOML)
+    out = d / "ref.h5"
+    p = granclog_proc("run", cfg, "-o", out, "-q")
+    assert p.returncode == 0, p.stderr
+    small = d / "small.h5"
+    run_experiment(parse_config(SMALL_TOML), small)
+    return {"kill": load_run(out), "small": load_run(small), "small_path": small}
+
+
+def _file_id(path):
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return None
+    return (st.st_ino, st.st_mtime_ns, st.st_size)
+
+
+def _wait_for_new_checkpoint(proc, path, old_id, timeout=120):
+    """Wait until ``proc`` has committed a checkpoint (the file was replaced)."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if proc.poll() is not None:
+            return False
+        fid = _file_id(path)
+        if fid is not None and fid != old_id:
+            return True
+        time.sleep(0.005)
+    raise AssertionError("no checkpoint appeared")
+
+
+def test_stop_and_resume_in_process_is_exact(tmp_path, reference):
+    cfg = parse_config(SMALL_TOML)
+    out = tmp_path / "pieces.h5"
+    sizes = iter([1, 2, 3, 5, 8, 13, 21, 34] * 10)
+    statuses = []
+    while True:
+        s = run_experiment(cfg, out, stop_after=next(sizes))
+        statuses.append(s["status"])
+        if s["status"] == "done":
+            break
+        assert not is_complete(out, cfg)
+    assert statuses.count("stopped") >= 3
+    assert_same_run(load_run(out), reference["small"])
+    assert is_complete(out, cfg)
+    assert not is_complete(out, cfg.with_values(**{"hole.R": 1.5}))
+    assert run_experiment(cfg, out)["status"] == "already-done"
+
+
+def test_sigkill_at_random_moments_resumes_exactly(tmp_path, reference):
+    rnd = random.Random(12345)
+    cfg = tmp_path / "kill.toml"
+    cfg.write_text(KILL_TOML)
+    out = tmp_path / "killed.h5"
+    kills, stages_killed = 0, []
+    for attempt in range(40):
+        if kills >= 6:
+            break
+        old = _file_id(out)
+        proc = granclog_popen("run", cfg, "-o", out, "-q")
+        try:
+            if not _wait_for_new_checkpoint(proc, out, old):
+                break  # finished before we could kill it
+            time.sleep(rnd.uniform(0.0, 0.6))
+            if proc.poll() is not None:
+                break
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(timeout=30)
+            kills += 1
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        d = load_run(out)  # every kill leaves a readable file
+        stages_killed.append((d.stage, d.n_measured))
+        assert d.n_measured == d.counters["measured"]
+    print("kills landed at (stage, measured):", stages_killed)
+    assert kills >= 5, f"only {kills} kills landed: {stages_killed}"
+    assert any(stage != "done" for stage, _ in stages_killed)
+    p = granclog_proc("run", cfg, "-o", out, "-q")
+    assert p.returncode == 0, p.stderr
+    assert_same_run(load_run(out), reference["kill"])
+    assert not (tmp_path / "killed.h5.tmp").exists()
+
+
+@pytest.mark.parametrize("sig,code,name", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
+def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, name):
+    cfg = tmp_path / "kill.toml"
+    # a long checkpoint interval: the only mid-measurement checkpoint is the one the signal causes
+    cfg.write_text(KILL_TOML.replace("checkpoint_every_s = 0.0", "checkpoint_every_s = 1000.0"))
+    out = tmp_path / "sig.h5"
+    proc = granclog_popen("run", cfg, "-o", out, "-q")
+    t0 = time.monotonic()
+    while True:  # wait until the measurement has begun (end-of-burn-in checkpoint)
+        assert proc.poll() is None, proc.communicate()
+        if out.exists() and load_run(out).stage == "measure":
+            break
+        assert time.monotonic() - t0 < 120
+        time.sleep(0.01)
+    time.sleep(0.3)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert f"interrupted by {name}" in err and "resume" in err and "Traceback" not in err
+    d = load_run(out)
+    assert d.stage == "measure" and 0 < d.n_measured < 300  # the signal's checkpoint
+    p = granclog_proc("run", cfg, "-o", out, "-q")
+    assert p.returncode == 0, p.stderr
+    assert_same_run(load_run(out), reference["kill"])
+
+
+def test_second_writer_refused(tmp_path):
+    cfg = tmp_path / "kill.toml"
+    cfg.write_text(KILL_TOML)
+    out = tmp_path / "busy.h5"
+    first = granclog_popen("run", cfg, "-o", out, "-q")
+    try:
+        assert _wait_for_new_checkpoint(first, out, None)
+        before = out.read_bytes() if first.poll() is not None else None
+        p = granclog_proc("run", cfg, "-o", out)
+        assert first.poll() is None, "first writer ended too early for the test"
+        assert p.returncode == 1, p.stderr
+        assert "another granclog process" in p.stderr and f"pid {first.pid}" in p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1
+        del before
+    finally:
+        first.send_signal(signal.SIGTERM)
+        first.communicate(timeout=60)
+    assert first.returncode in (0, 143)
+    load_run(out)
+
+
+def test_config_mismatch_on_resume_in_process(tmp_path, reference):
+    from granclog.errors import ConfigError
+
+    out = tmp_path / "r.h5"
+    out.write_bytes(reference["small_path"].read_bytes())
+    with pytest.raises(ConfigError) as e:
+        run_experiment(parse_config(SMALL_TOML, ["dynamics.delta=0.05"]), out)
+    assert e.value.key == "dynamics.delta"
+    # the checkpoint cadence may change on resume
+    s = run_experiment(parse_config(SMALL_TOML, ["output.checkpoint_every_s=5"]), out)
+    assert s["status"] == "already-done"
