@@ -343,7 +343,9 @@ def _angle_panel(ax, p_init, p_steady, bin_deg, start_deg=0.0):
     ax.set_xlabel(r"$\phi$ (degrees)")
     ax.set_ylabel(r"$P(\phi)$")
     if start_deg:
-        ax.set_title(f"{bin_deg:g}° bins starting at {start_deg:g}° (peaks at 60° not split)", fontsize=9)
+        w = bin_deg
+        ax.set_title(f"{w:g}° bins [{w:g}k{start_deg:+g}°, {w:g}k{start_deg + w:+g}°): "
+                     f"centred on multiples of {w:g}°", fontsize=9)
     else:
         ax.set_title(f"{bin_deg:g}° bins", fontsize=9)
     ymax = max(np.max(p_init) if p_init is not None else 0, np.max(p_steady) if p_steady is not None else 0)
@@ -593,7 +595,8 @@ def fig_outflow(groups, figdir: Path, summary: dict | None = None, fits: dict | 
             entry = {"R": g.R, "R_over_r": g.R / g.r, "avalanches": int(len(rho)), "runs": len(g.runs),
                      "P1": float(np.mean(rho == 1)), "mean": float(np.mean(rho))}
             if f is not None:
-                lab += rf": $\sigma$ = {_fmt(f.alpha, f.alpha_err)}"
+                lab += (rf": $\sigma$ = {_fmt(f.alpha, f.alpha_err)}, $\rho_{{min}}$ = {f.xmin:g}; "
+                        f"LR {f.R:+.1f} (p = {f.p:.2g})")
                 entry["tail"] = f.as_dict()
                 # fitted laws, scaled to the fraction of samples in the tail
                 frac = f.n_tail / len(rho)
@@ -613,8 +616,9 @@ def fig_outflow(groups, figdir: Path, summary: dict | None = None, fits: dict | 
         ax.set_xlabel(r"$\rho$")
         ax.set_ylabel(r"$P(\rho)$")
         g0 = fam[0]
-        ax.set_title(f"N = {g0.N}, $L_x$ = {g0.Lx:g}, r = {g0.r:.4g}; solid: power law above "
-                     r"$\rho_{min}$, dotted: geometric", fontsize=8)
+        ax.set_title(f"N = {g0.N}, $L_x$ = {g0.Lx:g}, r = {g0.r:.4g}\n"
+                     r"solid: power law above $\rho_{min}$, dotted: geometric (ML fits); "
+                     "LR > 0 favours the power law", fontsize=8)
         ax.legend(fontsize=7, loc="lower left")
         name = "fig4_outflow" if len(fams) == 1 else f"fig4_outflow_{g0.family_tag}"
         written += _save(fig, figdir, name)
@@ -654,7 +658,7 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
         if len(x) < 2:
             continue
         x, mean, lo, hi, err = map(np.asarray, (x, mean, lo, hi, err))
-        fig = _new_fig(11.0, 3.6)
+        fig = _new_fig(11.0, 4.0)
         a1, a2, a3 = fig.subplots(1, 3)
         a1.errorbar(x, mean, yerr=[mean - lo, hi - mean], fmt="o", color="k", ms=4, capsize=2,
                     label="measured (95% CI)")
@@ -665,15 +669,17 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
             ef = an.fit_mean_outflow(x, mean, np.where(err > 0, err, np.max(err[err > 0], initial=1.0)))
             xx = np.linspace(min(1.0, x.min()), x.max() * 1.03, 100)
             a1.plot(xx, ef(xx), "-", color="#d1495b",
-                    label=rf"$A\,e^{{\alpha(R/r-1)}}$, $\alpha$ = {_fmt(ef.alpha, ef.alpha_err)}")
+                    label=rf"$A\,e^{{\alpha(R/r-1)}}$, $\alpha$ = {_fmt(ef.alpha, ef.alpha_err)}"
+                          + (rf", $\chi^2$/dof = {ef.chi2:.1f}/{ef.dof}" if ef.dof > 0 else ""))
             entry["exp_fit"] = {"alpha": ef.alpha, "alpha_err": ef.alpha_err, "A": ef.A,
                                 "A_err": ef.A_err, "chi2": ef.chi2, "dof": ef.dof}
         except (ValueError, RuntimeError):
             pass
         a1.set_yscale("log")
+        _plain_log_ticks(a1.yaxis)
         a1.set_xlabel(r"$R/r$")
         a1.set_ylabel(r"$\langle\rho\rangle$")
-        a1.legend(fontsize=7, loc="upper left")
+        a1.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
         a1.set_title(r"paper: $\alpha$ = 0.7", fontsize=8)
         if xs:
             a2.errorbar(xs, sig, yerr=sige, fmt="o", color="k", ms=4, capsize=2, label="ML tail fit")
@@ -682,13 +688,14 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
                     lf = an.fit_linear(xs, sig, sige)
                     xx = np.linspace(min(xs) * 0.97, max(xs) * 1.03, 10)
                     a2.plot(xx, lf(xx), "-", color="#d1495b",
-                            label=rf"$k$ = {_fmt(lf.slope, lf.slope_err)}, "
-                                  rf"$\sigma_0$ = {_fmt(lf.intercept, lf.intercept_err)}")
+                            label=rf"$\sigma = k\,R/r + \sigma_0$: $k$ = {_fmt(lf.slope, lf.slope_err)}, "
+                                  rf"$\sigma_0$ = {_fmt(lf.intercept, lf.intercept_err)}"
+                                  + (rf", $\chi^2$/dof = {lf.chi2:.1f}/{lf.dof}" if lf.dof > 0 else ""))
                     entry["sigma_fit"] = {"k": lf.slope, "k_err": lf.slope_err, "intercept": lf.intercept,
                                           "intercept_err": lf.intercept_err, "chi2": lf.chi2, "dof": lf.dof}
                 except ValueError:
                     pass
-            a2.legend(fontsize=7, loc="best")
+            a2.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
         a2.set_xlabel(r"$R/r$")
         a2.set_ylabel(r"$\sigma$")
         a2.set_title(r"$P(\rho)\sim\rho^{-\sigma}$; paper: $\sigma = k\,R/r$, $k$ = 1.6", fontsize=8)
@@ -701,6 +708,18 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
         if summary is not None:
             summary.setdefault("laws", {})[fam[0].family_tag] = entry
     return written
+
+
+def _plain_log_ticks(axis):
+    """Plain numbers (2, 5, 10, ...) instead of 2x10^0 on a log axis of small range."""
+    from matplotlib.ticker import FuncFormatter
+
+    def minor(v, _):
+        m = v / 10 ** math.floor(math.log10(v) + 1e-9) if v > 0 else 0
+        return f"{v:g}" if round(m) in (2, 3, 5) and abs(m - round(m)) < 1e-6 else ""
+
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(FuncFormatter(minor))
 
 
 def _pooled_outflow(group: RunGroup, n_boot: int):
