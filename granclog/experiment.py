@@ -158,6 +158,8 @@ class Runner:
             if hole closed: rec = engine.open_hole(); keep rec as burn-in record 0
             while burnin avalanches < burnin_avalanches or burnin outflow < burnin_outflow:
                 rec = engine.avalanche(); keep rec as burn-in record k; after_avalanche()
+                # (an EngineError in any avalanche: restore the engine state from just
+                #  before it, checkpoint what was measured, re-raise)
             engine.begin_measurement()                          # zero moved flags + histograms
             checkpoint(stage="measure")
             if until == "burnin": return
@@ -346,14 +348,14 @@ class Runner:
                            initial=c["burnin_avalanches"], quiet=self.quiet)
         with bar:
             if not c["hole_open"]:
-                rec = eng.open_hole()
+                rec = self._guarded(eng.open_hole)
                 c["hole_open"] = 1
                 c["burnin_outflow"] += int(rec.rho)
                 if keep:
                     self.pending.add(rec, 0, burnin=True)
                 self._after_work()
             while c["burnin_avalanches"] < p.burnin_avalanches or c["burnin_outflow"] < p.burnin_outflow:
-                rec = eng.avalanche()
+                rec = self._guarded(eng.avalanche)
                 c["burnin_avalanches"] += 1
                 c["burnin_outflow"] += int(rec.rho)
                 if keep:
@@ -373,7 +375,7 @@ class Runner:
         every = m.snapshot_every
         with Progress("measure", A, unit="aval", initial=c["measured"], quiet=self.quiet) as bar:
             while c["measured"] < A:
-                rec = eng.avalanche()
+                rec = self._guarded(eng.avalanche)
                 c["measured"] += 1
                 c["measured_outflow"] += int(rec.rho)
                 k = c["measured"]
@@ -384,6 +386,29 @@ class Runner:
                 self._after_work()
             if c["last_snapshot"] != c["measured"]:
                 self._snapshot()
+
+    def _guarded(self, step):
+        """Run one avalanche; if the engine fails, commit what was measured before it.
+
+        The engine's state from just before the failing avalanche is restored
+        and checkpointed with the records buffered so far, then the
+        EngineError propagates.  (Re-running fails the same way: the model is
+        deterministic.)
+        """
+        from granclog.engine import Engine
+        from granclog.errors import EngineError
+
+        before = self.engine.state_dict()
+        try:
+            return step()
+        except EngineError as exc:
+            self.engine = Engine.from_state(self.params, self.cfg.seed, self.cfg.measure_spec(), before)
+            self.checkpoint()
+            c = self.counters
+            raise EngineError(
+                f"{exc} (after {c['measured']} measured avalanches; {self.out} keeps everything "
+                "measured up to the failing avalanche)"
+            ) from exc
 
     def _snapshot(self) -> None:
         c = self.counters

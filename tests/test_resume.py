@@ -166,3 +166,29 @@ def test_config_mismatch_on_resume_in_process(tmp_path, reference):
     # the checkpoint cadence may change on resume
     s = run_experiment(parse_config(SMALL_TOML, ["output.checkpoint_every_s=5"]), out)
     assert s["status"] == "already-done"
+
+
+def test_engine_error_keeps_what_was_measured(tmp_path, reference, monkeypatch):
+    from granclog.engine import Engine
+    from granclog.errors import EngineError
+
+    cfg = parse_config(SMALL_TOML)
+    out = tmp_path / "fail.h5"
+    real = Engine.avalanche
+    calls = {"n": 0}
+
+    def flaky(self):
+        calls["n"] += 1
+        if calls["n"] == 5 + 17:  # burn-in has 5 avalanches; fail in measured avalanche 17
+            real(self)  # let it mutate the state, then fail
+            raise EngineError("no foot to delete (injected)")
+        return real(self)
+
+    monkeypatch.setattr(Engine, "avalanche", flaky)
+    with pytest.raises(EngineError, match="injected.*after 16 measured"):
+        run_experiment(cfg, out)
+    d = load_run(out)
+    assert d.stage == "measure" and d.n_measured == 16
+    monkeypatch.setattr(Engine, "avalanche", real)
+    assert run_experiment(cfg, out)["status"] == "done"
+    assert_same_run(load_run(out), reference["small"])
