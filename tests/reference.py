@@ -160,14 +160,17 @@ def roll(sc: Scene, x, y, others, pivot, sigma, tmax, samples=20001):
 
 
 def pair_min_distance(pos, Lx):
-    """Smallest centre distance over all pairs (min image)."""
+    """Smallest centre distance over all pairs (min image), all N^2 pairs."""
     n = len(pos)
     best = math.inf
-    for i in range(n - 1):
-        dx = mi(pos[i + 1:, 0] - pos[i, 0], Lx)
-        dy = pos[i + 1:, 1] - pos[i, 1]
-        if len(dx):
-            best = min(best, float(np.sqrt(dx * dx + dy * dy).min()))
+    for i0 in range(0, n, 512):
+        blk = pos[i0:i0 + 512]
+        dx = mi(blk[:, None, 0] - pos[None, :, 0], Lx)
+        dy = blk[:, None, 1] - pos[None, :, 1]
+        d2 = dx * dx + dy * dy
+        rows = np.arange(len(blk))
+        d2[rows, i0 + rows] = np.inf
+        best = min(best, float(np.sqrt(d2.min())))
     return best
 
 
@@ -200,7 +203,7 @@ def check_invariants(eng, at_rest=True, check_rest_of=None):
     assert np.all((pos[:, 1] > 0) & (pos[:, 1] + p.radius <= p.Ly)), "grain outside the bin in y"
     dmin = pair_min_distance(pos, p.Lx)
     assert dmin >= 2 * p.radius - p.epsilon, f"overlap: min distance {dmin!r}"
-    sc = Scene(p.Lx, p.radius, p.R, p.edge, p.epsilon)
+    sc = Scene(p.Lx, p.radius, p.R if eng.opened else 0.0, p.edge, p.epsilon)
     # nothing below the floor line where the floor exists
     over_floor = np.array([sc.floor_under(x) for x in pos[:, 0]])
     assert np.all(pos[over_floor, 1] >= p.radius - p.epsilon), "grain sunk into the floor"

@@ -6,6 +6,7 @@ import importlib.util
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -229,5 +230,5 @@ def test_run_records_are_sane(finished_run):
 def test_plot_command(tmp_path, run_cli, finished_run):
     code, out, err = run_cli(["plot", finished_run, "-o", tmp_path / "figs"])
     assert code == 0, err
-    figs = [ln for ln in out.splitlines() if ln.strip()]
-    assert figs and all((tmp_path / "figs").joinpath(f).exists() or __import__("os").path.exists(f) for f in figs)
+    figs = [Path(ln) for ln in out.splitlines() if ln.strip()]
+    assert figs and all(f.exists() and f.stat().st_size > 0 for f in figs)

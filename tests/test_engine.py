@@ -1,0 +1,135 @@
+"""The engine: invariants after every avalanche, rho at small holes, the
+exactness of the active scheduler, and exact resume from the state."""
+import math
+
+import numpy as np
+import pytest
+
+from granclog.engine import Engine, EngineParams, MeasureSpec
+from granclog.errors import ConfigError, EngineError
+from tests import reference as ref
+
+
+def make(N=500, Lx=25.0, Ly=80.0, R=1.25, edge="corner", schedule="active", seed=3, **kw):
+    p = EngineParams(Lx=Lx, Ly=Ly, N=N, R=R, edge=edge, schedule=schedule, **kw)
+    e = Engine(p, seed, MeasureSpec(displacements=True))
+    e.deposit(N)
+    return e
+
+
+@pytest.mark.parametrize("edge", ["corner", "line"])
+def test_invariants_after_every_avalanche(edge):
+    e = make(edge=edge, R=1.5)
+    ref.check_invariants(e)          # the BDRM deposit
+    e.open_hole()
+    ref.check_invariants(e)
+    e.begin_measurement()
+    rhos = []
+    for k in range(2000):
+        rec = e.avalanche()
+        assert not rec.truncated
+        rhos.append(rec.rho)
+        # full brute-force rest check every 250 avalanches, cheap checks always
+        ref.check_invariants(e, at_rest=(k % 500 == 499))
+    assert max(rhos) > 1
+    h = e.histograms()
+    assert h["disp_s"].sum() > 0 and h["disp_zero"][0] > 0
+
+
+def test_small_hole_corner_rho_is_one_and_large_hole_flows():
+    e = make(R=0.7)
+    e.open_hole()
+    assert all(e.avalanche().rho == 1 for _ in range(300))
+    e2 = make(R=2.0)
+    e2.open_hole()
+    assert max(e2.avalanche().rho for _ in range(100)) > 1
+
+
+def run_records(N, Lx, R, edge, schedule, nav):
+    e = make(N=N, Lx=Lx, Ly=4 * N / Lx + 10, R=R, edge=edge, schedule=schedule, seed=11)
+    recs = [e.open_hole()] + [e.avalanche() for _ in range(nav)]
+    return e, recs
+
+
+@pytest.mark.parametrize("N,Lx", [(500, 25.0), pytest.param(2000, 50.0, marks=pytest.mark.validate)])
+@pytest.mark.parametrize("edge", ["corner", "line"])
+@pytest.mark.parametrize("R", [0.7, 2.0])
+def test_active_scheduler_equals_full_sweep(N, Lx, R, edge):
+    a, ra = run_records(N, Lx, R, edge, "active", 300)
+    s, rs = run_records(N, Lx, R, edge, "sweep", 300)
+    assert ra == rs
+    assert np.array_equal(a.positions, s.positions)
+    assert a.counters["step"] == s.counters["step"]
+    assert a.counters["visits"] < s.counters["visits"]
+
+
+def test_resume_from_state_is_exact():
+    e = make(R=1.5)
+    e.open_hole()
+    e.begin_measurement()
+    for _ in range(50):
+        e.avalanche()
+    st = e.state_dict()
+    tail = [e.avalanche() for _ in range(100)]
+    e2 = Engine.from_state(e.params, e.seed, e.measure, st)
+    tail2 = [e2.avalanche() for _ in range(100)]
+    assert tail == tail2
+    assert np.array_equal(e.positions, e2.positions)
+    for k, v in e.histograms().items():
+        assert np.array_equal(v, e2.histograms()[k]), k
+
+
+def test_truncated_avalanche_is_flagged_and_resumes_exactly():
+    # a hole a quarter of the bin wide never clogs: the avalanche is cut
+    e = make(N=200, Lx=20.0, Ly=40.0, R=5.0, max_steps=200)
+    with pytest.warns(RuntimeWarning, match="max_steps"):
+        rec = e.open_hole()
+    assert rec.truncated == 1 and rec.duration == 200
+    st = e.state_dict()
+    assert len(st["candidates"]) > 0
+    with pytest.warns(RuntimeWarning):
+        r1 = e.avalanche()
+    e2 = Engine.from_state(e.params, e.seed, e.measure, st)
+    with pytest.warns(RuntimeWarning):
+        r2 = e2.avalanche()
+    assert r1 == r2 and np.array_equal(e.positions, e2.positions)
+    ref.check_invariants(e, at_rest=False)
+
+
+def test_deposit_is_at_rest_and_dense():
+    e = make(N=500, R=0.0)
+    ref.check_invariants(e)
+    from granclog.observables import packing_fraction
+    phi = packing_fraction(e.positions, e.params.Lx, e.params.radius)
+    assert 0.7 < phi < 0.9069
+
+
+def test_feet_are_nearest_floor_grains_beside_the_hole():
+    e = make(R=1.25)
+    e.open_hole()
+    left, right = e.feet()
+    pos = e.positions
+    r, xc = e.params.radius, e.params.Lx / 2
+    assert pos[left, 0] <= xc < pos[right, 0]
+    sc = ref.Scene(e.params.Lx, r, e.params.R, "corner", e.params.epsilon)
+
+    def rests(i, side):
+        x, y = pos[i]
+        on_floor = y - r <= sc.eps and sc.floor_under(x)
+        ex = dict(sc.edges())[side]
+        return on_floor or math.hypot(x - ex, y) <= r + sc.eps
+    lefts = [i for i in range(len(pos)) if pos[i, 0] <= xc and rests(i, 0)]
+    rights = [i for i in range(len(pos)) if pos[i, 0] > xc and rests(i, 1)]
+    assert left == max(lefts, key=lambda i: pos[i, 0])
+    assert right == min(rights, key=lambda i: pos[i, 0])
+
+
+def test_rejects_bad_parameters():
+    with pytest.raises(ConfigError, match="dynamics.delta"):
+        EngineParams(delta=0.6).validate()
+    with pytest.raises(ConfigError, match="hole.R"):
+        EngineParams(R=25.0).validate()
+    with pytest.raises(ConfigError, match="bin.Ly"):
+        EngineParams(N=100000, Ly=200).validate()
+    with pytest.raises(EngineError):
+        Engine(EngineParams(N=10, Lx=20, Ly=40), 1).avalanche()
