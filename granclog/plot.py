@@ -445,14 +445,45 @@ def _slope_with_seed_scatter(group, name, zi, xr, base_fit):
 
 def fig_displacements(groups, figdir: Path, summary: dict | None = None,
                       disp_range=None, power: float = -0.5) -> list[Path]:
-    """Fig. 3: P(Delta s) for the family of sizes, slopes, and their L^power extrapolation."""
-    fam = [(g, _disp_density(g, "disp_s", 0)) for g in groups]
-    fam = [(g, dd) for g, dd in fam if dd is not None]
-    if not fam:
-        return []
-    fam.sort(key=lambda t: (t[0].Lx, t[0].N))
+    """Fig. 3: P(Delta s) for the family of sizes, slopes, and their L^power extrapolation.
+
+    Groups with displacement histograms are split into families of equal hole,
+    grain radius and dynamics (differing in N and Lx); each family gets its own
+    figure pair (``fig3_displacements``, ``fig3_components``, with a suffix
+    when there are several families). The extrapolation needs two or more
+    distinct Lx.
+    """
+    fams: dict = {}
+    for g in groups:
+        dd = _disp_density(g, "disp_s", 0)
+        if dd is None:
+            continue
+        key = (g.R, g.r, g.cfg("hole", "edge"), g.cfg("dynamics", "delta"), g.epsilon)
+        fams.setdefault(key, []).append((g, dd))
+    written: list[Path] = []
+    allsumm = {}
+    for key in sorted(fams, key=lambda k: tuple(map(str, k))):
+        fam = sorted(fams[key], key=lambda t: (t[0].Lx, t[0].N))
+        suffix = "" if len(fams) == 1 else f"_R{key[0]:g}"
+        w, summ = _fig_displacements_family(fam, figdir, suffix, disp_range, power)
+        written += w
+        allsumm.update(summ if len(fams) == 1 else {f"R{key[0]:g}": summ})
+    if summary is not None and allsumm:
+        summary["displacements"] = allsumm
+    return written
+
+
+def _size_label(g, fam_groups):
+    lab = f"N = {g.N}, $L_x$ = {g.Lx:g}"
+    if len({x.R for x in fam_groups}) > 1:
+        lab += f", R = {g.R:g}"
+    return lab
+
+
+def _fig_displacements_family(fam, figdir, suffix, disp_range, power):
     written: list[Path] = []
     summ = {}
+    fam_groups = [g for g, _ in fam]
     fig = _new_fig(9.0, 4.0)
     ax, ax2 = fig.subplots(1, 2, width_ratios=[1.6, 1.0])
     Ls, slopes, errs = [], [], []
@@ -460,7 +491,7 @@ def fig_displacements(groups, figdir: Path, summary: dict | None = None,
         col, mk = _COLORS[i % len(_COLORS)], _MARKERS[i % len(_MARKERS)]
         m = n > 0
         xr = _disp_fit_range(g, disp_range)
-        lab = f"N = {g.N}, $L_x$ = {g.Lx:g}"
+        lab = _size_label(g, fam_groups)
         entry = {"N": g.N, "Lx": g.Lx, "R": g.R, "runs": len(g.runs), "avalanches": g.n_avalanches,
                  "displacements": int(n.sum()), "zeros": nz, "below_floor": nfloor,
                  "fit_range": list(xr)}
@@ -495,7 +526,7 @@ def fig_displacements(groups, figdir: Path, summary: dict | None = None,
         for L, x, y in zip(Ls, Lp, slopes):
             ax2.annotate(f"{L:g}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
     ext = None
-    if len(Ls) >= 2:
+    if len(set(Ls)) >= 2:
         try:
             ext = an.extrapolate_finite_size(Ls, slopes, errs if all(e > 0 and np.isfinite(e) for e in errs)
                                              else None, power=power)
@@ -515,7 +546,7 @@ def fig_displacements(groups, figdir: Path, summary: dict | None = None,
     ax2.set_xlim(left=-0.01)
     ax2.legend(fontsize=7, loc="best")
     ax2.set_title("finite-size extrapolation", fontsize=8)
-    written += _save(fig, figdir, "fig3_displacements")
+    written += _save(fig, figdir, "fig3_displacements" + suffix)
 
     # components |dx|, |dy|
     comp = [(g, _disp_density(g, "disp_x", 1), _disp_density(g, "disp_y", 2)) for g, _ in fam]
@@ -532,7 +563,7 @@ def fig_displacements(groups, figdir: Path, summary: dict | None = None,
                 c, d, n = dd[:3]
                 col, mk = _COLORS[i % len(_COLORS)], _MARKERS[i % len(_MARKERS)]
                 xr = _disp_fit_range(g, disp_range)
-                txt = f"N = {g.N}"
+                txt = _size_label(g, fam_groups)
                 try:
                     f = an.fit_loglog_slope(c, d, xr)
                     txt += f": slope {_fmt(f.slope, f.slope_err)}"
@@ -546,10 +577,8 @@ def fig_displacements(groups, figdir: Path, summary: dict | None = None,
             a.set_xlabel(f"${sym}$")
             a.set_ylabel(f"$P({sym})$")
             a.legend(fontsize=7, loc="lower left")
-        written += _save(fig, figdir, "fig3_components")
-    if summary is not None:
-        summary["displacements"] = summ
-    return written
+        written += _save(fig, figdir, "fig3_components" + suffix)
+    return written, summ
 
 
 # ---------------------------------------------------------------- fig 4 and laws

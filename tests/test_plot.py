@@ -254,7 +254,7 @@ def test_plot_paths_on_real_sweep_folder(tmp_path):
     out = gp.plot_paths([sweep], figdir)
     names = {p.name for p in out}
     for stem in ("fig1_snapshot_N150_Lx20_R0.75", "fig2_angles_N150_Lx20_R1.25",
-                 "fig3_displacements", "fig4_outflow"):
+                 "fig3_displacements_R0.75", "fig3_displacements_R1.25", "fig4_outflow"):
         assert f"{stem}.png" in names and f"{stem}.pdf" in names, stem
     assert _nonempty([p for p in out if p.suffix in (".png", ".pdf")])
     summ = json.loads((figdir / "summary.json").read_text())
