@@ -431,14 +431,18 @@ def fit_tail(samples, discrete: bool = True, xmin=None, xmax=None,
 # --------------------------------------------------------------------------
 
 def _block_bootstrap_distribution(x, statistic, n_boot, block, rng):
-    """Moving-block (Kunsch 1989) bootstrap distribution of ``statistic``."""
+    """Moving-block (Kunsch 1989) bootstrap distribution of ``statistic``.
+
+    One resample at a time, so memory stays O(len(x)).
+    """
     n = x.size
     nblocks = int(math.ceil(n / block))
-    starts = rng.integers(0, n - block + 1, size=(n_boot, nblocks))
-    idx = (starts[:, :, None] + np.arange(block)[None, None, :]).reshape(n_boot, -1)[:, :n]
+    offs = np.arange(block)
     out = np.empty(n_boot)
     for b in range(n_boot):
-        out[b] = statistic(x[idx[b]])
+        starts = rng.integers(0, n - block + 1, size=nblocks)
+        idx = (starts[:, None] + offs[None, :]).ravel()[:n]
+        out[b] = statistic(x[idx])
     return out
 
 
@@ -491,8 +495,10 @@ def bootstrap_ci(samples, statistic=np.mean, n_boot: int = 1000, ci: float = 0.9
             method = "BCa" if x.size <= 5000 else "percentile"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
+            # batch: keep the (resamples x n) work array near 16 MB for long series
             res = stats.bootstrap((x,), statistic, n_resamples=n_boot, confidence_level=ci,
-                                  method=method, rng=np.random.default_rng(seed))
+                                  method=method, rng=np.random.default_rng(seed),
+                                  batch=max(1, int(2_000_000 // x.size)))
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
         if not (np.isfinite(lo) and np.isfinite(hi)):  # degenerate BCa (e.g. constant data)
             lo = hi = est if np.ptp(x) == 0 else float("nan")

@@ -324,3 +324,50 @@ def test_flat_angles_have_no_fwhm():
     flat = np.random.default_rng(1).multinomial(1_000_000, np.full(360, 1 / 360))
     s = an.contact_angle_summary(flat, 1.0)
     assert all(abs(pk.contrast - 1) < 0.2 for pk in s.peaks)
+
+
+# ---------------------------------------------------------------- properties
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+def _widths_discrete(c, d, n, total):
+    m = n > 0
+    return n[m] / (d[m] * total)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(1, 10 ** 6), min_size=1, max_size=300), st.integers(1, 20))
+def test_property_discrete_density_normalised(values, bpd):
+    k = np.array(values)
+    c, d, n = an.log_binned_density(k, bins_per_decade=bpd)
+    assert n.sum() == k.size
+    w = _widths_discrete(c, d, n, k.size)
+    assert np.allclose(w, np.round(w)) and np.all(w >= 1)      # integer widths
+    assert np.isclose(np.sum(d[n > 0] * w), 1.0)
+    assert np.all(np.diff(c) > 0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(1e-9, 1e9), min_size=2, max_size=300), st.integers(1, 20))
+def test_property_continuous_density_normalised(values, bpd):
+    x = np.array(values) * 1.0000001   # not integer-valued in general
+    c, d, n = an.log_binned_density(x, bins_per_decade=bpd, discrete=False)
+    assert n.sum() == x.size
+    assert np.all(d >= 0) and np.all(np.diff(c) > 0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(0, 1000), min_size=72, max_size=72), st.integers(0, 4))
+def test_property_rebin_keeps_total(counts, offset):
+    c = np.array(counts)
+    r = an.rebin(c, 3, offset=offset)
+    assert r.sum() == c.sum() and r.size == 24
+
+
+def test_bootstrap_long_series_is_batched():
+    x = np.random.default_rng(0).exponential(1.0, 300_000)
+    est, lo, hi = an.bootstrap_ci(x, np.mean, n_boot=100)
+    assert lo < est < hi and abs(est - 1) < 0.01
+    assert hi - lo < 0.02
