@@ -21,7 +21,9 @@ Figures (each only when the data allow it):
 - ``fig4_outflow[_<family>]``: P(rho) on log-log axes for the R family, with
   maximum-likelihood tail fits;
 - ``laws[_<family>]``: <rho> against R/r with the fit exp(alpha (R/r - 1)),
-  sigma(R) against R/r with a straight line, and P(1) against R/r.
+  sigma(R) against R/r with a straight line, and P(1) against R/r;
+- ``arches``: grains per arch and arch span against R/r, when the runs hold
+  per-arch records ``arch_size``/``arch_span`` (observables or engine state).
 
 All numbers behind the figures go to ``summary.json`` in the figure folder.
 """
@@ -52,6 +54,7 @@ __all__ = [
     "fig_displacements",
     "fig_outflow",
     "fig_laws",
+    "fig_arches",
     "DISP_FIT_DECADES",
 ]
 
@@ -774,6 +777,79 @@ def _pooled_outflow(group: RunGroup, n_boot: int):
                            p1_err=math.sqrt(p1 * (1 - p1) / len(rho)))
 
 
+# ---------------------------------------------------------------- arches
+
+def _arch_arrays(run):
+    """Per-arch (grains, span) records, wherever the run keeps them: the
+    measured observables ``arch_size``/``arch_span``, else the engine state."""
+    for src in (getattr(run, "observables", None) or {}, getattr(run, "engine_state", None) or {}):
+        if "arch_size" in src and "arch_span" in src:
+            a, b = np.asarray(src["arch_size"]), np.asarray(src["arch_span"], dtype=float)
+            if a.size and a.size == b.size:
+                return a, b
+    return None
+
+
+def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
+    """Arch statistics: P(grains per arch) and mean grains / span against R/r."""
+    data = []
+    for g in groups:
+        arrs = [_arch_arrays(r) for r in g.runs]
+        arrs = [a for a in arrs if a is not None]
+        if not arrs:
+            continue
+        size = np.concatenate([a[0] for a in arrs])
+        span = np.concatenate([a[1] for a in arrs])
+        ok = size > 0
+        if ok.sum() < 2:
+            continue
+        data.append((g, size[ok], span[ok]))
+    if not data:
+        return []
+    data.sort(key=lambda t: t[0].R)
+    fig = _new_fig(12.0, 3.8)
+    a1, a2, a3 = fig.subplots(1, 3)
+    summ = {}
+    x, ms, mse, sp, spe, hole = [], [], [], [], [], []
+    for i, (g, size, span) in enumerate(data):
+        col, mk = _COLORS[i % len(_COLORS)], _MARKERS[i % len(_MARKERS)]
+        k = np.arange(size.min(), size.max() + 1)
+        pk = np.array([(size == v).mean() for v in k])
+        a1.plot(k[pk > 0], pk[pk > 0], mk + "-", ms=3.5, color=col, mfc="none", lw=0.7,
+                label=f"R/r = {g.R / g.r:.2f}")
+        _, lo, hi = an.bootstrap_ci(size, np.mean, n_boot=300, block="auto")
+        _, slo, shi = an.bootstrap_ci(span, np.mean, n_boot=300, block="auto")
+        x.append(g.R / g.r)
+        ms.append(size.mean())
+        mse.append((lo, hi))
+        sp.append(span.mean())
+        spe.append((slo, shi))
+        hole.append(2 * g.R)
+        summ[g.tag] = {"R_over_r": g.R / g.r, "arches": int(size.size), "mean_grains": float(size.mean()),
+                       "mean_grains_ci": [lo, hi], "mean_span": float(span.mean()),
+                       "mean_span_ci": [slo, shi]}
+    a1.set_yscale("log")
+    a1.set_xlabel("grains per arch")
+    a1.set_ylabel("P(grains per arch)")
+    a1.legend(fontsize=7)
+    x = np.asarray(x)
+    ms, sp = np.asarray(ms), np.asarray(sp)
+    mse, spe = np.asarray(mse), np.asarray(spe)
+    a2.errorbar(x, ms, yerr=[ms - mse[:, 0], mse[:, 1] - ms], fmt="o", color="k", ms=4, capsize=2)
+    a2.set_xlabel(r"$R/r$")
+    a2.set_ylabel("mean grains per arch")
+    a2.set_title("95% CI (block bootstrap)", fontsize=8)
+    a3.errorbar(x, sp, yerr=[sp - spe[:, 0], spe[:, 1] - sp], fmt="s", color="k", ms=4, capsize=2,
+                mfc="none", label="mean span")
+    a3.plot(x, hole, ":", color="0.5", label="hole width 2R")
+    a3.set_xlabel(r"$R/r$")
+    a3.set_ylabel("mean arch span")
+    a3.legend(fontsize=7, loc="upper left")
+    if summary is not None:
+        summary["arches"] = summ
+    return _save(fig, figdir, "arches")
+
+
 # ---------------------------------------------------------------- driver
 
 def _jsonable(o):
@@ -809,6 +885,7 @@ def plot_runs(runs, figdir: Path) -> list[Path]:
         fits: dict = {}
         written += fig_outflow(groups, figdir, summary, fits)
         written += fig_laws(groups, figdir, summary, fits)
+        written += fig_arches(groups, figdir, summary)
     if written:
         figdir.mkdir(parents=True, exist_ok=True)
         sp = figdir / "summary.json"

@@ -261,3 +261,20 @@ def test_plot_paths_on_real_sweep_folder(tmp_path):
     assert summ["groups"]["N150_Lx20_R1.25"]["avalanches"] == 50
     rho = np.concatenate([load_run(sweep / "R=1.25" / f"seed={s}.h5").observables["rho"] for s in (1, 2)])
     assert summ["outflow"]["N150_Lx20_R1.25"]["mean"] == pytest.approx(rho.mean())
+
+
+def test_fig_arches(tmp_path):
+    runs = []
+    for R in (0.75, 1.25, 2.0):
+        run = fake_run(N=200, Lx=20, R=R, n_aval=500, displacements=False, angles=False)
+        rng = np.random.default_rng(int(R * 100))
+        size = 2 + rng.poisson(R * 2, 500)
+        run.observables["arch_size"] = size
+        run.observables["arch_span"] = size * 1.2 + rng.normal(0, 0.1, 500)
+        runs.append(run)
+    summary = {}
+    out = gp.fig_arches(gp.group_runs(runs), tmp_path, summary)
+    assert _nonempty(out)
+    m = [summary["arches"][f"N200_Lx20_R{R:g}"]["mean_grains"] for R in (0.75, 1.25, 2.0)]
+    assert m[0] < m[1] < m[2]
+    assert gp.fig_arches(gp.group_runs([fake_run()]), tmp_path) == []
