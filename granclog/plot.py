@@ -146,12 +146,26 @@ class RunGroup:
     def family_tag(self):
         return f"N{self.N}_Lx{self.Lx:g}"
 
+    @staticmethod
+    def _rho_of(run):
+        """Outflow of the complete avalanches of one run (truncated ones are cut
+        at max_steps, so their outflow is incomplete: left out)."""
+        rho = _obs(run, "rho").astype(np.int64)
+        tr = _obs(run, "truncated")
+        if tr.size == rho.size and tr.size:
+            rho = rho[tr == 0]
+        return rho
+
     def rho(self):
-        parts = [_obs(r, "rho") for r in self.runs]
-        return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
+        parts = [self._rho_of(r) for r in self.runs]
+        return np.concatenate(parts) if parts else np.zeros(0, np.int64)
 
     def rho_per_run(self):
-        return [_obs(r, "rho").astype(np.int64) for r in self.runs]
+        return [self._rho_of(r) for r in self.runs]
+
+    @property
+    def n_truncated(self):
+        return int(sum(int(np.count_nonzero(_obs(r, "truncated"))) for r in self.runs))
 
     def hist_sum(self, name):
         arrs = [_hist(r, name) for r in self.runs]
@@ -270,8 +284,8 @@ def fig_snapshot(run, figdir: Path, name: str | None = None, profile: bool = Tru
     measured = stage in ("measure", "done") and len(_obs(run, "rho")) > 0
     top = float(pos[:, 1].max() + r) if len(pos) else 1.0
     ymax = top + 2 * r
-    w = 6.0
-    h = min(max(w * ymax / Lx * 0.92 + 0.8, 3.0), 11.0)
+    w = float(np.clip(Lx / 8.0, 6.0, 14.0))      # keep discs a few pixels wide in wide bins
+    h = min(max(w * ymax / Lx * 0.92 + 0.8, 3.0), 14.0)
     fig = _new_fig(w, h)
     ax = fig.add_subplot()
     # periodic images of grains cut by the x boundaries
@@ -875,7 +889,8 @@ def plot_runs(runs, figdir: Path) -> list[Path]:
     groups = group_runs(runs)
     written: list[Path] = []
     summary: dict = {"groups": {g.tag: {"runs": [str(getattr(r, "path", "")) for r in g.runs],
-                                        "avalanches": g.n_avalanches} for g in groups}}
+                                        "avalanches": g.n_avalanches, "truncated": g.n_truncated}
+                                for g in groups}}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         for g in groups:

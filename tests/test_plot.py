@@ -278,3 +278,12 @@ def test_fig_arches(tmp_path):
     m = [summary["arches"][f"N200_Lx20_R{R:g}"]["mean_grains"] for R in (0.75, 1.25, 2.0)]
     assert m[0] < m[1] < m[2]
     assert gp.fig_arches(gp.group_runs([fake_run()]), tmp_path) == []
+
+
+def test_truncated_avalanches_left_out_of_rho():
+    run = fake_run(R=1.5, n_aval=100, displacements=False, angles=False)
+    run.observables["truncated"] = np.zeros(100, np.int64)
+    run.observables["truncated"][:10] = 1
+    run.observables["rho"][:10] = 10 ** 6
+    g = gp.group_runs([run])[0]
+    assert len(g.rho()) == 90 and g.rho().max() < 10 ** 6 and g.n_truncated == 10
