@@ -136,9 +136,25 @@ def burnin(path):
 @click.argument("path", type=click.Path())
 @_common
 def info(path):
-    """Print what the run file PATH holds and how far it got."""
+    """Print what the run file PATH holds and how far it got (a folder: one line per run file)."""
     from granclog.store import load_run
 
+    if Path(path).is_dir():
+        files = sorted(Path(path).rglob("*.h5"))
+        if not files:
+            from granclog.errors import FileFormatError
+
+            raise FileFormatError(f"{path}: a folder without run files (*.h5)")
+        for f in files:
+            try:
+                d = load_run(f, arrays=False)
+            except Exception as exc:  # noqa: BLE001 - report and go on
+                click.echo(f"{f}: unreadable: {exc}")
+                continue
+            A = d.config["protocol"]["avalanches"]
+            rho = f"{d.observables['rho'].mean():.4f}" if d.n_measured else "-"
+            click.echo(f"{f}: {d.stage:7s} {d.n_measured}/{A} avalanches  <rho> {rho}")
+        return
     d = load_run(path, arrays=False)
     c, cfg = d.counters, d.config
     A = cfg["protocol"]["avalanches"]

@@ -232,3 +232,17 @@ def test_plot_command(tmp_path, run_cli, finished_run):
     assert code == 0, err
     figs = [Path(ln) for ln in out.splitlines() if ln.strip()]
     assert figs and all(f.exists() and f.stat().st_size > 0 for f in figs)
+
+
+def test_info_folder(tmp_path, run_cli, finished_run):
+    (tmp_path / "R=1.0").mkdir()
+    shutil.copy2(finished_run, tmp_path / "R=1.0" / "seed=1.h5")
+    (tmp_path / "R=1.0" / "seed=2.h5").write_bytes(b"junk")
+    code, out, err = run_cli(["info", tmp_path])
+    assert code == 0, err
+    lines = out.splitlines()
+    assert len(lines) == 2
+    assert "seed=1.h5: done    40/40 avalanches" in lines[0]
+    assert "seed=2.h5: unreadable" in lines[1]
+    code, _, err = run_cli(["info", tmp_path / "R=1.0" / "nothing"])
+    assert code == 2 and "no such file" in err
