@@ -328,9 +328,12 @@ def fig_snapshot(run, figdir: Path, name: str | None = None, profile: bool = Tru
         handles = [Patch(fc="#264653", ec="k", lw=0.3, label=f"never moved ({n_still})"),
                    Patch(fc="#e9c46a", ec="k", lw=0.3, label="moved since measuring")]
         h0, _ = ax.get_legend_handles_labels()
-        ax.legend(handles=handles + h0, loc="upper center", fontsize=7, framealpha=0.9)
+        handles = handles + h0
     else:
-        ax.legend(loc="upper center", fontsize=7, framealpha=0.9)
+        handles, _ = ax.get_legend_handles_labels()
+    # below the x axis, so that it never hides grains
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.5 / h - 0.02), ncol=2,
+              fontsize=7, frameon=False)
     ax.set_xlim(0, Lx)
     ax.set_ylim(-1.0, ymax)
     ax.set_aspect("equal")
