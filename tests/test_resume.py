@@ -122,7 +122,7 @@ def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, na
             break
         assert time.monotonic() - t0 < 120
         time.sleep(0.01)
-    time.sleep(0.3)
+    time.sleep(0.05)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
