@@ -246,3 +246,25 @@ def test_info_folder(tmp_path, run_cli, finished_run):
     assert "seed=2.h5: unreadable" in lines[1]
     code, _, err = run_cli(["info", tmp_path / "R=1.0" / "nothing"])
     assert code == 2 and "no such file" in err
+
+
+def test_progress_log_lines_and_quiet():
+    import io
+
+    from granclog.progress import Progress
+
+    buf = io.StringIO()  # not a terminal: plain log lines
+    with Progress("measure", 10, stream=buf, log_every=0.0) as p:
+        p.update(4, rho=2.5)
+    text = buf.getvalue()
+    assert "granclog: measure: 4/10 aval" in text and "aval/s" in text and "ETA" in text
+    assert "<rho>=2.500" in text
+    buf = io.StringIO()
+    with Progress("measure", 10, stream=buf, quiet=True) as p:
+        p.update(4, rho=2.5)
+    assert buf.getvalue() == ""
+    buf = io.StringIO()
+    with Progress("measure", 10, stream=buf, log_every=1e9) as p:  # throttled: only the final line
+        for _ in range(10):
+            p.update(1, rho=1.0)
+    assert buf.getvalue().count("\n") == 1 and "10/10" in buf.getvalue()
