@@ -188,6 +188,7 @@ class Runner:
             if data is not None and self._reached(data.stage, data.counters, until):
                 self.stage, self.counters = data.stage, data.counters
                 return self._summary("already-done", self._done_message(data.stage))
+        self.out.parent.mkdir(parents=True, exist_ok=True)
         lock = RunLock(self.out).acquire()
         try:
             remove_stale_tmp(self.out)

@@ -180,6 +180,15 @@ def test_info(run_cli, finished_run):
     assert "N=150" in out and "R=1.0" in out
 
 
+def test_run_creates_parent_folders(tmp_path, run_cli, small_config):
+    out = tmp_path / "runs" / "R=1.25" / "seed=1.h5"
+    code, _, err = run_cli(["run", small_config, "-o", out, "--set", "hole.R=1.25",
+                            "--set", "protocol.avalanches=3", "-q"])
+    assert code == 0, err
+    d = load_run(out)
+    assert d.stage == "done" and d.n_measured == 3 and d.config["hole"]["R"] == 1.25
+
+
 def test_rerun_finished_does_nothing(tmp_path, run_cli, finished_run):
     cfg = tmp_path / "cfg.toml"
     cfg.write_text(SMALL_TOML)
