@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from . import geometry as geo
-from ._jit import jit
+from ._jit import jit, jit_alloc
 from .kparams import CELL, DELTA, EPS, HOLE_R, K, LX, LY, MAX_STEPS, N, NCX, NCY, RAD, REACH, XC
 from .rng import STREAM_DEPOSIT, STREAM_FOOT, STREAM_ORDER, mix, stream_base, to_unit, uniform
 
@@ -241,7 +241,7 @@ def redeposit(g, seed, pos, cells, gcell, coltop, fp, ip, counters, bj, bdx, by)
     return ERR_DEPOSIT, extra
 
 
-@jit
+@jit_alloc
 def deposit_many(n_from, n_to, seed, pos, cells, gcell, coltop, fp, ip, counters):
     """Initial filling: BDRM-deposit grains n_from .. n_to-1."""
     bj = np.empty((2 * ip[K] + 1) ** 2, dtype=np.int64)
@@ -437,7 +437,9 @@ def _bin(v):
 def _accumulate_displacements(av, pos, orig, work, rec, hist, hzero, fp, ip):
     Lx = fp[LX]
     n_left = 0
-    nz = np.zeros(3, dtype=np.int64)
+    nz0 = 0
+    nz1 = 0
+    nz2 = 0
     n_moved_kept = 0
     for m in range(rec[R_MOVED]):
         g = work[W_MOVED, m]
@@ -448,19 +450,25 @@ def _accumulate_displacements(av, pos, orig, work, rec, hist, hzero, fp, ip):
         dx = geo.min_image(pos[g, 0] - orig[g, 0], Lx)
         dy = pos[g, 1] - orig[g, 1]
         ds = math.sqrt(dx * dx + dy * dy)
-        vals = (ds, abs(dx), abs(dy))
-        for c in range(3):
-            v = vals[c]
-            if v == 0.0:
-                nz[c] += 1
-            else:
-                hist[c, _bin(v)] += 1
+        if ds == 0.0:
+            nz0 += 1
+        else:
+            hist[0, _bin(ds)] += 1
+        if dx == 0.0:
+            nz1 += 1
+        else:
+            hist[1, _bin(abs(dx))] += 1
+        if dy == 0.0:
+            nz2 += 1
+        else:
+            hist[2, _bin(abs(dy))] += 1
     untouched = ip[N] - n_left - n_moved_kept
-    for c in range(3):
-        hzero[c] += untouched + nz[c]
+    hzero[0] += untouched + nz0
+    hzero[1] += untouched + nz1
+    hzero[2] += untouched + nz2
 
 
-@jit
+@jit_alloc
 def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_key, orig,
                   moved_since, mflags, hist, hzero, rec, break_arch, all_candidates, active):
     """One avalanche, from the arch break (or the hole opening) to rest.

@@ -262,15 +262,20 @@ def mod2pi(v):
 
 
 @jit
-def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps):
+def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps, tlim):
     """Rotation t >= 0 after which a centre rolling on the circle (pivot P,
     radius a), starting at angle theta0 and turning with sign sigma, first
     comes within distance c of the obstacle centre O. Coordinates are relative
-    to the rolling grain's centre. Returns inf when it never does.
+    to the rolling grain's centre. Returns inf when it never does, or when it
+    cannot happen before ``tlim`` (the centre moves at most a * tlim).
 
     An obstacle already touched (|current distance - c| <= eps) blocks at once
     (t = 0) if the roll moves into it, and is ignored if it moves away.
     """
+    gap = math.sqrt(ox * ox + oy * oy) - c
+    touching = gap <= eps
+    if not touching and gap > a * tlim:
+        return INF            # out of reach: the centre moves less than the arc a * tlim
     Dx = pdx - ox
     Dy = pdy - oy
     D2 = Dx * Dx + Dy * Dy
@@ -280,26 +285,30 @@ def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps):
     A = D2 + a * a - c * c
     B = 2.0 * a * D
     cs = -A / B
-    # f(theta) = |C(theta) - O|^2 - c^2 = A + B cos(theta - psi); overlap where f < 0
+    # f(theta) = |C(theta) - O|^2 - c^2 = A + B cos(theta - psi); overlap where f < 0.
+    # cs <= -1, i.e. |D - a| >= c: the whole path stays outside (a graze at most)
     if cs <= -1.0:
         return INF
-    psi = math.atan2(Dy, Dx)
-    phi = mod2pi(theta0 - psi)
-    touching = math.sqrt(ox * ox + oy * oy) - c <= eps
     if touching:
-        dfdt = -sigma * B * math.sin(phi)
+        # d|C - O|^2/dt at the start, without trigonometry: C'(0) = sigma (pdy, -pdx)
+        dfdt = -2.0 * sigma * (ox * pdy - oy * pdx)
         if dfdt < 0.0:
             return 0.0
+        if c * c <= a * a + D2:
+            # leaving a contact whose other intersection lies more than half a turn
+            # ahead (the angle at P in the triangle P, C, O is acute)
+            return INF
     if cs >= 1.0:
-        return 0.0 if not touching else INF
+        return INF if touching else 0.0
+    psi = math.atan2(Dy, Dx)
+    phi = mod2pi(theta0 - psi)
     beta = math.acos(cs)
     if sigma > 0.0:
         te = mod2pi(beta - phi)
     else:
         te = mod2pi(phi - (TWO_PI - beta))
     if touching and te > math.pi:
-        # the root just behind us (we are leaving the contact): no obstacle ahead
-        # within a half turn, which is more than any roll can reach
+        # the root just behind us (we are leaving the contact)
         return INF
     return te
 
@@ -334,7 +343,7 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
     for k in range(cnt):
         if pkind == KIND_GRAIN and k == pref:
             continue
-        te = entry_angle(pdx, pdy, a, bdx[k], by[k] - y, d, theta0, sigma, eps)
+        te = entry_angle(pdx, pdy, a, bdx[k], by[k] - y, d, theta0, sigma, eps, t)
         if te < t:
             t = te
             lim = LIM_OBSTACLE
@@ -343,7 +352,7 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
             if pkind == KIND_EDGE and side == pref:
                 continue
             ex = edge_dx(x, side, fp)
-            te = entry_angle(pdx, pdy, a, ex, -y, r, theta0, sigma, eps)
+            te = entry_angle(pdx, pdy, a, ex, -y, r, theta0, sigma, eps, t)
             if te < t:
                 t = te
                 lim = LIM_OBSTACLE

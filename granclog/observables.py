@@ -10,11 +10,11 @@ import math
 import numpy as np
 
 from . import geometry as geo
-from ._jit import jit
+from ._jit import jit_alloc
 from .kparams import CELL, EPS, HOLE_R, K, LX, NCX, RAD, XC
 
 
-@jit
+@jit_alloc
 def contact_angle_counts(pos, cells, fp, ip, bin_deg):
     """Histogram of contact-vector angles phi in [0, 360) degrees.
 

@@ -125,7 +125,9 @@ def roll(sc: Scene, x, y, others, pivot, sigma, tmax, samples=20001):
     if touching.any():
         cx1, cy1 = centre(1e-7)
         d1 = np.hypot(obs[:, 0] - cx1, obs[:, 1] - cy1) - obs[:, 2]
-        if np.any(touching & (d1 < d0)):
+        # the closest the whole path circle comes to O is |PO - a|
+        enters = np.abs(np.hypot(obs[:, 0] - px, obs[:, 1] - py) - a) < obs[:, 2]
+        if np.any(touching & (d1 < d0) & enters):
             return 0.0, "obstacle"
         obs = obs[~touching]
 
