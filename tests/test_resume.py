@@ -7,6 +7,7 @@ import random
 import signal
 import time
 
+import numpy as np
 import pytest
 
 from granclog.config import parse_config
@@ -110,9 +111,11 @@ def test_sigkill_at_random_moments_resumes_exactly(tmp_path, reference):
 
 @pytest.mark.parametrize("sig,code,name", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
 def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, name):
-    cfg = tmp_path / "kill.toml"
-    # a long checkpoint interval: the only mid-measurement checkpoint is the one the signal causes
-    cfg.write_text(KILL_TOML.replace("checkpoint_every_s = 0.0", "checkpoint_every_s = 1000.0"))
+    cfg = tmp_path / "sig.toml"
+    # far more avalanches than can run before the signal; a long checkpoint interval, so the
+    # only mid-measurement checkpoint is the one the signal causes
+    cfg.write_text(KILL_TOML.replace("avalanches = 300", "avalanches = 100000")
+                   .replace("checkpoint_every_s = 0.0", "checkpoint_every_s = 1000.0"))
     out = tmp_path / "sig.h5"
     proc = granclog_popen("run", cfg, "-o", out, "-q")
     t0 = time.monotonic()
@@ -122,32 +125,39 @@ def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, na
             break
         assert time.monotonic() - t0 < 120
         time.sleep(0.01)
-    time.sleep(0.05)
+    time.sleep(0.2)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
     assert f"interrupted by {name}" in err and "resume" in err and "Traceback" not in err
     d = load_run(out)
-    assert d.stage == "measure" and 0 < d.n_measured < 300  # the signal's checkpoint
-    p = granclog_proc("run", cfg, "-o", out, "-q")
-    assert p.returncode == 0, p.stderr
-    assert_same_run(load_run(out), reference["kill"])
+    n = d.n_measured
+    assert d.stage == "measure" and 0 < n < 100000  # the signal's checkpoint
+    ref = reference["kill"]  # same scene and seed: the records agree as far as both go
+    m = min(n, ref.n_measured)
+    for k in ref.observables:
+        np.testing.assert_array_equal(d.observables[k][:m], ref.observables[k][:m], err_msg=k)
+    # and it resumes where it stopped
+    s = run_experiment(d.config_obj(), out, stop_after=3)
+    assert s["status"] == "stopped" and s["measured"] == n + 3
+    d2 = load_run(out)
+    np.testing.assert_array_equal(d2.observables["rho"][:n], d.observables["rho"])
+    if n + 3 <= ref.n_measured:
+        np.testing.assert_array_equal(d2.observables["rho"], ref.observables["rho"][:n + 3])
 
 
 def test_second_writer_refused(tmp_path):
-    cfg = tmp_path / "kill.toml"
-    cfg.write_text(KILL_TOML)
+    cfg = tmp_path / "long.toml"
+    cfg.write_text(KILL_TOML.replace("avalanches = 300", "avalanches = 100000"))
     out = tmp_path / "busy.h5"
     first = granclog_popen("run", cfg, "-o", out, "-q")
     try:
         assert _wait_for_new_checkpoint(first, out, None)
-        before = out.read_bytes() if first.poll() is not None else None
         p = granclog_proc("run", cfg, "-o", out)
         assert first.poll() is None, "first writer ended too early for the test"
         assert p.returncode == 1, p.stderr
         assert "another granclog process" in p.stderr and f"pid {first.pid}" in p.stderr
         assert len(p.stderr.strip().splitlines()) == 1
-        del before
     finally:
         first.send_signal(signal.SIGTERM)
         first.communicate(timeout=60)
