@@ -16,7 +16,7 @@ from granclog.store import load_run
 from tests.conftest import SMALL_TOML, assert_same_run, granclog_popen, granclog_proc
 
 #: long enough that a run takes a few seconds when checkpointing after every avalanche
-KILL_TOML = SMALL_TOML.replace("avalanches = 40", "avalanches = 300").replace(
+KILL_TOML = SMALL_TOML.replace("avalanches = 40", "avalanches = 600").replace(
     "snapshot_every = 10", "snapshot_every = 50")
 
 
@@ -27,7 +27,8 @@ def reference(tmp_path_factory):
     cfg = d / "kill.toml"
     cfg.write_text(KILL_TOML)
     out = d / "ref.h5"
-    p = granclog_proc("run", cfg, "-o", out, "-q")
+    # the checkpoint cadence does not change the results: the reference checkpoints rarely
+    p = granclog_proc("run", cfg, "-o", out, "-q", "--set", "output.checkpoint_every_s=1000")
     assert p.returncode == 0, p.stderr
     small = d / "small.h5"
     run_experiment(parse_config(SMALL_TOML), small)
@@ -87,7 +88,7 @@ def test_sigkill_at_random_moments_resumes_exactly(tmp_path, reference):
         try:
             if not _wait_for_new_checkpoint(proc, out, old):
                 break  # finished before we could kill it
-            time.sleep(rnd.uniform(0.0, 0.6))
+            time.sleep(rnd.uniform(0.0, 0.5))
             if proc.poll() is not None:
                 break
             proc.send_signal(signal.SIGKILL)
@@ -114,7 +115,7 @@ def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, na
     cfg = tmp_path / "sig.toml"
     # far more avalanches than can run before the signal; a long checkpoint interval, so the
     # only mid-measurement checkpoint is the one the signal causes
-    cfg.write_text(KILL_TOML.replace("avalanches = 300", "avalanches = 100000")
+    cfg.write_text(KILL_TOML.replace("avalanches = 600", "avalanches = 100000")
                    .replace("checkpoint_every_s = 0.0", "checkpoint_every_s = 1000.0"))
     out = tmp_path / "sig.h5"
     proc = granclog_popen("run", cfg, "-o", out, "-q")
@@ -148,7 +149,7 @@ def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, na
 
 def test_second_writer_refused(tmp_path):
     cfg = tmp_path / "long.toml"
-    cfg.write_text(KILL_TOML.replace("avalanches = 300", "avalanches = 100000"))
+    cfg.write_text(KILL_TOML.replace("avalanches = 600", "avalanches = 100000"))
     out = tmp_path / "busy.h5"
     first = granclog_popen("run", cfg, "-o", out, "-q")
     try:
