@@ -388,14 +388,22 @@ def _wake(px, py, mover, in_step, base, cur_key, heap_key, hsize, pos, cells, fp
             dy = pos[j, 1] - py
             if dx * dx + dy * dy > r2:
                 continue
-            if in_step:
-                kj = mix(base ^ np.uint64(j))
-                if _less(cur_key, mover, kj, j):
-                    if work[W_INHEAP, j] == 0:
-                        work[W_INHEAP, j] = 1
-                        hsize = heap_push(heap_key, work[W_HEAP], hsize, kj, j)
-                    continue
-            _add_next(j, work, counters)
+            hsize = _wake_one(j, mover, in_step, base, cur_key, heap_key, hsize, work, counters)
+    return hsize
+
+
+@jit
+def _wake_one(j, mover, in_step, base, cur_key, heap_key, hsize, work, counters):
+    """Grain j becomes a candidate: in this step if its key is larger than the
+    mover's (it has not been visited yet), else in the next step."""
+    if in_step:
+        kj = mix(base ^ np.uint64(j))
+        if _less(cur_key, mover, kj, j):
+            if work[W_INHEAP, j] == 0:
+                work[W_INHEAP, j] = 1
+                hsize = heap_push(heap_key, work[W_HEAP], hsize, kj, j)
+            return hsize
+    _add_next(j, work, counters)
     return hsize
 
 
@@ -488,6 +496,15 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
     by = np.empty(bj.size)
     delta = fp[DELTA]
     reach = fp[REACH]
+    reach_w = reach * (1.0 + 1e-9)
+    # With a gather radius of reach + delta the mover's own neighbour buffer
+    # holds every grain within reach of its old *and* new position, so waking
+    # needs no grid scan. Grains beyond reach never change a move (see
+    # kparams.reach_of), so the wider buffer leaves every result unchanged.
+    reach_g = (reach + delta) * (1.0 + 1e-9)
+    fused = reach_g <= ip[K] * fp[CELL] * (1.0 - 1e-12)
+    if not fused:
+        reach_g = reach
     hsize = 0
     if all_candidates:
         for j in range(n):
@@ -560,7 +577,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
             counters[C_VISITS] += 1
             x = pos[g, 0]
             y = pos[g, 1]
-            cnt = geo.gather(g, x, y, pos, cells, fp, ip, reach, bj, bdx, by)
+            cnt = geo.gather(g, x, y, pos, cells, fp, ip, reach_g, bj, bdx, by)
             st, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, delta)
             if st == geo.ST_REST or st == geo.ST_BLOCKED:
                 continue
@@ -571,20 +588,41 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
             if mflags[M_MOVED_SINCE]:
                 moved_since[g] = 1
             grid_remove(g, cells, gcell)
-            if active:
-                hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, pos, cells, fp, ip, work,
-                              counters)
             if st == geo.ST_LEAVE:
+                if active:
+                    hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, pos, cells, fp, ip,
+                                  work, counters)
                 st2 = _leave_and_redeposit(g, av, seed, pos, cells, gcell, coltop, fp, ip,
                                            counters, work, rec, moved_since, mflags, bj, bdx, by)
+                if st2 != OK:
+                    return st2
+                if active:
+                    hsize = _wake(pos[g, 0], pos[g, 1], g, True, base, kg, heap_key, hsize, pos,
+                                  cells, fp, ip, work, counters)
             else:
                 st2 = grid_insert(g, nx, ny, pos, cells, gcell, coltop, fp, ip)
-            if st2 != OK:
-                return st2
+                if st2 != OK:
+                    return st2
+                if active:
+                    if fused:
+                        r2 = reach_w * reach_w
+                        for q in range(cnt):
+                            j = bj[q]
+                            dy = by[q] - y
+                            if bdx[q] * bdx[q] + dy * dy > r2:
+                                dxn = geo.min_image(pos[j, 0] - nx, fp[LX])
+                                dyn = by[q] - ny
+                                if dxn * dxn + dyn * dyn > r2:
+                                    continue
+                            hsize = _wake_one(j, g, True, base, kg, heap_key, hsize, work,
+                                              counters)
+                    else:
+                        hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, pos, cells, fp,
+                                      ip, work, counters)
+                        hsize = _wake(nx, ny, g, True, base, kg, heap_key, hsize, pos, cells,
+                                      fp, ip, work, counters)
             if active:
                 _add_next(g, work, counters)
-                hsize = _wake(pos[g, 0], pos[g, 1], g, True, base, kg, heap_key, hsize, pos,
-                              cells, fp, ip, work, counters)
         if not moved_any:
             break
         rec[R_DURATION] += 1

@@ -270,7 +270,8 @@ def write_checkpoint(
     N = int(cfg.grains.N)
     old = h5py.File(path, "r") if path.exists() else None
     try:
-        with h5py.File(tmp, "w") as f:
+        # HDF5 file format version 2 (libver >= 1.8), as H5MD recommends
+        with h5py.File(tmp, "w", libver=("v108", "v110")) as f:
             if old is not None:
                 # object-level copy (not a byte copy): the new file is compact, so
                 # repeated checkpoints never accumulate freed space
