@@ -386,7 +386,10 @@ def _type_name(v: Any) -> str:
 def _check_float(key: str, v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ConfigError(key, f"expected a number, got {_type_name(v)} {v!r}")
-    f = float(v)
+    try:
+        f = float(v)
+    except OverflowError:
+        raise ConfigError(key, f"number too large: {v!r}") from None
     if not math.isfinite(f):
         raise ConfigError(key, f"must be finite, got {v!r}")
     return f
@@ -396,6 +399,8 @@ def _coerce(key: str, kind: str, v: Any) -> Any:
     if kind == "int":
         if isinstance(v, bool) or not isinstance(v, int):
             raise ConfigError(key, f"expected an integer, got {_type_name(v)} {v!r}")
+        if not -(2**63) <= v < 2**63:
+            raise ConfigError(key, f"out of the 64-bit integer range: {v}")
         return int(v)
     if kind == "float":
         return _check_float(key, v)

@@ -100,6 +100,8 @@ BAD = [
     ("seed = -1\n", [], "seed"),
     ("bin = 3\n", [], "bin"),
     ("", ["grains.N=abc"], "grains.N"),
+    ("", ["dynamics.max_steps=99999999999999999999"], "dynamics.max_steps"),
+    ("", ["bin.Lx=" + "9" * 400], "bin.Lx"),
     ("", ["grains.M=3"], "grains.M"),
     ("", ["grains.N"], "grains.N"),
 ]
