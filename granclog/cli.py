@@ -169,7 +169,7 @@ def info(path):
             "burnin": (f" (hole {'open' if c.get('hole_open') else 'closed'}, "
                        f"{c.get('burnin_avalanches', 0)}/{cfg['protocol']['burnin_avalanches']} avalanches, "
                        f"{c.get('burnin_outflow', 0)}/{cfg['protocol']['burnin_outflow']} grains out)"),
-            "measure": f" (measuring)",
+            "measure": " (measuring)",
             "done": " (finished)",
         }[d.stage],
         f"  measured  {d.n_measured}/{A} avalanches",
