@@ -71,6 +71,20 @@ def _load(config, overrides):
     return load_config(config, list(overrides))
 
 
+def _module(name: str):
+    """Import granclog.<name>; a missing module is a clear one-line error, not a traceback."""
+    import importlib
+
+    from granclog.errors import GranclogError
+
+    try:
+        return importlib.import_module(f"granclog.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name == f"granclog.{name}":
+            raise GranclogError(f"granclog.{name} is not available in this installation") from None
+        raise
+
+
 def _run(cfg, out: Path, until: str) -> dict:
     from granclog.experiment import run_experiment
 
@@ -101,9 +115,7 @@ def run(config, out, overrides, do_plot):
     _print_summary(s)
     if do_plot if do_plot is not None else config is None:
         figdir = out.with_name(out.stem + "_figs")
-        from granclog.plot import plot_paths
-
-        figs = plot_paths([out], figdir)
+        figs = _module("plot").plot_paths([out], figdir)
         _echo(f"{len(figs)} figures in {figdir}/")
 
 
@@ -199,9 +211,7 @@ def plot(paths, figdir):
     for p in paths:
         if not Path(p).is_dir():
             check_file(p)
-    from granclog.plot import plot_paths
-
-    figs = plot_paths([Path(p) for p in paths], Path(figdir))
+    figs = _module("plot").plot_paths([Path(p) for p in paths], Path(figdir))
     for f in figs:
         click.echo(str(f))
 
@@ -217,9 +227,7 @@ def plot(paths, figdir):
 def sweep(config, outdir, seeds, scheduler, workers, overrides):
     """Run every hole size R listed in CONFIG, times --seeds seeds, on Dask."""
     cfg = _load(config, overrides)
-    from granclog.sweep import run_sweep
-
-    res = run_sweep(cfg, Path(outdir), seeds=seeds, scheduler=scheduler, workers=workers, quiet=_State.quiet)
+    res = _module("sweep").run_sweep(cfg, Path(outdir), seeds=seeds, scheduler=scheduler, workers=workers, quiet=_State.quiet)
     failed = [r for r in (res or []) if isinstance(r, dict) and r.get("status") == "failed"]
     if failed:
         raise click.ClickException(f"{len(failed)} run(s) failed; rerun the same command to retry them")
@@ -255,9 +263,7 @@ def tradeoff(config, deltas, epsilons, avalanches, out, overrides):
     for dv in d:
         for ev in e:  # same checks as a config with these values
             cfg.with_values(**{"dynamics.delta": dv, "dynamics.epsilon": ev}).validate_physics()
-    from granclog.tradeoff import run_tradeoff
-
-    run_tradeoff(cfg, d, e, avalanches=avalanches, out=Path(out) if out else None)
+    _module("tradeoff").run_tradeoff(cfg, d, e, avalanches=avalanches, out=Path(out) if out else None)
 
 
 # ------------------------------------------------------------------ error boundary
