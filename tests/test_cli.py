@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import shutil
 import subprocess
 import sys
@@ -277,3 +278,19 @@ def test_progress_log_lines_and_quiet():
         for _ in range(10):
             p.update(1, rho=1.0)
     assert buf.getvalue().count("\n") == 1 and "10/10" in buf.getvalue()
+
+
+def test_readme_opens_with_two_commands_and_ci_runs_the_same_tests():
+    import re
+
+    from tests.conftest import REPO
+
+    readme = (REPO / "README.md").read_text()
+    blocks = re.findall(r"```bash\n(.*?)```", readme, flags=re.S)
+    install, tests = blocks[0].strip(), blocks[1].strip()
+    assert install == "python3 -m venv .venv && . .venv/bin/activate && pip install . && granclog run"
+    assert tests == "pip install '.[test]' && python -m pytest"
+    ci = (REPO / ".ci" / "run").read_text().splitlines()
+    assert "set -euxo pipefail" in ci
+    assert "pip install '.[test]'" in ci and "python -m pytest" in ci
+    assert os.access(REPO / ".ci" / "run", os.X_OK)
