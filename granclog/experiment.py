@@ -178,6 +178,9 @@ class Runner:
 
         Records and snapshots are buffered in memory between checkpoints; a
         checkpoint commits them and the full state atomically (see store.py).
+        The stage stored in the file is the one in progress or next to run:
+        "init" (depositing), "burnin" (pile deposited; hole_open tells whether
+        the opening flow ran), "measure", "done".
         """
         self.until = until
         self.stop_after = stop_after
