@@ -88,6 +88,16 @@ def deposit_step(fp, ip):
 
 
 # ---------------------------------------------------------------- grid
+# The compact grid: one row (x, y, index) per cell; at most one centre per cell.
+
+EMPTY = 1e30
+
+
+def new_grid(ncells):
+    g = np.empty((ncells, 3))
+    g[:, :2] = EMPTY
+    g[:, 2] = -1.0
+    return g
 
 
 @jit
@@ -98,9 +108,11 @@ def grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip):
     if cy >= ip[NCY]:
         return ERR_OVERFLOW
     c = cy * ip[NCX] + cx
-    if cells[c] >= 0:
+    if cells[c, 2] >= 0.0:
         return ERR_COLLISION
-    cells[c] = i
+    cells[c, 0] = x
+    cells[c, 1] = y
+    cells[c, 2] = i
     gcell[i] = c
     pos[i, 0] = x
     pos[i, 1] = y
@@ -113,14 +125,18 @@ def grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip):
 def grid_remove(i, cells, gcell):
     c = gcell[i]
     if c >= 0:
-        cells[c] = -1
+        cells[c, 0] = EMPTY
+        cells[c, 1] = EMPTY
+        cells[c, 2] = -1.0
         gcell[i] = -1
 
 
 @jit
 def grid_build(pos, n, cells, gcell, coltop, fp, ip):
     """(Re)build the grid from the first n positions."""
-    cells[:] = -1
+    cells[:, 0] = EMPTY
+    cells[:, 1] = EMPTY
+    cells[:, 2] = -1.0
     gcell[:] = -1
     coltop[:] = -1
     for i in range(n):
@@ -159,7 +175,7 @@ def drop_height(x, ytop, pos, cells, coltop, fp, ip):
     for dcx in range(-kc, kc + 1):
         xx = (cx + dcx) % ncx
         # tighten the upper bound of this column lazily
-        while coltop[xx] >= 0 and cells[coltop[xx] * ncx + xx] < 0:
+        while coltop[xx] >= 0 and cells[coltop[xx] * ncx + xx, 2] < 0.0:
             coltop[xx] -= 1
         if coltop[xx] > top:
             top = coltop[xx]
@@ -170,13 +186,12 @@ def drop_height(x, ytop, pos, cells, coltop, fp, ip):
         row = yy * ncx
         for dcx in range(-kc, kc + 1):
             xx = (cx + dcx) % ncx
-            j = cells[row + xx]
-            if j < 0:
+            if cells[row + xx, 2] < 0.0:
                 continue
-            yj = pos[j, 1]
+            yj = cells[row + xx, 1]
             if yj >= ytop:
                 continue
-            dx = geo.min_image(pos[j, 0] - x, Lx)
+            dx = geo.min_image(cells[row + xx, 0] - x, Lx)
             if abs(dx) >= d:
                 continue
             hc = yj + math.sqrt(d * d - dx * dx)
@@ -204,7 +219,7 @@ def deposit_grain(g, x0, pos, cells, gcell, coltop, fp, ip, bj, bdx, by):
     if geo.leaves_after_move(x, y, fp, ip):
         return OK, DEP_LEFT
     for _ in range(MAX_DEPOSIT_EVENTS):
-        cnt = geo.gather(g, x, y, pos, cells, fp, ip, reach, bj, bdx, by)
+        cnt = geo.gather(g, x, y, cells, fp, ip, reach, bj, bdx, by)
         st, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, step)
         if st == geo.ST_REST or st == geo.ST_BLOCKED:
             return grid_insert(g, x, y, pos, cells, gcell, coltop, fp, ip), 0
@@ -281,11 +296,11 @@ def find_feet(pos, cells, fp, ip):
     xr = np.inf
     for yy in range(min(rows, ip[NCY])):
         for xx in range(ncx):
-            j = cells[yy * ncx + xx]
+            j = int(cells[yy * ncx + xx, 2])
             if j < 0:
                 continue
-            x = pos[j, 0]
-            y = pos[j, 1]
+            x = cells[yy * ncx + xx, 0]
+            y = cells[yy * ncx + xx, 1]
             on_floor = geo.floor_state(x, y, fp, ip) == geo.FLOOR_REST
             if x <= xc:
                 if (on_floor or touches_edge(x, y, 0, fp, ip)) and (x > xl or (x == xl and j < left)):
@@ -381,11 +396,11 @@ def _wake(px, py, mover, in_step, base, cur_key, heap_key, hsize, pos, cells, fp
                 xx += ncx
             elif xx >= ncx:
                 xx -= ncx
-            j = cells[row + xx]
+            j = int(cells[row + xx, 2])
             if j < 0 or j == mover:
                 continue
-            dx = geo.min_image(pos[j, 0] - px, Lx)
-            dy = pos[j, 1] - py
+            dx = geo.min_image(cells[row + xx, 0] - px, Lx)
+            dy = cells[row + xx, 1] - py
             if dx * dx + dy * dy > r2:
                 continue
             hsize = _wake_one(j, mover, in_step, base, cur_key, heap_key, hsize, work, counters)
@@ -577,7 +592,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
             counters[C_VISITS] += 1
             x = pos[g, 0]
             y = pos[g, 1]
-            cnt = geo.gather(g, x, y, pos, cells, fp, ip, reach_g, bj, bdx, by)
+            cnt = geo.gather(g, x, y, cells, fp, ip, reach_g, bj, bdx, by)
             st, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, delta)
             if st == geo.ST_REST or st == geo.ST_BLOCKED:
                 continue
@@ -610,7 +625,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
                             j = bj[q]
                             dy = by[q] - y
                             if bdx[q] * bdx[q] + dy * dy > r2:
-                                dxn = geo.min_image(pos[j, 0] - nx, fp[LX])
+                                dxn = geo.min_image(bdx[q] + x - nx, fp[LX])
                                 dyn = by[q] - ny
                                 if dxn * dxn + dyn * dyn > r2:
                                     continue

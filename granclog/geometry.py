@@ -77,9 +77,12 @@ def cell_of(x, y, fp, ip):
 
 
 @jit
-def gather(skip, x, y, pos, cells, fp, ip, reach, bj, bdx, by):
+def gather(skip, x, y, cells, fp, ip, reach, bj, bdx, by):
     """Neighbours of the point (x, y) within ``reach`` (grain ``skip`` excluded).
 
+    ``cells`` is the compact grid: row c holds (x, y, index) of the centre in
+    cell c, or (EMPTY, EMPTY, -1), so the scan reads one contiguous array and
+    an empty cell fails the distance test without a branch on the index.
     Fills bj (index), bdx (min-image dx) and by (absolute y); returns the count.
     Neighbours are listed in stencil order (rows bottom-up, columns left-right).
     """
@@ -87,13 +90,41 @@ def gather(skip, x, y, pos, cells, fp, ip, reach, bj, bdx, by):
     ncy = ip[NCY]
     k = ip[K]
     Lx = fp[LX]
+    hx = 0.5 * Lx
     r2 = reach * reach
     cx, cy = cell_of(x, y, fp, ip)
     cnt = 0
-    for dcy in range(-k, k + 1):
-        yy = cy + dcy
-        if yy < 0 or yy >= ncy:
-            continue
+    y0 = cy - k
+    if y0 < 0:
+        y0 = 0
+    y1 = cy + k + 1
+    if y1 > ncy:
+        y1 = ncy
+    if k == 2:
+        # the paper's 5 x 5 stencil, with the wrapped columns computed once
+        c0 = cx - 2 if cx >= 2 else cx - 2 + ncx
+        c1 = cx - 1 if cx >= 1 else cx - 1 + ncx
+        c3 = cx + 1 if cx + 1 < ncx else cx + 1 - ncx
+        c4 = cx + 2 if cx + 2 < ncx else cx + 2 - ncx
+        for yy in range(y0, y1):
+            row = yy * ncx
+            for xx in (c0, c1, cx, c3, c4):
+                c = row + xx
+                dx = cells[c, 0] - x
+                if dx > hx:
+                    dx -= Lx
+                elif dx < -hx:
+                    dx += Lx
+                dy = cells[c, 1] - y
+                if dx * dx + dy * dy <= r2:
+                    j = int(cells[c, 2])
+                    if j != skip:
+                        bj[cnt] = j
+                        bdx[cnt] = dx
+                        by[cnt] = cells[c, 1]
+                        cnt += 1
+        return cnt
+    for yy in range(y0, y1):
         row = yy * ncx
         for dcx in range(-k, k + 1):
             xx = cx + dcx
@@ -101,16 +132,20 @@ def gather(skip, x, y, pos, cells, fp, ip, reach, bj, bdx, by):
                 xx += ncx
             elif xx >= ncx:
                 xx -= ncx
-            j = cells[row + xx]
-            if j < 0 or j == skip:
-                continue
-            dx = min_image(pos[j, 0] - x, Lx)
-            dy = pos[j, 1] - y
+            c = row + xx
+            dx = cells[c, 0] - x
+            if dx > hx:
+                dx -= Lx
+            elif dx < -hx:
+                dx += Lx
+            dy = cells[c, 1] - y
             if dx * dx + dy * dy <= r2:
-                bj[cnt] = j
-                bdx[cnt] = dx
-                by[cnt] = pos[j, 1]
-                cnt += 1
+                j = int(cells[c, 2])
+                if j != skip:
+                    bj[cnt] = j
+                    bdx[cnt] = dx
+                    by[cnt] = cells[c, 1]
+                    cnt += 1
     return cnt
 
 

@@ -31,7 +31,7 @@ def contact_angle_counts(pos, cells, fp, ip, bin_deg):
     bdx = np.empty(m)
     by = np.empty(m)
     for i in range(n):
-        cnt = geo.gather(i, pos[i, 0], pos[i, 1], pos, cells, fp, ip, reach, bj, bdx, by)
+        cnt = geo.gather(i, pos[i, 0], pos[i, 1], cells, fp, ip, reach, bj, bdx, by)
         for k in range(cnt):
             j = bj[k]
             if j <= i:

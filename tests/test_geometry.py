@@ -20,7 +20,7 @@ DELTA = 0.3
 def build(pos, R, edge, delta=DELTA, eps=EPS, Lx=LX, Ly=40.0):
     fp, ip = kp.pack(Lx, Ly, len(pos), R0, R, edge, delta, eps, 1000)
     ncx, ncy = ip[kp.NCX], ip[kp.NCY]
-    cells = np.full(ncx * ncy, -1, np.int32)
+    cells = dyn.new_grid(ncx * ncy)
     gcell = np.full(len(pos), -1, np.int64)
     coltop = np.full(ncx, -1, np.int64)
     pos = np.array(pos, dtype=float).reshape(-1, 2)
@@ -77,7 +77,7 @@ def kernel_view(x, y, placed, R, edge, delta=DELTA):
     bj = np.empty(m, np.int64)
     bdx = np.empty(m)
     by = np.empty(m)
-    cnt = geo.gather(-1, x, y, pos, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
+    cnt = geo.gather(-1, x, y, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
     return pos, cells, coltop, fp, ip, bj[:cnt].copy(), bdx[:cnt].copy(), by[:cnt].copy(), cnt
 
 
@@ -178,7 +178,7 @@ def test_grain_balanced_on_top_rolls_right():
     pos, cells, coltop, fp, ip = build(placed, 0.0, "corner")
     x, y = 5.0, R0 + 2 * R0
     bj, bdx, by = np.empty(25, np.int64), np.empty(25), np.empty(25)
-    cnt = geo.gather(-1, x, y, pos, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
+    cnt = geo.gather(-1, x, y, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
     stt, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, 0.1)
     assert stt == geo.ST_ROLL and nx > x and ny < y
     assert math.hypot(nx - 5.0, ny - R0) == pytest.approx(2 * R0, abs=1e-12)
@@ -189,7 +189,7 @@ def test_roll_ends_exactly_at_pivot_height():
     pos, cells, coltop, fp, ip = build(placed, 0.0, "corner")
     x, y = 5.0 + 2 * R0 * math.cos(1e-9), 3.0 + 2 * R0 * math.sin(1e-9)
     bj, bdx, by = np.empty(25, np.int64), np.empty(25), np.empty(25)
-    cnt = geo.gather(-1, x, y, pos, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
+    cnt = geo.gather(-1, x, y, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
     stt, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, 0.1)
     assert stt == geo.ST_ROLL and ny == 3.0   # exactly, however short the roll
 
@@ -199,7 +199,7 @@ def test_grid_insert_reports_collision():
     gcell = np.zeros(2, np.int64)
     pos2 = np.vstack([pos, [[3.0 + 1e-9, 3.0]]])
     assert dyn.grid_insert(1, 3.0 + 1e-9, 3.0, pos2, cells, gcell, coltop, fp, ip) == dyn.ERR_COLLISION
-    assert np.count_nonzero(cells == 0) == 1 and not np.any(cells == 1)  # not overwritten
+    assert np.count_nonzero(cells[:, 2] == 0) == 1 and not np.any(cells[:, 2] == 1)  # not overwritten
 
 
 def test_cell_holds_one_centre():
