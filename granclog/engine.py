@@ -196,6 +196,8 @@ class Engine:
         """Break the arch over the hole and run the avalanche to the next clog."""
         if not self.opened:
             raise EngineError("open the hole first")
+        if self.measuring and self.measure.arches:
+            self._record_arch()
         rec = self._run(break_arch=True, all_candidates=False)
         if self.measuring:
             self.measured += 1
@@ -205,6 +207,13 @@ class Engine:
                 self.angles_samples += 1
         return rec
 
+    def _record_arch(self):
+        from .arch import arch_stats
+        p = self.params
+        size, span = arch_stats(self.positions, p.Lx, p.radius, p.R, p.epsilon, p.edge)
+        self._arch_size = np.append(self._arch_size, size)
+        self._arch_span = np.append(self._arch_span, span)
+
     def begin_measurement(self):
         self.measuring = True
         self.measured = 0
@@ -213,6 +222,8 @@ class Engine:
         self._hist[:] = 0
         self._hzero[:] = 0
         self._angles[:] = 0
+        self._arch_size = np.zeros(0, dtype=np.int64)
+        self._arch_span = np.zeros(0)
         self._mflags[dyn.M_MOVED_SINCE] = 1
         self._mflags[dyn.M_DISP] = int(self.measure.displacements)
 
