@@ -1,0 +1,167 @@
+"""granclog benchmark: the reference `sweep` scheduler and the `active` one,
+side by side in one process, on the same steady-state scene; then a scaling
+series. Speed is only ever quoted as measured here, never asserted in tests.
+
+    python scripts/bench.py                 # main scene + scaling series
+    python scripts/bench.py --quick         # smaller, for a smoke test
+    python scripts/bench.py --json out.json --plot docs/figures/bench_scaling.png
+
+Figures (CPU time of this process, time.process_time, so that a loaded
+machine inflates them less than wall time; medians over repeats):
+  avalanches/s, moves per avalanche, grain checks (visits) per move,
+  ns per move, deposition in grains/s, peak memory (max RSS), and the
+  first-call compile time (measured in a child process with an empty cache).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from granclog.engine import Engine, EngineParams
+
+
+def steady_engine(N, Lx, Ly, R, schedule="active", seed=1, burnin=50, delta=0.1):
+    p = EngineParams(Lx=Lx, Ly=Ly, N=N, R=R, delta=delta, schedule=schedule)
+    e = Engine(p, seed)
+    t = time.process_time()
+    e.deposit(N)
+    dep = time.process_time() - t
+    e.open_hole()
+    for _ in range(burnin):
+        e.avalanche()
+    return e, N / dep if dep > 0 else float("inf")
+
+
+def measure(e, n_av, repeats=3):
+    """Run n_av avalanches `repeats` times from the same state; medians."""
+    state = e.state_dict()
+    rows = []
+    for _ in range(repeats):
+        eng = Engine.from_state(e.params, e.seed, e.measure, state)
+        c0 = eng.counters
+        t = time.process_time()
+        recs = [eng.avalanche() for _ in range(n_av)]
+        dt = time.process_time() - t
+        c1 = eng.counters
+        moves = c1["moves"] - c0["moves"]
+        visits = c1["visits"] - c0["visits"]
+        rows.append({"av_per_s": n_av / dt, "moves_per_av": moves / n_av,
+                     "checks_per_move": visits / max(moves, 1),
+                     "ns_per_move": dt / max(moves, 1) * 1e9,
+                     "s_per_av": dt / n_av, "rho": float(np.mean([r.rho for r in recs])),
+                     "records": [tuple(r) for r in recs], "final": eng.positions.copy()})
+    out = {k: statistics.median(r[k] for r in rows) for k in rows[0] if k not in ("records", "final")}
+    out["records"], out["final"] = rows[0]["records"], rows[0]["final"]
+    return out
+
+
+def compile_time():
+    """First-call time with an empty numba cache (compile) and with a warm one (load)."""
+    code = ("import time; t=time.perf_counter();"
+            "from granclog.engine import Engine, EngineParams;"
+            "e=Engine(EngineParams(Lx=20,Ly=40,N=50,R=1.0),1); e.deposit(50); e.open_hole(); e.avalanche();"
+            "print(time.perf_counter()-t)")
+    with tempfile.TemporaryDirectory() as d:
+        env = dict(os.environ, NUMBA_CACHE_DIR=d)
+        cold = float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                    text=True, check=True).stdout)
+        warm = float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                    text=True, check=True).stdout)
+    return cold, warm
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--avalanches", type=int, default=None)
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--plot", default=None)
+    ap.add_argument("--no-scaling", action="store_true")
+    a = ap.parse_args()
+    n_av = a.avalanches or (5 if a.quick else 30)
+
+    cold, warm = compile_time()
+    print(f"first call: {cold:.1f} s with an empty numba cache (compile), {warm:.2f} s with it warm")
+
+    steady_engine(50, 20.0, 40.0, 1.0, burnin=1)   # load the cached kernels before timing
+    N, Lx, Ly, R = (1000, 50.0, 80.0, 1.25) if a.quick else (4000, 50.0, 200.0, 1.25)
+    e_act, dep_rate = steady_engine(N, Lx, Ly, R, "active", burnin=20 if a.quick else 100)
+    act = measure(e_act, n_av)
+    # the same state, run by the reference full sweep
+    e_sw = Engine.from_state(EngineParams(**{**e_act.params.__dict__, "schedule": "sweep"}),
+                             e_act.seed, e_act.measure, e_act.state_dict())
+    sw = measure(e_sw, n_av, repeats=1)
+    k = len(sw["records"])
+    same = act["records"][:k] == sw["records"][:k]
+    print(f"\nmain scene: N={N}, Lx={Lx:g}, Ly={Ly:g}, R={R}, delta=0.1, {n_av} avalanches (active: median of 3 repeats)")
+    print("| scheduler | avalanches/s | moves/avalanche | checks/move | ns/move | <rho> |")
+    print("|---|---|---|---|---|---|")
+    for name, m in (("sweep (reference)", sw), ("active", act)):
+        print(f"| {name} | {m['av_per_s']:.2f} | {m['moves_per_av']:.0f} | {m['checks_per_move']:.2f} | "
+              f"{m['ns_per_move']:.0f} | {m['rho']:.2f} |")
+    print(f"active / sweep speed ratio: {act['av_per_s'] / sw['av_per_s']:.2f}x; "
+          f"identical records on the {k} common avalanches: {same}")
+    print(f"deposition: {dep_rate:.3g} grains/s")
+    result = {"compile_s": cold, "load_s": warm, "main": {"N": N, "Lx": Lx, "R": R,
+              "active": {k_: v for k_, v in act.items() if k_ not in ("records", "final")},
+              "sweep": {k_: v for k_, v in sw.items() if k_ not in ("records", "final")},
+              "ratio": act["av_per_s"] / sw["av_per_s"], "identical": same,
+              "deposit_per_s": dep_rate}}
+
+    if not a.no_scaling:
+        series = []
+        Ns = [1000, 4000, 16000] if a.quick else [1000, 4000, 16000, 64000]
+        Lxs = [50.0, 200.0] if a.quick else [50.0, 200.0, 800.0]
+        for n in Ns:   # taller piles at fixed width
+            series.append(("N", n, 50.0, n * 2.0 / 50.0 * 1.15 + 10))
+        for lx in Lxs:  # wider bins at fixed height (about 80)
+            series.append(("Lx", int(lx / 50.0 * 2000), lx, 100.0))
+        rows = []
+        print("\nscaling (active scheduler, R = 1.25, a few avalanches after a short burn-in)")
+        print("| series | N | Lx | Ly | s/avalanche | moves/avalanche | checks/move | ns/move | deposit grains/s |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        for kind, n, lx, ly in series:
+            e, dr = steady_engine(n, lx, ly, 1.25, burnin=3 if a.quick else 10)
+            m = measure(e, 3 if a.quick else 8, repeats=1)
+            rows.append({"series": kind, "N": n, "Lx": lx, "Ly": ly, "deposit_per_s": dr,
+                         **{k_: v for k_, v in m.items() if k_ not in ("records", "final")}})
+            print(f"| {kind} | {n} | {lx:g} | {ly:g} | {m['s_per_av']:.3f} | {m['moves_per_av']:.0f} | "
+                  f"{m['checks_per_move']:.2f} | {m['ns_per_move']:.0f} | {dr:.3g} |")
+        result["scaling"] = rows
+        if a.plot:
+            import matplotlib
+            matplotlib.use("Agg")
+            import matplotlib.pyplot as plt
+            fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+            for kind, ax, xkey in (("N", axes[0], "N"), ("Lx", axes[1], "Lx")):
+                rr = [r for r in rows if r["series"] == kind]
+                xs = [r[xkey] for r in rr]
+                ax.loglog(xs, [r["ns_per_move"] for r in rr], "o-", label="ns per move")
+                ax.loglog(xs, [r["s_per_av"] * 1e6 for r in rr], "s--", label="µs per avalanche")
+                ax.set_xlabel("N (Lx = 50)" if kind == "N" else "Lx (height ~ 80)")
+                ax.grid(True, which="both", alpha=0.3)
+                ax.legend(fontsize=8)
+            axes[0].set_title("taller piles")
+            axes[1].set_title("wider bins")
+            fig.tight_layout()
+            fig.savefig(a.plot, dpi=130)
+            print(f"plot: {a.plot}")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"\npeak memory (max RSS of this process): {rss:.0f} MB")
+    result["peak_rss_mb"] = rss
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(result, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,47 @@
+"""1000 avalanches of the paper's Fig. 4 scene with the invariants checked
+after every avalanche (brute force), as issue #2 asks. Prints a summary.
+
+    python scripts/fig4_engine_check.py [--avalanches 1000] [--burnin 200]
+"""
+import argparse
+import time
+
+import numpy as np
+
+from granclog.engine import Engine, EngineParams, MeasureSpec
+from tests import reference as ref
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--avalanches", type=int, default=1000)
+    ap.add_argument("--burnin", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    p = EngineParams(Lx=50, Ly=200, N=4000, R=1.25)
+    e = Engine(p, a.seed, MeasureSpec(displacements=True))
+    e.deposit(p.N)
+    e.open_hole()
+    for _ in range(a.burnin):
+        e.avalanche()
+    e.begin_measurement()
+    recs, wall = [], 0.0
+    rng = np.random.default_rng(0)
+    for k in range(a.avalanches):
+        t = time.perf_counter()
+        recs.append(e.avalanche())
+        wall += time.perf_counter() - t
+        # overlap, N, inside the bin after every avalanche; the full rest check
+        # (brute force over all grains) on 40 random grains every avalanche
+        ref.check_invariants(e, at_rest=True, check_rest_of=rng.choice(p.N, 40, replace=False))
+    rec = np.array(recs)
+    print(f"avalanches {len(recs)} (after {a.burnin} burn-in), invariants held after every one")
+    print(f"<rho> = {rec[:, 0].mean():.3f}, mean duration = {rec[:, 1].mean():.1f} steps, "
+          f"mean moves = {rec[:, 2].mean():.0f}, mean grains moved = {rec[:, 3].mean():.0f}, "
+          f"truncated = {int(rec[:, 5].sum())}")
+    print(f"engine wall time {wall:.1f} s = {len(recs) / wall:.1f} avalanches/s, "
+          f"{wall / rec[:, 2].sum() * 1e9:.0f} ns per move")
+
+
+if __name__ == "__main__":
+    main()
