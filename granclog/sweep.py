@@ -1,0 +1,441 @@
+"""Sweeps: every hole size ``R`` of a config times K seeds, run on dask.distributed.
+
+Entry point: :func:`run_sweep` (used by ``granclog sweep``).
+
+Layout of a sweep folder ``DIR`` (``granclog plot DIR`` reads it)::
+
+    DIR/sweep.toml             the sweep: seeds, the run list and the full config
+    DIR/R=<R>/seed=<k>.h5      one run file per (R, seed index k = 0 .. K-1)
+
+``<R>`` is ``repr(float(R))``, the shortest text that reads back as the same
+float (``R=1.0``, ``R=1.25``); ``k`` is the seed *index*.  The run's own seed is
+:func:`derive_seed` ``(root, k)``: index 0 keeps the config's root seed (so
+``seed=0.h5`` is exactly the file ``granclog run CONFIG --set hole.R=<R>``
+writes), and index k >= 1 gets a 63-bit hash of (root, k) from numpy's
+``SeedSequence``.
+
+Order of :func:`run_sweep` (pseudocode)::
+
+    runs = plan_sweep(cfg, DIR, K)                   # (R, k) -> config with derived seed, path
+    check DIR/sweep.toml against cfg (ConfigError naming the first differing key); write it
+    todo = [run for run in runs if not is_complete(run.path, run.cfg)]   # files are checked
+    if todo:
+        warm the numba cache in this process (a tiny engine of the same kernels)
+        client = Client(scheduler) or Client(LocalCluster(W workers, 1 thread each,
+                                                          NUMBA_NUM_THREADS=1, ...))
+        submit run_one(run) for each run in todo     # worker: run_experiment(cfg, path)
+        for each future as_completed: update the progress bar, collect its record
+            (an exception, a dead worker: a "failed" record with its parameters)
+    print the summary table; return every record (the CLI exits 1 if one failed)
+
+A run interrupted anywhere resumes from its last checkpoint the next time (that
+is :func:`granclog.experiment.run_experiment`'s job); a finished file is never
+rewritten.  A failed run does not stop the others, and the next sweep retries it.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+import traceback
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from granclog.errors import ConfigError
+
+__all__ = [
+    "SweepRun", "derive_seed", "format_R", "plan_sweep", "run_sweep", "run_one",
+    "SWEEP_FILE", "WORKER_ENV", "warm_numba_cache",
+]
+
+SWEEP_FILE = "sweep.toml"
+
+#: environment of every worker: one thread for numba and the BLAS/OpenMP pools
+WORKER_ENV = {
+    "NUMBA_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+}
+
+#: keys that may differ between a sweep folder's sweep.toml and a rerun: the list of R
+#: values (a sweep may be extended; each run file still checks its own config) and the
+#: checkpoint cadence (which does not change results)
+_SWEEP_EXEMPT = ("hole.R", "output.checkpoint_every_s")
+
+_STATUS_ORDER = ("failed", "done", "resumed", "skipped")
+
+
+# --------------------------------------------------------------------------- plan
+
+
+def derive_seed(root: int, k: int) -> int:
+    """The seed of seed index ``k`` of a sweep with root seed ``root``.
+
+    ``k = 0`` returns ``root`` itself; ``k >= 1`` a deterministic 63-bit hash of
+    ``(root, k)`` (numpy ``SeedSequence``), so every (root, k) has its own stream.
+    """
+    root, k = int(root), int(k)
+    if not 0 <= root < 2**63:
+        raise ConfigError("seed", f"must be in [0, 2^63), got {root}")
+    if k < 0:
+        raise ValueError(f"seed index must be >= 0, got {k}")
+    if k == 0:
+        return root
+    import numpy as np
+
+    words = np.random.SeedSequence([root, k]).generate_state(2, np.uint32)
+    return ((int(words[0]) << 32) | int(words[1])) & (2**63 - 1)
+
+
+def format_R(R: float) -> str:
+    """Folder-name form of a hole size: the shortest text that reads back exactly."""
+    return repr(float(R))
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """One run of a sweep: hole size, seed index and derived seed, config, file."""
+
+    R: float
+    index: int
+    seed: int
+    cfg: Any  # granclog.config.Config with a single R and the derived seed
+    path: Path
+
+    @property
+    def name(self) -> str:
+        return f"R={format_R(self.R)}/seed={self.index}"
+
+    def params(self) -> dict:
+        return {"R": self.R, "index": self.index, "seed": self.seed, "path": str(self.path)}
+
+
+def plan_sweep(cfg, outdir, seeds: int = 1) -> list[SweepRun]:
+    """Every (R, seed index) of the sweep, in order: R as listed, then k = 0 .. seeds-1."""
+    if int(seeds) < 1:
+        raise ConfigError("--seeds", f"must be >= 1, got {seeds}")
+    outdir = Path(outdir)
+    runs = []
+    for c in cfg.expand():
+        R = float(c.hole.R)
+        for k in range(int(seeds)):
+            s = derive_seed(cfg.seed, k)
+            runs.append(SweepRun(R=R, index=k, seed=s, cfg=c.replace_seed(s),
+                                 path=outdir / f"R={format_R(R)}" / f"seed={k}.h5"))
+    return runs
+
+
+# --------------------------------------------------------------------------- sweep.toml
+
+
+def sweep_toml(cfg, runs: list[SweepRun], seeds: int, outdir: Path) -> str:
+    """The text of ``DIR/sweep.toml``: seeds, the runs, and the full (list-valued) config."""
+    from granclog.config import _toml_value
+
+    lines = [
+        "# granclog sweep: one run file per (R, seed index); rerunning the same sweep resumes it",
+        f"seeds = {int(seeds)}",
+        f"root_seed = {int(cfg.seed)}",
+        "runs = [",
+    ]
+    for r in runs:
+        rel = r.path.relative_to(outdir).as_posix()
+        lines.append(f"  {{ R = {_toml_value(r.R)}, index = {r.index}, seed = {r.seed}, "
+                     f"path = {_toml_value(rel)} }},")
+    lines.append("]")
+    d = cfg.to_dict()
+    lines += ["", "[config]", f"seed = {_toml_value(d.pop('seed'))}"]
+    for sec, vals in d.items():
+        lines += ["", f"[config.{sec}]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in vals.items()]
+    return "\n".join(lines) + "\n"
+
+
+def check_sweep_file(cfg, outdir: Path) -> None:
+    """Refuse a sweep folder made by a different sweep (ConfigError naming the key).
+
+    All keys but ``hole.R`` (a sweep may gain R values) and the checkpoint
+    cadence must match; ``--seeds`` may change too (seed k's seed depends only
+    on the root seed and k).
+    """
+    from granclog.config import tomllib
+
+    p = Path(outdir) / SWEEP_FILE
+    if not p.exists():
+        return
+    try:
+        stored = tomllib.loads(p.read_text())["config"]
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError) as exc:
+        raise ConfigError(str(p), f"not a granclog sweep file ({exc}); use a new -o DIR") from None
+    flat_stored = {"seed": stored.get("seed")}
+    for sec, vals in stored.items():
+        if isinstance(vals, dict):
+            for k, v in vals.items():
+                flat_stored[f"{sec}.{k}"] = v
+    mine = cfg.flat()
+    for key in list(mine) + [k for k in flat_stored if k not in mine]:
+        if key in _SWEEP_EXEMPT:
+            continue
+        a, b = mine.get(key), flat_stored.get(key)
+        if a != b:
+            raise ConfigError(key, f"{a!r} differs from {b!r} in {p}: that folder holds another "
+                              "sweep; rerun with the same config, or use a new -o DIR")
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------- worker side
+
+
+def _file_progress(path: Path) -> tuple[str | None, int]:
+    """(stage, measured avalanches) of an existing run file; (None, 0) if there is none."""
+    from granclog.store import load_run
+
+    if not path.exists():
+        return None, 0
+    try:
+        d = load_run(path, arrays=False)
+        return d.stage, int(d.counters.get("measured", 0))
+    except Exception:  # noqa: BLE001 - run_experiment reports a bad file properly
+        return "unreadable", 0
+
+
+def run_one(run: SweepRun) -> dict:
+    """Run (or resume) one run of a sweep; never raises: errors become a "failed" record.
+
+    Executed on a Dask worker.  The record holds the run's parameters, status
+    ("done": ran from scratch, "resumed": continued a checkpoint, "skipped":
+    already finished, "failed"), measured/avalanches, ``rho_mean``, ``wall_s``
+    (this call), the stage and measured count it started from, ``error`` and the
+    worker's numba thread count.
+    """
+    for k, v in WORKER_ENV.items():  # harmless if already set by the cluster
+        os.environ.setdefault(k, v)
+    t0 = time.monotonic()
+    rec = dict(run.params(), status="failed", measured=0, avalanches=run.cfg.protocol.avalanches,
+               rho_mean=float("nan"), wall_s=0.0, from_stage=None, from_measured=0, error="",
+               numba_threads=None, host=_host())
+    try:
+        rec["from_stage"], rec["from_measured"] = _file_progress(run.path)
+        from granclog.experiment import run_experiment
+
+        import numba
+
+        rec["numba_threads"] = int(numba.config.NUMBA_NUM_THREADS)
+        s = run_experiment(run.cfg, run.path, quiet=True, handle_signals=False)
+        rec["measured"], rec["rho_mean"] = int(s["measured"]), float(s["rho_mean"])
+        if s["status"] == "already-done":
+            rec["status"] = "skipped"
+        elif s["status"] == "done":
+            rec["status"] = "resumed" if rec["from_stage"] is not None else "done"
+        else:  # pragma: no cover - run_experiment(until="done") without stop_after ends "done"
+            rec["error"] = f"run ended with status {s['status']!r}"
+    except BaseException as exc:  # noqa: BLE001 - contain every failure to its run
+        rec["error"] = f"{type(exc).__name__}: {exc}"
+        rec["traceback"] = traceback.format_exc()
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+    rec["wall_s"] = time.monotonic() - t0
+    return rec
+
+
+def _host() -> str:
+    import socket
+
+    return socket.gethostname()
+
+
+def _skipped_record(run: SweepRun) -> dict:
+    from granclog.store import load_run
+
+    d = load_run(run.path, arrays=False)
+    A = run.cfg.protocol.avalanches
+    rho = int(d.counters.get("measured_outflow", 0)) / A if A else float("nan")
+    return dict(run.params(), status="skipped", measured=int(d.n_measured), avalanches=A,
+                rho_mean=rho, wall_s=0.0, from_stage="done", from_measured=int(d.n_measured),
+                error="", numba_threads=None, host=None)
+
+
+def _failed_record(run: SweepRun, exc: BaseException, wall_s: float) -> dict:
+    return dict(run.params(), status="failed", measured=0, avalanches=run.cfg.protocol.avalanches,
+                rho_mean=float("nan"), wall_s=wall_s, from_stage=None, from_measured=0,
+                error=f"{type(exc).__name__}: {exc}", numba_threads=None, host=None)
+
+
+# --------------------------------------------------------------------------- numba cache
+
+
+def warm_numba_cache(cfg) -> float:
+    """Compile (or load) the engine's kernels once in this process, so that the
+    on-disk numba cache is complete before workers start and they load it
+    instead of racing to compile.  Runs a tiny engine of the sweep's own
+    options: deposit, open the hole, avalanches, state round trip.  Returns the
+    seconds it took."""
+    from dataclasses import replace
+
+    from granclog.engine import Engine
+
+    t0 = time.monotonic()
+    c = cfg.expand()[0]
+    p = c.engine_params()
+    p = replace(p, N=min(p.N, 24))
+    m = c.measure_spec()
+    eng = Engine(p, c.seed, m)
+    eng.deposit(p.N)
+    eng.contact_angle_counts()
+    eng.open_hole()
+    eng.avalanche()
+    eng.begin_measurement()
+    for _ in range(2):
+        eng.avalanche()
+    eng.histograms()
+    eng.surface_profile()
+    Engine.from_state(p, c.seed, m, eng.state_dict()).avalanche()
+    return time.monotonic() - t0
+
+
+# --------------------------------------------------------------------------- the sweep
+
+
+def _worker_setup_env(dask_worker=None):  # runs on every worker of an external scheduler
+    for k, v in WORKER_ENV.items():
+        os.environ[k] = v
+    if "numba" in sys.modules:  # already imported: its thread pool size is fixed; shrink it
+        try:
+            import numba
+
+            numba.set_num_threads(1)
+        except Exception:  # noqa: BLE001 - granclog's kernels are serial anyway
+            pass
+
+
+def _client(scheduler: str | None, workers: int | None, n_todo: int, stack):
+    """A dask Client: to ``scheduler``, or to a new LocalCluster (closed by ``stack``)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        client = stack.enter_context(Client(scheduler, timeout="30s"))
+        client.run(_worker_setup_env)  # workers started by hand may lack NUMBA_NUM_THREADS=1
+        return client
+    W = workers or max(1, min(n_todo, os.cpu_count() or 1))
+    cluster = stack.enter_context(LocalCluster(
+        n_workers=W, threads_per_worker=1, processes=True, env=dict(WORKER_ENV),
+        host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+    ))
+    return stack.enter_context(Client(cluster))
+
+
+def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
+              workers: int | None = None, quiet: bool = False, out=None) -> list[dict]:
+    """Run every (R, seed) of ``cfg`` into ``outdir``; return one record per run.
+
+    ``scheduler``: address of a running Dask scheduler (``tcp://host:port``);
+    without it a ``LocalCluster`` of ``workers`` single-threaded worker
+    processes (default: one per core, at most one per run) is started and
+    closed.  ``quiet`` turns the progress bar off; the summary table goes to
+    ``out`` (default stdout) in every case.  Records are in plan order; see
+    :func:`run_one` for their keys.  Raises ConfigError before running anything
+    if ``outdir`` holds a different sweep.
+    """
+    from contextlib import ExitStack
+
+    from granclog.experiment import is_complete
+
+    outdir = Path(outdir)
+    runs = plan_sweep(cfg, outdir, seeds)
+    check_sweep_file(cfg, outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    _write_atomic(outdir / SWEEP_FILE, sweep_toml(cfg, runs, seeds, outdir))
+
+    records: dict[int, dict] = {}
+    todo = []
+    for i, r in enumerate(runs):
+        if is_complete(r.path, r.cfg):
+            records[i] = _skipped_record(r)
+        else:
+            todo.append(i)
+
+    if todo:
+        try:
+            warm_numba_cache(cfg)
+        except Exception as exc:  # noqa: BLE001 - the workers then compile for themselves
+            if not quiet:
+                print(f"granclog sweep: warming the numba cache failed ({exc}); going on",
+                      file=sys.stderr)
+        with ExitStack() as stack:
+            client = _client(scheduler, workers, len(todo), stack)
+            _execute(client, runs, todo, records, quiet)
+
+    result = [records[i] for i in range(len(runs))]
+    print_summary(result, out=out)
+    return result
+
+
+def _execute(client, runs, todo, records, quiet) -> None:
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    tag = uuid.uuid4().hex[:8]
+    t_submit = time.monotonic()
+    futures = {}
+    for i in todo:
+        r = runs[i]
+        f = client.submit(run_one, r, key=f"granclog-{r.name}-{tag}", pure=False, retries=0)
+        futures[f] = i
+    n_done = len(runs) - len(todo)
+    failed = 0
+    bar = tqdm(total=len(runs), initial=n_done, desc="sweep", unit="run", file=sys.stderr,
+               disable=quiet, dynamic_ncols=True, mininterval=0.5)
+    try:
+        for f in as_completed(futures):
+            i = futures[f]
+            try:
+                rec = f.result()
+            except Exception as exc:  # noqa: BLE001 - a dead worker, a lost connection ...
+                rec = _failed_record(runs[i], exc, time.monotonic() - t_submit)
+            records[i] = rec
+            if rec["status"] == "failed":
+                failed += 1
+                tqdm.write(_failure_line(rec), file=sys.stderr)
+            bar.set_postfix_str(f"last {runs[i].name} {rec['status']}" +
+                                (f", {failed} failed" if failed else ""), refresh=False)
+            bar.update(1)
+            f.release()
+    finally:
+        bar.close()
+
+
+def _failure_line(rec: dict) -> str:
+    return (f"granclog sweep: run R={format_R(rec['R'])} seed index {rec['index']} "
+            f"(seed {rec['seed']}, {rec['path']}) failed: {rec['error']}")
+
+
+def format_summary(records: list[dict]) -> str:
+    """The summary table: one line per run, then the totals by status."""
+    head = f"{'R':>8} {'seed':>4} {'status':>8} {'avalanches':>13} {'<rho>':>8} {'wall s':>8}  file"
+    lines = [head]
+    for r in records:
+        rho = f"{r['rho_mean']:.4f}" if r["rho_mean"] == r["rho_mean"] else "-"
+        lines.append(f"{format_R(r['R']):>8} {r['index']:>4} {r['status']:>8} "
+                     f"{str(r['measured']) + '/' + str(r['avalanches']):>13} {rho:>8} "
+                     f"{r['wall_s']:>8.1f}  {r['path']}")
+    counts = {s: sum(r["status"] == s for r in records) for s in _STATUS_ORDER}
+    lines.append(f"{len(records)} runs: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
+    for r in records:
+        if r["status"] == "failed":
+            lines.append(_failure_line(r))
+    return "\n".join(lines)
+
+
+def print_summary(records: list[dict], out=None) -> None:
+    print(format_summary(records), file=out if out is not None else sys.stdout, flush=True)
