@@ -686,7 +686,7 @@ def contact_angle_summary(counts, bin_deg: float, window_deg: float | None = Non
     """Peak heights and widths of a contact-angle histogram ``P(phi)``.
 
     ``counts[i]`` counts the angles in ``[start + i bin_deg, start + (i+1)
-    bin_deg)`` (``start_deg`` is 0 for the engine's histograms; use it for
+    bin_deg)`` (``start_deg`` is -bin_deg/2 for the engine's histograms (bins centred on multiples of the width); use it for
     histograms rebinned with an offset, see :func:`rebin`). The
     distribution is normalised to sum 1. For each nominal angle (0, 60, ...,
     300 deg) the peak is the highest bin whose centre lies within

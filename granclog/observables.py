@@ -20,7 +20,10 @@ def contact_angle_counts(pos, cells, fp, ip, bin_deg):
 
     For every grain-grain contact (centre distance <= 2r + epsilon) both
     vectors from the centres to the contact point count, so the histogram is
-    symmetric under phi -> phi + 180.
+    symmetric under phi -> phi + 180. Bin b is centred on b * bin_deg, i.e.
+    covers [b w - w/2, b w + w/2): a contact at exactly 60 degrees (a grain in
+    the pocket of two touching grains at one height) lands in the middle of
+    a bin, not on an edge where rounding would split the peak in two.
     """
     nb = int(round(360.0 / bin_deg))
     counts = np.zeros(nb, dtype=np.int64)
@@ -40,10 +43,9 @@ def contact_angle_counts(pos, cells, fp, ip, bin_deg):
             dy = by[k] - pos[i, 1]
             phi = math.degrees(math.atan2(dy, dx))
             for a in (phi, phi + 180.0):
-                a = a % 360.0
-                b = int(a / bin_deg)
+                b = int(((a + 0.5 * bin_deg) % 360.0) / bin_deg)
                 if b >= nb:
-                    b = nb - 1
+                    b = 0
                 counts[b] += 1
     return counts
 

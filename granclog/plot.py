@@ -396,7 +396,7 @@ def fig_angles(group: RunGroup, figdir: Path, summary: dict | None = None) -> li
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
     summ = {}
     for ax, (fac, bd, off) in zip(axes, panels):
-        start = -off * bin_deg
+        start = -(off + 0.5) * bin_deg   # engine bins are centred on multiples of bin_deg
         pi = an.rebin(init, fac, offset=off) if init is not None else None
         ps = an.rebin(steady, fac, offset=off) if steady is not None else None
         pi = pi / pi.sum() if pi is not None else None

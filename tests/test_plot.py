@@ -121,7 +121,7 @@ def test_fig_angles_and_summary(tmp_path):
     # synthetic truth: sharp initial peaks at 60.., broad low steady ones
     assert init[60]["height"] > 3 * steady[60]["height"]
     assert init[60]["fwhm_deg"] < steady[60]["fwhm_deg"]
-    assert s["5deg"]["bin_start_deg"] == -2
+    assert s["5deg"]["bin_start_deg"] == -2.5   # 5 centred 1-degree bins: [-2.5, 2.5)
     assert 0 < s["1deg"]["l1_initial_vs_steady"] <= 2
 
 
