@@ -1,0 +1,283 @@
+"""granclog sweep: R x seeds on Dask (LocalCluster and an external scheduler), resume, failures.
+
+The scenes are tiny (150 grains in Lx = 20); each Dask test starts real worker
+processes on loopback only.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granclog.config import parse_config, tomllib
+from granclog.experiment import is_complete
+from granclog.store import load_run
+from granclog.sweep import (
+    SWEEP_FILE,
+    derive_seed,
+    format_R,
+    format_summary,
+    plan_sweep,
+    run_sweep,
+    sweep_toml,
+)
+from tests.conftest import REPO, SMALL_TOML, assert_same_run, cli_env, granclog_popen, granclog_proc
+
+SWEEP_TOML = SMALL_TOML.replace("R = 1.0", "R = [1.0, 1.5]")
+#: long enough (a few seconds per run, checkpoint after every avalanche) to be killed midway
+KILL_TOML = SWEEP_TOML.replace("avalanches = 40", "avalanches = 200").replace(
+    "snapshot_every = 10", "snapshot_every = 50")
+
+
+@pytest.fixture
+def sweep_config(tmp_path) -> Path:
+    p = tmp_path / "sweep.toml"
+    p.write_text(SWEEP_TOML)
+    return p
+
+
+def _env_with_venv() -> dict:
+    env = cli_env()
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    return env
+
+
+def _file_state(path: Path):
+    """(stage, measured, mtime_ns, bytes) of a run file, or None if there is none."""
+    if not path.exists():
+        return None
+    d = load_run(path, arrays=False)
+    return d.stage, int(d.counters.get("measured", 0)), path.stat().st_mtime_ns, path.read_bytes()
+
+
+# ----------------------------------------------------------------------------- plan (no Dask)
+
+
+def test_derived_seeds_are_deterministic_distinct_and_in_range():
+    assert derive_seed(7, 0) == 7  # seed index 0 keeps the root seed
+    seeds = [derive_seed(7, k) for k in range(50)]
+    assert seeds == [derive_seed(7, k) for k in range(50)]
+    assert len(set(seeds)) == 50
+    assert all(0 <= s < 2**63 for s in seeds)
+    assert derive_seed(8, 1) != derive_seed(7, 1)
+    assert derive_seed(2**63 - 1, 3) < 2**63
+
+
+def test_plan_names_files_by_R_and_seed_index(tmp_path):
+    cfg = parse_config(SWEEP_TOML)
+    runs = plan_sweep(cfg, tmp_path, seeds=3)
+    assert [(r.R, r.index) for r in runs] == [(R, k) for R in (1.0, 1.5) for k in range(3)]
+    assert [r.path.relative_to(tmp_path).as_posix() for r in runs][:4] == [
+        "R=1.0/seed=0.h5", "R=1.0/seed=1.h5", "R=1.0/seed=2.h5", "R=1.5/seed=0.h5"]
+    for r in runs:
+        assert r.cfg.hole.R == r.R and r.cfg.seed == r.seed == derive_seed(7, r.index)
+        assert not r.cfg.is_sweep and r.cfg.bin == cfg.bin and r.cfg.protocol == cfg.protocol
+    assert format_R(1) == "1.0" and format_R(1.25) == "1.25" and float(format_R(0.1 + 0.2)) == 0.1 + 0.2
+
+
+def test_other_sweep_in_folder_is_refused_before_running(tmp_path, run_cli, sweep_config):
+    out = tmp_path / "sw"
+    out.mkdir()
+    other = parse_config(SWEEP_TOML.replace("N = 150", "N = 160"))
+    (out / SWEEP_FILE).write_text(sweep_toml(other, plan_sweep(other, out, 1), 1, out))
+    before = sorted(p.name for p in out.rglob("*"))
+    code, _, err = run_cli(["sweep", sweep_config, "-o", out, "-q"])
+    assert code == 2
+    assert "grains.N" in err and SWEEP_FILE in err
+    assert sorted(p.name for p in out.rglob("*")) == before
+
+
+# ----------------------------------------------------------------------------- LocalCluster
+
+
+def test_local_cluster_sweep_equals_one_by_one_runs(tmp_path, run_cli, sweep_config):
+    out = tmp_path / "sweep"
+    table = io.StringIO()
+    t0 = time.monotonic()
+    recs = run_sweep(parse_config(SWEEP_TOML), out, seeds=2, workers=2, quiet=True, out=table)
+    wall = time.monotonic() - t0
+    assert [(r["R"], r["index"], r["status"]) for r in recs] == [
+        (1.0, 0, "done"), (1.0, 1, "done"), (1.5, 0, "done"), (1.5, 1, "done")]
+    assert all(r["numba_threads"] == 1 and r["measured"] == 40 and r["error"] == "" for r in recs)
+    assert "4 runs: 4 done" in table.getvalue()
+    plan = plan_sweep(parse_config(SWEEP_TOML), out, 2)
+    stored = tomllib.loads((out / SWEEP_FILE).read_text())
+    assert stored["seeds"] == 2 and [r["seed"] for r in stored["runs"]] == [r.seed for r in plan]
+
+    # the same four runs one by one: seed index 0 with the shell loop, index 1 with `granclog run`
+    ref = tmp_path / "ref"
+    one_R = tmp_path / "one.toml"
+    one_R.write_text(SMALL_TOML)
+    p = subprocess.run(["bash", str(REPO / "scripts" / "sweep_R.sh"), str(one_R), str(ref), "1.0", "1.5"],
+                       env={**_env_with_venv(), "FIGDIR": ""}, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    for R in (1.0, 1.5):
+        code, _, err = run_cli(["run", one_R, "--set", f"hole.R={R}", "--set", f"seed={derive_seed(7, 1)}",
+                                "-o", ref / f"R={format_R(R)}" / "seed=1.h5", "-q"])
+        assert code == 0, err
+    for r in plan:
+        mine, theirs = load_run(r.path), load_run(ref / r.path.relative_to(out))
+        assert mine.config == theirs.config
+        assert_same_run(mine, theirs)
+    # different seeds really differ
+    a, b = load_run(plan[0].path), load_run(plan[1].path)
+    assert not np.array_equal(a.positions, b.positions)
+
+    # `granclog plot DIR` combines the seeds of each R
+    from granclog.plot import collect_runs, group_runs
+
+    groups = group_runs(collect_runs([out]))
+    assert [(g.R, len(g.runs), g.n_avalanches) for g in groups] == [(1.0, 2, 80), (1.5, 2, 80)]
+
+    # a rerun verifies the files and touches nothing; no cluster is needed (the address is dead)
+    before = {r.path: _file_state(r.path) for r in plan}
+    recs2 = run_sweep(parse_config(SWEEP_TOML), out, seeds=2, scheduler="tcp://127.0.0.1:9", quiet=True,
+                      out=io.StringIO())
+    assert [r["status"] for r in recs2] == ["skipped"] * 4
+    assert [r["rho_mean"] for r in recs2] == [r["rho_mean"] for r in recs]
+    assert {r.path: _file_state(r.path) for r in plan} == before
+    assert wall < 120
+
+
+def test_killed_sweep_resumes_without_redoing_runs(tmp_path):
+    cfg_path = tmp_path / "kill.toml"
+    cfg_path.write_text(KILL_TOML)
+    cfg = parse_config(KILL_TOML)
+    out = tmp_path / "sweep"
+    plan = plan_sweep(cfg, out, 2)
+    proc = granclog_popen("sweep", cfg_path, "-o", out, "--seeds", 2, "--workers", 1, "-q",
+                          start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        # kill once one run has finished and another is part-way through its measurement
+        t0 = time.monotonic()
+        while True:
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert time.monotonic() - t0 < 150, "no run finished"
+            states = []
+            for r in plan:
+                try:
+                    states.append(_file_state(r.path))
+                except Exception:  # noqa: BLE001 - a file being replaced
+                    states.append(None)
+            done = [s for s in states if s and s[0] == "done"]
+            partial = [s for s in states if s and s[0] == "measure" and s[1] > 0]
+            if done and partial:
+                break
+            time.sleep(0.02)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    time.sleep(0.5)  # any orphan would keep writing: make sure nothing does
+    at_kill = {r.path: _file_state(r.path) for r in plan}
+    assert {r.path: _file_state(r.path) for r in plan} == at_kill
+    finished = [p for p, s in at_kill.items() if s and s[0] == "done"]
+    assert 1 <= len(finished) < len(plan)
+
+    recs = run_sweep(cfg, out, seeds=2, workers=2, quiet=True, out=io.StringIO())
+    for r, rec in zip(plan, recs):
+        s = at_kill[r.path]
+        assert rec["error"] == "", rec
+        if s is not None and s[0] == "done":
+            assert rec["status"] == "skipped"
+            assert _file_state(r.path) == s  # not rewritten: same bytes, same mtime
+        elif s is None:
+            assert rec["status"] == "done" and rec["from_stage"] is None
+        else:  # continued from the checkpoint found at the kill, not from scratch
+            assert rec["status"] == "resumed"
+            assert (rec["from_stage"], rec["from_measured"]) == s[:2]
+        assert is_complete(r.path, r.cfg)
+        d = load_run(r.path)
+        np.testing.assert_array_equal(d.observable_steps, np.arange(1, 201))  # no duplicates
+    assert any(rec["status"] == "resumed" and rec["from_measured"] > 0 for rec in recs)
+    assert not list(out.rglob("*.tmp*"))
+
+
+# ----------------------------------------------------------------------------- external scheduler
+
+
+def _stop(proc):
+    if proc is None or proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=15)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=15)
+    except ProcessLookupError:
+        pass
+
+
+def test_external_scheduler_and_contained_failure(tmp_path, sweep_config):
+    env = _env_with_venv()
+    env.pop("NUMBA_NUM_THREADS", None)  # the sweep itself must give the workers one thread
+    sfile = tmp_path / "scheduler.json"
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    sched = worker = None
+    try:
+        sched = subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--no-dashboard", "--scheduler-file", str(sfile)],
+            env=env, start_new_session=True, stdout=open(logs / "s.out", "w"), stderr=subprocess.STDOUT)
+        t0 = time.monotonic()
+        while not (sfile.exists() and sfile.stat().st_size):
+            assert sched.poll() is None, (logs / "s.out").read_text()
+            assert time.monotonic() - t0 < 60, "scheduler did not start"
+            time.sleep(0.1)
+        address = json.loads(sfile.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        worker = subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+             "--nworkers", "1", "--host", "127.0.0.1", "--no-dashboard"],
+            env=env, start_new_session=True, stdout=open(logs / "w.out", "w"), stderr=subprocess.STDOUT)
+
+        out = tmp_path / "sweep"
+        bad = out / "R=1.5" / "seed=0.h5"
+        bad.parent.mkdir(parents=True)
+        bad.write_bytes(b"not an hdf5 file")
+        p = granclog_proc("sweep", sweep_config, "-o", out, "--scheduler", address, "-q", timeout=300)
+        assert p.returncode == 1, p.stdout + p.stderr
+        good = out / "R=1.0" / "seed=0.h5"
+        assert is_complete(good, plan_sweep(parse_config(SWEEP_TOML), out, 1)[0].cfg)
+        lines = p.stdout.splitlines()
+        assert any(" 1.5 " in ln and " failed " in ln for ln in lines), p.stdout
+        assert any(" 1.0 " in ln and " done " in ln for ln in lines), p.stdout
+        assert "R=1.5 seed index 0" in p.stderr and str(bad) in p.stderr  # reported with its parameters
+        assert "failed" in p.stderr
+
+        # a rerun retries the failed run (once its file is fixed) and skips the finished one
+        mtime = good.stat().st_mtime_ns
+        bad.unlink()
+        recs = run_sweep(parse_config(SWEEP_TOML), out, seeds=1, scheduler=address, quiet=True,
+                         out=io.StringIO())
+        assert [(r["R"], r["status"]) for r in recs] == [(1.0, "skipped"), (1.5, "done")]
+        assert recs[1]["numba_threads"] == 1
+        assert good.stat().st_mtime_ns == mtime
+        assert is_complete(bad, plan_sweep(parse_config(SWEEP_TOML), out, 1)[1].cfg)
+    finally:
+        _stop(worker)
+        _stop(sched)
+
+
+def test_summary_table_lists_every_run():
+    recs = [dict(R=1.0, index=0, seed=7, path="d/R=1.0/seed=0.h5", status="done", measured=40, avalanches=40,
+                 rho_mean=1.7, wall_s=2.0, error=""),
+            dict(R=1.5, index=1, seed=9, path="d/R=1.5/seed=1.h5", status="failed", measured=0, avalanches=40,
+                 rho_mean=float("nan"), wall_s=0.1, error="EngineError: boom")]
+    t = format_summary(recs)
+    lines = t.splitlines()
+    assert lines[0].split()[:6] == ["R", "seed", "status", "avalanches", "<rho>", "wall"]
+    assert lines[1].split()[:5] == ["1.0", "0", "done", "40/40", "1.7000"]
+    assert lines[2].split()[:5] == ["1.5", "1", "failed", "0/40", "-"]
+    assert "2 runs: 1 failed, 1 done" in t
+    assert "seed index 1 (seed 9, d/R=1.5/seed=1.h5) failed: EngineError: boom" in t
