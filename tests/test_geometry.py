@@ -208,3 +208,26 @@ def test_cell_holds_one_centre():
         assert cell * math.sqrt(2) < 2 * R0 - EPS
     assert kp.grid_shape(50.0, 10, R0, 1e-6)[0] == 51
     assert kp.grid_shape(20.0, 10, R0, 1e-6)[0] == 21
+
+
+@SETTINGS
+@given(scenes(), st.sampled_from([0.05, 0.3]))
+def test_update_is_mirror_symmetric(sc, delta):
+    """The rule has no left-right bias: mirroring the scene mirrors the move."""
+    x, y, placed, R, edge = sc
+
+    def move(xx, pl):
+        pos, cells, coltop, fp, ip, bj, bdx, by, cnt = kernel_view(xx, y, pl, R, edge, delta)
+        return geo.grain_update(xx, y, bdx, by, cnt, fp, ip, delta)
+
+    def mirror(v):
+        return (LX - v) % LX
+
+    # an exact balance (contact point straight below) is the rule's one asymmetry
+    assume(all(abs(float(ref.mi(px - x, LX))) > 1e-9 for px, _ in placed))
+    assume(abs(float(ref.mi(LX / 2 - R - x, LX))) > 1e-9 and abs(float(ref.mi(LX / 2 + R - x, LX))) > 1e-9)
+    s1, x1, y1 = move(x, placed)
+    s2, x2, y2 = move(mirror(x), [(mirror(px), py) for px, py in placed])
+    assert s1 == s2
+    assert y1 == pytest.approx(y2, abs=1e-9)
+    assert float(ref.mi(mirror(x1) - x2, LX)) == pytest.approx(0.0, abs=1e-9)
