@@ -222,7 +222,7 @@ def run_one(run: SweepRun) -> dict:
     t0 = time.monotonic()
     rec = dict(run.params(), status="failed", measured=0, avalanches=run.cfg.protocol.avalanches,
                rho_mean=float("nan"), wall_s=0.0, from_stage=None, from_measured=0, error="",
-               numba_threads=None, host=_host())
+               numba_threads=None, numba_compiled=None, host=_host())
     try:
         rec["from_stage"], rec["from_measured"] = _file_progress(run.path)
         from granclog.experiment import run_experiment
@@ -231,6 +231,7 @@ def run_one(run: SweepRun) -> dict:
 
         rec["numba_threads"] = int(numba.config.NUMBA_NUM_THREADS)
         s = run_experiment(run.cfg, run.path, quiet=True, handle_signals=False)
+        rec["numba_compiled"] = numba_compilations()
         rec["measured"], rec["rho_mean"] = int(s["measured"]), float(s["rho_mean"])
         if s["status"] == "already-done":
             rec["status"] = "skipped"
@@ -247,6 +248,20 @@ def run_one(run: SweepRun) -> dict:
     return rec
 
 
+def numba_compilations() -> int:
+    """Kernels of granclog this process compiled instead of loading from the cache."""
+    n = 0
+    for name, mod in list(sys.modules.items()):
+        if not name.startswith("granclog.") or mod is None:
+            continue
+        for obj in vars(mod).values():
+            stats = getattr(obj, "stats", None)
+            misses = getattr(stats, "cache_misses", None)
+            if misses is not None and hasattr(obj, "py_func"):
+                n += sum(misses.values())
+    return n
+
+
 def _host() -> str:
     import socket
 
@@ -261,13 +276,14 @@ def _skipped_record(run: SweepRun) -> dict:
     rho = int(d.counters.get("measured_outflow", 0)) / A if A else float("nan")
     return dict(run.params(), status="skipped", measured=int(d.n_measured), avalanches=A,
                 rho_mean=rho, wall_s=0.0, from_stage="done", from_measured=int(d.n_measured),
-                error="", numba_threads=None, host=None)
+                error="", numba_threads=None, numba_compiled=None, host=None)
 
 
 def _failed_record(run: SweepRun, exc: BaseException, wall_s: float) -> dict:
     return dict(run.params(), status="failed", measured=0, avalanches=run.cfg.protocol.avalanches,
                 rho_mean=float("nan"), wall_s=wall_s, from_stage=None, from_measured=0,
-                error=f"{type(exc).__name__}: {exc}", numba_threads=None, host=None)
+                error=f"{type(exc).__name__}: {exc}", numba_threads=None, numba_compiled=None,
+                host=None)
 
 
 # --------------------------------------------------------------------------- numba cache
@@ -324,13 +340,16 @@ def _client(scheduler: str | None, workers: int | None, n_todo: int, stack):
     from distributed import Client, LocalCluster
 
     if scheduler:
+        if workers:
+            print("granclog sweep: --workers is ignored with --scheduler (the scheduler's workers run "
+                  "the sweep)", file=sys.stderr)
         client = stack.enter_context(Client(scheduler, timeout="30s"))
         client.run(_worker_setup_env)  # workers started by hand may lack NUMBA_NUM_THREADS=1
         return client
     W = workers or max(1, min(n_todo, os.cpu_count() or 1))
     cluster = stack.enter_context(LocalCluster(
         n_workers=W, threads_per_worker=1, processes=True, env=dict(WORKER_ENV),
-        host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+        host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
     ))
     return stack.enter_context(Client(cluster))
 
@@ -394,8 +413,10 @@ def _execute(client, runs, todo, records, quiet) -> None:
         futures[f] = i
     n_done = len(runs) - len(todo)
     failed = 0
+    # a bar on a terminal; one log line per finished run otherwise (batch jobs, pipes)
+    tty = getattr(sys.stderr, "isatty", lambda: False)()
     bar = tqdm(total=len(runs), initial=n_done, desc="sweep", unit="run", file=sys.stderr,
-               disable=quiet, dynamic_ncols=True, mininterval=0.5)
+               disable=quiet or not tty, dynamic_ncols=True, mininterval=0.5)
     try:
         for f in as_completed(futures):
             i = futures[f]
@@ -404,9 +425,13 @@ def _execute(client, runs, todo, records, quiet) -> None:
             except Exception as exc:  # noqa: BLE001 - a dead worker, a lost connection ...
                 rec = _failed_record(runs[i], exc, time.monotonic() - t_submit)
             records[i] = rec
+            n_done += 1
             if rec["status"] == "failed":
                 failed += 1
-                tqdm.write(_failure_line(rec), file=sys.stderr)
+                tqdm.write(_failure_line(rec), file=sys.stderr)  # reported even when quiet
+            elif not quiet and not tty:
+                print(f"granclog sweep: {n_done}/{len(runs)} runs; {runs[i].name} {rec['status']} "
+                      f"in {rec['wall_s']:.1f} s", file=sys.stderr, flush=True)
             bar.set_postfix_str(f"last {runs[i].name} {rec['status']}" +
                                 (f", {failed} failed" if failed else ""), refresh=False)
             bar.update(1)

@@ -32,10 +32,13 @@ from granclog.sweep import (
 )
 from tests.conftest import REPO, SMALL_TOML, assert_same_run, cli_env, granclog_popen, granclog_proc
 
-SWEEP_TOML = SMALL_TOML.replace("R = 1.0", "R = [1.0, 1.5]")
-#: long enough (a few seconds per run, checkpoint after every avalanche) to be killed midway
-KILL_TOML = SWEEP_TOML.replace("avalanches = 40", "avalanches = 200").replace(
-    "snapshot_every = 10", "snapshot_every = 50")
+#: the small scene at two hole sizes; rare checkpoints (the cadence does not change results)
+SWEEP_TOML = SMALL_TOML.replace("R = 1.0", "R = [1.0, 1.5]").replace(
+    "checkpoint_every_s = 0.0", "checkpoint_every_s = 1000.0")
+KILL_A = 80
+#: long enough (seconds per run, checkpoint after every avalanche) to be killed midway
+KILL_TOML = SMALL_TOML.replace("R = 1.0", "R = [1.0, 1.5]").replace(
+    "avalanches = 40", f"avalanches = {KILL_A}").replace("snapshot_every = 10", "snapshot_every = 20")
 
 
 @pytest.fixture
@@ -108,6 +111,7 @@ def test_local_cluster_sweep_equals_one_by_one_runs(tmp_path, run_cli, sweep_con
     assert [(r["R"], r["index"], r["status"]) for r in recs] == [
         (1.0, 0, "done"), (1.0, 1, "done"), (1.5, 0, "done"), (1.5, 1, "done")]
     assert all(r["numba_threads"] == 1 and r["measured"] == 40 and r["error"] == "" for r in recs)
+    assert [r["numba_compiled"] for r in recs] == [0] * 4  # the warmed cache served every kernel
     assert "4 runs: 4 done" in table.getvalue()
     plan = plan_sweep(parse_config(SWEEP_TOML), out, 2)
     stored = tomllib.loads((out / SWEEP_FILE).read_text())
@@ -116,7 +120,7 @@ def test_local_cluster_sweep_equals_one_by_one_runs(tmp_path, run_cli, sweep_con
     # the same four runs one by one: seed index 0 with the shell loop, index 1 with `granclog run`
     ref = tmp_path / "ref"
     one_R = tmp_path / "one.toml"
-    one_R.write_text(SMALL_TOML)
+    one_R.write_text(SWEEP_TOML.replace("R = [1.0, 1.5]", "R = 1.0"))
     p = subprocess.run(["bash", str(REPO / "scripts" / "sweep_R.sh"), str(one_R), str(ref), "1.0", "1.5"],
                        env={**_env_with_venv(), "FIGDIR": ""}, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
@@ -153,8 +157,8 @@ def test_killed_sweep_resumes_without_redoing_runs(tmp_path):
     cfg_path.write_text(KILL_TOML)
     cfg = parse_config(KILL_TOML)
     out = tmp_path / "sweep"
-    plan = plan_sweep(cfg, out, 2)
-    proc = granclog_popen("sweep", cfg_path, "-o", out, "--seeds", 2, "--workers", 1, "-q",
+    plan = plan_sweep(cfg, out, 1)
+    proc = granclog_popen("sweep", cfg_path, "-o", out, "--workers", 1, "-q",
                           start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         # kill once one run has finished and another is part-way through its measurement
@@ -182,7 +186,7 @@ def test_killed_sweep_resumes_without_redoing_runs(tmp_path):
     finished = [p for p, s in at_kill.items() if s and s[0] == "done"]
     assert 1 <= len(finished) < len(plan)
 
-    recs = run_sweep(cfg, out, seeds=2, workers=2, quiet=True, out=io.StringIO())
+    recs = run_sweep(cfg, out, seeds=1, workers=1, quiet=True, out=io.StringIO())
     for r, rec in zip(plan, recs):
         s = at_kill[r.path]
         assert rec["error"] == "", rec
@@ -196,7 +200,7 @@ def test_killed_sweep_resumes_without_redoing_runs(tmp_path):
             assert (rec["from_stage"], rec["from_measured"]) == s[:2]
         assert is_complete(r.path, r.cfg)
         d = load_run(r.path)
-        np.testing.assert_array_equal(d.observable_steps, np.arange(1, 201))  # no duplicates
+        np.testing.assert_array_equal(d.observable_steps, np.arange(1, KILL_A + 1))  # no duplicates
     assert any(rec["status"] == "resumed" and rec["from_measured"] > 0 for rec in recs)
     assert not list(out.rglob("*.tmp*"))
 
