@@ -62,7 +62,8 @@ SCALARS = (("mean_rho", "<rho>"), ("p1", "P(rho=1)"), ("alpha", "tail alpha"),
 
 COLUMNS = (
     ["delta", "epsilon", "burnin", "avalanches", "batches", "truncated", "wall_s",
-     "s_per_aval", "s_per_aval_lo", "s_per_aval_hi", "moves_per_aval", "ns_per_move",
+     "s_per_aval", "s_per_aval_lo", "s_per_aval_hi", "cpu_per_aval", "cpu_per_aval_lo",
+     "cpu_per_aval_hi", "moves_per_aval", "ns_per_move",
      "ns_per_move_lo", "ns_per_move_hi",
      "mean_rho", "mean_rho_lo", "mean_rho_hi", "p1", "p1_lo", "p1_hi",
      "alpha", "alpha_lo", "alpha_hi", "tail_xmin", "tail_n", "tail_lam", "tail_lam_err",
@@ -114,6 +115,7 @@ def run_setting(params: EngineParams, seed: int, measure: MeasureSpec, state: di
         sizes = _batches(K)
         rho, trunc = np.zeros(K, np.int64), np.zeros(K, np.int64)
         b_wall, b_moves = np.zeros(len(sizes)), np.zeros(len(sizes), np.int64)
+        b_cpu = np.zeros(len(sizes))
         nang = int(round(360.0 / measure.angle_bin_deg))
         b_ang = np.zeros((len(sizes), nang), np.int64)
         h0 = eng.histograms()
@@ -124,7 +126,7 @@ def run_setting(params: EngineParams, seed: int, measure: MeasureSpec, state: di
         prev_s, prev_z = h0["disp_s"], int(h0["disp_zero"][0])
         k = 0
         for b, m in enumerate(sizes):
-            t0, mv0 = time.perf_counter(), eng.counters["moves"]
+            t0, c0, mv0 = time.perf_counter(), time.process_time(), eng.counters["moves"]
             for j in range(m):
                 rec = eng.avalanche()
                 rho[k], trunc[k] = rec.rho, rec.truncated
@@ -134,6 +136,7 @@ def run_setting(params: EngineParams, seed: int, measure: MeasureSpec, state: di
                     phi_s.append(packing_fraction(eng.positions, params.Lx, params.radius))
                     phi_batch.append(b)
             b_wall[b] = time.perf_counter() - t0
+            b_cpu[b] = time.process_time() - c0
             b_moves[b] = eng.counters["moves"] - mv0
             h = eng.histograms()
             b_ds[b] = h["disp_s"] - prev_s
@@ -142,7 +145,7 @@ def run_setting(params: EngineParams, seed: int, measure: MeasureSpec, state: di
     pos = eng.positions
     return {"delta": params.delta, "epsilon": params.epsilon, "burnin": nb, "K": K,
             "rho": rho, "truncated": trunc, "batch_sizes": np.array(sizes),
-            "batch_wall": b_wall, "batch_moves": b_moves, "batch_angles": b_ang,
+            "batch_wall": b_wall, "batch_cpu": b_cpu, "batch_moves": b_moves, "batch_angles": b_ang,
             "batch_ds": b_ds, "batch_dzero": b_dz, "disp_edges": h0["disp_edges"],
             "phi": np.array(phi_s), "phi_batch": np.array(phi_batch),
             "burnin_wall": t_burn, "finite": bool(np.all(np.isfinite(pos)))}
@@ -224,9 +227,12 @@ def summarise(raws: list[dict]) -> list[dict]:
         row["wall_s"] = float(wall.sum() + r["burnin_wall"])
         row["s_per_aval"], row["s_per_aval_lo"], row["s_per_aval_hi"] = _batch_boot(
             nb, lambda i: wall[i].sum() / sizes[i].sum())
+        cpu = r["batch_cpu"]
+        row["cpu_per_aval"], row["cpu_per_aval_lo"], row["cpu_per_aval_hi"] = _batch_boot(
+            nb, lambda i: cpu[i].sum() / sizes[i].sum())
         row["moves_per_aval"] = float(moves.sum() / sizes.sum())
         row["ns_per_move"], row["ns_per_move_lo"], row["ns_per_move_hi"] = _batch_boot(
-            nb, lambda i: 1e9 * wall[i].sum() / max(1, moves[i].sum()))
+            nb, lambda i: 1e9 * cpu[i].sum() / max(1, moves[i].sum()))
         rho = r["rho"]
         row["mean_rho"], row["mean_rho_lo"], row["mean_rho_hi"] = _ci(rho)
         row["p1"], row["p1_lo"], row["p1_hi"] = _ci(rho, _p1)
@@ -324,9 +330,9 @@ def _compare(rows: list[dict], fi: int) -> None:
 
 
 def choose_default(rows: list[dict]) -> dict | None:
-    """The cheapest (seconds per avalanche) setting that agrees with every reference."""
+    """The cheapest setting (CPU seconds per avalanche) that agrees with every reference."""
     ok = [r for r in rows if r["agrees"]]
-    return min(ok, key=lambda r: r["s_per_aval"]) if ok else None
+    return min(ok, key=lambda r: r["cpu_per_aval"]) if ok else None
 
 
 # ----------------------------------------------------------------- output
@@ -343,7 +349,7 @@ def _fmt(v) -> str:
 
 def format_table(rows: list[dict]) -> str:
     """A compact fixed-width table of the main columns (value [lo, hi])."""
-    head = ["delta", "eps", "K", "ms/aval", "ns/move", "<rho>", "P(1)", "alpha(xmin)",
+    head = ["delta", "eps", "K", "cpu ms/aval", "moves/aval", "ns/move", "<rho>", "P(1)", "alpha(xmin)",
             "phi", "L1 P(phi)", "median ds", "agrees"]
 
     def ci(r, s, fmt="{:.3g}", scale=1.0):
@@ -353,7 +359,8 @@ def format_table(rows: list[dict]) -> str:
     lines = []
     for r in rows:
         lines.append([_fmt(r["delta"]), _fmt(r["epsilon"]), str(r["avalanches"]),
-                      ci(r, "s_per_aval", "{:.1f}", 1e3), ci(r, "ns_per_move", "{:.0f}"),
+                      ci(r, "cpu_per_aval", "{:.1f}", 1e3), f"{r['moves_per_aval']:.4g}",
+                      ci(r, "ns_per_move", "{:.0f}"),
                       ci(r, "mean_rho"), ci(r, "p1"),
                       ci(r, "alpha") + f"({_fmt(r['tail_xmin'])},n={r['tail_n']})",
                       ci(r, "phi", "{:.4f}"), ci(r, "l1_phi") + f"/{r['l1_noise']:.3g}",
@@ -395,7 +402,7 @@ def read_csv(path: Path) -> list[dict]:
 
 
 def plot_tradeoff(rows: list[dict], path: Path) -> Path:
-    """Cost (s per avalanche) against the error of each observable (vs delta -> 0)."""
+    """Cost (CPU s per avalanche) against the error of each observable (vs delta -> 0)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -407,7 +414,7 @@ def plot_tradeoff(rows: list[dict], path: Path) -> Path:
     for ax, (stem, label) in zip(axes.ravel(), panels):
         for ie, eps in enumerate(eps_vals):
             pts = sorted((r for r in rows if r["epsilon"] == eps), key=lambda r: r["delta"])
-            x = np.array([r["s_per_aval"] * 1e3 for r in pts])
+            x = np.array([r["cpu_per_aval"] * 1e3 for r in pts])
             if stem == "l1_phi":
                 y = np.array([r["l1_phi"] for r in pts])
                 lo = np.array([r["l1_phi_lo"] for r in pts])
@@ -431,7 +438,7 @@ def plot_tradeoff(rows: list[dict], path: Path) -> Path:
             ax.axhline(0.0, color="k", lw=0.8)
             ax.set_ylabel(f"{label} - (delta->0 limit)")
         ax.set_xscale("log")
-        ax.set_xlabel("cost: ms per avalanche")
+        ax.set_xlabel("cost: CPU ms per avalanche")
         ax.set_title(label, fontsize=10)
         ax.legend(fontsize=7)
     fig.suptitle("granclog: cost against error (labels: delta; bars: 95% CI)")
