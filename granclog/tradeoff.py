@@ -424,6 +424,11 @@ def plot_tradeoff(rows: list[dict], path: Path) -> Path:
                 y = np.array([r[stem] for r in pts]) - ref
                 lo = np.array([r[f"{stem}_lo"] for r in pts]) - ref
                 hi = np.array([r[f"{stem}_hi"] for r in pts]) - ref
+            ok = np.isfinite(x) & (x > 0) & np.isfinite(y) & np.isfinite(lo) & np.isfinite(hi)
+            if not ok.any():
+                continue
+            pts = [r for r, k in zip(pts, ok) if k]
+            x, y, lo, hi = x[ok], y[ok], lo[ok], hi[ok]
             ax.errorbar(x, y, yerr=[np.maximum(y - lo, 0), np.maximum(hi - y, 0)],
                         marker=markers[ie % len(markers)], ls="-", capsize=3,
                         label=f"eps={eps:g}")
@@ -431,16 +436,24 @@ def plot_tradeoff(rows: list[dict], path: Path) -> Path:
                 ax.annotate(f"{r['delta']:g}", (xi, yi), fontsize=7, xytext=(3, 3),
                             textcoords="offset points")
         if stem == "l1_phi":
-            ax.axhline(float(np.nanmedian([r["l1_noise"] for r in rows])), color="k", ls=":", lw=1,
-                       label="noise (95% null, median)")
+            noise = [r["l1_noise"] for r in rows if math.isfinite(r["l1_noise"])]
+            if noise:
+                ax.axhline(float(np.median(noise)), color="k", ls=":", lw=1,
+                           label="noise (95% null, median)")
             ax.set_ylabel("L1 distance")
         else:
             ax.axhline(0.0, color="k", lw=0.8)
             ax.set_ylabel(f"{label} - (delta->0 limit)")
-        ax.set_xscale("log")
+        if any(not isinstance(c, type(None)) and c.get_label().startswith("eps=")
+               for c in ax.containers):
+            ax.set_xscale("log")
+        else:
+            ax.text(0.5, 0.5, "no reference (needs 2 deltas)", ha="center",
+                    transform=ax.transAxes, fontsize=8)
         ax.set_xlabel("cost: CPU ms per avalanche")
         ax.set_title(label, fontsize=10)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     fig.suptitle("granclog: cost against error (labels: delta; bars: 95% CI)")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
