@@ -21,8 +21,8 @@ Order of :func:`run_sweep` (pseudocode)::
     todo = [run for run in runs if not is_complete(run.path, run.cfg)]   # files are checked
     if todo:
         warm the numba cache in this process (a tiny engine of the same kernels)
-        client = Client(scheduler) or Client(LocalCluster(W workers, 1 thread each,
-                                                          NUMBA_NUM_THREADS=1, ...))
+        client = Client(scheduler) + a worker plugin setting NUMBA_NUM_THREADS=1 etc.
+                 or Client(LocalCluster(W workers, 1 thread each, env NUMBA_NUM_THREADS=1 ...))
         submit run_one(run) for each run in todo     # worker: run_experiment(cfg, path)
         for each future as_completed: update the progress bar, collect its record
             (an exception, a dead worker: a "failed" record with its parameters)
@@ -217,8 +217,7 @@ def run_one(run: SweepRun) -> dict:
     (this call), the stage and measured count it started from, ``error`` and the
     worker's numba thread count.
     """
-    for k, v in WORKER_ENV.items():  # harmless if already set by the cluster
-        os.environ.setdefault(k, v)
+    os.environ.update(WORKER_ENV)  # (the cluster or worker plugin set them already)
     t0 = time.monotonic()
     rec = dict(run.params(), status="failed", measured=0, avalanches=run.cfg.protocol.avalanches,
                rho_mean=float("nan"), wall_s=0.0, from_stage=None, from_measured=0, error="",
@@ -321,7 +320,8 @@ def warm_numba_cache(cfg) -> float:
 # --------------------------------------------------------------------------- the sweep
 
 
-def _worker_setup_env(dask_worker=None):  # runs on every worker of an external scheduler
+def _worker_setup_env(dask_worker=None):
+    """One thread per worker (the worker plugin runs this on every worker of a scheduler)."""
     for k, v in WORKER_ENV.items():
         os.environ[k] = v
     if "numba" in sys.modules:  # already imported: its thread pool size is fixed; shrink it
@@ -331,6 +331,18 @@ def _worker_setup_env(dask_worker=None):  # runs on every worker of an external 
             numba.set_num_threads(1)
         except Exception:  # noqa: BLE001 - granclog's kernels are serial anyway
             pass
+
+
+def _single_thread_plugin():
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class GranclogSingleThread(WorkerPlugin):
+        name = "granclog-single-thread"
+
+        def setup(self, worker):
+            _worker_setup_env(worker)
+
+    return GranclogSingleThread()
 
 
 def _client(scheduler: str | None, workers: int | None, n_todo: int, stack):
@@ -344,7 +356,9 @@ def _client(scheduler: str | None, workers: int | None, n_todo: int, stack):
             print("granclog sweep: --workers is ignored with --scheduler (the scheduler's workers run "
                   "the sweep)", file=sys.stderr)
         client = stack.enter_context(Client(scheduler, timeout="30s"))
-        client.run(_worker_setup_env)  # workers started by hand may lack NUMBA_NUM_THREADS=1
+        # workers started by hand or by a job queue may lack NUMBA_NUM_THREADS=1; a worker
+        # plugin reaches the present workers and every worker that joins later
+        client.register_plugin(_single_thread_plugin())
         return client
     W = workers or max(1, min(n_todo, os.cpu_count() or 1))
     cluster = stack.enter_context(LocalCluster(
@@ -361,8 +375,9 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
     ``scheduler``: address of a running Dask scheduler (``tcp://host:port``);
     without it a ``LocalCluster`` of ``workers`` single-threaded worker
     processes (default: one per core, at most one per run) is started and
-    closed.  ``quiet`` turns the progress bar off; the summary table goes to
-    ``out`` (default stdout) in every case.  Records are in plan order; see
+    closed (from a script, call this under ``if __name__ == "__main__":``, since
+    the workers are spawned processes).  ``quiet`` turns the progress bar off;
+    the summary table goes to ``out`` (default stdout) in every case.  Records are in plan order; see
     :func:`run_one` for their keys.  Raises ConfigError before running anything
     if ``outdir`` holds a different sweep.
     """
