@@ -401,6 +401,18 @@ def read_csv(path: Path) -> list[dict]:
     return out
 
 
+def load_raw(path) -> dict:
+    """One setting's raw data as saved by ``run_tradeoff`` (for ``summarise``)."""
+    with np.load(path) as z:
+        d = {k: z[k] for k in z.files}
+    for k in ("delta", "epsilon", "burnin_wall"):
+        d[k] = float(d[k])
+    for k in ("burnin", "K"):
+        d[k] = int(d[k])
+    d["finite"] = bool(d["finite"])
+    return d
+
+
 def plot_tradeoff(rows: list[dict], path: Path) -> Path:
     """Cost (CPU s per avalanche) against the error of each observable (vs delta -> 0)."""
     import matplotlib
@@ -500,8 +512,9 @@ def run_tradeoff(cfg, deltas, epsilons, avalanches=None, out: Path | None = None
     after the opening flow) to ``protocol.burnin_avalanches``; the outflow burn-in
     ``protocol.burnin_outflow`` applies too. ``workers`` (default: the available
     cores, at most one per setting) > 1 runs the settings on a Dask LocalCluster.
-    Prints the table; with ``out`` writes the CSV there and the plot next to it
-    (``<stem>.png``).
+    Prints the table; with ``out`` writes the CSV there, the plot next to it
+    (``<stem>.png``) and the raw data of each setting as it finishes
+    (``<stem>_raw_<i>.npz``, ``load_raw`` reads them back).
     """
     base = cfg.engine_params()
     measure = replace(cfg.measure_spec(), displacements=True)
@@ -530,6 +543,15 @@ def run_tradeoff(cfg, deltas, epsilons, avalanches=None, out: Path | None = None
     log = (lambda *a: None) if quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     raws: list[dict | None] = [None] * len(settings)
     t0 = time.perf_counter()
+
+    def keep(i):  # raw data of each finished setting, so that a cut run loses nothing
+        if out is not None:
+            Path(out).parent.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(Path(out).with_name(f"{Path(out).stem}_raw_{i}.npz"),
+                                **{k: np.asarray(v) for k, v in raws[i].items()})
+        log(f"tradeoff: delta={settings[i].delta:g} eps={settings[i].epsilon:g} done "
+            f"({time.perf_counter() - t0:.0f} s)")
+
     if nworkers > 1 and len(settings) > 1:
         os.environ["NUMBA_NUM_THREADS"] = "1"
         from dask.distributed import Client, LocalCluster, as_completed
@@ -542,13 +564,11 @@ def run_tradeoff(cfg, deltas, epsilons, avalanches=None, out: Path | None = None
             for fut in as_completed(futs):
                 i = futs[fut]
                 raws[i] = fut.result()
-                log(f"tradeoff: delta={settings[i].delta:g} eps={settings[i].epsilon:g} done "
-                    f"({time.perf_counter() - t0:.0f} s)")
+                keep(i)
     else:
         for i in order:
             raws[i] = run_setting(settings[i], cfg.seed, measure, state, nburn, bout, K)
-            log(f"tradeoff: delta={settings[i].delta:g} eps={settings[i].epsilon:g} done "
-                f"({time.perf_counter() - t0:.0f} s)")
+            keep(i)
     for r in raws:
         if not r["finite"]:
             raise EngineError(f"non-finite positions at delta={r['delta']} epsilon={r['epsilon']}")
@@ -560,9 +580,5 @@ def run_tradeoff(cfg, deltas, epsilons, avalanches=None, out: Path | None = None
     if out is not None:
         out = Path(out)
         write_csv(rows, out)
-        if raws:
-            np.savez_compressed(out.with_suffix(".npz"),
-                                **{f"{k}_{i}": np.asarray(v) for i, r in enumerate(raws)
-                                   for k, v in r.items() if isinstance(v, np.ndarray)})
         plot_tradeoff(rows, out.with_suffix(".png"))
     return rows
