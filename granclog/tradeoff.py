@@ -371,6 +371,31 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def markdown_table(rows: list[dict]) -> str:
+    """The main columns as a Markdown table (value [95% CI])."""
+    def ci(r, s, fmt="{:.3g}", scale=1.0):
+        return (fmt.format(r[s] * scale) + " [" + fmt.format(r[f"{s}_lo"] * scale) + ", "
+                + fmt.format(r[f"{s}_hi"] * scale) + "]")
+
+    def flag(r, s):
+        return ("" if r[f"{s}_vs_extrap"] else "✗") + ("" if r[f"{s}_vs_finest"] else "†")
+
+    head = ["delta", "eps", "CPU ms/aval", "moves/aval", "ns/move", "<rho>", "P(rho=1)",
+            "alpha (n_tail)", "phi", "L1 P(phi) (noise)", "median Δs", "agrees"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in sorted(rows, key=lambda r: (r["epsilon"], -r["delta"])):
+        out.append("| " + " | ".join([
+            f"{r['delta']:g}", f"{r['epsilon']:g}", ci(r, "cpu_per_aval", "{:.0f}", 1e3),
+            f"{r['moves_per_aval']:.3g}", ci(r, "ns_per_move", "{:.0f}"),
+            ci(r, "mean_rho") + flag(r, "mean_rho"), ci(r, "p1") + flag(r, "p1"),
+            ci(r, "alpha") + f" ({r['tail_n']})" + flag(r, "alpha"),
+            ci(r, "phi", "{:.4f}") + flag(r, "phi"),
+            f"{r['l1_phi']:.3f} [{r['l1_phi_lo']:.3f}, {r['l1_phi_hi']:.3f}] ({r['l1_noise']:.3f})"
+            + ("" if r["l1_ok"] else "✗"),
+            ci(r, "median_ds") + flag(r, "median_ds"), "yes" if r["agrees"] else "no"]) + " |")
+    return "\n".join(out)
+
+
 def write_csv(rows: list[dict], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as fh:
