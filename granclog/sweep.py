@@ -27,6 +27,7 @@ Order of :func:`run_sweep` (pseudocode)::
         for each future as_completed: update the progress bar, collect its record
             (an exception, a dead worker: a "failed" record with its parameters)
     print the summary table; return every record (the CLI exits 1 if one failed)
+    (Ctrl-C / SIGTERM: close the cluster, print the table, raise Interrupted: exit 130 / 143)
 
 A run interrupted anywhere resumes from its last checkpoint the next time (that
 is :func:`granclog.experiment.run_experiment`'s job); a finished file is never
@@ -36,7 +37,9 @@ rewritten.  A failed run does not stop the others, and the next sweep retries it
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 import uuid
@@ -66,7 +69,7 @@ WORKER_ENV = {
 #: checkpoint cadence (which does not change results)
 _SWEEP_EXEMPT = ("hole.R", "output.checkpoint_every_s")
 
-_STATUS_ORDER = ("failed", "done", "resumed", "skipped")
+_STATUS_ORDER = ("failed", "interrupted", "done", "resumed", "skipped")
 
 
 # --------------------------------------------------------------------------- plan
@@ -406,13 +409,59 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
             if not quiet:
                 print(f"granclog sweep: warming the numba cache failed ({exc}); going on",
                       file=sys.stderr)
-        with ExitStack() as stack:
-            client = _client(scheduler, workers, len(todo), stack)
-            _execute(client, runs, todo, records, quiet)
+        got = {}
+        old = _on_sigterm_raise(got)
+        try:
+            with ExitStack() as stack:
+                client = _client(scheduler, workers, len(todo), stack)
+                _execute(client, runs, todo, records, quiet)
+        except KeyboardInterrupt:
+            # Ctrl-C or SIGTERM (a job's time limit): the cluster is closed; every run file
+            # keeps its last checkpoint.  Report what happened, then exit 128 + signal.
+            from granclog.experiment import Interrupted
+
+            signum = got.get("signum", signal.SIGINT)
+            for i in todo:
+                if i not in records:
+                    records[i] = _interrupted_record(runs[i])
+            print_summary([records[i] for i in range(len(runs))], out=out)
+            n = sum(r["status"] == "interrupted" for r in records.values())
+            raise Interrupted(signum, f"sweep interrupted by {signal.Signals(signum).name}: {n} unfinished "
+                              "run(s) keep their last checkpoint; run the same command again to "
+                              "resume") from None
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGTERM, old)
 
     result = [records[i] for i in range(len(runs))]
     print_summary(result, out=out)
     return result
+
+
+def _on_sigterm_raise(got: dict):
+    """Make SIGTERM raise KeyboardInterrupt (main thread only); returns the old handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        got["signum"] = signum
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
+def _interrupted_record(run: SweepRun) -> dict:
+    """The record of a run that was unfinished when the sweep was interrupted (read from its
+    file after the workers stopped: it may have finished while the cluster shut down)."""
+    from granclog.experiment import is_complete
+
+    if is_complete(run.path, run.cfg):
+        return dict(_skipped_record(run), status="done", from_stage=None, from_measured=0)
+    stage, measured = _file_progress(run.path)
+    return dict(run.params(), status="interrupted", measured=measured,
+                avalanches=run.cfg.protocol.avalanches, rho_mean=float("nan"), wall_s=0.0,
+                from_stage=stage, from_measured=measured, error="", numba_threads=None,
+                numba_compiled=None, host=None)
 
 
 def _execute(client, runs, todo, records, quiet) -> None:
@@ -462,11 +511,11 @@ def _failure_line(rec: dict) -> str:
 
 def format_summary(records: list[dict]) -> str:
     """The summary table: one line per run, then the totals by status."""
-    head = f"{'R':>8} {'seed':>4} {'status':>8} {'avalanches':>13} {'<rho>':>8} {'wall s':>8}  file"
+    head = f"{'R':>8} {'seed':>4} {'status':>11} {'avalanches':>13} {'<rho>':>8} {'wall s':>8}  file"
     lines = [head]
     for r in records:
         rho = f"{r['rho_mean']:.4f}" if r["rho_mean"] == r["rho_mean"] else "-"
-        lines.append(f"{format_R(r['R']):>8} {r['index']:>4} {r['status']:>8} "
+        lines.append(f"{format_R(r['R']):>8} {r['index']:>4} {r['status']:>11} "
                      f"{str(r['measured']) + '/' + str(r['avalanches']):>13} {rho:>8} "
                      f"{r['wall_s']:>8.1f}  {r['path']}")
     counts = {s: sum(r["status"] == s for r in records) for s in _STATUS_ORDER}

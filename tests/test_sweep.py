@@ -205,6 +205,44 @@ def test_killed_sweep_resumes_without_redoing_runs(tmp_path):
     assert not list(out.rglob("*.tmp*"))
 
 
+def test_ctrl_c_closes_the_cluster_and_exits_130(tmp_path):
+    cfg_path = tmp_path / "kill.toml"
+    # a run far longer than the test: it is still running when the sweep is interrupted
+    cfg_path.write_text(KILL_TOML.replace("R = [1.0, 1.5]", "R = 1.0").replace(
+        f"avalanches = {KILL_A}", "avalanches = 2000"))
+    out = tmp_path / "sweep"
+    f = out / "R=1.0" / "seed=0.h5"
+    proc = granclog_popen("sweep", cfg_path, "-o", out, "--workers", 1, start_new_session=True)
+    try:
+        t0 = time.monotonic()
+        while True:
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() - t0 < 120, "no checkpoint appeared"
+            try:
+                s = _file_state(f)
+            except Exception:  # noqa: BLE001 - a file being replaced
+                s = None
+            if s and s[0] == "measure" and s[1] > 0:
+                break
+            time.sleep(0.02)
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, stderr
+    assert "interrupted by SIGINT" in stderr and "run the same command again" in stderr
+    row = [ln.split() for ln in stdout.splitlines() if ln.strip().startswith("1.0")]
+    assert row and row[0][2] == "interrupted"
+    t0 = time.monotonic()  # no orphans: the worker processes (and the resource tracker) go away
+    while subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True).returncode == 0:
+        assert time.monotonic() - t0 < 15, "processes of the sweep are still running"
+        time.sleep(0.1)
+    d = load_run(f, arrays=False)  # the table shows what the file holds after the workers stopped
+    assert d.stage == "measure" and row[0][3] == f"{d.n_measured}/2000"
+
+
 # ----------------------------------------------------------------------------- external scheduler
 
 
