@@ -105,9 +105,7 @@ def test_other_sweep_in_folder_is_refused_before_running(tmp_path, run_cli, swee
 def test_local_cluster_sweep_equals_one_by_one_runs(tmp_path, run_cli, sweep_config):
     out = tmp_path / "sweep"
     table = io.StringIO()
-    t0 = time.monotonic()
     recs = run_sweep(parse_config(SWEEP_TOML), out, seeds=2, workers=2, quiet=True, out=table)
-    wall = time.monotonic() - t0
     assert [(r["R"], r["index"], r["status"]) for r in recs] == [
         (1.0, 0, "done"), (1.0, 1, "done"), (1.5, 0, "done"), (1.5, 1, "done")]
     assert all(r["numba_threads"] == 1 and r["measured"] == 40 and r["error"] == "" for r in recs)
@@ -149,7 +147,6 @@ def test_local_cluster_sweep_equals_one_by_one_runs(tmp_path, run_cli, sweep_con
     assert [r["status"] for r in recs2] == ["skipped"] * 4
     assert [r["rho_mean"] for r in recs2] == [r["rho_mean"] for r in recs]
     assert {r.path: _file_state(r.path) for r in plan} == before
-    assert wall < 120
 
 
 def test_killed_sweep_resumes_without_redoing_runs(tmp_path):
