@@ -9,7 +9,9 @@ import time
 import numpy as np
 
 from granclog.engine import Engine, EngineParams, MeasureSpec
-from tests import reference as ref
+import sys, pathlib
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+from tests import reference as ref  # noqa: E402
 
 
 def main():

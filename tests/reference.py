@@ -118,13 +118,15 @@ def roll(sc: Scene, x, y, others, pivot, sigma, tmax, samples=20001):
         th_ = theta0 + sigma * np.asarray(t)
         return px + a * np.cos(th_), py + a * np.sin(th_)
 
-    # obstacles touched at the start: blocking if the roll moves into them, else ignored
-    cx0, cy0 = centre(0.0)
-    d0 = np.hypot(obs[:, 0] - cx0, obs[:, 1] - cy0) - obs[:, 2]
+    # obstacles touched at the start: blocking if the roll moves into them, else ignored.
+    # "Touched" is judged at the grain's actual centre (0, y), which may sit up to
+    # eps off the roll circle; the direction is the roll's initial tangent.
+    d0 = np.hypot(obs[:, 0], obs[:, 1] - y) - obs[:, 2]
     touching = d0 <= sc.eps
     if touching.any():
+        cxa, cya = centre(0.0)
         cx1, cy1 = centre(1e-7)
-        d1 = np.hypot(obs[:, 0] - cx1, obs[:, 1] - cy1) - obs[:, 2]
+        d1 = np.hypot(obs[:, 0] - (cx1 - cxa), obs[:, 1] - (y + cy1 - cya)) - obs[:, 2]
         # the closest the whole path circle comes to O is |PO - a|
         enters = np.abs(np.hypot(obs[:, 0] - px, obs[:, 1] - py) - a) < obs[:, 2]
         if np.any(touching & (d1 < d0) & enters):
