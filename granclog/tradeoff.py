@@ -207,8 +207,15 @@ def _p1(x):
     return float(np.mean(np.asarray(x) == 1))
 
 
-def summarise(raws: list[dict]) -> list[dict]:
-    """Table rows (one per setting, in the order of ``raws``) from the raw results."""
+def summarise(raws: list[dict], replicate: dict | None = None) -> list[dict]:
+    """Table rows (one per setting, in the order of ``raws``) from the raw results.
+
+    ``replicate``: a second run of the finest setting with another seed from the
+    same deposit. When given, the noise level of the ``P(phi)`` distance is the
+    distance between the two runs of the finest setting (between-run noise, which
+    the within-run permutation null misses when the pile changes slowly), and a
+    setting's ``P(phi)`` agrees when its distance's CI reaches down to that level.
+    """
     finest = min(raws, key=lambda r: (r["delta"], r["epsilon"]))
     fi = raws.index(finest)
     # common xmin for the tail: estimated on the finest setting
@@ -260,8 +267,15 @@ def summarise(raws: list[dict]) -> list[dict]:
             nb, lambda i: hist_median(edges, ds[i].sum(0)))
         row["ds_nonzero"], row["ds_zero"] = int(ds.sum()), int(r["batch_dzero"].sum())
         rows.append(row)
-    for row in rows:
-        row["l1_ok"] = bool(math.isfinite(row["l1_noise"]) and row["l1_phi_raw"] <= row["l1_noise"])
+    if replicate is not None:
+        rep = an.l1_distance(replicate["batch_angles"].sum(0), ang_f.sum(0))
+        for row in rows:
+            row["l1_noise"] = rep
+            row["l1_ok"] = bool(row["l1_phi_lo"] <= rep)
+    else:
+        for row in rows:
+            row["l1_ok"] = bool(math.isfinite(row["l1_noise"])
+                                and row["l1_phi_raw"] <= row["l1_noise"])
     _compare(rows, fi)
     return rows
 
@@ -530,13 +544,16 @@ def check_compatible(state: dict, params: EngineParams) -> None:
 
 
 def run_tradeoff(cfg, deltas, epsilons, avalanches=None, out: Path | None = None,
-                 burnin: int | None = None, workers: int | None = None, quiet: bool = False):
+                 burnin: int | None = None, workers: int | None = None, quiet: bool = False,
+                 replicate: bool = False):
     """Measure the speed/accuracy trade over ``deltas x epsilons``; returns the table rows.
 
     ``avalanches`` (K) defaults to ``protocol.avalanches``, ``burnin`` (avalanches
     after the opening flow) to ``protocol.burnin_avalanches``; the outflow burn-in
     ``protocol.burnin_outflow`` applies too. ``workers`` (default: the available
     cores, at most one per setting) > 1 runs the settings on a Dask LocalCluster.
+    ``replicate`` runs the finest setting a second time (seed + 1) to measure the
+    between-run noise of the ``P(phi)`` distance (see ``summarise``).
     Prints the table; with ``out`` writes the CSV there, the plot next to it
     (``<stem>.png``) and the raw data of each setting as it finishes
     (``<stem>_raw_<i>.npz``, ``load_raw`` reads them back).
@@ -562,6 +579,11 @@ def run_tradeoff(cfg, deltas, epsilons, avalanches=None, out: Path | None = None
     state = dep.state_dict()
     for p in settings:
         check_compatible(state, p)
+    seeds = [cfg.seed] * len(settings)
+    if replicate:
+        fi = min(range(len(settings)), key=lambda i: (settings[i].delta, settings[i].epsilon))
+        settings.append(settings[fi])
+        seeds.append(cfg.seed + 1)
     # most expensive first, for load balance
     order = sorted(range(len(settings)), key=lambda i: settings[i].delta)
     nworkers = min(len(settings), _cores() if workers is None else max(1, int(workers)))
@@ -584,7 +606,7 @@ def run_tradeoff(cfg, deltas, epsilons, avalanches=None, out: Path | None = None
         with LocalCluster(n_workers=nworkers, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster, Client(cluster) as client:
             fstate = client.scatter(state, broadcast=True)
-            futs = {client.submit(run_setting, settings[i], cfg.seed, measure, fstate, nburn,
+            futs = {client.submit(run_setting, settings[i], seeds[i], measure, fstate, nburn,
                                   bout, K, pure=False): i for i in order}
             for fut in as_completed(futs):
                 i = futs[fut]
@@ -592,12 +614,13 @@ def run_tradeoff(cfg, deltas, epsilons, avalanches=None, out: Path | None = None
                 keep(i)
     else:
         for i in order:
-            raws[i] = run_setting(settings[i], cfg.seed, measure, state, nburn, bout, K)
+            raws[i] = run_setting(settings[i], seeds[i], measure, state, nburn, bout, K)
             keep(i)
     for r in raws:
         if not r["finite"]:
             raise EngineError(f"non-finite positions at delta={r['delta']} epsilon={r['epsilon']}")
-    rows = summarise(raws)
+    rep = raws.pop() if replicate else None
+    rows = summarise(raws, replicate=rep)
     print(format_table(rows))
     best = choose_default(rows)
     print("cheapest setting agreeing with the references: "

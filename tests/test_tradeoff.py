@@ -166,3 +166,14 @@ def test_cli_tradeoff(tmp_path):
     bad = CliRunner().invoke(cli, ["tradeoff", str(cfg), "--delta", "5.0", "--epsilon", "1e-6"])
     assert bad.exit_code != 0
     assert "dynamics.delta" in str(bad.exception) + bad.output
+
+
+def test_replicate_sets_the_between_run_noise():
+    cfg = parse_config(SMALL_TOML)
+    rows = tr.run_tradeoff(cfg, [0.2, 0.1], [1e-6], avalanches=20, burnin=3, workers=1,
+                           quiet=True, replicate=True)
+    assert len(rows) == 2                      # the replicate is not a row of its own
+    noise = {r["l1_noise"] for r in rows}
+    assert len(noise) == 1 and 0 < noise.pop() < 2
+    for r in rows:
+        assert r["l1_ok"] == (r["l1_phi_lo"] <= r["l1_noise"])
