@@ -1,7 +1,10 @@
 """The one place where numba flags are set.
 
-* ``cache=True`` keeps compiled kernels on disk (``NUMBA_CACHE_DIR`` moves
-  the cache).
+* ``cache=True`` keeps compiled kernels on disk. numba keys a cached kernel
+  by its own source file only, so a kernel that calls into another module
+  would keep running stale code after that module changed. The cache
+  therefore lives in a folder named by a hash of all kernel sources:
+  ``$NUMBA_CACHE_DIR/granclog-<hash>`` (default base ``~/.cache``).
 * ``fastmath`` stays off so that the kernels keep IEEE semantics: the
   exactness tests compare trajectories bit for bit, and NaN checks must work.
 * ``jit`` kernels never allocate, so they are compiled without numba's
@@ -9,7 +12,25 @@
   no atomic increments, which halves the cost of a neighbour search.
   Kernels that allocate (buffers, sorts) use ``jit_alloc``.
 """
+import hashlib
+import os
+from pathlib import Path
+
 import numba
+
+KERNEL_MODULES = ("_jit.py", "rng.py", "kparams.py", "geometry.py", "dynamics.py", "observables.py")
+
+
+def _cache_dir() -> str:
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256(numba.__version__.encode())
+    for name in KERNEL_MODULES:
+        h.update((here / name).read_bytes())
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(Path.home(), ".cache")
+    return os.path.join(base, "granclog-" + h.hexdigest()[:16])
+
+
+numba.config.CACHE_DIR = _cache_dir()
 
 jit = numba.njit(cache=True, fastmath=False, nogil=True, _nrt=False)
 jit_alloc = numba.njit(cache=True, fastmath=False, nogil=True)

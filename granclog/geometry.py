@@ -9,8 +9,10 @@ schedule or IO; ``tests/reference.py`` has brute-force versions of each.
 
 Conventions (MODEL.md): contact within ``epsilon`` of ``2r`` (grains) or of
 ``r`` (hole edges); a support is a contact whose contact point lies strictly
-below the centre; it is a *left* support when the contact point's x is <= the
-centre's x. With several supports on a side the grain rolls over the one whose
+below the centre -- by more than ``eta``, the resolution of moves, so that a
+centre left a rounding step above the line of two contacts is not held by
+them (docs/model.md); it is a *left* support when the contact point's x is <=
+the centre's x. With several supports on a side the grain rolls over the one whose
 contact direction is nearest the downward vertical.
 """
 import math
@@ -208,6 +210,7 @@ def supports(x, y, bdx, by, cnt, fp, ip):
     """
     r = fp[RAD]
     eps = fp[EPS]
+    eta = fp[ETA]
     c2 = (2.0 * r + eps) ** 2
     lkind = KIND_NONE
     rkind = KIND_NONE
@@ -217,7 +220,7 @@ def supports(x, y, bdx, by, cnt, fp, ip):
     rbest = -2.0
     for k in range(cnt):
         dy = by[k] - y
-        if dy >= 0.0:
+        if dy >= -eta:
             continue
         dx = bdx[k]
         d2 = dx * dx + dy * dy
@@ -234,7 +237,7 @@ def supports(x, y, bdx, by, cnt, fp, ip):
                 rbest = score
                 rkind = KIND_GRAIN
                 rref = k
-    if has_edges(fp, ip) and y > 0.0:
+    if has_edges(fp, ip) and y > eta:
         ce2 = (r + eps) ** 2
         for side in range(2):
             ex = edge_dx(x, side, fp)

@@ -44,20 +44,21 @@ def neighbours(pos, x, y, Lx, reach, skip=-1):
     return set(np.flatnonzero(ok).tolist())
 
 
-def supports(sc: Scene, x, y, others):
+def supports(sc: Scene, x, y, others, eta=None):
     """-> (left, right, floor) where left/right are ('grain', j) / ('edge', side) / None."""
     floor = y - sc.r <= sc.eps and sc.floor_under(x)
+    eta = max(1e-3 * sc.eps, 1e-12) if eta is None else eta   # "strictly below": by more than eta
     cands = []  # (side, score, kind, ref)
     for j, (xj, yj) in enumerate(others):
         dx = float(mi(xj - x, sc.Lx))
         dy = yj - y
         d = math.hypot(dx, dy)
-        if abs(d - 2 * sc.r) <= sc.eps and dy < 0:
+        if abs(d - 2 * sc.r) <= sc.eps and dy < -eta:
             cands.append(("L" if dx <= 0 else "R", -dy / d, "grain", j))
     for side, ex in sc.edges():
         dx = float(mi(ex - x, sc.Lx))
         d = math.hypot(dx, y)
-        if abs(d - sc.r) <= sc.eps and y > 0:
+        if abs(d - sc.r) <= sc.eps and y > eta:
             cands.append(("L" if dx <= 0 else "R", y / d, "edge", side))
     best = {}
     for s, score, kind, ref in cands:

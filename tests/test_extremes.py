@@ -131,14 +131,9 @@ def test_R_at_and_just_above_r(R):
     assert all(r.rho >= 1 for r in recs[1:])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "engine: for r <= R <= r + eps a grain falling down the hole axis is held by both "
-    "edges whenever a delta step ends at 0 < y <= sqrt((r+eps)^2 - R^2) (~1.2e-3 at R = r): "
-    "geometry.fall_target ignores the edges (|dx_e| = R is not < r) so the fall does not "
-    "stop at them, but geometry.supports then counts both edges as touching (distance "
-    "<= r + eps, contact point at y = 0 below the centre) and the grain rests with its "
-    "centre in the floor plane. From y = 5.0 it stops at y = 1.03e-15 (5.0 - 50 x 0.1 in "
-    "floating point), from 5.0005 at y = 5e-4; from 5.05 it leaves"))
+# Found here: a delta step that ended a rounding step above the floor line
+# (y = 1e-15) left the grain held by both edges. A support must now lie below
+# the centre by more than eta (docs/model.md), so the grain falls on and leaves.
 @pytest.mark.parametrize("R", [R0, R0 + 1e-9], ids=["R=r", "R=r+1e-9"])
 def test_centred_grain_passes_hole_of_radius_r(R):
     """R = r: a grain centred over the hole fits (zero clearance) and must leave."""
@@ -150,8 +145,8 @@ def test_centred_grain_passes_hole_of_radius_r(R):
 
 
 def test_centred_grain_rounding_free_start_leaves():
-    """Control for the xfail above: the same fall from a height whose last delta step
-    jumps over the epsilon band (5.05 -> 0.05 -> -0.05) passes through the hole."""
+    """The same fall from a height whose last delta step jumps over the epsilon
+    band (5.05 -> 0.05 -> -0.05) passes through the hole."""
     p = small(N=1, R=R0)
     e = placed([(p.Lx / 2, 5.05)], R=R0)
     rec = e.open_hole()
