@@ -86,45 +86,52 @@ def main():
     ap.add_argument("--json", default=None)
     ap.add_argument("--plot", default=None)
     ap.add_argument("--no-scaling", action="store_true")
+    ap.add_argument("--series", choices=["N", "Lx", "both"], default="both",
+                    help="which scaling series to run")
+    ap.add_argument("--no-main", action="store_true", help="skip the main scene")
     a = ap.parse_args()
     n_av = a.avalanches or (5 if a.quick else 30)
 
-    cold, warm = compile_time()
-    print(f"first call: {cold:.1f} s with an empty numba cache (compile), {warm:.2f} s with it warm")
-
+    result = {}
     steady_engine(50, 20.0, 40.0, 1.0, burnin=1)   # load the cached kernels before timing
-    N, Lx, Ly, R = (1000, 50.0, 80.0, 1.25) if a.quick else (4000, 50.0, 200.0, 1.25)
-    e_act, dep_rate = steady_engine(N, Lx, Ly, R, "active", burnin=20 if a.quick else 100)
-    act = measure(e_act, n_av)
-    # the same state, run by the reference full sweep
-    e_sw = Engine.from_state(EngineParams(**{**e_act.params.__dict__, "schedule": "sweep"}),
-                             e_act.seed, e_act.measure, e_act.state_dict())
-    sw = measure(e_sw, n_av, repeats=1)
-    k = len(sw["records"])
-    same = act["records"][:k] == sw["records"][:k]
-    print(f"\nmain scene: N={N}, Lx={Lx:g}, Ly={Ly:g}, R={R}, delta=0.1, {n_av} avalanches (active: median of 3 repeats)")
-    print("| scheduler | avalanches/s | moves/avalanche | checks/move | ns/move | <rho> |")
-    print("|---|---|---|---|---|---|")
-    for name, m in (("sweep (reference)", sw), ("active", act)):
-        print(f"| {name} | {m['av_per_s']:.2f} | {m['moves_per_av']:.0f} | {m['checks_per_move']:.2f} | "
-              f"{m['ns_per_move']:.0f} | {m['rho']:.2f} |")
-    print(f"active / sweep speed ratio: {act['av_per_s'] / sw['av_per_s']:.2f}x; "
-          f"identical records on the {k} common avalanches: {same}")
-    print(f"deposition: {dep_rate:.3g} grains/s")
-    result = {"compile_s": cold, "load_s": warm, "main": {"N": N, "Lx": Lx, "R": R,
-              "active": {k_: v for k_, v in act.items() if k_ not in ("records", "final")},
-              "sweep": {k_: v for k_, v in sw.items() if k_ not in ("records", "final")},
-              "ratio": act["av_per_s"] / sw["av_per_s"], "identical": same,
-              "deposit_per_s": dep_rate}}
+    if not a.no_main:
+        cold, warm = compile_time()
+        print(f"first call: {cold:.1f} s with an empty numba cache (compile), {warm:.2f} s with it warm")
+
+        N, Lx, Ly, R = (1000, 50.0, 80.0, 1.25) if a.quick else (4000, 50.0, 200.0, 1.25)
+        e_act, dep_rate = steady_engine(N, Lx, Ly, R, "active", burnin=20 if a.quick else 100)
+        act = measure(e_act, n_av)
+        # the same state, run by the reference full sweep
+        e_sw = Engine.from_state(EngineParams(**{**e_act.params.__dict__, "schedule": "sweep"}),
+                                 e_act.seed, e_act.measure, e_act.state_dict())
+        sw = measure(e_sw, n_av, repeats=1)
+        k = len(sw["records"])
+        same = act["records"][:k] == sw["records"][:k]
+        print(f"\nmain scene: N={N}, Lx={Lx:g}, Ly={Ly:g}, R={R}, delta=0.1, {n_av} avalanches (active: median of 3 repeats)")
+        print("| scheduler | avalanches/s | moves/avalanche | checks/move | ns/move | <rho> |")
+        print("|---|---|---|---|---|---|")
+        for name, m in (("sweep (reference)", sw), ("active", act)):
+            print(f"| {name} | {m['av_per_s']:.2f} | {m['moves_per_av']:.0f} | {m['checks_per_move']:.2f} | "
+                  f"{m['ns_per_move']:.0f} | {m['rho']:.2f} |")
+        print(f"active / sweep speed ratio: {act['av_per_s'] / sw['av_per_s']:.2f}x; "
+              f"identical records on the {k} common avalanches: {same}")
+        print(f"deposition: {dep_rate:.3g} grains/s")
+        result = {"compile_s": cold, "load_s": warm, "main": {"N": N, "Lx": Lx, "R": R,
+                  "active": {k_: v for k_, v in act.items() if k_ not in ("records", "final")},
+                  "sweep": {k_: v for k_, v in sw.items() if k_ not in ("records", "final")},
+                  "ratio": act["av_per_s"] / sw["av_per_s"], "identical": same,
+                  "deposit_per_s": dep_rate}}
 
     if not a.no_scaling:
         series = []
         Ns = [1000, 4000, 16000] if a.quick else [1000, 4000, 16000, 64000]
         Lxs = [50.0, 200.0] if a.quick else [50.0, 200.0, 800.0]
-        for n in Ns:   # taller piles at fixed width
-            series.append(("N", n, 50.0, n * 2.0 / 50.0 * 1.15 + 10))
-        for lx in Lxs:  # wider bins at fixed height (about 80)
-            series.append(("Lx", int(lx / 50.0 * 2000), lx, 100.0))
+        if a.series in ("N", "both"):
+            for n in Ns:   # taller piles at fixed width
+                series.append(("N", n, 50.0, n * 2.0 / 50.0 * 1.15 + 10))
+        if a.series in ("Lx", "both"):
+            for lx in Lxs:  # wider bins at fixed height (about 80)
+                series.append(("Lx", int(lx / 50.0 * 2000), lx, 100.0))
         rows = []
         print("\nscaling (active scheduler, R = 1.25, a few avalanches after a short burn-in)")
         print("| series | N | Lx | Ly | s/avalanche | moves/avalanche | checks/move | ns/move | deposit grains/s |")
@@ -144,6 +151,8 @@ def main():
             fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
             for kind, ax, xkey in (("N", axes[0], "N"), ("Lx", axes[1], "Lx")):
                 rr = [r for r in rows if r["series"] == kind]
+                if not rr:
+                    continue
                 xs = [r[xkey] for r in rr]
                 ax.loglog(xs, [r["ns_per_move"] for r in rr], "o-", label="ns per move")
                 ax.loglog(xs, [r["s_per_av"] * 1e6 for r in rr], "s--", label="µs per avalanche")
