@@ -490,7 +490,7 @@ def plot_tradeoff(rows: list[dict], path: Path) -> Path:
             noise = [r["l1_noise"] for r in rows if math.isfinite(r["l1_noise"])]
             if noise:
                 ax.axhline(float(np.median(noise)), color="k", ls=":", lw=1,
-                           label="noise (95% null, median)")
+                           label="noise level")
             ax.set_ylabel("L1 distance")
         else:
             ax.axhline(0.0, color="k", lw=0.8)
