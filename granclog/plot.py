@@ -924,3 +924,64 @@ def plot_paths(paths, figdir: Path, loader=None) -> list[Path]:
     if not runs:
         return []
     return plot_runs(runs, Path(figdir))
+
+
+# ---------------------------------------------------------------- speed/accuracy
+
+def fig_tradeoff(rows: list[dict], path: Path, panels) -> Path:
+    """Cost (CPU s per avalanche) against the error of each observable, relative to
+    its delta -> 0 limit, for a `granclog tradeoff` study (rows of tradeoff.summarise).
+    ``panels`` lists (column stem, label) pairs."""
+    fig = Figure(figsize=(13, 7.5))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 3)
+    eps_vals = sorted({r["epsilon"] for r in rows})
+    markers = "osd^v<>"
+    for ax, (stem, label) in zip(axes.ravel(), panels):
+        for ie, eps in enumerate(eps_vals):
+            pts = sorted((r for r in rows if r["epsilon"] == eps), key=lambda r: r["delta"])
+            x = np.array([r["cpu_per_aval"] * 1e3 for r in pts])
+            if stem == "l1_phi":
+                y = np.array([r["l1_phi"] for r in pts])
+                lo = np.array([r["l1_phi_lo"] for r in pts])
+                hi = np.array([r["l1_phi_hi"] for r in pts])
+            else:
+                ref = np.array([r[f"{stem}_extrap"] for r in pts])
+                y = np.array([r[stem] for r in pts]) - ref
+                lo = np.array([r[f"{stem}_lo"] for r in pts]) - ref
+                hi = np.array([r[f"{stem}_hi"] for r in pts]) - ref
+            ok = np.isfinite(x) & (x > 0) & np.isfinite(y) & np.isfinite(lo) & np.isfinite(hi)
+            if not ok.any():
+                continue
+            pts = [r for r, k in zip(pts, ok) if k]
+            x, y, lo, hi = x[ok], y[ok], lo[ok], hi[ok]
+            ax.errorbar(x, y, yerr=[np.maximum(y - lo, 0), np.maximum(hi - y, 0)],
+                        marker=markers[ie % len(markers)], ls="-", capsize=3,
+                        label=f"eps={eps:g}")
+            for xi, yi, r in zip(x, y, pts):
+                ax.annotate(f"{r['delta']:g}", (xi, yi), fontsize=7, xytext=(3, 3),
+                            textcoords="offset points")
+        if stem == "l1_phi":
+            noise = [r["l1_noise"] for r in rows if math.isfinite(r["l1_noise"])]
+            if noise:
+                ax.axhline(float(np.median(noise)), color="k", ls=":", lw=1,
+                           label="noise level")
+            ax.set_ylabel("L1 distance")
+        else:
+            ax.axhline(0.0, color="k", lw=0.8)
+            ax.set_ylabel(f"{label} - (delta->0 limit)")
+        if any(not isinstance(c, type(None)) and c.get_label().startswith("eps=")
+               for c in ax.containers):
+            ax.set_xscale("log")
+        else:
+            ax.text(0.5, 0.5, "no reference (needs 2 deltas)", ha="center",
+                    transform=ax.transAxes, fontsize=8)
+        ax.set_xlabel("cost: CPU ms per avalanche")
+        ax.set_title(label, fontsize=10)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.suptitle("granclog: cost against error (labels: delta; bars: 95% CI)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path
