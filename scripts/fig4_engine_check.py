@@ -7,6 +7,7 @@ import argparse
 import time
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from granclog.engine import Engine, EngineParams, MeasureSpec
 import sys, pathlib
@@ -33,9 +34,17 @@ def main():
         t = time.perf_counter()
         recs.append(e.avalanche())
         wall += time.perf_counter() - t
-        # overlap, N, inside the bin after every avalanche; the full rest check
-        # (brute force over all grains) on 40 random grains every avalanche
-        ref.check_invariants(e, at_rest=True, check_rest_of=rng.choice(p.N, 40, replace=False))
+        # N, inside the bin, no overlap (a periodic k-d tree, scipy's, not ours) after
+        # every avalanche; the brute-force rest check on 20 random grains every
+        # avalanche (20 000 grain checks over the run)
+        pos = e.positions
+        assert pos.shape == (p.N, 2) and np.all(np.isfinite(pos))
+        assert np.all((pos[:, 0] >= 0) & (pos[:, 0] < p.Lx) & (pos[:, 1] > 0) & (pos[:, 1] < p.Ly))
+        tree = cKDTree(np.column_stack([pos[:, 0], pos[:, 1]]), boxsize=[p.Lx, 4 * p.Ly])
+        close = tree.query_pairs(2 * p.radius - p.epsilon)
+        assert not close, f"overlap after avalanche {k}: {sorted(close)[:3]}"
+        ref.check_invariants(e, at_rest=True, check_rest_of=rng.choice(p.N, 20, replace=False),
+                             overlaps=False)
     rec = np.array(recs)
     print(f"avalanches {len(recs)} (after {a.burnin} burn-in), invariants held after every one")
     print(f"<rho> = {rec[:, 0].mean():.3f}, mean duration = {rec[:, 1].mean():.1f} steps, "

@@ -198,7 +198,7 @@ def is_at_rest(sc: Scene, pos, i, delta, eta):
     return lim != "horizon" and a * t < eta * 10
 
 
-def check_invariants(eng, at_rest=True, check_rest_of=None):
+def check_invariants(eng, at_rest=True, check_rest_of=None, overlaps=True):
     """The invariants of MODEL.md after an avalanche, by brute force."""
     p = eng.params
     pos = eng.positions
@@ -206,8 +206,9 @@ def check_invariants(eng, at_rest=True, check_rest_of=None):
     assert np.all(np.isfinite(pos)), "NaN position"
     assert np.all((pos[:, 0] >= 0) & (pos[:, 0] < p.Lx)), "grain outside the bin in x"
     assert np.all((pos[:, 1] > 0) & (pos[:, 1] + p.radius <= p.Ly)), "grain outside the bin in y"
-    dmin = pair_min_distance(pos, p.Lx)
-    assert dmin >= 2 * p.radius - p.epsilon, f"overlap: min distance {dmin!r}"
+    if overlaps:
+        dmin = pair_min_distance(pos, p.Lx)
+        assert dmin >= 2 * p.radius - p.epsilon, f"overlap: min distance {dmin!r}"
     sc = Scene(p.Lx, p.radius, p.R if eng.opened else 0.0, p.edge, p.epsilon)
     # nothing below the floor line where the floor exists
     over_floor = np.array([sc.floor_under(x) for x in pos[:, 0]])
