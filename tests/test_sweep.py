@@ -206,7 +206,7 @@ def test_ctrl_c_closes_the_cluster_and_exits_130(tmp_path):
     cfg_path = tmp_path / "kill.toml"
     # a run far longer than the test: it is still running when the sweep is interrupted
     cfg_path.write_text(KILL_TOML.replace("R = [1.0, 1.5]", "R = 1.0").replace(
-        f"avalanches = {KILL_A}", "avalanches = 2000"))
+        f"avalanches = {KILL_A}", "avalanches = 1000000"))   # cannot finish before the signal
     out = tmp_path / "sweep"
     f = out / "R=1.0" / "seed=0.h5"
     proc = granclog_popen("sweep", cfg_path, "-o", out, "--workers", 1, start_new_session=True)
