@@ -237,7 +237,7 @@ def test_ctrl_c_closes_the_cluster_and_exits_130(tmp_path):
         assert time.monotonic() - t0 < 15, "processes of the sweep are still running"
         time.sleep(0.1)
     d = load_run(f, arrays=False)  # the table shows what the file holds after the workers stopped
-    assert d.stage == "measure" and row[0][3] == f"{d.n_measured}/2000"
+    assert d.stage == "measure" and row[0][3] == f"{d.n_measured}/1000000"
 
 
 # ----------------------------------------------------------------------------- external scheduler
