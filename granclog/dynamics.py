@@ -30,8 +30,8 @@ import numpy as np
 
 from . import geometry as geo
 from ._jit import jit, jit_alloc
-from .kparams import CELL, DELTA, EPS, HOLE_R, K, LX, LY, MAX_STEPS, N, NCX, NCY, RAD, REACH, XC
-from .rng import STREAM_DEPOSIT, STREAM_FOOT, STREAM_ORDER, mix, stream_base, to_unit, uniform
+from .kparams import CELL, DELTA, EPS, K, LX, LY, MAX_STEPS, N, NCX, NCY, RAD, REACH, XC
+from .rng import STREAM_DEPOSIT, STREAM_FOOT, STREAM_ORDER, mix, stream_base, uniform
 
 OK = 0
 ERR_COLLISION = 1     # two centres in one grid cell: an overlap beyond epsilon

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -119,9 +119,6 @@ class MeasureSpec:
             raise ConfigError("measure.contact_angles_every", "must be >= 1")
         return self
 
-
-_STATE_ARRAYS = ("positions", "counters", "candidates", "moved_since", "disp_hist", "disp_zero",
-                 "angles", "arch_size", "arch_span")
 
 
 class Engine:

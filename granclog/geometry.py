@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from ._jit import jit
-from .kparams import (CELL, DELTA, EDGE, EDGE_CORNER, EPS, ETA, HOLE_R, K, LX,
+from .kparams import (CELL, EDGE, EDGE_CORNER, EPS, ETA, HOLE_R, K, LX,
                       NCX, NCY, RAD, XC)
 
 KIND_NONE = 0

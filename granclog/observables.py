@@ -11,7 +11,7 @@ import numpy as np
 
 from . import geometry as geo
 from ._jit import jit_alloc
-from .kparams import CELL, EPS, HOLE_R, K, LX, NCX, RAD, XC
+from .kparams import EPS, K, RAD
 
 
 @jit_alloc
