@@ -375,35 +375,13 @@ def _add_next(j, work, counters):
 
 
 @jit
-def _wake(px, py, mover, in_step, base, cur_key, heap_key, hsize, pos, cells, fp, ip, work, counters):
-    """Make every grain within reach of (px, py) a candidate: in this step if
-    its key is larger than the current one, else in the next."""
-    ncx = ip[NCX]
-    ncy = ip[NCY]
-    k = ip[K]
-    Lx = fp[LX]
-    reach = fp[REACH] * (1.0 + 1e-9)
-    r2 = reach * reach
-    cx, cy = geo.cell_of(px, py, fp, ip)
-    for dcy in range(-k, k + 1):
-        yy = cy + dcy
-        if yy < 0 or yy >= ncy:
-            continue
-        row = yy * ncx
-        for dcx in range(-k, k + 1):
-            xx = cx + dcx
-            if xx < 0:
-                xx += ncx
-            elif xx >= ncx:
-                xx -= ncx
-            j = int(cells[row + xx, 2])
-            if j < 0 or j == mover:
-                continue
-            dx = geo.min_image(cells[row + xx, 0] - px, Lx)
-            dy = cells[row + xx, 1] - py
-            if dx * dx + dy * dy > r2:
-                continue
-            hsize = _wake_one(j, mover, in_step, base, cur_key, heap_key, hsize, work, counters)
+def _wake(px, py, mover, in_step, base, cur_key, heap_key, hsize, cells, fp, ip, work, counters,
+          bj, bdx, by):
+    """Make every grain within reach of (px, py) a candidate (see _wake_one).
+    Uses the neighbour buffers bj, bdx, by as scratch."""
+    cnt = geo.gather(mover, px, py, cells, fp, ip, fp[REACH] * (1.0 + 1e-9), bj, bdx, by)
+    for q in range(cnt):
+        hsize = _wake_one(bj[q], mover, in_step, base, cur_key, heap_key, hsize, work, counters)
     return hsize
 
 
@@ -540,14 +518,14 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
         _first_touch(foot, av, pos, orig, work, rec)
         grid_remove(foot, cells, gcell)
         hsize = _wake(ox, oy, foot, False, np.uint64(0), np.uint64(0), heap_key, hsize,
-                      pos, cells, fp, ip, work, counters)
+                      cells, fp, ip, work, counters, bj, bdx, by)
         st = _leave_and_redeposit(foot, av, seed, pos, cells, gcell, coltop, fp, ip, counters,
                                   work, rec, moved_since, mflags, bj, bdx, by)
         if st != OK:
             return st
         _add_next(foot, work, counters)
         hsize = _wake(pos[foot, 0], pos[foot, 1], foot, False, np.uint64(0), np.uint64(0),
-                      heap_key, hsize, pos, cells, fp, ip, work, counters)
+                      heap_key, hsize, cells, fp, ip, work, counters, bj, bdx, by)
     order = np.empty(0, dtype=np.int64)
     keys = np.empty(0 if active else n, dtype=np.uint64)
     steps = 0
@@ -605,15 +583,15 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
             grid_remove(g, cells, gcell)
             if st == geo.ST_LEAVE:
                 if active:
-                    hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, pos, cells, fp, ip,
-                                  work, counters)
+                    hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, cells, fp, ip,
+                                  work, counters, bj, bdx, by)
                 st2 = _leave_and_redeposit(g, av, seed, pos, cells, gcell, coltop, fp, ip,
                                            counters, work, rec, moved_since, mflags, bj, bdx, by)
                 if st2 != OK:
                     return st2
                 if active:
-                    hsize = _wake(pos[g, 0], pos[g, 1], g, True, base, kg, heap_key, hsize, pos,
-                                  cells, fp, ip, work, counters)
+                    hsize = _wake(pos[g, 0], pos[g, 1], g, True, base, kg, heap_key, hsize,
+                                  cells, fp, ip, work, counters, bj, bdx, by)
             else:
                 st2 = grid_insert(g, nx, ny, pos, cells, gcell, coltop, fp, ip)
                 if st2 != OK:
@@ -632,10 +610,10 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
                             hsize = _wake_one(j, g, True, base, kg, heap_key, hsize, work,
                                               counters)
                     else:
-                        hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, pos, cells, fp,
-                                      ip, work, counters)
-                        hsize = _wake(nx, ny, g, True, base, kg, heap_key, hsize, pos, cells,
-                                      fp, ip, work, counters)
+                        hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, cells, fp, ip,
+                                      work, counters, bj, bdx, by)
+                        hsize = _wake(nx, ny, g, True, base, kg, heap_key, hsize, cells, fp, ip,
+                                      work, counters, bj, bdx, by)
             if active:
                 _add_next(g, work, counters)
         if not moved_any:
