@@ -102,38 +102,15 @@ def gather(skip, x, y, cells, fp, ip, reach, bj, bdx, by):
     y1 = cy + k + 1
     if y1 > ncy:
         y1 = ncy
-    if k == 2:
-        # the paper's 5 x 5 stencil, with the wrapped columns computed once
-        c0 = cx - 2 if cx >= 2 else cx - 2 + ncx
-        c1 = cx - 1 if cx >= 1 else cx - 1 + ncx
-        c3 = cx + 1 if cx + 1 < ncx else cx + 1 - ncx
-        c4 = cx + 2 if cx + 2 < ncx else cx + 2 - ncx
-        for yy in range(y0, y1):
-            row = yy * ncx
-            for xx in (c0, c1, cx, c3, c4):
-                c = row + xx
-                dx = cells[c, 0] - x
-                if dx > hx:
-                    dx -= Lx
-                elif dx < -hx:
-                    dx += Lx
-                dy = cells[c, 1] - y
-                if dx * dx + dy * dy <= r2:
-                    j = int(cells[c, 2])
-                    if j != skip:
-                        bj[cnt] = j
-                        bdx[cnt] = dx
-                        by[cnt] = cells[c, 1]
-                        cnt += 1
-        return cnt
+    # the stencil is always the paper's 5 x 5 (kparams.pack checks k == 2), so
+    # the wrapped columns are computed once
+    c0 = cx - 2 if cx >= 2 else cx - 2 + ncx
+    c1 = cx - 1 if cx >= 1 else cx - 1 + ncx
+    c3 = cx + 1 if cx + 1 < ncx else cx + 1 - ncx
+    c4 = cx + 2 if cx + 2 < ncx else cx + 2 - ncx
     for yy in range(y0, y1):
         row = yy * ncx
-        for dcx in range(-k, k + 1):
-            xx = cx + dcx
-            if xx < 0:
-                xx += ncx
-            elif xx >= ncx:
-                xx -= ncx
+        for xx in (c0, c1, cx, c3, c4):
             c = row + xx
             dx = cells[c, 0] - x
             if dx > hx:

@@ -56,6 +56,9 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps):
     ip = np.zeros(NIP, dtype=np.int64)
     ip[N], ip[NCX], ip[NCY] = n_grains, ncx, ncy
     ip[K] = stencil_of(reach, cell)
+    if ip[K] != 2:
+        # reach > 2r > sqrt(2) * cell gives k >= 2; EngineParams.validate refuses k > 2
+        raise ValueError(f"the neighbour stencil must be 5 x 5 (k = 2), got k = {ip[K]}")
     ip[EDGE] = EDGE_CORNER if edge == "corner" else EDGE_LINE
     ip[MAX_STEPS] = max_steps
     return fp, ip
