@@ -88,16 +88,37 @@ def deposit_step(fp, ip):
 
 
 # ---------------------------------------------------------------- grid
-# The compact grid: one row (x, y, index) per cell; at most one centre per cell.
+# The compact grid: one row (x, y, index) per cell; at most one centre per
+# cell; each grid row carries two ghost columns on either side
+# (geometry.cell_index), kept equal to the columns they repeat.
 
 EMPTY = 1e30
+NBUF = 26   # neighbour buffer: the 5 x 5 stencil plus the spare slot of geometry.gather
 
 
-def new_grid(ncells):
-    g = np.empty((ncells, 3))
+def new_grid(ncx, ncy):
+    g = np.empty((ncy * (ncx + 4), 3))
     g[:, :2] = EMPTY
     g[:, 2] = -1.0
     return g
+
+
+@jit
+def _set_cell(c, cx, x, y, v, cells, ip):
+    """Write (x, y, v) to grid row c (logical column cx) and to its ghost."""
+    ncx = ip[NCX]
+    cells[c, 0] = x
+    cells[c, 1] = y
+    cells[c, 2] = v
+    if cx < 2:
+        g = c + ncx
+    elif cx >= ncx - 2:
+        g = c - ncx
+    else:
+        return
+    cells[g, 0] = x
+    cells[g, 1] = y
+    cells[g, 2] = v
 
 
 @jit
@@ -107,12 +128,10 @@ def grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip):
     cx, cy = geo.cell_of(x, y, fp, ip)
     if cy >= ip[NCY]:
         return ERR_OVERFLOW
-    c = cy * ip[NCX] + cx
+    c = geo.cell_index(cx, cy, ip)
     if cells[c, 2] >= 0.0:
         return ERR_COLLISION
-    cells[c, 0] = x
-    cells[c, 1] = y
-    cells[c, 2] = i
+    _set_cell(c, cx, x, y, float(i), cells, ip)
     gcell[i] = c
     pos[i, 0] = x
     pos[i, 1] = y
@@ -122,12 +141,10 @@ def grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip):
 
 
 @jit
-def grid_remove(i, cells, gcell):
+def grid_remove(i, cells, gcell, ip):
     c = gcell[i]
     if c >= 0:
-        cells[c, 0] = EMPTY
-        cells[c, 1] = EMPTY
-        cells[c, 2] = -1.0
+        _set_cell(c, c % (ip[NCX] + 4) - 2, EMPTY, EMPTY, -1.0, cells, ip)
         gcell[i] = -1
 
 
@@ -175,7 +192,7 @@ def drop_height(x, ytop, pos, cells, coltop, fp, ip):
     for dcx in range(-kc, kc + 1):
         xx = (cx + dcx) % ncx
         # tighten the upper bound of this column lazily
-        while coltop[xx] >= 0 and cells[coltop[xx] * ncx + xx, 2] < 0.0:
+        while coltop[xx] >= 0 and cells[geo.cell_index(xx, coltop[xx], ip), 2] < 0.0:
             coltop[xx] -= 1
         if coltop[xx] > top:
             top = coltop[xx]
@@ -183,15 +200,14 @@ def drop_height(x, ytop, pos, cells, coltop, fp, ip):
     for yy in range(start, -1, -1):
         if (yy + 1) * s + d <= h:
             break
-        row = yy * ncx
         for dcx in range(-kc, kc + 1):
-            xx = (cx + dcx) % ncx
-            if cells[row + xx, 2] < 0.0:
+            c = geo.cell_index((cx + dcx) % ncx, yy, ip)
+            if cells[c, 2] < 0.0:
                 continue
-            yj = cells[row + xx, 1]
+            yj = cells[c, 1]
             if yj >= ytop:
                 continue
-            dx = geo.min_image(cells[row + xx, 0] - x, Lx)
+            dx = geo.min_image(cells[c, 0] - x, Lx)
             if abs(dx) >= d:
                 continue
             hc = yj + math.sqrt(d * d - dx * dx)
@@ -259,7 +275,7 @@ def redeposit(g, seed, pos, cells, gcell, coltop, fp, ip, counters, bj, bdx, by)
 @jit_alloc
 def deposit_many(n_from, n_to, seed, pos, cells, gcell, coltop, fp, ip, counters):
     """Initial filling: BDRM-deposit grains n_from .. n_to-1."""
-    bj = np.empty((2 * ip[K] + 1) ** 2, dtype=np.int64)
+    bj = np.empty(NBUF, dtype=np.int64)
     bdx = np.empty(bj.size)
     by = np.empty(bj.size)
     for g in range(n_from, n_to):
@@ -296,11 +312,12 @@ def find_feet(pos, cells, fp, ip):
     xr = np.inf
     for yy in range(min(rows, ip[NCY])):
         for xx in range(ncx):
-            j = int(cells[yy * ncx + xx, 2])
+            c = geo.cell_index(xx, yy, ip)
+            j = int(cells[c, 2])
             if j < 0:
                 continue
-            x = cells[yy * ncx + xx, 0]
-            y = cells[yy * ncx + xx, 1]
+            x = cells[c, 0]
+            y = cells[c, 1]
             on_floor = geo.floor_state(x, y, fp, ip) == geo.FLOOR_REST
             if x <= xc:
                 if (on_floor or touches_edge(x, y, 0, fp, ip)) and (x > xl or (x == xl and j < left)):
@@ -484,7 +501,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
     for q in range(NREC):
         rec[q] = 0
     rec[R_FOOT] = -1
-    bj = np.empty((2 * ip[K] + 1) ** 2, dtype=np.int64)
+    bj = np.empty(NBUF, dtype=np.int64)
     bdx = np.empty(bj.size)
     by = np.empty(bj.size)
     delta = fp[DELTA]
@@ -516,7 +533,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
         ox = pos[foot, 0]
         oy = pos[foot, 1]
         _first_touch(foot, av, pos, orig, work, rec)
-        grid_remove(foot, cells, gcell)
+        grid_remove(foot, cells, gcell, ip)
         hsize = _wake(ox, oy, foot, False, np.uint64(0), np.uint64(0), heap_key, hsize,
                       cells, fp, ip, work, counters, bj, bdx, by)
         st = _leave_and_redeposit(foot, av, seed, pos, cells, gcell, coltop, fp, ip, counters,
@@ -580,7 +597,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
             _first_touch(g, av, pos, orig, work, rec)
             if mflags[M_MOVED_SINCE]:
                 moved_since[g] = 1
-            grid_remove(g, cells, gcell)
+            grid_remove(g, cells, gcell, ip)
             if st == geo.ST_LEAVE:
                 if active:
                     hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, cells, fp, ip,

@@ -141,7 +141,7 @@ class Engine:
         n = p.N
         ncx, ncy = int(self.ip[kp.NCX]), int(self.ip[kp.NCY])
         self._pos = np.zeros((n, 2))
-        self._cells = dyn.new_grid(ncx * ncy)
+        self._cells = dyn.new_grid(ncx, ncy)
         self._gcell = np.full(n, -1, dtype=np.int64)
         self._coltop = np.full(ncx, -1, dtype=np.int64)
         self._counters = np.zeros(dyn.NCOUNTERS, dtype=np.int64)

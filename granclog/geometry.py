@@ -43,6 +43,7 @@ LIM_HORIZON = 1
 LIM_OBSTACLE = 2
 
 TWO_PI = 2.0 * math.pi
+U1 = np.uint64(1)
 INF = np.inf
 
 
@@ -79,53 +80,60 @@ def cell_of(x, y, fp, ip):
 
 
 @jit
+def cell_index(cx, cy, ip):
+    """Row of the compact grid for logical cell (cx, cy). Each grid row has
+    ``ncx + 4`` cells: two ghost columns on either side repeat the two
+    columns across the periodic seam (same x, unshifted), so a 5 x 5 stencil
+    reads five contiguous cells per row with no wrapping."""
+    return cy * (ip[NCX] + 4) + cx + 2
+
+
+@jit
 def gather(skip, x, y, cells, fp, ip, reach, bj, bdx, by):
     """Neighbours of the point (x, y) within ``reach`` (grain ``skip`` excluded).
 
-    ``cells`` is the compact grid: row c holds (x, y, index) of the centre in
-    cell c, or (EMPTY, EMPTY, -1), so the scan reads one contiguous array and
-    an empty cell fails the distance test without a branch on the index.
-    Fills bj (index), bdx (min-image dx) and by (absolute y); returns the count.
-    Neighbours are listed in stencil order (rows bottom-up, columns left-right).
+    ``cells`` is the compact grid (see ``cell_index``): row c holds (x, y,
+    index) of the centre in that cell, or (EMPTY, EMPTY, -1), so the scan
+    reads one contiguous array and an empty cell fails the distance test. A
+    ghost column's dx is shifted by -+Lx, which gives exactly the minimum-image
+    offset of the old wrapped scan ((xj - x) - Lx, the same floating-point
+    operations). Fills bj (index), bdx (min-image dx) and by (absolute y);
+    returns the count. Neighbours are listed in stencil order (rows bottom-up,
+    columns left-right). The buffers need one spare slot (26 for the 5 x 5
+    stencil): every cell is written, and the count advances only for a
+    neighbour, without a branch. Indices are unsigned, so numba adds no
+    negative-index wraparound.
     """
     ncx = ip[NCX]
     ncy = ip[NCY]
-    k = ip[K]
     Lx = fp[LX]
-    hx = 0.5 * Lx
     r2 = reach * reach
     cx, cy = cell_of(x, y, fp, ip)
-    cnt = 0
-    y0 = cy - k
+    y0 = cy - 2
     if y0 < 0:
         y0 = 0
-    y1 = cy + k + 1
+    y1 = cy + 3
     if y1 > ncy:
         y1 = ncy
-    # the stencil is always the paper's 5 x 5 (kparams.pack checks k == 2), so
-    # the wrapped columns are computed once
-    c0 = cx - 2 if cx >= 2 else cx - 2 + ncx
-    c1 = cx - 1 if cx >= 1 else cx - 1 + ncx
-    c3 = cx + 1 if cx + 1 < ncx else cx + 1 - ncx
-    c4 = cx + 2 if cx + 2 < ncx else cx + 2 - ncx
+    # the stencil is always the paper's 5 x 5 (kparams.pack checks k == 2);
+    # the shifts of its five columns: ghosts left of column 0 and right of ncx - 1
+    sh = (-Lx if cx < 2 else 0.0, -Lx if cx < 1 else 0.0, 0.0,
+          Lx if cx + 1 >= ncx else 0.0, Lx if cx + 2 >= ncx else 0.0)
+    fskip = float(skip)
+    cnt = U1 - U1
     for yy in range(y0, y1):
-        row = yy * ncx
-        for xx in (c0, c1, cx, c3, c4):
-            c = row + xx
-            dx = cells[c, 0] - x
-            if dx > hx:
-                dx -= Lx
-            elif dx < -hx:
-                dx += Lx
-            dy = cells[c, 1] - y
-            if dx * dx + dy * dy <= r2:
-                j = int(cells[c, 2])
-                if j != skip:
-                    bj[cnt] = j
-                    bdx[cnt] = dx
-                    by[cnt] = cells[c, 1]
-                    cnt += 1
-    return cnt
+        c = np.uint64(yy * (ncx + 4) + cx)   # logical column cx - 2
+        for q in range(5):
+            yj = cells[c, 1]
+            fj = cells[c, 2]
+            dx = (cells[c, 0] - x) + sh[q]
+            dy = yj - y
+            bj[cnt] = int(fj)
+            bdx[cnt] = dx
+            by[cnt] = yj
+            cnt += np.uint64((dx * dx + dy * dy <= r2) & (fj != fskip))
+            c += U1
+    return np.int64(cnt)
 
 
 @jit

@@ -11,7 +11,8 @@ import numpy as np
 
 from . import geometry as geo
 from ._jit import jit_alloc
-from .kparams import EPS, K, RAD
+from .dynamics import NBUF
+from .kparams import EPS, RAD
 
 
 @jit_alloc
@@ -29,7 +30,7 @@ def contact_angle_counts(pos, cells, fp, ip, bin_deg):
     counts = np.zeros(nb, dtype=np.int64)
     n = pos.shape[0]
     reach = 2.0 * fp[RAD] + fp[EPS]
-    m = (2 * ip[K] + 1) ** 2
+    m = NBUF
     bj = np.empty(m, dtype=np.int64)
     bdx = np.empty(m)
     by = np.empty(m)

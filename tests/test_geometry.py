@@ -20,7 +20,7 @@ DELTA = 0.3
 def build(pos, R, edge, delta=DELTA, eps=EPS, Lx=LX, Ly=40.0):
     fp, ip = kp.pack(Lx, Ly, len(pos), R0, R, edge, delta, eps, 1000)
     ncx, ncy = ip[kp.NCX], ip[kp.NCY]
-    cells = dyn.new_grid(ncx * ncy)
+    cells = dyn.new_grid(ncx, ncy)
     gcell = np.full(len(pos), -1, np.int64)
     coltop = np.full(ncx, -1, np.int64)
     pos = np.array(pos, dtype=float).reshape(-1, 2)
@@ -73,7 +73,7 @@ def scenes(draw):
 
 def kernel_view(x, y, placed, R, edge, delta=DELTA):
     pos, cells, coltop, fp, ip = build(placed if placed else np.zeros((0, 2)), R, edge, delta)
-    m = (2 * ip[kp.K] + 1) ** 2
+    m = dyn.NBUF
     bj = np.empty(m, np.int64)
     bdx = np.empty(m)
     by = np.empty(m)
@@ -177,7 +177,7 @@ def test_grain_balanced_on_top_rolls_right():
     placed = [(5.0, R0)]
     pos, cells, coltop, fp, ip = build(placed, 0.0, "corner")
     x, y = 5.0, R0 + 2 * R0
-    bj, bdx, by = np.empty(25, np.int64), np.empty(25), np.empty(25)
+    bj, bdx, by = np.empty(dyn.NBUF, np.int64), np.empty(dyn.NBUF), np.empty(dyn.NBUF)
     cnt = geo.gather(-1, x, y, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
     stt, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, 0.1)
     assert stt == geo.ST_ROLL and nx > x and ny < y
@@ -188,7 +188,7 @@ def test_roll_ends_exactly_at_pivot_height():
     placed = [(5.0, 3.0)]
     pos, cells, coltop, fp, ip = build(placed, 0.0, "corner")
     x, y = 5.0 + 2 * R0 * math.cos(1e-9), 3.0 + 2 * R0 * math.sin(1e-9)
-    bj, bdx, by = np.empty(25, np.int64), np.empty(25), np.empty(25)
+    bj, bdx, by = np.empty(dyn.NBUF, np.int64), np.empty(dyn.NBUF), np.empty(dyn.NBUF)
     cnt = geo.gather(-1, x, y, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
     stt, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, 0.1)
     assert stt == geo.ST_ROLL and ny == 3.0   # exactly, however short the roll
