@@ -330,7 +330,15 @@ def find_feet(pos, cells, fp, ip):
     return left, right
 
 
-# ---------------------------------------------------------------- heap of (key, index)
+# ---------------------------------------------------------------- bucket queue of (key, index)
+# The candidates of one step in increasing (key, index). The order keys are
+# uniform 64-bit hashes, so a step's candidates are spread over ``nb`` buckets
+# by their top bits (about two buckets per candidate): bucket b holds the keys
+# in [b, b + 1) * 2^shift as a linked list (``bhead[b]``, ``bnext[j]``), and a
+# pop takes the smallest (key, index) of the lowest non-empty bucket. A grain
+# woken during the step has a key above the current one, so it lands in the
+# current bucket or a later one, and the order stays exact. Buckets are
+# emptied as they are passed, so the queue is empty at the end of every step.
 
 
 @jit
@@ -339,45 +347,49 @@ def _less(ka, ia, kb, ib):
 
 
 @jit
-def heap_push(hk, hi, size, key, idx):
-    p = size
-    hk[p] = key
-    hi[p] = idx
-    while p > 0:
-        q = (p - 1) >> 1
-        if _less(hk[p], hi[p], hk[q], hi[q]):
-            hk[p], hk[q] = hk[q], hk[p]
-            hi[p], hi[q] = hi[q], hi[p]
-            p = q
-        else:
-            break
-    return size + 1
+def bq_shift(n_cand, nb_max):
+    """Shift (64 - log2 nb) for about two buckets per candidate, nb <= nb_max."""
+    lg = 4
+    while (1 << lg) < 2 * n_cand and (1 << lg) < nb_max:
+        lg += 1
+    return np.uint64(64 - lg), 1 << lg
 
 
 @jit
-def heap_pop(hk, hi, size):
-    key = hk[0]
-    idx = hi[0]
-    size -= 1
-    if size > 0:
-        hk[0] = hk[size]
-        hi[0] = hi[size]
-        p = 0
-        while True:
-            a = 2 * p + 1
-            if a >= size:
-                break
-            b = a + 1
-            m = a
-            if b < size and _less(hk[b], hi[b], hk[a], hi[a]):
-                m = b
-            if _less(hk[m], hi[m], hk[p], hi[p]):
-                hk[p], hk[m] = hk[m], hk[p]
-                hi[p], hi[m] = hi[m], hi[p]
-                p = m
-            else:
-                break
-    return key, idx, size
+def bq_push(bhead, bnext, keys, shift, key, j):
+    b = key >> shift
+    keys[j] = key
+    bnext[j] = bhead[b]
+    bhead[b] = j
+
+
+@jit
+def bq_pop(bhead, bnext, keys, nb, p):
+    """Smallest (key, index) from bucket p on: (index or -1 when empty, bucket)."""
+    while p < nb:
+        h = bhead[p]
+        if h < 0:
+            p += 1
+            continue
+        best = h
+        kb = keys[h]
+        before = -1
+        prev = h
+        q = bnext[h]
+        while q >= 0:
+            kq = keys[q]
+            if _less(kq, q, kb, best):
+                best = q
+                kb = kq
+                before = prev
+            prev = q
+            q = bnext[q]
+        if before < 0:
+            bhead[p] = bnext[best]
+        else:
+            bnext[before] = bnext[best]
+        return best, p
+    return -1, p
 
 
 # ---------------------------------------------------------------- avalanche
@@ -392,29 +404,28 @@ def _add_next(j, work, counters):
 
 
 @jit
-def _wake(px, py, mover, in_step, base, cur_key, heap_key, hsize, cells, fp, ip, work, counters,
-          bj, bdx, by):
+def _wake(px, py, mover, in_step, base, cur_key, bq, shift, cells, fp, ip, work, keys,
+          counters, bj, bdx, by):
     """Make every grain within reach of (px, py) a candidate (see _wake_one).
     Uses the neighbour buffers bj, bdx, by as scratch."""
     cnt = geo.gather(mover, px, py, cells, fp, ip, fp[REACH] * (1.0 + 1e-9), bj, bdx, by)
     for q in range(cnt):
-        hsize = _wake_one(bj[q], mover, in_step, base, cur_key, heap_key, hsize, work, counters)
-    return hsize
+        _wake_one(bj[q], mover, in_step, base, cur_key, bq, shift, work, keys, counters)
 
 
 @jit
-def _wake_one(j, mover, in_step, base, cur_key, heap_key, hsize, work, counters):
+def _wake_one(j, mover, in_step, base, cur_key, bq, shift, work, keys, counters):
     """Grain j becomes a candidate: in this step if its key is larger than the
     mover's (it has not been visited yet), else in the next step."""
     if in_step:
+        if work[W_INHEAP, j] != 0:
+            return            # queued in this step, so its key is larger than the mover's
         kj = mix(base ^ np.uint64(j))
         if _less(cur_key, mover, kj, j):
-            if work[W_INHEAP, j] == 0:
-                work[W_INHEAP, j] = 1
-                hsize = heap_push(heap_key, work[W_HEAP], hsize, kj, j)
-            return hsize
+            work[W_INHEAP, j] = 1
+            bq_push(bq, work[W_HEAP], keys, shift, kj, j)
+            return
     _add_next(j, work, counters)
-    return hsize
 
 
 @jit
@@ -515,7 +526,14 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
     fused = reach_g <= ip[K] * fp[CELL] * (1.0 - 1e-12)
     if not fused:
         reach_g = reach
-    hsize = 0
+    # the step's bucket queue (see bq_pop); heap_key holds the queued keys
+    nb_max = 16
+    while nb_max < 2 * n:
+        nb_max *= 2
+    bq = np.full(nb_max, -1, dtype=np.int64)
+    shift = np.uint64(60)
+    nb = 16
+    p = 0
     if all_candidates:
         for j in range(n):
             _add_next(j, work, counters)
@@ -534,15 +552,15 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
         oy = pos[foot, 1]
         _first_touch(foot, av, pos, orig, work, rec)
         grid_remove(foot, cells, gcell, ip)
-        hsize = _wake(ox, oy, foot, False, np.uint64(0), np.uint64(0), heap_key, hsize,
-                      cells, fp, ip, work, counters, bj, bdx, by)
+        _wake(ox, oy, foot, False, np.uint64(0), np.uint64(0), bq, shift, cells, fp, ip, work,
+              heap_key, counters, bj, bdx, by)
         st = _leave_and_redeposit(foot, av, seed, pos, cells, gcell, coltop, fp, ip, counters,
                                   work, rec, moved_since, mflags, bj, bdx, by)
         if st != OK:
             return st
         _add_next(foot, work, counters)
-        hsize = _wake(pos[foot, 0], pos[foot, 1], foot, False, np.uint64(0), np.uint64(0),
-                      heap_key, hsize, cells, fp, ip, work, counters, bj, bdx, by)
+        _wake(pos[foot, 0], pos[foot, 1], foot, False, np.uint64(0), np.uint64(0), bq, shift,
+              cells, fp, ip, work, heap_key, counters, bj, bdx, by)
     order = np.empty(0, dtype=np.int64)
     keys = np.empty(0 if active else n, dtype=np.uint64)
     steps = 0
@@ -555,11 +573,13 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
         counters[C_STEP] += 1
         base = stream_base(seed, STREAM_ORDER, t)
         if active:
+            shift, nb = bq_shift(counters[C_NEXT], nb_max)
             for m in range(counters[C_NEXT]):
                 j = work[W_NEXT, m]
                 work[W_INNEXT, j] = 0
                 work[W_INHEAP, j] = 1
-                hsize = heap_push(heap_key, work[W_HEAP], hsize, mix(base ^ np.uint64(j)), j)
+                bq_push(bq, work[W_HEAP], heap_key, shift, mix(base ^ np.uint64(j)), j)
+            p = 0
             counters[C_NEXT] = 0
             nvisit = 0
         else:
@@ -574,9 +594,10 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
         m = 0
         while True:
             if active:
-                if hsize == 0:
+                g, p = bq_pop(bq, work[W_HEAP], heap_key, nb, p)
+                if g < 0:
                     break
-                kg, g, hsize = heap_pop(heap_key, work[W_HEAP], hsize)
+                kg = heap_key[g]
                 work[W_INHEAP, g] = 0
             else:
                 if m >= nvisit:
@@ -600,15 +621,15 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
             grid_remove(g, cells, gcell, ip)
             if st == geo.ST_LEAVE:
                 if active:
-                    hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, cells, fp, ip,
-                                  work, counters, bj, bdx, by)
+                    _wake(x, y, g, True, base, kg, bq, shift, cells, fp, ip, work, heap_key,
+                          counters, bj, bdx, by)
                 st2 = _leave_and_redeposit(g, av, seed, pos, cells, gcell, coltop, fp, ip,
                                            counters, work, rec, moved_since, mflags, bj, bdx, by)
                 if st2 != OK:
                     return st2
                 if active:
-                    hsize = _wake(pos[g, 0], pos[g, 1], g, True, base, kg, heap_key, hsize,
-                                  cells, fp, ip, work, counters, bj, bdx, by)
+                    _wake(pos[g, 0], pos[g, 1], g, True, base, kg, bq, shift, cells, fp, ip,
+                          work, heap_key, counters, bj, bdx, by)
             else:
                 st2 = grid_insert(g, nx, ny, pos, cells, gcell, coltop, fp, ip)
                 if st2 != OK:
@@ -624,13 +645,12 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
                                 dyn = by[q] - ny
                                 if dxn * dxn + dyn * dyn > r2:
                                     continue
-                            hsize = _wake_one(j, g, True, base, kg, heap_key, hsize, work,
-                                              counters)
+                            _wake_one(j, g, True, base, kg, bq, shift, work, heap_key, counters)
                     else:
-                        hsize = _wake(x, y, g, True, base, kg, heap_key, hsize, cells, fp, ip,
-                                      work, counters, bj, bdx, by)
-                        hsize = _wake(nx, ny, g, True, base, kg, heap_key, hsize, cells, fp, ip,
-                                      work, counters, bj, bdx, by)
+                        _wake(x, y, g, True, base, kg, bq, shift, cells, fp, ip, work, heap_key,
+                              counters, bj, bdx, by)
+                        _wake(nx, ny, g, True, base, kg, bq, shift, cells, fp, ip, work, heap_key,
+                              counters, bj, bdx, by)
             if active:
                 _add_next(g, work, counters)
         if not moved_any:

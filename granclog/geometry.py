@@ -342,10 +342,11 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
     y py, radius a) in direction sigma (-1: over a left support, turning
     clockwise towards the horizontal on the right; +1: the mirror image).
 
-    Returns (t, lim): the rotation angle and what limited it (LIM_DELTA: the
+    Returns (t, lim, theta0): the rotation angle, what limited it (LIM_DELTA: the
     step tmax = delta / a; LIM_HORIZON: the centre reaches the horizontal
     through the pivot; LIM_OBSTACLE: first contact with a grain, an edge or
-    the floor). The pivot itself (pkind, pref) is not an obstacle.
+    the floor), and the starting angle of the centre about the pivot. The
+    pivot itself (pkind, pref) is not an obstacle.
     """
     r = fp[RAD]
     eps = fp[EPS]
@@ -366,7 +367,14 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
     for k in range(cnt):
         if pkind == KIND_GRAIN and k == pref:
             continue
-        te = entry_angle(pdx, pdy, a, bdx[k], by[k] - y, d, theta0, sigma, eps, t)
+        ox = bdx[k]
+        oy = by[k] - y
+        # entry_angle's own out-of-reach test (gap > max(a t, eps) gives inf),
+        # done first on squares with a margin far above rounding
+        far = d + max(a * t, eps)
+        if ox * ox + oy * oy > far * far * (1.0 + 1e-12):
+            continue
+        te = entry_angle(pdx, pdy, a, ox, oy, d, theta0, sigma, eps, t)
         if te < t:
             t = te
             lim = LIM_OBSTACLE
@@ -381,7 +389,7 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
                 lim = LIM_OBSTACLE
     # a roll about an edge away from the hole would go under the floor at once
     if pkind == KIND_EDGE and ((pref == 1 and sigma < 0.0) or (pref == 0 and sigma > 0.0)):
-        return 0.0, LIM_OBSTACLE
+        return 0.0, LIM_OBSTACLE, theta0
     # the floor line y = r, where it exists, when the pivot lies below it
     if py < r:
         s = (r - py) / a
@@ -398,7 +406,7 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
                 if floor_under(wrap_x(xf, fp[LX]), fp, ip):
                     t = tf
                     lim = LIM_OBSTACLE
-    return t, lim
+    return t, lim, theta0
 
 
 @jit
@@ -451,7 +459,7 @@ def grain_update(x, y, bdx, by, cnt, fp, ip, delta):
         pdx = edge_dx(x, ref, fp)
         py = 0.0
         a = r
-    t, lim = roll_limit(x, y, pdx, py, a, sigma, kind, ref, bdx, by, cnt, fp, ip, delta / a)
+    t, lim, theta0 = roll_limit(x, y, pdx, py, a, sigma, kind, ref, bdx, by, cnt, fp, ip, delta / a)
     if lim == LIM_HORIZON:
         # always made, however short: the centre lands exactly at pivot height
         nx = wrap_x(x + pdx - sigma * a, Lx)
@@ -459,7 +467,7 @@ def grain_update(x, y, bdx, by, cnt, fp, ip, delta):
     else:
         if a * t < eta:
             return ST_BLOCKED, x, y
-        theta = math.atan2(y - py, -pdx) + sigma * t
+        theta = theta0 + sigma * t
         nx = wrap_x(x + pdx + a * math.cos(theta), Lx)
         ny = py + a * math.sin(theta)
     if leaves_after_move(nx, ny, fp, ip):

@@ -153,7 +153,7 @@ def test_roll_matches_brute_force(sc, delta):
         cnt2 += 1
     if kind == geo.KIND_GRAIN:
         kref = int(np.flatnonzero(bj2[:cnt2] == bj[kref])[0])
-    t, lim = geo.roll_limit(x, y, pdx, py, a, sigma, kind, kref, bdx2, by2, cnt2, fp, ip, delta / a)
+    t, lim, _ = geo.roll_limit(x, y, pdx, py, a, sigma, kind, kref, bdx2, by2, cnt2, fp, ip, delta / a)
     tr, limr = ref.roll(scn, x, y, pos, pivot, sigma, delta / a)
     names = {geo.LIM_DELTA: "delta", geo.LIM_HORIZON: "horizon", geo.LIM_OBSTACLE: "obstacle"}
     assert t == pytest.approx(tr, abs=2e-6)
