@@ -11,6 +11,10 @@
   reference counting (``_nrt=False``): passing arrays to a callee then costs
   no atomic increments, which halves the cost of a neighbour search.
   Kernels that allocate (buffers, sorts) use ``jit_alloc``.
+* ``jit_inline`` kernels are inlined into their callers by numba itself (the
+  contact geometry of one move: supports, fall, roll, entry angle), which
+  saves the register spills of a call per neighbour; inlining the gather or
+  the whole grain update as well made the avalanche loop slower.
 """
 import hashlib
 import os
@@ -34,3 +38,4 @@ numba.config.CACHE_DIR = _cache_dir()
 
 jit = numba.njit(cache=True, fastmath=False, nogil=True, _nrt=False)
 jit_alloc = numba.njit(cache=True, fastmath=False, nogil=True)
+jit_inline = numba.njit(cache=True, fastmath=False, nogil=True, _nrt=False, inline="always")

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import jit, jit_inline
 from .kparams import (CELL, EDGE, EDGE_CORNER, EPS, ETA, HOLE_R, K, LX,
                       NCX, NCY, RAD, XC)
 
@@ -184,7 +184,7 @@ def leaves_after_move(x, y, fp, ip):
     return y - fp[RAD] <= fp[EPS] and abs(x - fp[XC]) < fp[HOLE_R]
 
 
-@jit
+@jit_inline
 def supports(x, y, bdx, by, cnt, fp, ip):
     """Best left and right support: (lkind, lref, rkind, rref).
 
@@ -243,7 +243,7 @@ def supports(x, y, bdx, by, cnt, fp, ip):
     return lkind, lref, rkind, rref
 
 
-@jit
+@jit_inline
 def fall_target(x, y, bdx, by, cnt, fp, ip):
     """Height at which a grain falling straight down from (x, y) first touches
     an obstacle among the buffer, the floor and the hole edges; -inf if none.
@@ -284,7 +284,7 @@ def mod2pi(v):
     return v
 
 
-@jit
+@jit_inline
 def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps, tlim):
     """Rotation t >= 0 after which a centre rolling on the circle (pivot P,
     radius a), starting at angle theta0 and turning with sign sigma, first
@@ -336,7 +336,7 @@ def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps, tlim):
     return te
 
 
-@jit
+@jit_inline
 def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax):
     """How far a grain at (x, y) rolls on its pivot (relative x pdx, absolute
     y py, radius a) in direction sigma (-1: over a left support, turning
