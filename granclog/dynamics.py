@@ -54,7 +54,7 @@ DEP_LEFT = 1
 # counters
 C_STEP, C_DEPOSITS, C_AVALANCHES, C_OUTFLOW, C_NEXT, C_VISITS, C_MOVES, NCOUNTERS = range(8)
 # rows of the int work array
-W_HEAP, W_INHEAP, W_NEXT, W_INNEXT, W_STAMP, W_MOVED, W_LEFT, NWORK = range(8)
+W_QNEXT, W_INQ, W_NEXT, W_INNEXT, W_STAMP, W_MOVED, W_LEFT, NWORK = range(8)
 # per-avalanche record
 R_RHO, R_DURATION, R_MOVES, R_MOVED, R_FOOT, R_TRUNC, NREC = range(7)
 # measurement flags
@@ -346,6 +346,14 @@ def _less(ka, ia, kb, ib):
     return ka < kb or (ka == kb and ia < ib)
 
 
+def new_bucket_queue(n):
+    """Bucket heads for up to n candidates (empty; a power of two >= 2n)."""
+    nb = 16
+    while nb < 2 * n:
+        nb *= 2
+    return np.full(nb, -1, dtype=np.int64)
+
+
 @jit
 def bq_shift(n_cand, nb_max):
     """Shift (64 - log2 nb) for about two buckets per candidate, nb <= nb_max."""
@@ -418,12 +426,12 @@ def _wake_one(j, mover, in_step, base, cur_key, bq, shift, work, keys, counters)
     """Grain j becomes a candidate: in this step if its key is larger than the
     mover's (it has not been visited yet), else in the next step."""
     if in_step:
-        if work[W_INHEAP, j] != 0:
+        if work[W_INQ, j] != 0:
             return            # queued in this step, so its key is larger than the mover's
         kj = mix(base ^ np.uint64(j))
         if _less(cur_key, mover, kj, j):
-            work[W_INHEAP, j] = 1
-            bq_push(bq, work[W_HEAP], keys, shift, kj, j)
+            work[W_INQ, j] = 1
+            bq_push(bq, work[W_QNEXT], keys, shift, kj, j)
             return
     _add_next(j, work, counters)
 
@@ -498,7 +506,7 @@ def _accumulate_displacements(av, pos, orig, work, rec, hist, hzero, fp, ip):
 
 
 @jit_alloc
-def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_key, orig,
+def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey, bq, orig,
                   moved_since, mflags, hist, hzero, rec, break_arch, all_candidates, active):
     """One avalanche, from the arch break (or the hole opening) to rest.
 
@@ -526,11 +534,8 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
     fused = reach_g <= ip[K] * fp[CELL] * (1.0 - 1e-12)
     if not fused:
         reach_g = reach
-    # the step's bucket queue (see bq_pop); heap_key holds the queued keys
-    nb_max = 16
-    while nb_max < 2 * n:
-        nb_max *= 2
-    bq = np.full(nb_max, -1, dtype=np.int64)
+    # the step's bucket queue (see bq_pop): bucket heads bq, keys qkey
+    nb_max = bq.size
     shift = np.uint64(60)
     nb = 16
     p = 0
@@ -553,14 +558,14 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
         _first_touch(foot, av, pos, orig, work, rec)
         grid_remove(foot, cells, gcell, ip)
         _wake(ox, oy, foot, False, np.uint64(0), np.uint64(0), bq, shift, cells, fp, ip, work,
-              heap_key, counters, bj, bdx, by)
+              qkey, counters, bj, bdx, by)
         st = _leave_and_redeposit(foot, av, seed, pos, cells, gcell, coltop, fp, ip, counters,
                                   work, rec, moved_since, mflags, bj, bdx, by)
         if st != OK:
             return st
         _add_next(foot, work, counters)
         _wake(pos[foot, 0], pos[foot, 1], foot, False, np.uint64(0), np.uint64(0), bq, shift,
-              cells, fp, ip, work, heap_key, counters, bj, bdx, by)
+              cells, fp, ip, work, qkey, counters, bj, bdx, by)
     order = np.empty(0, dtype=np.int64)
     keys = np.empty(0 if active else n, dtype=np.uint64)
     steps = 0
@@ -577,8 +582,8 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
             for m in range(counters[C_NEXT]):
                 j = work[W_NEXT, m]
                 work[W_INNEXT, j] = 0
-                work[W_INHEAP, j] = 1
-                bq_push(bq, work[W_HEAP], heap_key, shift, mix(base ^ np.uint64(j)), j)
+                work[W_INQ, j] = 1
+                bq_push(bq, work[W_QNEXT], qkey, shift, mix(base ^ np.uint64(j)), j)
             p = 0
             counters[C_NEXT] = 0
             nvisit = 0
@@ -594,11 +599,11 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
         m = 0
         while True:
             if active:
-                g, p = bq_pop(bq, work[W_HEAP], heap_key, nb, p)
+                g, p = bq_pop(bq, work[W_QNEXT], qkey, nb, p)
                 if g < 0:
                     break
-                kg = heap_key[g]
-                work[W_INHEAP, g] = 0
+                kg = qkey[g]
+                work[W_INQ, g] = 0
             else:
                 if m >= nvisit:
                     break
@@ -621,7 +626,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
             grid_remove(g, cells, gcell, ip)
             if st == geo.ST_LEAVE:
                 if active:
-                    _wake(x, y, g, True, base, kg, bq, shift, cells, fp, ip, work, heap_key,
+                    _wake(x, y, g, True, base, kg, bq, shift, cells, fp, ip, work, qkey,
                           counters, bj, bdx, by)
                 st2 = _leave_and_redeposit(g, av, seed, pos, cells, gcell, coltop, fp, ip,
                                            counters, work, rec, moved_since, mflags, bj, bdx, by)
@@ -629,7 +634,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
                     return st2
                 if active:
                     _wake(pos[g, 0], pos[g, 1], g, True, base, kg, bq, shift, cells, fp, ip,
-                          work, heap_key, counters, bj, bdx, by)
+                          work, qkey, counters, bj, bdx, by)
             else:
                 st2 = grid_insert(g, nx, ny, pos, cells, gcell, coltop, fp, ip)
                 if st2 != OK:
@@ -645,11 +650,11 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, heap_
                                 dyn = by[q] - ny
                                 if dxn * dxn + dyn * dyn > r2:
                                     continue
-                            _wake_one(j, g, True, base, kg, bq, shift, work, heap_key, counters)
+                            _wake_one(j, g, True, base, kg, bq, shift, work, qkey, counters)
                     else:
-                        _wake(x, y, g, True, base, kg, bq, shift, cells, fp, ip, work, heap_key,
+                        _wake(x, y, g, True, base, kg, bq, shift, cells, fp, ip, work, qkey,
                               counters, bj, bdx, by)
-                        _wake(nx, ny, g, True, base, kg, bq, shift, cells, fp, ip, work, heap_key,
+                        _wake(nx, ny, g, True, base, kg, bq, shift, cells, fp, ip, work, qkey,
                               counters, bj, bdx, by)
             if active:
                 _add_next(g, work, counters)

@@ -79,6 +79,32 @@ def compile_time():
     return cold, warm
 
 
+def plot_scaling(rows, path):
+    """ns per move and time per avalanche against N (taller piles) and Lx (wider bins)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    for kind, ax, xkey in (("N", axes[0], "N"), ("Lx", axes[1], "Lx")):
+        rr = [r for r in rows if r["series"] == kind]
+        if not rr:
+            continue
+        xs = [r[xkey] for r in rr]
+        ax.loglog(xs, [r["ns_per_move"] for r in rr], "o-", label="ns per move")
+        ax.loglog(xs, [r["s_per_av"] * 1e6 for r in rr], "s--", label="µs per avalanche")
+        ax.set_xticks(xs, [f"{v:g}" for v in xs])
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xlabel("N (Lx = 50, taller piles)" if kind == "N" else "Lx (Ly = 100, N = 40 Lx)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("cost (active scheduler)")
+    axes[0].set_title("taller piles")
+    axes[1].set_title("wider bins")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    print(f"plot: {path}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
@@ -89,7 +115,13 @@ def main():
     ap.add_argument("--series", choices=["N", "Lx", "both"], default="both",
                     help="which scaling series to run")
     ap.add_argument("--no-main", action="store_true", help="skip the main scene")
+    ap.add_argument("--replot", metavar="JSON", default=None,
+                    help="only redraw --plot from the scaling rows of an earlier --json")
     a = ap.parse_args()
+    if a.replot:
+        with open(a.replot) as f:
+            plot_scaling(json.load(f)["scaling"], a.plot or "bench_scaling.png")
+        return
     n_av = a.avalanches or (5 if a.quick else 30)
 
     result = {}
@@ -145,25 +177,7 @@ def main():
                   f"{m['checks_per_move']:.2f} | {m['ns_per_move']:.0f} | {dr:.3g} |")
         result["scaling"] = rows
         if a.plot:
-            import matplotlib
-            matplotlib.use("Agg")
-            import matplotlib.pyplot as plt
-            fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
-            for kind, ax, xkey in (("N", axes[0], "N"), ("Lx", axes[1], "Lx")):
-                rr = [r for r in rows if r["series"] == kind]
-                if not rr:
-                    continue
-                xs = [r[xkey] for r in rr]
-                ax.loglog(xs, [r["ns_per_move"] for r in rr], "o-", label="ns per move")
-                ax.loglog(xs, [r["s_per_av"] * 1e6 for r in rr], "s--", label="µs per avalanche")
-                ax.set_xlabel("N (Lx = 50)" if kind == "N" else "Lx (height ~ 80)")
-                ax.grid(True, which="both", alpha=0.3)
-                ax.legend(fontsize=8)
-            axes[0].set_title("taller piles")
-            axes[1].set_title("wider bins")
-            fig.tight_layout()
-            fig.savefig(a.plot, dpi=130)
-            print(f"plot: {a.plot}")
+            plot_scaling(rows, a.plot)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak memory (max RSS of this process): {rss:.0f} MB")
     result["peak_rss_mb"] = rss
