@@ -13,7 +13,8 @@ What is in here, and which library does the work:
   (:func:`fit_tail`);
 - least-squares lines: slope of a log-log density (:func:`fit_loglog_slope`),
   weighted straight lines (:func:`fit_linear`), the exponential law of the mean
-  outflow (:func:`fit_mean_outflow`, ``scipy.optimize.curve_fit``) and the
+  outflow (:func:`fit_mean_outflow`, ``scipy.optimize.curve_fit``; two
+  alternative laws in :func:`fit_mean_law`) and the
   finite-size extrapolation in ``L**power`` (:func:`extrapolate_finite_size`);
 - bootstrap confidence intervals (:func:`bootstrap_ci`, ``scipy.stats.bootstrap``
   for independent samples, a moving-block bootstrap for correlated series);
@@ -43,6 +44,9 @@ __all__ = [
     "bootstrap_ci",
     "ExpLawFit",
     "fit_mean_outflow",
+    "MEAN_LAWS",
+    "MeanLawFit",
+    "fit_mean_law",
     "FiniteSizeFit",
     "extrapolate_finite_size",
     "PeakInfo",
@@ -565,6 +569,95 @@ def fit_mean_outflow(R_over_r, mean_rho, err) -> ExpLawFit:
     return ExpLawFit(alpha=float(popt[1]), alpha_err=float(perr[1]), A=float(popt[0]),
                      A_err=float(perr[0]), chi2=chi2, dof=int(x.size - 2),
                      cov=tuple(map(tuple, pcov)))
+
+
+@dataclass(frozen=True)
+class MeanLawFit:
+    """A weighted fit of one law for ``<rho>(R/r)``: parameter values and
+    1-sigma errors by name, chi^2 and degrees of freedom."""
+
+    law: str
+    formula: str
+    params: dict
+    errors: dict
+    chi2: float
+    dof: int
+
+    def __call__(self, R_over_r):
+        return MEAN_LAWS[self.law][2](np.asarray(R_over_r, dtype=float), *self.params.values())
+
+
+def _law_paper(x, A, alpha):
+    return A * np.exp(alpha * (x - 1.0))
+
+
+def _law_gauss(x, A, C):
+    return A * np.exp(C * x * x)
+
+
+def _law_divergence(x, A, xc, gamma):
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return A * np.power(np.where(xc > x, xc - x, np.nan), -gamma)
+
+
+#: name -> (formula, parameter names, model): the paper's exponential in R/r;
+#: exp(C (R/r)^2), the mean discharge growing with the outlet area in 2D
+#: (Thomas & Durian, PRL 114, 178001, 2015: no clogging transition); a power
+#: law diverging at a critical outlet (Zuriguel et al. 2005, Janda et al. 2008).
+MEAN_LAWS = {
+    "paper": ("A exp(alpha (R/r - 1))", ("A", "alpha"), _law_paper),
+    "area": ("A exp(C (R/r)^2)", ("A", "C"), _law_gauss),
+    "divergence": ("A (xc - R/r)^(-gamma)", ("A", "xc", "gamma"), _law_divergence),
+}
+
+
+def fit_mean_law(R_over_r, mean_rho, err, law: str = "paper") -> MeanLawFit:
+    """Weighted least-squares fit of one of :data:`MEAN_LAWS` to ``<rho>(R/r)``.
+
+    ``err`` are the 1-sigma errors of the means; parameter errors come from
+    them (``scipy.optimize.curve_fit`` with ``absolute_sigma=True``). Start
+    values: a straight line through ``log <rho>`` against R/r or (R/r)^2; for
+    the divergence, xc is scanned over a grid above the largest R/r and the
+    best straight line of ``log <rho>`` against ``log(xc - R/r)`` seeds the fit.
+    Raises ValueError for too few points, RuntimeError if the fit fails.
+    """
+    if law not in MEAN_LAWS:
+        raise ValueError(f"unknown law {law!r}; one of {sorted(MEAN_LAWS)}")
+    formula, names, model = MEAN_LAWS[law]
+    x = np.asarray(R_over_r, dtype=float)
+    y = np.asarray(mean_rho, dtype=float)
+    s = np.broadcast_to(np.asarray(err, dtype=float), x.shape).copy()
+    if x.shape != y.shape or x.size < len(names):
+        raise ValueError(f"need at least {len(names)} (R/r, <rho>) points of equal length")
+    if np.any(y <= 0) or np.any(s <= 0) or not np.all(np.isfinite(s)):
+        raise ValueError("means and errors must be positive")
+    ly, ls = np.log(y), s / y
+    if law == "paper":
+        st = fit_linear(x - 1.0, ly, ls)
+        p0 = (math.exp(st.intercept), st.slope)
+    elif law == "area":
+        st = fit_linear(x * x, ly, ls)
+        p0 = (math.exp(st.intercept), st.slope)
+    else:
+        best = None
+        for xc in x.max() + np.geomspace(1e-3, 1e2, 200) * max(x.max() - x.min(), 1e-3):
+            st = fit_linear(np.log(xc - x), ly, ls)
+            if best is None or st.chi2 < best[0]:
+                best = (st.chi2, xc, st)
+        _, xc, st = best
+        p0 = (math.exp(st.intercept), xc, -st.slope)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optimize.OptimizeWarning)
+        kw = {}
+        if law == "divergence":
+            kw["bounds"] = ([0.0, x.max() + 1e-9, -np.inf], [np.inf, np.inf, np.inf])
+        popt, pcov = optimize.curve_fit(model, x, y, p0=p0, sigma=s, absolute_sigma=True,
+                                        maxfev=20000, **kw)
+    chi2 = float(np.sum(((y - model(x, *popt)) / s) ** 2))
+    perr = np.sqrt(np.diag(pcov))
+    return MeanLawFit(law=law, formula=formula, params=dict(zip(names, map(float, popt))),
+                      errors=dict(zip(names, map(float, perr))), chi2=chi2,
+                      dof=int(x.size - len(names)))
 
 
 # --------------------------------------------------------------------------

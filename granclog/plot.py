@@ -724,6 +724,22 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
                                 "A_err": ef.A_err, "chi2": ef.chi2, "dof": ef.dof}
         except (ValueError, RuntimeError):
             pass
+        # beyond the paper: the outlet-area law and a divergence at a critical R/r
+        e1 = np.where(err > 0, err, np.max(err[err > 0], initial=1.0))
+        for law, style, color, label in (
+                ("area", "--", "#2e86ab", r"$A\,e^{{C (R/r)^2}}$, $C$ = {C}"),
+                ("divergence", ":", "#3d8b37", r"$A\,(x_c - R/r)^{{-\gamma}}$, $x_c$ = {xc}, $\gamma$ = {gamma}")):
+            try:
+                lf = an.fit_mean_law(x, mean, e1, law)
+            except (ValueError, RuntimeError):
+                continue
+            xx = np.linspace(min(1.0, x.min()), x.max() * 1.03, 100)
+            pv = {k: _fmt(v, lf.errors[k]) for k, v in lf.params.items()}
+            a1.plot(xx, lf(xx), style, color=color,
+                    label=label.format(**pv) + (rf", $\chi^2$/dof = {lf.chi2:.1f}/{lf.dof}" if lf.dof > 0 else ""))
+            entry.setdefault("mean_laws", {})[law] = {
+                "formula": lf.formula, "params": lf.params, "errors": lf.errors,
+                "chi2": lf.chi2, "dof": lf.dof}
         a1.set_yscale("log")
         _plain_log_ticks(a1.yaxis)
         a1.set_xlabel(r"$R/r$")

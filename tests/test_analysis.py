@@ -217,6 +217,43 @@ def test_fit_mean_outflow_recovers_alpha_and_coverage():
     assert 0.45 < inside / 40 < 0.9
 
 
+@pytest.mark.parametrize("law, truth", [
+    ("paper", {"A": 1.3, "alpha": 0.8}),
+    ("area", {"A": 0.95, "C": 0.28}),
+    ("divergence", {"A": 5.0, "xc": 3.5, "gamma": 1.6}),
+])
+def test_fit_mean_law_recovers_parameters(law, truth):
+    x = np.array([0.75, 1, 1.25, 1.5, 1.75, 2]) / (1 / math.sqrt(2))
+    model = an.MEAN_LAWS[law][2]
+    y0 = model(x, *truth.values())
+    inside = {k: 0 for k in truth}
+    for seed in range(30):
+        rng = np.random.default_rng(seed)
+        err = 0.02 * y0
+        f = an.fit_mean_law(x, y0 + rng.normal(0, err), err, law)
+        assert f.dof == x.size - len(truth)
+        for k, v in truth.items():
+            assert abs(f.params[k] - v) < 4 * f.errors[k], (k, f.params, f.errors)
+            inside[k] += abs(f.params[k] - v) < f.errors[k]
+        assert np.allclose(f(x), model(x, *f.params.values()))
+    # 1-sigma coverage is 68%; allow for 30 trials
+    assert all(0.4 < n / 30 < 0.95 for n in inside.values()), inside
+
+
+def test_fit_mean_law_tells_the_laws_apart():
+    """Data made by the area law are fitted far worse by the paper's exponential."""
+    x = np.array([0.75, 1, 1.25, 1.5, 2]) / (1 / math.sqrt(2))
+    y = 0.97 * np.exp(0.28 * x * x)
+    err = 0.01 * y
+    area = an.fit_mean_law(x, y, err, "area")
+    paper = an.fit_mean_law(x, y, err, "paper")
+    assert area.chi2 < 1e-6 < 50 < paper.chi2
+    with pytest.raises(ValueError):
+        an.fit_mean_law(x, y, err, "nope")
+    with pytest.raises(ValueError):
+        an.fit_mean_law(x[:2], y[:2], err[:2], "divergence")
+
+
 def test_extrapolate_finite_size():
     L = np.array([20, 40, 80, 160.0])
     errs = np.array([0.02, 0.015, 0.012, 0.01])
