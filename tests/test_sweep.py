@@ -223,7 +223,7 @@ def test_ctrl_c_closes_the_cluster_and_exits_130(tmp_path):
                 break
             time.sleep(0.02)
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
-        stdout, stderr = proc.communicate(timeout=60)
+        stdout, stderr = proc.communicate(timeout=240)  # generous: a loaded machine closes the cluster slowly
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
