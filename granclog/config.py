@@ -48,8 +48,10 @@ __all__ = [
 
 DEFAULT_CONFIG_NAME = "default.toml"
 
-#: keys that may differ between a file and the config that resumes it
-RESUME_EXEMPT = frozenset({"output.checkpoint_every_s"})
+#: keys that may differ between a file and the config that resumes it: the
+#: checkpoint interval, and the avalanche target (raising it extends a finished
+#: run; it may not fall below the avalanches already measured)
+RESUME_EXEMPT = frozenset({"output.checkpoint_every_s", "protocol.avalanches"})
 
 
 # --------------------------------------------------------------------------

@@ -217,7 +217,8 @@ class Runner:
 
     def _reached(self, stage, counters, until) -> bool:
         if until == "done":
-            return stage == "done"
+            # a finished run asked for more avalanches is not done (it is extended)
+            return stage == "done" and int(counters["measured"]) >= self.cfg.protocol.avalanches
         if until == "burnin":
             return _stage_index(stage) >= _stage_index("measure")
         # init
@@ -228,6 +229,11 @@ class Runner:
         err = config_mismatch(self.cfg, data.config_obj(), self.out)
         if err is not None:
             raise err
+        n, A = int(data.counters.get("measured", 0)), self.cfg.protocol.avalanches
+        if A < n:
+            raise ConfigError("protocol.avalanches", f"{A} is below the {n} avalanches already "
+                              f"measured in {self.out}; ask for at least {n}, or write to a new "
+                              "file with -o")
         return data
 
     def _setup(self, data) -> None:
@@ -249,6 +255,8 @@ class Runner:
             self.engine = Engine.from_state(self.params, self.cfg.seed, m, data.engine_state)
             self.stage = data.stage
             self.counters = {k: v for k, v in data.counters.items() if not k.startswith("engine_")}
+            if self.stage == "done" and self.counters["measured"] < self.cfg.protocol.avalanches:
+                self.stage = "measure"   # extend: the engine state is exactly where it stopped
             self.own_hist = {"angles_initial": np.array(data.histograms["angles_initial"])}
         self._elapsed0 = float(self.counters["elapsed_s"])
         self._t_start = time.monotonic()

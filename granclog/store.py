@@ -190,6 +190,22 @@ def _series(g, name, dtype):
     return g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(_OBS_CHUNK,))
 
 
+def _write_parameters(f, cfg) -> None:
+    """/parameters from ``cfg`` (replacing any there: a resume may change the
+    keys of config.RESUME_EXEMPT, and the file then says what it was run for)."""
+    if "parameters" in f:
+        del f["parameters"]
+    par = f.create_group("parameters")
+    par.attrs["toml"] = cfg.to_toml()
+    par.attrs["source_toml"] = cfg.source_toml or cfg.to_toml()
+    d = cfg.to_dict()
+    par.attrs["seed"] = d.pop("seed")
+    for sec, vals in d.items():
+        sg = par.create_group(sec)
+        for k, v in vals.items():
+            sg.attrs[k] = np.asarray(v) if isinstance(v, list) else v
+
+
 def _create_layout(f, cfg, N: int) -> None:
     import h5py
 
@@ -202,15 +218,7 @@ def _create_layout(f, cfg, N: int) -> None:
     au = h.create_group("author")
     au.attrs["name"] = os.environ.get("USER") or os.environ.get("LOGNAME") or "unknown"
 
-    par = f.create_group("parameters")
-    par.attrs["toml"] = cfg.to_toml()
-    par.attrs["source_toml"] = cfg.source_toml or cfg.to_toml()
-    d = cfg.to_dict()
-    par.attrs["seed"] = d.pop("seed")
-    for sec, vals in d.items():
-        sg = par.create_group(sec)
-        for k, v in vals.items():
-            sg.attrs[k] = np.asarray(v) if isinstance(v, list) else v
+    _write_parameters(f, cfg)
 
     grains = f.create_group("particles/grains")
     box = grains.create_group("box")
@@ -278,9 +286,11 @@ def write_checkpoint(
                 for k, v in old.attrs.items():
                     f.attrs[k] = v
                 for name in old:
-                    old.copy(old[name], f, name=name)
+                    if name != "parameters":
+                        old.copy(old[name], f, name=name)
                 old.close()
                 old = None
+                _write_parameters(f, cfg)
             else:
                 _create_layout(f, cfg, N)
             pos = f["particles/grains/position"]

@@ -179,6 +179,29 @@ def test_config_mismatch_on_resume_in_process(tmp_path, reference):
     assert s["status"] == "already-done"
 
 
+def test_raising_the_avalanche_target_extends_a_finished_run(tmp_path, reference):
+    """A finished 20-avalanche run asked for 40 measures 20 more, exactly as the
+    40-avalanche run from the start did; the file then says 40."""
+    from granclog.errors import ConfigError
+
+    cfg40 = parse_config(SMALL_TOML)
+    cfg20 = parse_config(SMALL_TOML, ["protocol.avalanches=20"])
+    out = tmp_path / "ext.h5"
+    assert run_experiment(cfg20, out)["status"] == "done"
+    assert is_complete(out, cfg20) and not is_complete(out, cfg40)
+    assert load_run(out).n_measured == 20
+    with pytest.raises(ConfigError) as e:
+        run_experiment(parse_config(SMALL_TOML, ["protocol.avalanches=19"]), out)
+    assert e.value.key == "protocol.avalanches" and "20" in str(e.value)
+    assert load_run(out).n_measured == 20          # the refused call changed nothing
+    assert run_experiment(cfg40, out)["status"] == "done"
+    data = load_run(out)
+    assert_same_run(data, reference["small"])
+    assert data.config_obj().protocol.avalanches == 40
+    assert is_complete(out, cfg40)
+    assert run_experiment(cfg40, out)["status"] == "already-done"
+
+
 def test_engine_error_keeps_what_was_measured(tmp_path, reference, monkeypatch):
     from granclog.engine import Engine
     from granclog.errors import EngineError
