@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from ._jit import jit, jit_inline
-from .kparams import (CELL, EDGE, EDGE_CORNER, EPS, ETA, HOLE_R, K, LX,
+from .kparams import (CELL, EDGE, EDGE_CORNER, EPS, ETA, HOLE_R, LX,
                       NCX, NCY, RAD, XC)
 
 KIND_NONE = 0
@@ -95,9 +95,9 @@ def gather(skip, x, y, cells, fp, ip, reach, bj, bdx, by):
     ``cells`` is the compact grid (see ``cell_index``): row c holds (x, y,
     index) of the centre in that cell, or (EMPTY, EMPTY, -1), so the scan
     reads one contiguous array and an empty cell fails the distance test. A
-    ghost column's dx is shifted by -+Lx, which gives exactly the minimum-image
-    offset of the old wrapped scan ((xj - x) - Lx, the same floating-point
-    operations). Fills bj (index), bdx (min-image dx) and by (absolute y);
+    ghost column's dx is shifted by -+Lx: (xj - x) - Lx, the same
+    floating-point operations as ``min_image``. Fills bj (index), bdx
+    (min-image dx) and by (absolute y);
     returns the count. Neighbours are listed in stencil order (rows bottom-up,
     columns left-right). The buffers need one spare slot (26 for the 5 x 5
     stencil): every cell is written, and the count advances only for a
@@ -120,9 +120,9 @@ def gather(skip, x, y, cells, fp, ip, reach, bj, bdx, by):
     sh = (-Lx if cx < 2 else 0.0, -Lx if cx < 1 else 0.0, 0.0,
           Lx if cx + 1 >= ncx else 0.0, Lx if cx + 2 >= ncx else 0.0)
     fskip = float(skip)
-    cnt = U1 - U1
+    cnt = np.uint64(0)
     for yy in range(y0, y1):
-        c = np.uint64(yy * (ncx + 4) + cx)   # logical column cx - 2
+        c = np.uint64(yy * (ncx + 4) + cx)   # cell_index(cx - 2, yy)
         for q in range(5):
             yj = cells[c, 1]
             fj = cells[c, 2]
