@@ -231,3 +231,36 @@ def test_update_is_mirror_symmetric(sc, delta):
     assert s1 == s2
     assert y1 == pytest.approx(y2, abs=1e-9)
     assert float(ref.mi(mirror(x1) - x2, LX)) == pytest.approx(0.0, abs=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.0, LX, exclude_max=True), st.floats(0.5, 39.0)),
+                min_size=1, max_size=60),
+       st.lists(st.tuples(st.integers(0, 59), st.floats(0.0, LX, exclude_max=True),
+                          st.floats(0.5, 39.0)), max_size=60))
+def test_ghost_columns_mirror_the_seam(spots, moves):
+    """After any sequence of inserts and removes, each grid row's two ghost
+    columns on either side hold exactly the cells across the periodic seam,
+    and every other cell holds the grain whose centre lies in it."""
+    fp, ip = kp.pack(LX, 40.0, 60, R0, 1.0, "corner", DELTA, EPS, 1000)
+    ncx, ncy = int(ip[kp.NCX]), int(ip[kp.NCY])
+    cells = dyn.new_grid(ncx, ncy)
+    gcell = np.full(60, -1, np.int64)
+    coltop = np.full(ncx, -1, np.int64)
+    pos = np.zeros((60, 2))
+    for i, (x, y) in enumerate(spots):
+        dyn.grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip)   # a taken cell is refused
+    for i, x, y in moves:
+        if gcell[i] >= 0:
+            dyn.grid_remove(i, cells, gcell, ip)
+            if dyn.grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip) != dyn.OK:
+                gcell[i] = -1
+    W = ncx + 4
+    g = cells.reshape(ncy, W, 3)
+    np.testing.assert_array_equal(g[:, :2], g[:, ncx:ncx + 2])       # left ghosts = columns ncx-2, ncx-1
+    np.testing.assert_array_equal(g[:, ncx + 2:], g[:, 2:4])         # right ghosts = columns 0, 1
+    held = {int(v) for v in g[:, 2:ncx + 2, 2].ravel() if v >= 0}
+    assert held == {i for i in range(60) if gcell[i] >= 0}
+    for i in held:
+        cx, cy = geo.cell_of(pos[i, 0], pos[i, 1], fp, ip)
+        assert gcell[i] == geo.cell_index(cx, cy, ip) and cells[gcell[i], 2] == i
