@@ -541,34 +541,11 @@ class ExpLawFit:
 
 
 def fit_mean_outflow(R_over_r, mean_rho, err) -> ExpLawFit:
-    """Weighted fit of ``<rho> = A exp(alpha (R/r - 1))``.
-
-    ``err`` are the 1-sigma errors of the means; the parameter errors come from
-    them (``curve_fit(..., absolute_sigma=True)``). The start values come from
-    a weighted straight line through ``log <rho>``.
-    """
-    x = np.asarray(R_over_r, dtype=float)
-    y = np.asarray(mean_rho, dtype=float)
-    s = np.broadcast_to(np.asarray(err, dtype=float), x.shape).copy()
-    if x.size < 2 or x.shape != y.shape:
-        raise ValueError("need at least two (R/r, <rho>) points of equal length")
-    if np.any(y <= 0) or np.any(s <= 0) or not np.all(np.isfinite(s)):
-        raise ValueError("means and errors must be positive")
-    start = fit_linear(x - 1.0, np.log(y), s / y)
-
-    def model(xx, A, a):
-        return A * np.exp(a * (xx - 1.0))
-
-    p0 = (math.exp(start.intercept), start.slope)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", optimize.OptimizeWarning)
-        popt, pcov = optimize.curve_fit(model, x, y, p0=p0, sigma=s, absolute_sigma=True,
-                                        maxfev=10000)
-    chi2 = float(np.sum(((y - model(x, *popt)) / s) ** 2))
-    perr = np.sqrt(np.diag(pcov))
-    return ExpLawFit(alpha=float(popt[1]), alpha_err=float(perr[1]), A=float(popt[0]),
-                     A_err=float(perr[0]), chi2=chi2, dof=int(x.size - 2),
-                     cov=tuple(map(tuple, pcov)))
+    """Weighted fit of ``<rho> = A exp(alpha (R/r - 1))``: ``fit_mean_law``
+    with the paper's law, as an :class:`ExpLawFit`."""
+    f = fit_mean_law(R_over_r, mean_rho, err, "paper")
+    return ExpLawFit(alpha=f.params["alpha"], alpha_err=f.errors["alpha"], A=f.params["A"],
+                     A_err=f.errors["A"], chi2=f.chi2, dof=f.dof, cov=f.cov)
 
 
 @dataclass(frozen=True)
@@ -582,6 +559,7 @@ class MeanLawFit:
     errors: dict
     chi2: float
     dof: int
+    cov: tuple = field(repr=False)
 
     def __call__(self, R_over_r):
         return MEAN_LAWS[self.law][2](np.asarray(R_over_r, dtype=float), *self.params.values())
@@ -657,7 +635,7 @@ def fit_mean_law(R_over_r, mean_rho, err, law: str = "paper") -> MeanLawFit:
     perr = np.sqrt(np.diag(pcov))
     return MeanLawFit(law=law, formula=formula, params=dict(zip(names, map(float, popt))),
                       errors=dict(zip(names, map(float, perr))), chi2=chi2,
-                      dof=int(x.size - len(names)))
+                      dof=int(x.size - len(names)), cov=tuple(map(tuple, pcov)))
 
 
 # --------------------------------------------------------------------------
