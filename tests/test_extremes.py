@@ -137,8 +137,13 @@ def test_R_at_and_just_above_r(R):
 @pytest.mark.parametrize("R", [R0, R0 + 1e-9], ids=["R=r", "R=r+1e-9"])
 def test_centred_grain_passes_hole_of_radius_r(R):
     """R = r: a grain centred over the hole fits (zero clearance) and must leave."""
+    _drop_centred_grain(R, 5.0)
+
+
+def _drop_centred_grain(R, y0):
+    """Open the hole under one grain at (Lx / 2, y0): it must leave."""
     p = small(N=1, R=R)
-    e = placed([(p.Lx / 2, 5.0)], R=R)
+    e = placed([(p.Lx / 2, y0)], R=R)
     rec = e.open_hole()
     ref.check_invariants(e, at_rest=False)
     assert rec.rho >= 1, f"held at {e.positions[0]}"
@@ -154,11 +159,7 @@ def test_centred_grain_passes_hole_of_radius_r(R):
     "y = 5e-4 inside the hole instead of leaving"))
 @pytest.mark.parametrize("R", [R0, R0 + 1e-9], ids=["R=r", "R=r+1e-9"])
 def test_centred_grain_in_the_epsilon_band_passes(R):
-    p = small(N=1, R=R)
-    e = placed([(p.Lx / 2, 5.0005)], R=R)
-    rec = e.open_hole()
-    ref.check_invariants(e, at_rest=False)
-    assert rec.rho >= 1, f"held at {e.positions[0]}"
+    _drop_centred_grain(R, 5.0005)
 
 
 def test_centred_grain_rounding_free_start_leaves():
