@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerate the paper's figures (Figs. 1-4 and the two law plots) with granclog.
+# Regenerate the paper's figures (Figs. 1-4 and the two law plots) and the arch statistics with granclog.
 #
 #   scripts/reproduce.sh                 # quick scale: minutes per figure
 #   SCALE=full scripts/reproduce.sh      # the paper's scale (configs/fig*.toml): days on one core,
@@ -26,5 +26,8 @@ for N in 300 625 2500 10000; do                                                #
 done
 granclog sweep "$here/configs/fig4$sfx.toml" -o "$OUT/fig4" --seeds "$SEEDS" \
   --workers "$WORKERS" "${sched[@]}"                                            # Fig. 4 and the laws
+granclog sweep "$here/configs/arches$sfx.toml" -o "$OUT/arches" \
+  --workers "$WORKERS" "${sched[@]}"                                            # beyond: arch statistics
 granclog plot "$OUT/fig1.h5" "$OUT/fig2.h5" "$OUT/fig3" "$OUT/fig4" -o "$FIG"
+granclog plot "$OUT/arches" -o "$FIG/arches"                                    # arches.png (+ its own P(rho))
 echo "figures in $FIG (summary.json holds every fitted number)"

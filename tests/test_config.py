@@ -154,3 +154,35 @@ def test_round_trip_property(Lx, N, R, seed, delta, eps, edge, ca):
     again = parse_config(cfg.to_toml())
     assert again == cfg
     assert again.flat() == cfg.flat()
+
+
+CONFIGS = __import__("pathlib").Path(__file__).resolve().parent.parent / "configs"
+
+
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.toml")), ids=lambda p: p.name)
+def test_shipped_configs_load_and_have_a_quick_twin(path):
+    """Every shipped config passes the engine checks; each paper-scale config has a
+    quick variant of the same scene kind (same hole sizes, schedule and measurements)."""
+    cfg = load_config(path)
+    if path.stem.endswith("_quick"):
+        return
+    quick = load_config(path.with_name(path.stem + "_quick.toml"))
+    assert quick.hole.R == cfg.hole.R
+    assert quick.dynamics == cfg.dynamics
+    assert quick.measure.arches == cfg.measure.arches
+    assert quick.protocol.avalanches <= cfg.protocol.avalanches
+
+
+def test_paper_scale_configs():
+    """The issue's scales: Fig. 1 N=2000, Lx=50, R=1.5, 3000 avalanches; Fig. 3 N/Lx
+    families at R=0.7 with burn-in 5N; Fig. 4 N=4000, Lx=50, Ly=200, five R, 2N, 5e5."""
+    f1 = load_config(CONFIGS / "fig1.toml")
+    assert (f1.grains.N, f1.bin.Lx, f1.hole.R, f1.protocol.avalanches) == (2000, 50.0, 1.5, 3000)
+    for n, lx in [(300, 20.0), (625, 40.0), (2500, 80.0), (10000, 160.0)]:
+        f3 = load_config(CONFIGS / f"fig3_N{n}.toml")
+        assert (f3.grains.N, f3.bin.Lx, f3.hole.R) == (n, lx, 0.7)
+        assert f3.protocol.burnin_avalanches + f3.protocol.burnin_outflow == 5 * n
+    f4 = load_config(CONFIGS / "fig4.toml")
+    assert (f4.grains.N, f4.bin.Lx, f4.bin.Ly) == (4000, 50.0, 200.0)
+    assert list(f4.hole.R) == [0.75, 1.0, 1.25, 1.5, 2.0]
+    assert (f4.protocol.burnin_outflow, f4.protocol.avalanches) == (8000, 500000)
