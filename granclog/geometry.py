@@ -227,7 +227,10 @@ def supports(x, y, bdx, by, cnt, fp, ip):
         for side in range(2):
             ex = edge_dx(x, side, fp)
             d2 = ex * ex + y * y
-            if d2 > ce2:
+            # an edge holds only a grain that overhangs it (|ex| < r), as in
+            # fall_target: a grain beside an edge falls past it, so the
+            # epsilon tolerance cannot narrow a hole of radius R >= r
+            if d2 > ce2 or abs(ex) >= r:
                 continue
             score = y / math.sqrt(d2)
             if ex <= 0.0:

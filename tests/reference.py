@@ -58,7 +58,7 @@ def supports(sc: Scene, x, y, others, eta=None):
     for side, ex in sc.edges():
         dx = float(mi(ex - x, sc.Lx))
         d = math.hypot(dx, y)
-        if abs(d - sc.r) <= sc.eps and y > eta:
+        if abs(d - sc.r) <= sc.eps and y > eta and abs(dx) < sc.r:   # the grain overhangs the edge
             cands.append(("L" if dx <= 0 else "R", y / d, "edge", side))
     best = {}
     for s, score, kind, ref in cands:

@@ -149,14 +149,11 @@ def _drop_centred_grain(R, y0):
     assert rec.rho >= 1, f"held at {e.positions[0]}"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "engine: still open after ab634fe (which fixed the rounding case y = 1e-15). For "
-    "r <= R <= r + eps a grain falling down the hole axis is held by both edges when a "
-    "delta step ends at eta < y <= sqrt((r+eps)^2 - R^2) (~1.2e-3 at R = r): "
-    "geometry.fall_target counts an edge only for |dx_e| < r, so the fall does not stop "
-    "at it, but geometry.supports counts both edges as touching (distance <= r + eps) "
-    "with the contact point below the centre. From y = 5.0005 the grain rests at "
-    "y = 5e-4 inside the hole instead of leaving"))
+# Found here too: for r <= R < r + eps a delta step ending inside the epsilon
+# band (eta < y <= sqrt((r+eps)^2 - R^2), ~1.2e-3 at R = r) left the grain
+# touching both edges within the tolerance, held at y = 5e-4 inside the hole.
+# An edge now holds only a grain that overhangs it (|x - x_edge| < r,
+# docs/model.md), so the grain falls on and leaves.
 @pytest.mark.parametrize("R", [R0, R0 + 1e-9], ids=["R=r", "R=r+1e-9"])
 def test_centred_grain_in_the_epsilon_band_passes(R):
     _drop_centred_grain(R, 5.0005)

@@ -114,6 +114,23 @@ def test_supports_match_brute_force(sc):
     assert (geo.floor_state(x, y, fp, ip) != geo.FLOOR_NONE) == floor
 
 
+@pytest.mark.parametrize("ex, y, held", [
+    (R0 - 1e-3, math.sqrt(R0**2 - (R0 - 1e-3) ** 2), True),   # overhangs the edge, touching
+    (R0, 1e-4, False),               # beside the edge, distance r + 7e-9 <= r + eps
+    (R0 + 0.5 * EPS, 1e-4, False),   # beside it within the tolerance
+])
+def test_edge_holds_only_a_grain_that_overhangs_it(ex, y, held):
+    """docs/model.md: an edge supports a grain only when |x - x_edge| < r, the
+    condition under which it stops a fall; engine and reference agree."""
+    R = 1.25
+    x = LX / 2 - R + ex          # the left edge is ex to the left of the centre
+    pos, cells, coltop, fp, ip, bj, bdx, by, cnt = kernel_view(x, y, [], R, "corner")
+    lk, lr, rk, rr = geo.supports(x, y, bdx, by, cnt, fp, ip)
+    left, right, _ = ref.supports(ref.Scene(LX, R0, R, "corner", EPS), x, y, pos)
+    assert (lk == geo.KIND_EDGE) == held == (left == ("edge", 0))
+    assert rk == geo.KIND_NONE and right is None
+
+
 @SETTINGS
 @given(scenes())
 def test_fall_target_matches_brute_force(sc):
