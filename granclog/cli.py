@@ -19,6 +19,7 @@ import click
 from granclog import __version__
 
 DEFAULT_OUT = "granclog_default.h5"
+PLOT_FIGURES = ("fig1", "fig2", "fig3", "fig4", "laws", "arches")   # = granclog.plot.FIGURES
 
 
 class _State:
@@ -203,15 +204,17 @@ def info(path):
 @cli.command()
 @click.argument("paths", nargs=-1, required=True, type=click.Path())
 @click.option("-o", "--out", "figdir", required=True, type=click.Path(file_okay=False), help="Figure folder.")
+@click.option("--only", multiple=True, type=click.Choice(PLOT_FIGURES),
+              help="Draw only this figure (repeatable; default: every figure the data allow).")
 @_common
-def plot(paths, figdir):
+def plot(paths, figdir, only):
     """Draw the figures the data in PATH... allow (run files or sweep folders)."""
     from granclog.store import check_file
 
     for p in paths:
         if not Path(p).is_dir():
             check_file(p)
-    figs = _module("plot").plot_paths([Path(p) for p in paths], Path(figdir))
+    figs = _module("plot").plot_paths([Path(p) for p in paths], Path(figdir), only=only)
     for f in figs:
         click.echo(str(f))
 

@@ -9,7 +9,8 @@ same physical parameters (all config keys but ``seed``) are combined: their
 avalanche records are concatenated and their histograms summed. A sweep folder
 (``DIR/R=1.25/seed=3.h5``) is searched recursively for ``*.h5`` files.
 
-Figures (each only when the data allow it):
+Figures (each only when the data allow it; ``only`` / ``granclog plot --only``
+picks some of :data:`FIGURES`: fig1, fig2, fig3, fig4, laws, arches):
 
 - ``fig1_snapshot_<tag>``: discs to scale, hole marked, never-disturbed grains
   shaded, surface profile h(x);
@@ -47,6 +48,7 @@ __all__ = [
     "RunGroup",
     "collect_runs",
     "group_runs",
+    "FIGURES",
     "plot_paths",
     "plot_runs",
     "fig_snapshot",
@@ -902,9 +904,17 @@ def _jsonable(o):
     return o
 
 
-def plot_runs(runs, figdir: Path) -> list[Path]:
-    """Draw every figure the runs allow into ``figdir``; return the files written."""
+FIGURES = ("fig1", "fig2", "fig3", "fig4", "laws", "arches")
+
+
+def plot_runs(runs, figdir: Path, only=None) -> list[Path]:
+    """Draw every figure the runs allow into ``figdir`` (or only those named in
+    ``only``, a subset of :data:`FIGURES`); return the files written."""
     figdir = Path(figdir)
+    want = set(FIGURES if not only else only)
+    unknown = want - set(FIGURES)
+    if unknown:
+        raise ValueError(f"unknown figure(s) {sorted(unknown)}; choose from {', '.join(FIGURES)}")
     groups = group_runs(runs)
     written: list[Path] = []
     summary: dict = {"groups": {g.tag: {"runs": [str(getattr(r, "path", "")) for r in g.runs],
@@ -913,13 +923,19 @@ def plot_runs(runs, figdir: Path) -> list[Path]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         for g in groups:
-            written += fig_snapshot(g.first, figdir, name=f"fig1_snapshot_{g.tag}")
-            written += fig_angles(g, figdir, summary)
-        written += fig_displacements(groups, figdir, summary)
+            if "fig1" in want:
+                written += fig_snapshot(g.first, figdir, name=f"fig1_snapshot_{g.tag}")
+            if "fig2" in want:
+                written += fig_angles(g, figdir, summary)
+        if "fig3" in want:
+            written += fig_displacements(groups, figdir, summary)
         fits: dict = {}
-        written += fig_outflow(groups, figdir, summary, fits)
-        written += fig_laws(groups, figdir, summary, fits)
-        written += fig_arches(groups, figdir, summary)
+        if "fig4" in want:
+            written += fig_outflow(groups, figdir, summary, fits)
+        if "laws" in want:
+            written += fig_laws(groups, figdir, summary, fits)
+        if "arches" in want:
+            written += fig_arches(groups, figdir, summary)
     if written:
         figdir.mkdir(parents=True, exist_ok=True)
         sp = figdir / "summary.json"
@@ -928,8 +944,9 @@ def plot_runs(runs, figdir: Path) -> list[Path]:
     return written
 
 
-def plot_paths(paths, figdir: Path, loader=None) -> list[Path]:
-    """Draw every figure the data in ``paths`` allow; return the files written.
+def plot_paths(paths, figdir: Path, loader=None, only=None) -> list[Path]:
+    """Draw every figure the data in ``paths`` allow (``only``: just these of
+    :data:`FIGURES`); return the files written.
 
     Each path is a run file or a folder searched recursively for ``*.h5`` run
     files (e.g. a sweep folder ``DIR/R=1.25/seed=3.h5``). Runs that differ only
@@ -939,7 +956,7 @@ def plot_paths(paths, figdir: Path, loader=None) -> list[Path]:
     runs = collect_runs(paths, loader)
     if not runs:
         return []
-    return plot_runs(runs, Path(figdir))
+    return plot_runs(runs, Path(figdir), only)
 
 
 # ---------------------------------------------------------------- speed/accuracy

@@ -5,7 +5,7 @@
 #   SCALE=full scripts/reproduce.sh      # the paper's scale (configs/fig*.toml): days on one core,
 #                                        # use WORKERS=... or a Dask scheduler (SCHEDULER=tcp://...)
 #
-# Runs go to $OUT (default runs/reproduce-$SCALE), figures to $FIG (default $OUT/figures).
+# Runs go to $OUT (default runs/reproduce-$SCALE), figures to $FIG/<figure> (default $OUT/figures).
 # Every step resumes: run the script again after an interruption.
 set -euo pipefail
 SCALE=${SCALE:-quick}
@@ -28,6 +28,10 @@ granclog sweep "$here/configs/fig4$sfx.toml" -o "$OUT/fig4" --seeds "$SEEDS" \
   --workers "$WORKERS" "${sched[@]}"                                            # Fig. 4 and the laws
 granclog sweep "$here/configs/arches$sfx.toml" -o "$OUT/arches" \
   --workers "$WORKERS" "${sched[@]}"                                            # beyond: arch statistics
-granclog plot "$OUT/fig1.h5" "$OUT/fig2.h5" "$OUT/fig3" "$OUT/fig4" -o "$FIG"
-granclog plot "$OUT/arches" -o "$FIG/arches"                                    # arches.png (+ its own P(rho))
-echo "figures in $FIG (summary.json holds every fitted number)"
+# one folder per figure, each with the summary.json of its fitted numbers
+granclog plot "$OUT/fig1.h5" --only fig1 -o "$FIG/fig1"
+granclog plot "$OUT/fig2.h5" --only fig2 -o "$FIG/fig2"
+granclog plot "$OUT/fig3" --only fig3 -o "$FIG/fig3"
+granclog plot "$OUT/fig4" --only fig4 --only laws -o "$FIG/fig4"
+granclog plot "$OUT/arches" --only arches -o "$FIG/arches"
+echo "figures in $FIG/{fig1,fig2,fig3,fig4,arches} (each summary.json holds the fitted numbers)"

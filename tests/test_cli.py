@@ -244,6 +244,21 @@ def test_plot_command(tmp_path, run_cli, finished_run):
     assert figs and all(f.exists() and f.stat().st_size > 0 for f in figs)
 
 
+def test_plot_only(tmp_path, run_cli, finished_run):
+    """--only draws just the named figures; an unknown name is a usage error (exit 2)
+    that writes nothing; the CLI's list is the library's."""
+    from granclog.cli import PLOT_FIGURES
+    from granclog.plot import FIGURES
+
+    assert PLOT_FIGURES == FIGURES
+    code, out, err = run_cli(["plot", finished_run, "-o", tmp_path / "f1", "--only", "fig1"])
+    assert code == 0, err
+    names = {Path(ln).name for ln in out.splitlines() if ln.strip()}
+    assert names and all(n.startswith("fig1_snapshot") or n == "summary.json" for n in names)
+    code, out, err = run_cli(["plot", finished_run, "-o", tmp_path / "f2", "--only", "fig9"])
+    assert code == 2 and "fig9" in err and not (tmp_path / "f2").exists()
+
+
 def test_info_folder(tmp_path, run_cli, finished_run):
     (tmp_path / "R=1.0").mkdir()
     shutil.copy2(finished_run, tmp_path / "R=1.0" / "seed=1.h5")
