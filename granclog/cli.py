@@ -189,8 +189,13 @@ def info(path):
     ]
     if d.n_measured:
         rho = d.observables["rho"]
-        lines.append(f"  <rho>     {rho.mean():.4f} (max {rho.max()}, P(1) = {(rho == 1).mean():.3f}, "
-                     f"truncated {int(d.observables['truncated'].sum())})")
+        ci = ""
+        if d.n_measured >= 2:
+            st = _module("analysis").outflow_stats(rho, n_boot=1000, block="auto")
+            ci = f" [{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, block bootstrap)"
+        lines.append(f"  <rho>     {rho.mean():.4f}{ci}")
+        lines.append(f"            max {rho.max()}, P(1) = {(rho == 1).mean():.3f}, "
+                     f"truncated {int(d.observables['truncated'].sum())}")
     lines.append(f"  burn-in   {len(d.burnin_steps)} records kept")
     steps = ", ".join(str(int(s)) for s in d.snapshot_steps[:8]) + (" ..." if len(d.snapshot_steps) > 8 else "")
     lines.append(f"  snapshots {len(d.snapshot_steps)}" + (f" at avalanches {steps}" if len(d.snapshot_steps) else ""))
