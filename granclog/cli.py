@@ -222,6 +222,9 @@ def plot(paths, figdir, only):
     figs = _module("plot").plot_paths([Path(p) for p in paths], Path(figdir), only=only)
     for f in figs:
         click.echo(str(f))
+    if not figs:
+        _echo("granclog plot: the data allow none of the figures asked for"
+              + (f" ({', '.join(only)})" if only else "") + "; nothing written")
 
 
 @cli.command()

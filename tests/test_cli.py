@@ -258,6 +258,9 @@ def test_plot_only(tmp_path, run_cli, finished_run):
     assert code == 0, err
     names = {Path(ln).name for ln in out.splitlines() if ln.strip()}
     assert names and all(n.startswith("fig1_snapshot") or n == "summary.json" for n in names)
+    code, out, err = run_cli(["plot", finished_run, "-o", tmp_path / "f3", "--only", "arches"])
+    assert code == 0 and out == "" and "none of the figures asked for (arches)" in err
+    assert not (tmp_path / "f3").exists()
     code, out, err = run_cli(["plot", finished_run, "-o", tmp_path / "f2", "--only", "fig9"])
     assert code == 2 and "fig9" in err and not (tmp_path / "f2").exists()
 
