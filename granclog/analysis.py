@@ -56,6 +56,7 @@ __all__ = [
     "l1_distance",
     "OutflowStats",
     "outflow_stats",
+    "runs_mean_ci",
 ]
 
 
@@ -811,23 +812,79 @@ class OutflowStats:
     mean_hi: float
     mean_err: float        # half-width of the CI / z, a 1-sigma equivalent
     p1: float              # P(rho = 1)
-    p1_err: float          # binomial standard error
+    p1_err: float          # 1-sigma error of P(1), by the same method as the mean
+    method: str = "batch means"   # which interval was the wider: "batch means" or "between runs"
+    run_means: tuple = ()  # the mean of each independent run
 
 
-def outflow_stats(rho, ci: float = 0.95, n_boot: int = 1000, seed: int = 0,
-                  block="auto") -> OutflowStats:
-    """Mean outflow with a (block-)bootstrap CI, and ``P(rho=1)``.
+def _t_interval(m, se, dof, ci):
+    t = stats.t.ppf(0.5 + ci / 2, dof)
+    return m - t * se, m + t * se
 
-    Successive avalanches of one run are correlated through the pile, so the
-    default is the moving-block bootstrap with ``block='auto'`` (see
-    :func:`bootstrap_ci`); pass ``block=None`` for independent samples.
+
+def runs_mean_ci(runs, ci: float = 0.95, n_batches: int = 20):
+    """Mean of one or more independent series with a CI that survives long
+    correlations: -> (mean, lo, hi, se, method).
+
+    *Batch means*: each run is cut into ``n_batches`` consecutive batches;
+    the batch means are treated as independent (t interval, dof = number of
+    batches - 1). This holds when the correlation time is well below a batch
+    (n / n_batches samples), far longer than the n**(1/3) blocks of
+    ``bootstrap_ci(block='auto')``. *Between runs*: with three or more
+    independent runs, the scatter of the run means (weighted by length) gives
+    a second interval (dof = runs - 1) that also sees whatever a run keeps for
+    its whole length (a slowly evolving pile). The wider of the two is
+    returned. The mean is the pooled mean of all samples.
     """
-    r = np.asarray(rho, dtype=float).ravel()
-    if r.size < 2:
-        raise ValueError("need at least two avalanches")
-    m, lo, hi = bootstrap_ci(r, np.mean, n_boot=n_boot, ci=ci, seed=seed, block=block)
+    per = [np.asarray(r, dtype=float).ravel() for r in runs]
+    per = [r for r in per if r.size]
+    if not per or sum(r.size for r in per) < 2:
+        raise ValueError("need at least two samples")
+    allx = np.concatenate(per)
+    n = allx.size
+    m = float(allx.mean())
     z = stats.norm.ppf(0.5 + ci / 2)
-    p1 = float(np.mean(r == 1))
-    return OutflowStats(n=int(r.size), mean=m, mean_lo=lo, mean_hi=hi,
-                        mean_err=(hi - lo) / (2 * z), p1=p1,
-                        p1_err=math.sqrt(p1 * (1 - p1) / r.size))
+    sizes, means = [], []
+    for r in per:
+        for b in np.array_split(r, min(n_batches, r.size)):
+            sizes.append(b.size)
+            means.append(b.mean())
+    w = np.asarray(sizes, dtype=float) / n
+    bm = np.asarray(means)
+    k = bm.size
+    best = (0.0, 0.0, 0.0, "batch means")
+    if k >= 2:
+        se = math.sqrt(k / (k - 1) * float(np.sum(w * w * (bm - m) ** 2)))
+        lo, hi = _t_interval(m, se, k - 1, ci)
+        best = (lo, hi, (hi - lo) / (2 * z), "batch means")
+    if len(per) >= 3:
+        wr = np.array([r.size for r in per], dtype=float) / n
+        rm = np.array([r.mean() for r in per])
+        se = math.sqrt(len(per) / (len(per) - 1) * float(np.sum(wr * wr * (rm - m) ** 2)))
+        lo, hi = _t_interval(m, se, len(per) - 1, ci)
+        if hi - lo > best[1] - best[0]:
+            best = (lo, hi, (hi - lo) / (2 * z), "between runs")
+    return m, best[0], best[1], best[2], best[3]
+
+
+def outflow_stats(rho, ci: float = 0.95, n_batches: int = 20) -> OutflowStats:
+    """Mean outflow and ``P(rho=1)`` with CIs from :func:`runs_mean_ci`.
+
+    ``rho`` is one run's series, or a list of independent runs' series.
+    Successive avalanches of one run are correlated through the pile, for
+    hundreds of avalanches or more at the larger holes, so the intervals use
+    batch means (and the scatter between runs when there are three or more),
+    not the independent-sample formulas.
+    """
+    if isinstance(rho, (list, tuple)):
+        per = [np.asarray(r, dtype=float).ravel() for r in rho]
+    else:
+        per = [np.asarray(rho, dtype=float).ravel()]
+    n = sum(r.size for r in per)
+    if n < 2:
+        raise ValueError("need at least two avalanches")
+    m, lo, hi, se, method = runs_mean_ci(per, ci, n_batches)
+    p1, _, _, p1_se, _ = runs_mean_ci([r == 1 for r in per], ci, n_batches)
+    return OutflowStats(n=int(n), mean=m, mean_lo=lo, mean_hi=hi, mean_err=se, p1=p1,
+                        p1_err=p1_se, method=method,
+                        run_means=tuple(float(r.mean()) for r in per if r.size))

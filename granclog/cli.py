@@ -191,8 +191,8 @@ def info(path):
         rho = d.observables["rho"]
         ci = ""
         if d.n_measured >= 2:
-            st = _module("analysis").outflow_stats(rho, n_boot=1000, block="auto")
-            ci = f" [{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, block bootstrap)"
+            st = _module("analysis").outflow_stats(rho)
+            ci = f" [{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, batch means)"
         lines.append(f"  <rho>     {rho.mean():.4f}{ci}")
         lines.append(f"            max {rho.max()}, P(1) = {(rho == 1).mean():.3f}, "
                      f"truncated {int(d.observables['truncated'].sum())}")

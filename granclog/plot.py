@@ -678,22 +678,20 @@ def fig_outflow(groups, figdir: Path, summary: dict | None = None, fits: dict | 
     return written
 
 
-def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | None = None,
-             n_boot: int = 1000) -> list[Path]:
+def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | None = None) -> list[Path]:
     """<rho> vs R/r with exp(alpha (R/r-1)), sigma vs R/r with a line, P(1) vs R/r."""
     written = []
     fams = [f for f in _families(groups) if len({g.R for g in f}) >= 2]
     for fam in fams:
-        x, mean, lo, hi, err, p1, p1e = [], [], [], [], [], [], []
+        x, mean, lo, hi, err, p1, p1e, how = [], [], [], [], [], [], [], []
         xs, sig, sige = [], [], []
         for g in fam:
             rho = g.rho()
             if len(rho) < 2:
                 continue
-            # block bootstrap inside each run (avalanches of one run are correlated),
-            # runs are independent: pool the per-run resampled means by their weights
-            s = an.outflow_stats(rho, n_boot=n_boot, block="auto") if len(g.runs) == 1 else \
-                _pooled_outflow(g, n_boot)
+            # batch means within each run (avalanches of one run are correlated for
+            # hundreds of avalanches), and the scatter between runs when there are >= 3
+            s = an.outflow_stats([r for r in g.rho_per_run() if len(r)])
             x.append(g.R / g.r)
             mean.append(s.mean)
             lo.append(s.mean_lo)
@@ -701,6 +699,7 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
             err.append(s.mean_err)
             p1.append(s.p1)
             p1e.append(s.p1_err)
+            how.append((s.method, list(s.run_means)))
             f = fits.get(g.tag) if fits is not None and g.tag in fits else _tail_fit(rho)
             if f is not None:
                 xs.append(g.R / g.r)
@@ -712,9 +711,10 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
         fig = _new_fig(11.0, 4.0)
         a1, a2, a3 = fig.subplots(1, 3)
         a1.errorbar(x, mean, yerr=[mean - lo, hi - mean], fmt="o", color="k", ms=4, capsize=2,
-                    label="measured (95% CI)")
+                    label="measured (95% CI, batch means)")
         entry = {"R_over_r": x.tolist(), "mean_rho": mean.tolist(), "ci_lo": lo.tolist(),
-                 "ci_hi": hi.tolist(), "P1": p1, "P1_err": p1e,
+                 "ci_hi": hi.tolist(), "ci_method": [h[0] for h in how],
+                 "run_means": [h[1] for h in how], "P1": p1, "P1_err": p1e,
                  "sigma_R_over_r": xs, "sigma": sig, "sigma_err": sige}
         try:
             ef = an.fit_mean_outflow(x, mean, np.where(err > 0, err, np.max(err[err > 0], initial=1.0)))
@@ -787,29 +787,6 @@ def _plain_log_ticks(axis):
 
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     axis.set_minor_formatter(FuncFormatter(minor))
-
-
-def _pooled_outflow(group: RunGroup, n_boot: int):
-    """Mean outflow of several independent runs: block bootstrap within each run,
-    runs resampled jointly (the pooled mean weighs each run by its length)."""
-    per = [r for r in group.rho_per_run() if len(r) >= 2]
-    rho = np.concatenate(per) if per else group.rho()
-    if len(per) <= 1:
-        return an.outflow_stats(rho, n_boot=n_boot, block="auto")
-    rng_seed = 0
-    boots = []
-    ns = np.array([len(r) for r in per], dtype=float)
-    for j, r in enumerate(per):
-        block = int(math.ceil(len(r) ** (1 / 3)))
-        dist = an._block_bootstrap_distribution(r.astype(float), np.mean, n_boot, block,
-                                                np.random.default_rng(rng_seed + j))
-        boots.append(dist)
-    pooled = (np.array(boots) * ns[:, None]).sum(axis=0) / ns.sum()
-    lo, hi = np.quantile(pooled, [0.025, 0.975])
-    p1 = float(np.mean(rho == 1))
-    return an.OutflowStats(n=int(len(rho)), mean=float(np.mean(rho)), mean_lo=float(lo), mean_hi=float(hi),
-                           mean_err=float((hi - lo) / (2 * 1.959963984540054)), p1=p1,
-                           p1_err=math.sqrt(p1 * (1 - p1) / len(rho)))
 
 
 # ---------------------------------------------------------------- arches

@@ -306,9 +306,53 @@ def test_block_bootstrap_widens_for_correlated_series():
 
 def test_outflow_stats():
     k = geometric(0.6, 5000, 21)
-    s = an.outflow_stats(k, n_boot=300)
+    s = an.outflow_stats(k)
     assert s.mean_lo < 2.5 < s.mean_hi          # mean of geometric = 1/(1-q)
     assert abs(s.p1 - 0.4) < 4 * s.p1_err
+    assert s.method == "batch means" and s.run_means == (pytest.approx(k.mean()),)
+    s2 = an.outflow_stats([k[:2500], k[2500:]])
+    assert s2.mean == pytest.approx(k.mean()) and len(s2.run_means) == 2
+
+
+def _ar1(n, phi, rng):
+    from scipy.signal import lfilter
+    return lfilter([1.0], [1.0, -phi], rng.normal(size=n))
+
+
+def test_batch_means_cover_a_correlated_series():
+    """AR(1) with correlation time ~100 samples: the batch-means interval keeps
+    its 95% coverage; the n**(1/3)-block bootstrap (blocks of 22) does not."""
+    rng = np.random.default_rng(5)
+    hit_bm = hit_bb = 0
+    trials = 150
+    for _ in range(trials):
+        x = _ar1(10_000, 0.98, rng)
+        m, lo, hi, se, method = an.runs_mean_ci([x])
+        hit_bm += lo < 0.0 < hi
+        _, blo, bhi = an.bootstrap_ci(x, np.mean, n_boot=200, block="auto")
+        hit_bb += blo < 0.0 < bhi
+    assert hit_bm / trials > 0.88
+    assert hit_bb / trials < 0.8
+
+
+def test_between_runs_interval_sees_a_quenched_offset():
+    """Five runs, each iid around its own mean (offsets of sd 0.1, invisible
+    inside a run): the interval comes from the scatter of the run means and
+    covers the grand mean about 95% of the time; batch means alone would not."""
+    rng = np.random.default_rng(6)
+    hit = hit_batches_only = 0
+    trials = 200
+    for _ in range(trials):
+        runs = [rng.normal(rng.normal(0, 0.1), 1.0, 4000) for _ in range(5)]
+        m, lo, hi, se, method = an.runs_mean_ci(runs)
+        assert method == "between runs"
+        hit += lo < 0.0 < hi
+        _, blo, bhi, _, _ = an.runs_mean_ci([np.concatenate(runs)])
+        hit_batches_only += blo < 0.0 < bhi
+    assert 0.88 < hit / trials
+    assert hit_batches_only / trials < 0.8
+    with pytest.raises(ValueError):
+        an.runs_mean_ci([np.array([1.0])])
 
 
 # ---------------------------------------------------------------- contact angles

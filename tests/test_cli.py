@@ -179,7 +179,7 @@ def test_info(run_cli, finished_run):
     assert f"<rho>     {rho:.4f} [" in out
     from granclog.analysis import outflow_stats
     st = outflow_stats(d.observables["rho"])
-    assert f"[{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, block bootstrap)" in out
+    assert f"[{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, batch means)" in out
     assert "snapshots 4 at avalanches 10, 20, 30, 40" in out
     assert "N=150" in out and "R=1.0" in out
 

@@ -164,7 +164,7 @@ def test_fig_outflow_and_laws(tmp_path):
     assert o["N1000_Lx50_R2"]["avalanches"] == 4000
     # synthetic geometric tails: the test must not favour the power law
     assert all(v["tail"]["verdict"] != "power law favoured" for v in o.values() if "tail" in v)
-    out2 = gp.fig_laws(groups, tmp_path, summary, fits, n_boot=200)
+    out2 = gp.fig_laws(groups, tmp_path, summary, fits)
     assert {p.name for p in out2} == {"laws.png", "laws.pdf"}
     law = summary["laws"]["N1000_Lx50"]
     q = np.minimum(0.95, 0.25 * np.array([0.75, 1.0, 1.25, 1.5, 2.0]))
