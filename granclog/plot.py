@@ -807,15 +807,10 @@ def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
     data = []
     for g in groups:
         arrs = [_arch_arrays(r) for r in g.runs]
-        arrs = [a for a in arrs if a is not None]
-        if not arrs:
+        arrs = [(a[0][a[0] > 0], a[1][a[0] > 0]) for a in arrs if a is not None]
+        if sum(a[0].size for a in arrs) < 2:
             continue
-        size = np.concatenate([a[0] for a in arrs])
-        span = np.concatenate([a[1] for a in arrs])
-        ok = size > 0
-        if ok.sum() < 2:
-            continue
-        data.append((g, size[ok], span[ok]))
+        data.append((g, arrs))
     if not data:
         return []
     data.sort(key=lambda t: t[0].R)
@@ -823,14 +818,17 @@ def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
     a1, a2, a3 = fig.subplots(1, 3)
     summ = {}
     x, ms, mse, sp, spe, hole = [], [], [], [], [], []
-    for i, (g, size, span) in enumerate(data):
+    for i, (g, arrs) in enumerate(data):
+        size = np.concatenate([a[0] for a in arrs])
+        span = np.concatenate([a[1] for a in arrs])
         col, mk = _COLORS[i % len(_COLORS)], _MARKERS[i % len(_MARKERS)]
         k = np.arange(size.min(), size.max() + 1)
         pk = np.array([(size == v).mean() for v in k])
         a1.plot(k[pk > 0], pk[pk > 0], mk + "-", ms=3.5, color=col, mfc="none", lw=0.7,
                 label=f"R/r = {g.R / g.r:.2f}")
-        _, lo, hi = an.bootstrap_ci(size, np.mean, n_boot=300, block="auto")
-        _, slo, shi = an.bootstrap_ci(span, np.mean, n_boot=300, block="auto")
+        # successive arches of one run are correlated: batch means (see analysis.runs_mean_ci)
+        _, lo, hi, _, _ = an.runs_mean_ci([a[0] for a in arrs])
+        _, slo, shi, _, _ = an.runs_mean_ci([a[1] for a in arrs])
         x.append(g.R / g.r)
         ms.append(size.mean())
         mse.append((lo, hi))
@@ -850,7 +848,7 @@ def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
     a2.errorbar(x, ms, yerr=[ms - mse[:, 0], mse[:, 1] - ms], fmt="o", color="k", ms=4, capsize=2)
     a2.set_xlabel(r"$R/r$")
     a2.set_ylabel("mean grains per arch")
-    a2.set_title("95% CI (block bootstrap)", fontsize=8)
+    a2.set_title("95% CI (batch means)", fontsize=8)
     a3.errorbar(x, sp, yerr=[sp - spe[:, 0], spe[:, 1] - sp], fmt="s", color="k", ms=4, capsize=2,
                 mfc="none", label="mean span")
     a3.plot(x, hole, ":", color="0.5", label="hole width 2R")
