@@ -15,8 +15,8 @@ Statistics (see ``docs/tradeoff.md``):
   batch the worker records its wall time, grain moves, the displacement
   histogram increment, the summed contact-angle histogram of the configurations
   sampled in it, and per sample the packing fraction;
-- per-avalanche series (``rho``) and per-sample series (packing fraction) get a
-  moving-block bootstrap CI (``analysis.bootstrap_ci(block='auto')``);
+- per-avalanche series (``rho``, ``P(1)``) and per-sample series (packing
+  fraction) get a batch-means CI (``analysis.runs_mean_ci``);
 - histogram-derived quantities (median ``Δs``, ``P(phi)`` distances) and the
   cost get a bootstrap over the batches (batches are long compared with the
   correlation time of the outflow, so they are treated as independent);
@@ -185,12 +185,14 @@ def _batch_boot(n_batches: int, stat, n_boot=N_BOOT, seed=0):
     return est, float(lo), float(hi)
 
 
-def _ci(x, statistic=np.mean):
+def _ci(x):
+    """Mean of a correlated series with its batch-means CI (analysis.runs_mean_ci)."""
     x = np.asarray(x, dtype=float)
     if x.size < 2:
-        v = float(statistic(x)) if x.size else float("nan")
+        v = float(np.mean(x)) if x.size else float("nan")
         return v, float("nan"), float("nan")
-    return an.bootstrap_ci(x, statistic, n_boot=N_BOOT, seed=0, block="auto")
+    m, lo, hi, _, _ = an.runs_mean_ci([x])
+    return m, lo, hi
 
 
 def _se(lo, hi):
@@ -201,10 +203,6 @@ def _agree(x, sx, y, sy) -> bool:
     if not all(map(math.isfinite, (x, sx, y, sy))):
         return False
     return abs(x - y) <= Z95 * math.hypot(sx, sy) + 1e-15
-
-
-def _p1(x):
-    return float(np.mean(np.asarray(x) == 1))
 
 
 def summarise(raws: list[dict], replicate: dict | None = None) -> list[dict]:
@@ -242,7 +240,7 @@ def summarise(raws: list[dict], replicate: dict | None = None) -> list[dict]:
             nb, lambda i: 1e9 * cpu[i].sum() / max(1, moves[i].sum()))
         rho = r["rho"]
         row["mean_rho"], row["mean_rho_lo"], row["mean_rho_hi"] = _ci(rho)
-        row["p1"], row["p1_lo"], row["p1_hi"] = _ci(rho, _p1)
+        row["p1"], row["p1_lo"], row["p1_hi"] = _ci(np.asarray(rho) == 1)
         try:
             tf = an.fit_tail(rho, discrete=True, xmin=xmin_common)
             row.update(alpha=tf.alpha, alpha_lo=tf.alpha - Z95 * tf.alpha_err,
