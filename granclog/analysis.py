@@ -18,6 +18,8 @@ What is in here, and which library does the work:
   finite-size extrapolation in ``L**power`` (:func:`extrapolate_finite_size`);
 - bootstrap confidence intervals (:func:`bootstrap_ci`, ``scipy.stats.bootstrap``
   for independent samples, a moving-block bootstrap for correlated series);
+- means of long-correlated series and of independent runs (:func:`runs_mean_ci`:
+  batch means, and the scatter between runs; used for <rho>, P(1) and arches);
 - contact-angle peak heights and widths (:func:`contact_angle_summary`,
   :func:`rebin`, :func:`l1_distance`).
 """
