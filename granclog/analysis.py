@@ -59,6 +59,7 @@ __all__ = [
     "OutflowStats",
     "outflow_stats",
     "runs_mean_ci",
+    "tail_alpha_jackknife",
 ]
 
 
@@ -431,6 +432,30 @@ def fit_tail(samples, discrete: bool = True, xmin=None, xmax=None,
     return TailFit(alpha=alpha, alpha_err=alpha_err, xmin=float(fit.xmin),
                    xmin_fixed=xmin is not None, n_tail=nt, n=int(x.size),
                    lam=lam, lam_err=lam_err, R=R, p=p, verdict=_verdict(R, p), discrete=bool(discrete), ks_D=D)
+
+
+def tail_alpha_jackknife(samples, xmin: float, n_batches: int = 20, discrete: bool = True) -> float:
+    """Standard error of the tail exponent from a delete-one-batch jackknife.
+
+    ``samples`` in their time order (one run, or runs one after another) are
+    cut into ``n_batches`` consecutive batches; the power law is refitted
+    (``fit_tail`` at the fixed ``xmin``) without each batch in turn. Unlike
+    ``TailFit.alpha_err``, which counts every tail sample as independent, this
+    sees correlations shorter than a batch. Returns nan when a refit fails.
+    """
+    x = np.asarray(samples, dtype=float).ravel()
+    parts = np.array_split(np.arange(x.size), n_batches)
+    est = []
+    for idx in parts:
+        keep = np.ones(x.size, dtype=bool)
+        keep[idx] = False
+        try:
+            est.append(fit_tail(x[keep], discrete=discrete, xmin=xmin).alpha)
+        except ValueError:
+            return float("nan")
+    a = np.asarray(est)
+    k = a.size
+    return float(math.sqrt((k - 1) / k * np.sum((a - a.mean()) ** 2)))
 
 
 # --------------------------------------------------------------------------

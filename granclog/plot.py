@@ -31,6 +31,7 @@ All numbers behind the figures go to ``summary.json`` in the figure folder.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import warnings
@@ -616,12 +617,18 @@ def _families(groups):
 
 
 def _tail_fit(rho, min_n=50):
+    """ML tail fit; its alpha_err is the larger of the ML error (independent
+    samples) and the delete-one-batch jackknife (correlated avalanches)."""
     if len(rho) < min_n or len(np.unique(rho)) < 3:
         return None
     try:
-        return an.fit_tail(rho, discrete=True)
+        f = an.fit_tail(rho, discrete=True)
     except ValueError:
         return None
+    jk = an.tail_alpha_jackknife(rho, f.xmin)
+    if np.isfinite(jk) and jk > f.alpha_err:
+        f = dataclasses.replace(f, alpha_err=jk)
+    return f
 
 
 def fig_outflow(groups, figdir: Path, summary: dict | None = None, fits: dict | None = None) -> list[Path]:

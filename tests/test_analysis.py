@@ -107,6 +107,20 @@ def test_fit_tail_discrete_power_law_fixed_xmin(seed):
     assert f.verdict == "power law favoured"
 
 
+def test_tail_jackknife_matches_ml_for_independent_and_grows_with_correlation():
+    """iid samples: the batch jackknife agrees with the ML error; each sample
+    repeated 9 times in a row (correlation time 9): it is about 3x larger."""
+    k = discrete_power_law(3.0, 4000, 2)
+    f = an.fit_tail(k, xmin=1)
+    jk = an.tail_alpha_jackknife(k, 1)
+    assert 0.6 < jk / f.alpha_err < 1.6
+    kk = np.repeat(k, 9)
+    f9 = an.fit_tail(kk, xmin=1)
+    assert f9.alpha == pytest.approx(f.alpha)
+    jk9 = an.tail_alpha_jackknife(kk, 1)
+    assert 2.0 < jk9 / f9.alpha_err < 4.5
+
+
 def test_fit_tail_steep_power_law_not_capped():
     # powerlaw's default alpha range [0, 3] would return 3.0 here
     k = discrete_power_law(3.6, 30_000, 4)
