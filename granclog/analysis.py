@@ -878,12 +878,10 @@ def runs_mean_ci(runs, ci: float = 0.95, n_batches: int = 20):
             means.append(b.mean())
     w = np.asarray(sizes, dtype=float) / n
     bm = np.asarray(means)
-    k = bm.size
-    best = (0.0, 0.0, 0.0, "batch means")
-    if k >= 2:
-        se = math.sqrt(k / (k - 1) * float(np.sum(w * w * (bm - m) ** 2)))
-        lo, hi = _t_interval(m, se, k - 1, ci)
-        best = (lo, hi, (hi - lo) / (2 * z), "batch means")
+    k = bm.size   # >= 2: two or more samples make two or more batches
+    se = math.sqrt(k / (k - 1) * float(np.sum(w * w * (bm - m) ** 2)))
+    lo, hi = _t_interval(m, se, k - 1, ci)
+    best = (lo, hi, (hi - lo) / (2 * z), "batch means")
     if len(per) >= 3:
         wr = np.array([r.size for r in per], dtype=float) / n
         rm = np.array([r.mean() for r in per])

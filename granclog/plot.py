@@ -690,7 +690,7 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
     written = []
     fams = [f for f in _families(groups) if len({g.R for g in f}) >= 2]
     for fam in fams:
-        x, mean, lo, hi, err, p1, p1e, how = [], [], [], [], [], [], [], []
+        x, mean, lo, hi, err, p1, p1e, methods, run_means = [], [], [], [], [], [], [], [], []
         xs, sig, sige = [], [], []
         for g in fam:
             rho = g.rho()
@@ -706,7 +706,8 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
             err.append(s.mean_err)
             p1.append(s.p1)
             p1e.append(s.p1_err)
-            how.append((s.method, list(s.run_means)))
+            methods.append(s.method)
+            run_means.append(list(s.run_means))
             f = fits.get(g.tag) if fits is not None and g.tag in fits else _tail_fit(rho)
             if f is not None:
                 xs.append(g.R / g.r)
@@ -720,8 +721,8 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
         a1.errorbar(x, mean, yerr=[mean - lo, hi - mean], fmt="o", color="k", ms=4, capsize=2,
                     label="measured (95% CI, batch means)")
         entry = {"R_over_r": x.tolist(), "mean_rho": mean.tolist(), "ci_lo": lo.tolist(),
-                 "ci_hi": hi.tolist(), "ci_method": [h[0] for h in how],
-                 "run_means": [h[1] for h in how], "P1": p1, "P1_err": p1e,
+                 "ci_hi": hi.tolist(), "ci_method": methods,
+                 "run_means": run_means, "P1": p1, "P1_err": p1e,
                  "sigma_R_over_r": xs, "sigma": sig, "sigma_err": sige}
         try:
             ef = an.fit_mean_outflow(x, mean, np.where(err > 0, err, np.max(err[err > 0], initial=1.0)))
