@@ -412,11 +412,22 @@ def _add_next(j, work, counters):
 
 
 @jit
+def wake_radius(fp):
+    """A grain that is not a candidate is stationary: at rest (two supports or
+    the floor) or blocked. Only a grain within 2r + eps of it can be one of
+    its supports, its pivot, or what blocks it; a move farther away can only
+    add an obstacle, which keeps it stationary. So a move wakes the grains
+    within 2r + eps of the old or the new position (docs/model.md), with a
+    margin of eps and far above rounding."""
+    return (2.0 * fp[RAD] + 2.0 * fp[EPS]) * (1.0 + 1e-9)
+
+
+@jit
 def _wake(px, py, mover, in_step, base, cur_key, bq, shift, cells, fp, ip, work, keys,
           counters, bj, bdx, by):
     """Make every grain within reach of (px, py) a candidate (see _wake_one).
     Uses the neighbour buffers bj, bdx, by as scratch."""
-    cnt = geo.gather(mover, px, py, cells, fp, ip, fp[REACH] * (1.0 + 1e-9), bj, bdx, by)
+    cnt = geo.gather(mover, px, py, cells, fp, ip, wake_radius(fp), bj, bdx, by)
     for q in range(cnt):
         _wake_one(bj[q], mover, in_step, base, cur_key, bq, shift, work, keys, counters)
 
@@ -525,7 +536,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
     by = np.empty(bj.size)
     delta = fp[DELTA]
     reach = fp[REACH]
-    reach_w = reach * (1.0 + 1e-9)
+    reach_w = wake_radius(fp)
     # With a gather radius of reach + delta the mover's own neighbour buffer
     # holds every grain within reach of its old *and* new position, so waking
     # needs no grid scan. Grains beyond reach never change a move (see

@@ -1,6 +1,7 @@
 """The engine: invariants after every avalanche, rho at small holes, the
 exactness of the active scheduler, and exact resume from the state."""
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -61,6 +62,24 @@ def test_active_scheduler_equals_full_sweep(N, Lx, R, edge):
     assert np.array_equal(a.positions, s.positions)
     assert a.counters["step"] == s.counters["step"]
     assert a.counters["visits"] < s.counters["visits"]
+
+
+@pytest.mark.parametrize("delta,eps", [("max", 1e-6), (0.1, 1e-3), (0.02, 1e-12)],
+                         ids=["largest-delta", "large-eps", "small-delta-tiny-eps"])
+def test_active_equals_sweep_at_the_extremes(delta, eps):
+    """A move wakes only the grains within 2r + 2 eps (dynamics.wake_radius),
+    not the whole reach 2r + delta + eps: exact at the widest shell (largest
+    delta) and the widest contact band (largest eps) too."""
+    def run(schedule):
+        p = EngineParams(Lx=20.0, Ly=60.0, N=300, R=1.5, epsilon=eps, schedule=schedule)
+        p = replace(p, delta=p.max_delta() if delta == "max" else delta)
+        e = Engine(p, 7)
+        e.deposit(p.N)
+        return e, [e.open_hole()] + [e.avalanche() for _ in range(60)]
+    a, ra = run("active")
+    s, rs = run("sweep")
+    assert ra == rs and sum(r.moves for r in ra) > 10_000
+    assert np.array_equal(a.positions, s.positions)
 
 
 def test_resume_from_state_is_exact():
