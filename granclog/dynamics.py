@@ -537,11 +537,12 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
     delta = fp[DELTA]
     reach = fp[REACH]
     reach_w = wake_radius(fp)
-    # With a gather radius of reach + delta the mover's own neighbour buffer
-    # holds every grain within reach of its old *and* new position, so waking
-    # needs no grid scan. Grains beyond reach never change a move (see
-    # kparams.reach_of), so the wider buffer leaves every result unchanged.
-    reach_g = (reach + delta) * (1.0 + 1e-9)
+    # With a gather radius of wake radius + delta (at least the reach) the
+    # mover's own neighbour buffer holds every grain to wake around its old
+    # *and* new position, so waking needs no grid scan. Grains beyond reach
+    # never change a move (see kparams.reach_of), so a wider buffer leaves
+    # every result unchanged.
+    reach_g = max(reach, (reach_w + delta) * (1.0 + 1e-9))
     fused = reach_g <= ip[K] * fp[CELL] * (1.0 - 1e-12)
     if not fused:
         reach_g = reach
