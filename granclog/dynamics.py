@@ -27,6 +27,7 @@ trajectory from the same keys.
 import math
 
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from . import geometry as geo
 from ._jit import jit, jit_alloc
@@ -335,10 +336,17 @@ def find_feet(pos, cells, fp, ip):
 # uniform 64-bit hashes, so a step's candidates are spread over ``nb`` buckets
 # by their top bits (about two buckets per candidate): bucket b holds the keys
 # in [b, b + 1) * 2^shift as a linked list (``bhead[b]``, ``bnext[j]``), and a
-# pop takes the smallest (key, index) of the lowest non-empty bucket. A grain
-# woken during the step has a key above the current one, so it lands in the
-# current bucket or a later one, and the order stays exact. Buckets are
-# emptied as they are passed, so the queue is empty at the end of every step.
+# pop takes the smallest (key, index) of the lowest non-empty bucket, found
+# with a bit scan of the occupancy mask ``bits`` (bit b of word b / 64 is set
+# while bucket b is non-empty), so that skipping empty buckets costs no
+# mispredicted branches. A grain woken during the step has a key above the
+# current one, so it lands in the current bucket or a later one, and the
+# order stays exact. Buckets are emptied as they are passed, so the queue is
+# empty at the end of every step.
+
+U1 = np.uint64(1)
+U6 = np.uint64(6)
+U63 = np.uint64(63)
 
 
 @jit
@@ -354,6 +362,11 @@ def new_bucket_queue(n):
     return np.full(nb, -1, dtype=np.int64)
 
 
+def new_bucket_bits(nb_max):
+    """The occupancy mask of a bucket queue with nb_max buckets (all empty)."""
+    return np.zeros(nb_max // 64 + 1, dtype=np.uint64)
+
+
 @jit
 def bq_shift(n_cand, nb_max):
     """Shift (64 - log2 nb) for about two buckets per candidate, nb <= nb_max."""
@@ -364,40 +377,49 @@ def bq_shift(n_cand, nb_max):
 
 
 @jit
-def bq_push(bhead, bnext, keys, shift, key, j):
+def bq_push(bhead, bnext, keys, bits, shift, key, j):
     b = key >> shift
     keys[j] = key
     bnext[j] = bhead[b]
     bhead[b] = j
+    bits[b >> U6] |= U1 << (b & U63)
 
 
 @jit
-def bq_pop(bhead, bnext, keys, nb, p):
+def bq_pop(bhead, bnext, keys, bits, nb, p):
     """Smallest (key, index) from bucket p on: (index or -1 when empty, bucket)."""
-    while p < nb:
-        h = bhead[p]
-        if h < 0:
-            p += 1
-            continue
-        best = h
-        kb = keys[h]
-        before = -1
-        prev = h
-        q = bnext[h]
-        while q >= 0:
-            kq = keys[q]
-            if _less(kq, q, kb, best):
-                best = q
-                kb = kq
-                before = prev
-            prev = q
-            q = bnext[q]
-        if before < 0:
-            bhead[p] = bnext[best]
-        else:
-            bnext[before] = bnext[best]
-        return best, p
-    return -1, p
+    if p >= nb:
+        return -1, p
+    w = np.uint64(p) >> U6
+    m = bits[w] & (~np.uint64(0) << (np.uint64(p) & U63))
+    nw = np.uint64((nb + 63) >> 6)
+    while m == 0:
+        w += U1
+        if w >= nw:
+            return -1, nb
+        m = bits[w]
+    p = np.int64((w << U6) + np.uint64(trailing_zeros(m)))
+    h = bhead[p]
+    best = h
+    kb = keys[h]
+    before = -1
+    prev = h
+    q = bnext[h]
+    while q >= 0:
+        kq = keys[q]
+        if _less(kq, q, kb, best):
+            best = q
+            kb = kq
+            before = prev
+        prev = q
+        q = bnext[q]
+    if before < 0:
+        bhead[p] = bnext[best]
+        if bhead[p] < 0:
+            bits[w] &= ~(U1 << (np.uint64(p) & U63))
+    else:
+        bnext[before] = bnext[best]
+    return best, p
 
 
 # ---------------------------------------------------------------- avalanche
@@ -423,17 +445,17 @@ def wake_radius(fp):
 
 
 @jit
-def _wake(px, py, mover, in_step, base, cur_key, bq, shift, cells, fp, ip, work, keys,
+def _wake(px, py, mover, in_step, base, cur_key, bq, bits, shift, cells, fp, ip, work, keys,
           counters, bj, bdx, by):
     """Make every grain within reach of (px, py) a candidate (see _wake_one).
     Uses the neighbour buffers bj, bdx, by as scratch."""
     cnt = geo.gather(mover, px, py, cells, fp, ip, wake_radius(fp), bj, bdx, by)
     for q in range(cnt):
-        _wake_one(bj[q], mover, in_step, base, cur_key, bq, shift, work, keys, counters)
+        _wake_one(bj[q], mover, in_step, base, cur_key, bq, bits, shift, work, keys, counters)
 
 
 @jit
-def _wake_one(j, mover, in_step, base, cur_key, bq, shift, work, keys, counters):
+def _wake_one(j, mover, in_step, base, cur_key, bq, bits, shift, work, keys, counters):
     """Grain j becomes a candidate: in this step if its key is larger than the
     mover's (it has not been visited yet), else in the next step."""
     if in_step:
@@ -442,7 +464,7 @@ def _wake_one(j, mover, in_step, base, cur_key, bq, shift, work, keys, counters)
         kj = mix(base ^ np.uint64(j))
         if _less(cur_key, mover, kj, j):
             work[W_INQ, j] = 1
-            bq_push(bq, work[W_QNEXT], keys, shift, kj, j)
+            bq_push(bq, work[W_QNEXT], keys, bits, shift, kj, j)
             return
     _add_next(j, work, counters)
 
@@ -548,6 +570,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
         reach_g = reach
     # the step's bucket queue (see bq_pop): bucket heads bq, keys qkey
     nb_max = bq.size
+    bits = np.zeros(nb_max // 64 + 1, dtype=np.uint64)
     shift = np.uint64(60)
     nb = 16
     p = 0
@@ -569,14 +592,14 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
         oy = pos[foot, 1]
         _first_touch(foot, av, pos, orig, work, rec)
         grid_remove(foot, cells, gcell, ip)
-        _wake(ox, oy, foot, False, np.uint64(0), np.uint64(0), bq, shift, cells, fp, ip, work,
+        _wake(ox, oy, foot, False, np.uint64(0), np.uint64(0), bq, bits, shift, cells, fp, ip, work,
               qkey, counters, bj, bdx, by)
         st = _leave_and_redeposit(foot, av, seed, pos, cells, gcell, coltop, fp, ip, counters,
                                   work, rec, moved_since, mflags, bj, bdx, by)
         if st != OK:
             return st
         _add_next(foot, work, counters)
-        _wake(pos[foot, 0], pos[foot, 1], foot, False, np.uint64(0), np.uint64(0), bq, shift,
+        _wake(pos[foot, 0], pos[foot, 1], foot, False, np.uint64(0), np.uint64(0), bq, bits, shift,
               cells, fp, ip, work, qkey, counters, bj, bdx, by)
     order = np.empty(0, dtype=np.int64)
     keys = np.empty(0 if active else n, dtype=np.uint64)
@@ -595,7 +618,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
                 j = work[W_NEXT, m]
                 work[W_INNEXT, j] = 0
                 work[W_INQ, j] = 1
-                bq_push(bq, work[W_QNEXT], qkey, shift, mix(base ^ np.uint64(j)), j)
+                bq_push(bq, work[W_QNEXT], qkey, bits, shift, mix(base ^ np.uint64(j)), j)
             p = 0
             counters[C_NEXT] = 0
             nvisit = 0
@@ -611,7 +634,7 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
         m = 0
         while True:
             if active:
-                g, p = bq_pop(bq, work[W_QNEXT], qkey, nb, p)
+                g, p = bq_pop(bq, work[W_QNEXT], qkey, bits, nb, p)
                 if g < 0:
                     break
                 kg = qkey[g]
@@ -638,14 +661,14 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
             grid_remove(g, cells, gcell, ip)
             if st == geo.ST_LEAVE:
                 if active:
-                    _wake(x, y, g, True, base, kg, bq, shift, cells, fp, ip, work, qkey,
+                    _wake(x, y, g, True, base, kg, bq, bits, shift, cells, fp, ip, work, qkey,
                           counters, bj, bdx, by)
                 st2 = _leave_and_redeposit(g, av, seed, pos, cells, gcell, coltop, fp, ip,
                                            counters, work, rec, moved_since, mflags, bj, bdx, by)
                 if st2 != OK:
                     return st2
                 if active:
-                    _wake(pos[g, 0], pos[g, 1], g, True, base, kg, bq, shift, cells, fp, ip,
+                    _wake(pos[g, 0], pos[g, 1], g, True, base, kg, bq, bits, shift, cells, fp, ip,
                           work, qkey, counters, bj, bdx, by)
             else:
                 st2 = grid_insert(g, nx, ny, pos, cells, gcell, coltop, fp, ip)
@@ -662,11 +685,11 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
                                 dyn = by[q] - ny
                                 if dxn * dxn + dyn * dyn > r2:
                                     continue
-                            _wake_one(j, g, True, base, kg, bq, shift, work, qkey, counters)
+                            _wake_one(j, g, True, base, kg, bq, bits, shift, work, qkey, counters)
                     else:
-                        _wake(x, y, g, True, base, kg, bq, shift, cells, fp, ip, work, qkey,
+                        _wake(x, y, g, True, base, kg, bq, bits, shift, cells, fp, ip, work, qkey,
                               counters, bj, bdx, by)
-                        _wake(nx, ny, g, True, base, kg, bq, shift, cells, fp, ip, work, qkey,
+                        _wake(nx, ny, g, True, base, kg, bq, bits, shift, cells, fp, ip, work, qkey,
                               counters, bj, bdx, by)
             if active:
                 _add_next(g, work, counters)

@@ -17,6 +17,7 @@ def drain(n, first, joins, collide_bits):
     (ties broken by index) and crowded buckets occur."""
     mask = np.uint64(~((1 << collide_bits) - 1) & (2**64 - 1))
     bq = dyn.new_bucket_queue(n)
+    bits = dyn.new_bucket_bits(bq.size)
     bnext = np.full(n, -1, dtype=np.int64)
     keys = np.zeros(n, dtype=np.uint64)
     queued = np.zeros(n, dtype=bool)
@@ -24,12 +25,12 @@ def drain(n, first, joins, collide_bits):
     pushed = []
     for j, k in first.items():
         k = np.uint64(k) & mask
-        dyn.bq_push(bq, bnext, keys, shift, k, j)
+        dyn.bq_push(bq, bnext, keys, bits, shift, k, j)
         queued[j] = True
         pushed.append((int(k), j))
     popped, p, joins = [], 0, list(joins)
     while True:
-        g, p = dyn.bq_pop(bq, bnext, keys, nb, p)
+        g, p = dyn.bq_pop(bq, bnext, keys, bits, nb, p)
         if g < 0:
             break
         popped.append((int(keys[g]), int(g)))
@@ -39,10 +40,10 @@ def drain(n, first, joins, collide_bits):
             k = (int(keys[g]) + off) & int(mask)
             # only a larger (key, index) may join the current step (dynamics._wake_one)
             if not queued[j] and (k, j) > (int(keys[g]), int(g)) and (k, j) not in pushed:
-                dyn.bq_push(bq, bnext, keys, shift, np.uint64(k), j)
+                dyn.bq_push(bq, bnext, keys, bits, shift, np.uint64(k), j)
                 queued[j] = True
                 pushed.append((k, j))
-    return popped, pushed, bq
+    return popped, pushed, bq, bits
 
 
 @settings(max_examples=200, deadline=None)
@@ -50,6 +51,6 @@ def drain(n, first, joins, collide_bits):
        st.lists(st.tuples(st.integers(0, 199), st.integers(0, 2**40)), max_size=80),
        st.sampled_from([0, 20, 58, 62]))
 def test_bucket_queue_pops_in_sorted_order(first, joins, collide_bits):
-    popped, pushed, bq = drain(200, first, joins, collide_bits)
+    popped, pushed, bq, bits = drain(200, first, joins, collide_bits)
     assert popped == sorted(pushed)
-    assert np.all(bq == -1)   # empty again at the end of the step
+    assert np.all(bq == -1) and np.all(bits == 0)   # empty again at the end of the step
