@@ -459,8 +459,11 @@ def _wake_one(j, mover, in_step, base, cur_key, bq, bits, shift, work, keys, cou
     """Grain j becomes a candidate: in this step if its key is larger than the
     mover's (it has not been visited yet), else in the next step."""
     if in_step:
-        if work[W_INQ, j] != 0:
-            return            # queued in this step, so its key is larger than the mover's
+        if work[W_INQ, j] | work[W_INNEXT, j] != 0:
+            # queued in this step, so its key is larger than the mover's, or
+            # already a candidate of the next step: put there during this
+            # step, when its key was below that of a grain visited before
+            return
         kj = mix(base ^ np.uint64(j))
         if _less(cur_key, mover, kj, j):
             work[W_INQ, j] = 1
