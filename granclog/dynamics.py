@@ -12,16 +12,16 @@ One avalanche (``run_avalanche``)::
         t = global step counter; t += 1
         visit the candidate grains in increasing key(seed, t, i):
             move = grain_update(i)           # geometry.grain_update, delta
-            if it moved: apply it; wake the grains within reach of the old
-                         and new position (this step if their key is larger
+            if it moved: apply it; wake the grains within wake_radius of the
+                         old and new position (this step if their key is larger
                          than i's, else the next); i stays a candidate
             if it left:  rho += 1; re-deposit it at once (BDRM); wake likewise
         if no grain moved in this step: the avalanche is over
     accumulate the per-avalanche observables
 
 The *sweep* scheduler visits every grain in every step (candidates = all);
-the *active* scheduler visits only woken grains. A grain at rest stays at rest
-until something within ``reach`` of it changes, so both produce the same
+the *active* scheduler visits only woken grains. A stationary grain stays so
+until a grain within ``wake_radius`` of it moves, so both produce the same
 trajectory from the same keys.
 """
 import math
@@ -447,7 +447,7 @@ def wake_radius(fp):
 @jit
 def _wake(px, py, mover, in_step, base, cur_key, bq, bits, shift, cells, fp, ip, work, keys,
           counters, bj, bdx, by):
-    """Make every grain within reach of (px, py) a candidate (see _wake_one).
+    """Make every grain within wake_radius of (px, py) a candidate (see _wake_one).
     Uses the neighbour buffers bj, bdx, by as scratch."""
     cnt = geo.gather(mover, px, py, cells, fp, ip, wake_radius(fp), bj, bdx, by)
     for q in range(cnt):
@@ -542,7 +542,7 @@ def _accumulate_displacements(av, pos, orig, work, rec, hist, hzero, fp, ip):
 
 
 @jit_alloc
-def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey, bq, orig,
+def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey, bq, bits, orig,
                   moved_since, mflags, hist, hzero, rec, break_arch, all_candidates, active):
     """One avalanche, from the arch break (or the hole opening) to rest.
 
@@ -571,9 +571,8 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
     fused = reach_g <= ip[K] * fp[CELL] * (1.0 - 1e-12)
     if not fused:
         reach_g = reach
-    # the step's bucket queue (see bq_pop): bucket heads bq, keys qkey
+    # the step's bucket queue (see bq_pop): bucket heads bq, occupancy bits, keys qkey
     nb_max = bq.size
-    bits = np.zeros(nb_max // 64 + 1, dtype=np.uint64)
     shift = np.uint64(60)
     nb = 16
     p = 0

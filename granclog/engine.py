@@ -150,6 +150,7 @@ class Engine:
         self._work[dyn.W_LEFT] = -1
         self._qkey = np.zeros(n, dtype=np.uint64)
         self._bq = dyn.new_bucket_queue(n)
+        self._bqbits = dyn.new_bucket_bits(self._bq.size)
         self._orig = np.zeros((n, 2))
         self._moved_since = np.zeros(n, dtype=np.uint8)
         self._mflags = np.zeros(dyn.NMFLAGS, dtype=np.int64)
@@ -228,8 +229,9 @@ class Engine:
     def _run(self, break_arch, all_candidates) -> AvalancheRecord:
         st = dyn.run_avalanche(self._pos, self._cells, self._gcell, self._coltop, self.fp, self.ip,
                                np.uint64(self.seed), self._counters, self._work, self._qkey,
-                               self._bq, self._orig, self._moved_since, self._mflags, self._hist,
-                               self._hzero, self._rec, break_arch, all_candidates,
+                               self._bq, self._bqbits, self._orig, self._moved_since,
+                               self._mflags, self._hist, self._hzero, self._rec, break_arch,
+                               all_candidates,
                                self.params.schedule == "active")
         self._check(st)
         rec = AvalancheRecord(*(int(v) for v in self._rec[:len(RECORD_FIELDS)]))
