@@ -31,7 +31,7 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 
 from . import geometry as geo
 from ._jit import jit, jit_alloc
-from .kparams import CELL, DELTA, EPS, K, LX, LY, MAX_STEPS, N, NCX, NCY, RAD, REACH, XC
+from .kparams import CELL, DELTA, EPS, ETA, K, LX, LY, MAX_STEPS, N, NCX, NCY, RAD, REACH, XC
 from .rng import STREAM_DEPOSIT, STREAM_FOOT, STREAM_ORDER, mix, stream_base, uniform
 
 OK = 0
@@ -436,12 +436,12 @@ def _add_next(j, work, counters):
 @jit
 def wake_radius(fp):
     """A grain that is not a candidate is stationary: at rest (two supports or
-    the floor) or blocked. Only a grain within 2r + eps of it can be one of
-    its supports, its pivot, or what blocks it; a move farther away can only
-    add an obstacle, which keeps it stationary. So a move wakes the grains
-    within 2r + eps of the old or the new position (docs/model.md), with a
-    margin of eps and far above rounding."""
-    return (2.0 * fp[RAD] + 2.0 * fp[EPS]) * (1.0 + 1e-9)
+    the floor) or blocked. Only a grain within 2r + eps + eta of it can be one
+    of its supports, its pivot, or what blocks it; a move farther away can
+    only add an obstacle, which keeps it stationary. So a move wakes the
+    grains within 2r + 2 eps + eta of the old or the new position
+    (docs/model.md), with a relative margin far above rounding."""
+    return (2.0 * fp[RAD] + 2.0 * fp[EPS] + fp[ETA]) * (1.0 + 1e-9)
 
 
 @jit

@@ -64,12 +64,13 @@ def test_active_scheduler_equals_full_sweep(N, Lx, R, edge):
     assert a.counters["visits"] < s.counters["visits"]
 
 
-@pytest.mark.parametrize("delta,eps", [("max", 1e-6), (0.1, 1e-3), (0.02, 1e-12)],
-                         ids=["largest-delta", "large-eps", "small-delta-tiny-eps"])
+@pytest.mark.parametrize("delta,eps", [("max", 1e-6), (0.1, 1e-3), (0.02, 1e-15)],
+                         ids=["largest-delta", "large-eps", "small-delta-eta-above-eps"])
 def test_active_equals_sweep_at_the_extremes(delta, eps):
-    """A move wakes only the grains within 2r + 2 eps (dynamics.wake_radius),
-    not the whole reach 2r + delta + eps: exact at the widest shell (largest
-    delta) and the widest contact band (largest eps) too."""
+    """A move wakes only the grains within 2r + 2 eps + eta
+    (dynamics.wake_radius), not the whole reach 2r + delta + eps: exact at the
+    widest shell (largest delta), the widest contact band (largest eps), and
+    where eta = 1e-12 exceeds eps."""
     def run(schedule):
         p = EngineParams(Lx=20.0, Ly=60.0, N=300, R=1.5, epsilon=eps, schedule=schedule)
         p = replace(p, delta=p.max_delta() if delta == "max" else delta)
