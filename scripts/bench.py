@@ -41,27 +41,50 @@ def steady_engine(N, Lx, Ly, R, schedule="active", seed=1, burnin=50, delta=0.1)
     return e, N / dep if dep > 0 else float("inf")
 
 
+def run_once(params, seed, spec, state, n_av):
+    """n_av avalanches from `state` with `params`: speed and work figures."""
+    eng = Engine.from_state(params, seed, spec, state)
+    c0 = eng.counters
+    t = time.process_time()
+    recs = [eng.avalanche() for _ in range(n_av)]
+    dt = time.process_time() - t
+    c1 = eng.counters
+    moves = c1["moves"] - c0["moves"]
+    visits = c1["visits"] - c0["visits"]
+    return {"av_per_s": n_av / dt, "moves_per_av": moves / n_av,
+            "checks_per_move": visits / max(moves, 1),
+            "ns_per_move": dt / max(moves, 1) * 1e9,
+            "s_per_av": dt / n_av, "rho": float(np.mean([r.rho for r in recs])),
+            "records": [tuple(r) for r in recs], "final": eng.positions.copy()}
+
+
+def medians(rows):
+    return {k: statistics.median(r[k] for r in rows) for k in rows[0] if k not in ("records", "final")}
+
+
 def measure(e, n_av, repeats=3):
     """Run n_av avalanches `repeats` times from the same state; medians."""
     state = e.state_dict()
-    rows = []
-    for _ in range(repeats):
-        eng = Engine.from_state(e.params, e.seed, e.measure, state)
-        c0 = eng.counters
-        t = time.process_time()
-        recs = [eng.avalanche() for _ in range(n_av)]
-        dt = time.process_time() - t
-        c1 = eng.counters
-        moves = c1["moves"] - c0["moves"]
-        visits = c1["visits"] - c0["visits"]
-        rows.append({"av_per_s": n_av / dt, "moves_per_av": moves / n_av,
-                     "checks_per_move": visits / max(moves, 1),
-                     "ns_per_move": dt / max(moves, 1) * 1e9,
-                     "s_per_av": dt / n_av, "rho": float(np.mean([r.rho for r in recs])),
-                     "records": [tuple(r) for r in recs], "final": eng.positions.copy()})
-    out = {k: statistics.median(r[k] for r in rows) for k in rows[0] if k not in ("records", "final")}
-    out["records"], out["final"] = rows[0]["records"], rows[0]["final"]
-    return out
+    return medians([run_once(e.params, e.seed, e.measure, state, n_av) for _ in range(repeats)])
+
+
+def measure_pair(e, n_av, rounds=3):
+    """The reference sweep and the active scheduler on the same state of e,
+    alternating (sweep, active) `rounds` times, so that each ratio compares
+    two runs made one after the other. Medians, the per-round ratios, and
+    whether every run gave the same records and final positions."""
+    state = e.state_dict()
+    p_sw = EngineParams(**{**e.params.__dict__, "schedule": "sweep"})
+    p_act = EngineParams(**{**e.params.__dict__, "schedule": "active"})
+    sw, act = [], []
+    for _ in range(rounds):
+        sw.append(run_once(p_sw, e.seed, e.measure, state, n_av))
+        act.append(run_once(p_act, e.seed, e.measure, state, n_av))
+    ref = act[0]
+    same = all(r["records"] == ref["records"] and np.array_equal(r["final"], ref["final"])
+               for r in sw + act)
+    ratios = [a_["av_per_s"] / s_["av_per_s"] for s_, a_ in zip(sw, act)]
+    return medians(sw), medians(act), ratios, same
 
 
 def compile_time():
@@ -132,26 +155,21 @@ def main():
 
         N, Lx, Ly, R = (1000, 50.0, 80.0, 1.25) if a.quick else (4000, 50.0, 200.0, 1.25)
         e_act, dep_rate = steady_engine(N, Lx, Ly, R, "active", burnin=20 if a.quick else 100)
-        act = measure(e_act, n_av)
-        # the same state, run by the reference full sweep
-        e_sw = Engine.from_state(EngineParams(**{**e_act.params.__dict__, "schedule": "sweep"}),
-                                 e_act.seed, e_act.measure, e_act.state_dict())
-        sw = measure(e_sw, n_av, repeats=1)
-        k = len(sw["records"])
-        same = act["records"][:k] == sw["records"][:k]
-        print(f"\nmain scene: N={N}, Lx={Lx:g}, Ly={Ly:g}, R={R}, delta=0.1, {n_av} avalanches (active: median of 3 repeats)")
+        sw, act, ratios, same = measure_pair(e_act, n_av)
+        print(f"\nmain scene: N={N}, Lx={Lx:g}, Ly={Ly:g}, R={R}, delta=0.1, {n_av} avalanches; "
+              f"sweep and active alternating, 3 rounds, medians")
         print("| scheduler | avalanches/s | moves/avalanche | checks/move | ns/move | <rho> |")
         print("|---|---|---|---|---|---|")
         for name, m in (("sweep (reference)", sw), ("active", act)):
             print(f"| {name} | {m['av_per_s']:.2f} | {m['moves_per_av']:.0f} | {m['checks_per_move']:.2f} | "
                   f"{m['ns_per_move']:.0f} | {m['rho']:.2f} |")
-        print(f"active / sweep speed ratio: {act['av_per_s'] / sw['av_per_s']:.2f}x; "
-              f"identical records on the {k} common avalanches: {same}")
+        print(f"active / sweep speed ratio: median {statistics.median(ratios):.2f}x "
+              f"(rounds: {', '.join(f'{r:.2f}x' for r in ratios)}); identical records and final "
+              f"positions in all {2 * len(ratios)} runs: {same}")
         print(f"deposition: {dep_rate:.3g} grains/s")
         result = {"compile_s": cold, "load_s": warm, "main": {"N": N, "Lx": Lx, "R": R,
-                  "active": {k_: v for k_, v in act.items() if k_ not in ("records", "final")},
-                  "sweep": {k_: v for k_, v in sw.items() if k_ not in ("records", "final")},
-                  "ratio": act["av_per_s"] / sw["av_per_s"], "identical": same,
+                  "active": act, "sweep": sw, "ratio": statistics.median(ratios),
+                  "ratios": ratios, "identical": same,
                   "deposit_per_s": dep_rate}}
 
     if not a.no_scaling:
@@ -172,7 +190,7 @@ def main():
             e, dr = steady_engine(n, lx, ly, 1.25, burnin=3 if a.quick else 10)
             m = measure(e, 3 if a.quick else 8, repeats=1)
             rows.append({"series": kind, "N": n, "Lx": lx, "Ly": ly, "deposit_per_s": dr,
-                         **{k_: v for k_, v in m.items() if k_ not in ("records", "final")}})
+                         **m})
             print(f"| {kind} | {n} | {lx:g} | {ly:g} | {m['s_per_av']:.3f} | {m['moves_per_av']:.0f} | "
                   f"{m['checks_per_move']:.2f} | {m['ns_per_move']:.0f} | {dr:.3g} |")
         result["scaling"] = rows
