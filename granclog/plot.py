@@ -719,7 +719,7 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
         fig = _new_fig(11.0, 4.0)
         a1, a2, a3 = fig.subplots(1, 3)
         a1.errorbar(x, mean, yerr=[mean - lo, hi - mean], fmt="o", color="k", ms=4, capsize=2,
-                    label="measured (95% CI, batch means)")
+                    label=f"measured (95% CI, {' / '.join(sorted(set(methods)))})")
         entry = {"R_over_r": x.tolist(), "mean_rho": mean.tolist(), "ci_lo": lo.tolist(),
                  "ci_hi": hi.tolist(), "ci_method": methods,
                  "run_means": run_means, "P1": p1, "P1_err": p1e,
