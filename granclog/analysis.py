@@ -844,8 +844,14 @@ class OutflowStats:
     run_means: tuple = ()  # the mean of each independent run
 
 
-def _t_interval(m, se, dof, ci):
-    t = stats.t.ppf(0.5 + ci / 2, dof)
+def _means_interval(sizes, means, m, ci):
+    """t interval about the pooled mean m from independent part means weighted
+    by their sizes: -> (lo, hi)."""
+    w = np.asarray(sizes, dtype=float) / float(np.sum(sizes))
+    mu = np.asarray(means, dtype=float)
+    k = mu.size
+    se = math.sqrt(k / (k - 1) * float(np.sum(w * w * (mu - m) ** 2)))
+    t = stats.t.ppf(0.5 + ci / 2, k - 1)
     return m - t * se, m + t * se
 
 
@@ -867,29 +873,17 @@ def runs_mean_ci(runs, ci: float = 0.95, n_batches: int = 20):
     per = [r for r in per if r.size]
     if not per or sum(r.size for r in per) < 2:
         raise ValueError("need at least two samples")
-    allx = np.concatenate(per)
-    n = allx.size
-    m = float(allx.mean())
+    m = float(np.concatenate(per).mean())
     z = stats.norm.ppf(0.5 + ci / 2)
-    sizes, means = [], []
-    for r in per:
-        for b in np.array_split(r, min(n_batches, r.size)):
-            sizes.append(b.size)
-            means.append(b.mean())
-    w = np.asarray(sizes, dtype=float) / n
-    bm = np.asarray(means)
-    k = bm.size   # >= 2: two or more samples make two or more batches
-    se = math.sqrt(k / (k - 1) * float(np.sum(w * w * (bm - m) ** 2)))
-    lo, hi = _t_interval(m, se, k - 1, ci)
-    best = (lo, hi, (hi - lo) / (2 * z), "batch means")
+    # two or more samples make two or more batches
+    batches = [b for r in per for b in np.array_split(r, min(n_batches, r.size))]
+    lo, hi = _means_interval([b.size for b in batches], [b.mean() for b in batches], m, ci)
+    method = "batch means"
     if len(per) >= 3:
-        wr = np.array([r.size for r in per], dtype=float) / n
-        rm = np.array([r.mean() for r in per])
-        se = math.sqrt(len(per) / (len(per) - 1) * float(np.sum(wr * wr * (rm - m) ** 2)))
-        lo, hi = _t_interval(m, se, len(per) - 1, ci)
-        if hi - lo > best[1] - best[0]:
-            best = (lo, hi, (hi - lo) / (2 * z), "between runs")
-    return m, best[0], best[1], best[2], best[3]
+        rlo, rhi = _means_interval([r.size for r in per], [r.mean() for r in per], m, ci)
+        if rhi - rlo > hi - lo:
+            lo, hi, method = rlo, rhi, "between runs"
+    return m, lo, hi, (hi - lo) / (2 * z), method
 
 
 def outflow_stats(rho, ci: float = 0.95, n_batches: int = 20) -> OutflowStats:
