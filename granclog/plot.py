@@ -825,7 +825,7 @@ def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
     fig = _new_fig(12.0, 3.8)
     a1, a2, a3 = fig.subplots(1, 3)
     summ = {}
-    x, ms, mse, sp, spe, hole = [], [], [], [], [], []
+    x, ms, mse, sp, spe, hole, methods = [], [], [], [], [], [], set()
     for i, (g, arrs) in enumerate(data):
         size = np.concatenate([a[0] for a in arrs])
         span = np.concatenate([a[1] for a in arrs])
@@ -834,9 +834,11 @@ def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
         pk = np.array([(size == v).mean() for v in k])
         a1.plot(k[pk > 0], pk[pk > 0], mk + "-", ms=3.5, color=col, mfc="none", lw=0.7,
                 label=f"R/r = {g.R / g.r:.2f}")
-        # successive arches of one run are correlated: batch means (see analysis.runs_mean_ci)
-        _, lo, hi, _, _ = an.runs_mean_ci([a[0] for a in arrs])
-        _, slo, shi, _, _ = an.runs_mean_ci([a[1] for a in arrs])
+        # successive arches of one run are correlated: batch means, or the scatter
+        # between runs when there are >= 3 (analysis.runs_mean_ci)
+        _, lo, hi, _, how = an.runs_mean_ci([a[0] for a in arrs])
+        _, slo, shi, _, span_how = an.runs_mean_ci([a[1] for a in arrs])
+        methods |= {how, span_how}
         x.append(g.R / g.r)
         ms.append(size.mean())
         mse.append((lo, hi))
@@ -856,7 +858,7 @@ def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
     a2.errorbar(x, ms, yerr=[ms - mse[:, 0], mse[:, 1] - ms], fmt="o", color="k", ms=4, capsize=2)
     a2.set_xlabel(r"$R/r$")
     a2.set_ylabel("mean grains per arch")
-    a2.set_title("95% CI (batch means)", fontsize=8)
+    a2.set_title(f"95% CI ({' / '.join(sorted(methods))})", fontsize=8)
     a3.errorbar(x, sp, yerr=[sp - spe[:, 0], spe[:, 1] - sp], fmt="s", color="k", ms=4, capsize=2,
                 mfc="none", label="mean span")
     a3.plot(x, hole, ":", color="0.5", label="hole width 2R")
