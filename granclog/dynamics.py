@@ -445,6 +445,21 @@ def wake_radius(fp):
 
 
 @jit
+def gather_radius(fp, ip):
+    """The radius of a visited grain's neighbour search, and whether it is
+    fused with waking. With a radius of wake radius + delta (at least the
+    reach) the mover's own neighbour buffer holds every grain to wake around
+    its old *and* new position, so waking needs no grid scan. Grains beyond
+    reach never change a move (see kparams.reach_of), so a wider buffer
+    leaves every result unchanged. Where the stencil cannot cover that
+    radius: the reach, not fused."""
+    reach_g = max(fp[REACH], (wake_radius(fp) + fp[DELTA]) * (1.0 + 1e-9))
+    if reach_g <= ip[K] * fp[CELL] * (1.0 - 1e-12):
+        return reach_g, True
+    return fp[REACH], False
+
+
+@jit
 def _wake(px, py, mover, in_step, base, cur_key, bq, bits, shift, cells, fp, ip, work, keys,
           counters, bj, bdx, by):
     """Make every grain within wake_radius of (px, py) a candidate (see _wake_one).
@@ -560,17 +575,8 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
     bdx = np.empty(bj.size)
     by = np.empty(bj.size)
     delta = fp[DELTA]
-    reach = fp[REACH]
     reach_w = wake_radius(fp)
-    # With a gather radius of wake radius + delta (at least the reach) the
-    # mover's own neighbour buffer holds every grain to wake around its old
-    # *and* new position, so waking needs no grid scan. Grains beyond reach
-    # never change a move (see kparams.reach_of), so a wider buffer leaves
-    # every result unchanged.
-    reach_g = max(reach, (reach_w + delta) * (1.0 + 1e-9))
-    fused = reach_g <= ip[K] * fp[CELL] * (1.0 - 1e-12)
-    if not fused:
-        reach_g = reach
+    reach_g, fused = gather_radius(fp, ip)
     # the step's bucket queue (see bq_pop): bucket heads bq, occupancy bits, keys qkey
     nb_max = bq.size
     shift = np.uint64(60)

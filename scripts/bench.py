@@ -11,6 +11,10 @@ machine inflates them less than wall time; medians over repeats):
   avalanches/s, moves per avalanche, grain checks (visits) per move,
   ns per move, deposition in grains/s, peak memory (max RSS), and the
   first-call compile time (measured in a child process with an empty cache).
+
+``--breakdown`` adds where a visit's time goes: snapshots of the candidates
+at random steps of real avalanches, whose neighbour search (geometry.gather)
+and move rule (geometry.grain_update) are then timed alone, class by class.
 """
 from __future__ import annotations
 
@@ -24,8 +28,13 @@ import sys
 import tempfile
 import time
 
+import warnings
+
+import numba
 import numpy as np
 
+from granclog import dynamics as dyn
+from granclog import geometry as geo
 from granclog.engine import Engine, EngineParams
 
 
@@ -102,6 +111,110 @@ def compile_time():
     return cold, warm
 
 
+@numba.njit
+def _time_gathers(pts, skip, cells, fp, ip, reach, bj, bdx, by, reps):
+    tot = 0
+    for _ in range(reps):
+        for k in range(pts.shape[0]):
+            tot += geo.gather(skip[k], pts[k, 0], pts[k, 1], cells, fp, ip, reach, bj, bdx, by)
+    return tot
+
+
+@numba.njit
+def _time_updates(pts, cnt, bdx, by, fp, ip, delta, status, reps):
+    """grain_update on each stored neighbour buffer (rows of bdx, by)."""
+    acc = 0.0
+    for _ in range(reps):
+        for k in range(pts.shape[0]):
+            st, nx, ny = geo.grain_update(pts[k, 0], pts[k, 1], bdx[k], by[k], cnt[k], fp, ip, delta)
+            status[k] = st
+            acc += nx
+    return acc
+
+
+@numba.njit
+def _snapshot_buffers(cand, pos, cells, fp, ip, reach, bj, bdx, by, cnt):
+    for m in range(cand.size):
+        j = cand[m]
+        cnt[m] = geo.gather(j, pos[j, 0], pos[j, 1], cells, fp, ip, reach, bj[m], bdx[m], by[m])
+
+
+def _per_call_ns(fn, args, n, repeats=5):
+    """Median CPU ns per item of fn(*args, reps) over n items, with reps
+    chosen for at least 2 x 10^5 calls per timing."""
+    reps = max(1, -(-200000 // max(n, 1)))
+    fn(*args, 1)
+    best = []
+    for _ in range(repeats):
+        t = time.process_time()
+        fn(*args, reps)
+        best.append((time.process_time() - t) / (reps * n) * 1e9)
+    return statistics.median(best)
+
+
+def breakdown(e, n_snap=40, seed=7):
+    """Where a visit's time goes, on the state of e: the candidates at the
+    start of a random step (uniform over its duration) of each of n_snap
+    successive avalanches, the avalanche truncated there; their neighbour
+    searches and move rules timed alone, by the class of the result. Returns
+    a dict of figures."""
+    rng = np.random.default_rng(seed)
+    state = e.state_dict()
+    p = e.params
+    pts, skip, bufs = [], [], []
+    reach_g, _ = dyn.gather_radius(e.fp, e.ip)
+    for _ in range(n_snap):
+        nxt = Engine.from_state(p, e.seed, e.measure, state)
+        duration = nxt.avalanche().duration
+        if duration >= 1:
+            s = int(rng.integers(1, duration + 1))
+            cut = Engine.from_state(EngineParams(**{**p.__dict__, "max_steps": s}), e.seed, e.measure,
+                                    state)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                cut.avalanche()
+            cand = cut.state_dict()["candidates"]
+            m = cand.size
+            bj = np.empty((m, dyn.NBUF), dtype=np.int64)
+            bdx, by = np.empty((m, dyn.NBUF)), np.empty((m, dyn.NBUF))
+            cnt = np.empty(m, dtype=np.int64)
+            _snapshot_buffers(cand, cut.positions, cut._cells, cut.fp, cut.ip, reach_g, bj, bdx, by, cnt)
+            # the gathers are timed on this snapshot's own grid
+            pts.append(cut.positions[cand])
+            skip.append(cand)
+            bufs.append((bdx, by, cnt, cut._cells.copy()))
+        state = nxt.state_dict()
+    n = sum(len(c) for c in skip)
+    t_gather = sum(_per_call_ns(_time_gathers, (pt, sk, b[3], e.fp, e.ip, reach_g, np.empty(dyn.NBUF, np.int64),
+                                                 np.empty(dyn.NBUF), np.empty(dyn.NBUF)), len(sk)) * len(sk)
+                   for pt, sk, b in zip(pts, skip, bufs)) / n
+    P = np.concatenate(pts)
+    CNT = np.concatenate([b[2] for b in bufs])
+    cmax = max(int(CNT.max()), 1)
+    BDX = np.ascontiguousarray(np.concatenate([b[0] for b in bufs])[:, :cmax])
+    BY = np.ascontiguousarray(np.concatenate([b[1] for b in bufs])[:, :cmax])
+    delta = float(p.delta)
+    status = np.empty(n, dtype=np.int64)
+    _time_updates(P, CNT, BDX, BY, e.fp, e.ip, delta, status, 1)
+
+    def update_ns(sel):
+        # at most `cap` rows, so that the buffers stay in the L2 cache as in the real loop
+        sel = rng.permutation(sel)[:cap]
+        return _per_call_ns(_time_updates, (P[sel], CNT[sel], BDX[sel], BY[sel], e.fp, e.ip, delta,
+                                            np.empty(sel.size, dtype=np.int64)), sel.size)
+    cap = 5000
+    names = {geo.ST_REST: "rest", geo.ST_BLOCKED: "blocked", geo.ST_FALL: "fall", geo.ST_ROLL: "roll",
+             geo.ST_LEAVE: "leave"}
+    classes = {}
+    for code, name in names.items():
+        sel = np.nonzero(status == code)[0]
+        if sel.size:
+            classes[name] = {"fraction": sel.size / n, "ns_per_visit": update_ns(sel)}
+    t_update = update_ns(np.arange(n))
+    return {"visits": n, "neighbours_per_visit": float(CNT.mean()), "gather_ns": t_gather,
+            "update_ns": t_update, "classes": classes}
+
+
 def plot_scaling(rows, path):
     """ns per move and time per avalanche against N (taller piles) and Lx (wider bins)."""
     import matplotlib
@@ -138,6 +251,8 @@ def main():
     ap.add_argument("--series", choices=["N", "Lx", "both"], default="both",
                     help="which scaling series to run")
     ap.add_argument("--no-main", action="store_true", help="skip the main scene")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also time the neighbour search and the move rule alone (main scene)")
     ap.add_argument("--replot", metavar="JSON", default=None,
                     help="only redraw --plot from the scaling rows of an earlier --json")
     a = ap.parse_args()
@@ -171,6 +286,21 @@ def main():
                   "active": act, "sweep": sw, "ratio": statistics.median(ratios),
                   "ratios": ratios, "identical": same,
                   "deposit_per_s": dep_rate}}
+        if a.breakdown:
+            b = breakdown(e_act, 10 if a.quick else 40)
+            cpm = act["checks_per_move"]
+            print(f"\nbreakdown: {b['visits']} visits (the candidates at the start of a random step of "
+                  f"each avalanche), {b['neighbours_per_visit']:.2f} neighbours "
+                  f"in the buffer; each part timed alone, on at most 5000 buffers at a time")
+            print("| part | fraction of visits | ns/visit | ns/move (x checks/move) |")
+            print("|---|---|---|---|")
+            print(f"| neighbour search (gather) | 1 | {b['gather_ns']:.0f} | {b['gather_ns'] * cpm:.0f} |")
+            print(f"| move rule (grain_update), this mix | 1 | {b['update_ns']:.0f} | "
+                  f"{b['update_ns'] * cpm:.0f} |")
+            for name, c in b["classes"].items():
+                print(f"| move rule, {name} only | {c['fraction']:.3f} | {c['ns_per_visit']:.0f} | |")
+            print(f"| the whole loop (active, above) | | | {act['ns_per_move']:.0f} |")
+            result["breakdown"] = b
 
     if not a.no_scaling:
         series = []

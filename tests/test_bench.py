@@ -22,3 +22,17 @@ def test_measure_pair_alternates_and_checks_identity():
     # same work, fewer grain checks: the only difference is the schedule
     assert sw["moves_per_av"] == act["moves_per_av"] > 0
     assert act["checks_per_move"] < sw["checks_per_move"]
+
+
+def test_breakdown_classes_cover_the_snapshot_visits():
+    bench = load_bench()
+    e, _ = bench.steady_engine(300, 20.0, 40.0, 1.25, burnin=5)
+    before = e.state_dict()["positions"].copy()
+    b = bench.breakdown(e, n_snap=4)
+    assert b["visits"] > 0 and b["neighbours_per_visit"] > 0
+    assert abs(sum(c["fraction"] for c in b["classes"].values()) - 1.0) < 1e-12
+    # a snapshot of a running avalanche holds grains that move and grains that do not
+    assert {"fall", "roll"} & set(b["classes"]) and {"rest", "blocked"} & set(b["classes"])
+    assert b["gather_ns"] > 0 and b["update_ns"] > 0
+    # the engine it was given is left as it was
+    assert (e.state_dict()["positions"] == before).all()
