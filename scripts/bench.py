@@ -71,10 +71,9 @@ def medians(rows):
     return {k: statistics.median(r[k] for r in rows) for k in rows[0] if k not in ("records", "final")}
 
 
-def measure(e, n_av, repeats=3):
-    """Run n_av avalanches `repeats` times from the same state; medians."""
-    state = e.state_dict()
-    return medians([run_once(e.params, e.seed, e.measure, state, n_av) for _ in range(repeats)])
+def measure(e, n_av):
+    """The figures of n_av avalanches from the state of e (e itself is left as it is)."""
+    return medians([run_once(e.params, e.seed, e.measure, e.state_dict(), n_av)])
 
 
 def measure_pair(e, n_av, rounds=3):
@@ -318,7 +317,7 @@ def main():
         print("|---|---|---|---|---|---|---|---|---|")
         for kind, n, lx, ly in series:
             e, dr = steady_engine(n, lx, ly, 1.25, burnin=3 if a.quick else 10)
-            m = measure(e, 3 if a.quick else 8, repeats=1)
+            m = measure(e, 3 if a.quick else 8)
             rows.append({"series": kind, "N": n, "Lx": lx, "Ly": ly, "deposit_per_s": dr,
                          **m})
             print(f"| {kind} | {n} | {lx:g} | {ly:g} | {m['s_per_av']:.3f} | {m['moves_per_av']:.0f} | "
