@@ -27,7 +27,6 @@ import subprocess
 import sys
 import tempfile
 import time
-
 import warnings
 
 import numba
@@ -184,6 +183,8 @@ def breakdown(e, n_snap=40, seed=7):
             bufs.append((bdx, by, cnt, cut._cells.copy()))
         state = nxt.state_dict()
     n = sum(len(c) for c in skip)
+    if n == 0:
+        raise RuntimeError("breakdown: no avalanche of this scene lasted a step")
     t_gather = sum(_per_call_ns(_time_gathers, (pt, sk, b[3], e.fp, e.ip, reach_g, np.empty(dyn.NBUF, np.int64),
                                                  np.empty(dyn.NBUF), np.empty(dyn.NBUF)), len(sk)) * len(sk)
                    for pt, sk, b in zip(pts, skip, bufs)) / n
@@ -195,13 +196,12 @@ def breakdown(e, n_snap=40, seed=7):
     delta = float(p.delta)
     status = np.empty(n, dtype=np.int64)
     _time_updates(P, CNT, BDX, BY, e.fp, e.ip, delta, status, 1)
+    cap = 5000   # rows timed at once, so that the buffers stay in the L2 cache as in the real loop
 
     def update_ns(sel):
-        # at most `cap` rows, so that the buffers stay in the L2 cache as in the real loop
         sel = rng.permutation(sel)[:cap]
         return _per_call_ns(_time_updates, (P[sel], CNT[sel], BDX[sel], BY[sel], e.fp, e.ip, delta,
                                             np.empty(sel.size, dtype=np.int64)), sel.size)
-    cap = 5000
     names = {geo.ST_REST: "rest", geo.ST_BLOCKED: "blocked", geo.ST_FALL: "fall", geo.ST_ROLL: "roll",
              geo.ST_LEAVE: "leave"}
     classes = {}
@@ -209,9 +209,8 @@ def breakdown(e, n_snap=40, seed=7):
         sel = np.nonzero(status == code)[0]
         if sel.size:
             classes[name] = {"fraction": sel.size / n, "ns_per_visit": update_ns(sel)}
-    t_update = update_ns(np.arange(n))
     return {"visits": n, "neighbours_per_visit": float(CNT.mean()), "gather_ns": t_gather,
-            "update_ns": t_update, "classes": classes}
+            "update_ns": update_ns(np.arange(n)), "classes": classes}
 
 
 def plot_scaling(rows, path):
