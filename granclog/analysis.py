@@ -19,7 +19,8 @@ What is in here, and which library does the work:
 - bootstrap confidence intervals (:func:`bootstrap_ci`, ``scipy.stats.bootstrap``
   for independent samples, a moving-block bootstrap for correlated series);
 - means of long-correlated series and of independent runs (:func:`runs_mean_ci`:
-  batch means, and the scatter between runs; used for <rho>, P(1) and arches);
+  batch means, and the scatter between runs; used for <rho>, P(1) and arches),
+  with a test of the batch means' independence (:func:`batch_correlation`);
 - contact-angle peak heights and widths (:func:`contact_angle_summary`,
   :func:`rebin`, :func:`l1_distance`).
 """
@@ -58,6 +59,7 @@ __all__ = [
     "l1_distance",
     "OutflowStats",
     "outflow_stats",
+    "batch_correlation",
     "runs_mean_ci",
     "tail_alpha_jackknife",
 ]
@@ -842,6 +844,13 @@ class OutflowStats:
     p1_err: float          # 1-sigma error of P(1), by the same method as the mean
     method: str = "batch means"   # which interval was the wider: "batch means" or "between runs"
     run_means: tuple = ()  # the mean of each independent run
+    batch_r1: float = math.nan         # lag-1 correlation of successive batch means (batch_correlation)
+    batch_r1_limit: float = math.nan   # above it the batches are significantly correlated
+
+    @property
+    def batches_correlated(self) -> bool:
+        """The batch means are not independent: a batch-means interval is too narrow."""
+        return bool(self.batch_r1 > self.batch_r1_limit)
 
 
 def _means_interval(sizes, means, m, ci):
@@ -886,6 +895,36 @@ def runs_mean_ci(runs, ci: float = 0.95, n_batches: int = 20):
     return m, lo, hi, (hi - lo) / (2 * z), method
 
 
+def batch_correlation(runs, n_batches: int = 20):
+    """Lag-1 correlation of successive batch means within runs, pooled over
+    runs, and the level above which it is significant: -> (r1, limit).
+
+    The batch-means interval of :func:`runs_mean_ci` treats the means of
+    consecutive batches as independent. When the pile keeps a level for a
+    good part of a run (seen at the wide holes), successive batch means
+    are correlated and that interval is too narrow; only independent runs
+    (the between-runs interval) can then give an honest one. For independent
+    batch means r1 is about -1/b +- 1/sqrt(k) (b batches per run, k in all),
+    so ``limit = -1/b + 2/sqrt(k)``, a one-sided test at about 2.5%. NaN when
+    no run has three batches.
+    """
+    num = den = 0.0
+    k = nruns = 0
+    for r in runs:
+        r = np.asarray(r, dtype=float).ravel()
+        if r.size < 3:
+            continue
+        b = np.array([x.mean() for x in np.array_split(r, min(n_batches, r.size))])
+        d = b - b.mean()
+        num += float(np.sum(d[:-1] * d[1:]))
+        den += float(np.sum(d * d))
+        k += b.size
+        nruns += 1
+    if k == 0 or den == 0.0:
+        return math.nan, math.nan
+    return num / den, -nruns / k + 2.0 / math.sqrt(k)
+
+
 def outflow_stats(rho, ci: float = 0.95, n_batches: int = 20) -> OutflowStats:
     """Mean outflow and ``P(rho=1)`` with CIs from :func:`runs_mean_ci`.
 
@@ -904,6 +943,8 @@ def outflow_stats(rho, ci: float = 0.95, n_batches: int = 20) -> OutflowStats:
         raise ValueError("need at least two avalanches")
     m, lo, hi, se, method = runs_mean_ci(per, ci, n_batches)
     p1, _, _, p1_se, _ = runs_mean_ci([r == 1 for r in per], ci, n_batches)
+    r1, r1_limit = batch_correlation(per, n_batches)
     return OutflowStats(n=int(n), mean=m, mean_lo=lo, mean_hi=hi, mean_err=se, p1=p1,
                         p1_err=p1_se, method=method,
-                        run_means=tuple(float(r.mean()) for r in per if r.size))
+                        run_means=tuple(float(r.mean()) for r in per if r.size),
+                        batch_r1=r1, batch_r1_limit=r1_limit)

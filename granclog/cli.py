@@ -189,13 +189,18 @@ def info(path):
     ]
     if d.n_measured:
         rho = d.observables["rho"]
-        ci = ""
-        if d.n_measured >= 2:
-            st = _module("analysis").outflow_stats(rho)
-            ci = f" [{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, batch means)"
+        st = _module("analysis").outflow_stats(rho) if d.n_measured >= 2 else None
+        ci = f" [{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, batch means)" if st else ""
         lines.append(f"  <rho>     {rho.mean():.4f}{ci}")
         lines.append(f"            max {rho.max()}, P(1) = {(rho == 1).mean():.3f}, "
                      f"truncated {int(d.observables['truncated'].sum())}")
+        if st and st.batch_r1 == st.batch_r1:
+            r1, lim = st.batch_r1, st.batch_r1_limit
+            lines.append(f"            batch means: lag-1 correlation {r1:.2f} > {lim:.2f}, so they are "
+                         "correlated and the interval is too narrow: pool independent seeds"
+                         if st.batches_correlated else
+                         f"            batch means: lag-1 correlation {r1:.2f}, not significant "
+                         f"(limit {lim:.2f})")
     lines.append(f"  burn-in   {len(d.burnin_steps)} records kept")
     steps = ", ".join(str(int(s)) for s in d.snapshot_steps[:8]) + (" ..." if len(d.snapshot_steps) > 8 else "")
     lines.append(f"  snapshots {len(d.snapshot_steps)}" + (f" at avalanches {steps}" if len(d.snapshot_steps) else ""))

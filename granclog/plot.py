@@ -690,7 +690,7 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
     written = []
     fams = [f for f in _families(groups) if len({g.R for g in f}) >= 2]
     for fam in fams:
-        x, mean, lo, hi, err, p1, p1e, methods, run_means = [], [], [], [], [], [], [], [], []
+        x, mean, lo, hi, err, p1, p1e, methods, run_means, r1s = [], [], [], [], [], [], [], [], [], []
         xs, sig, sige = [], [], []
         for g in fam:
             rho = g.rho()
@@ -708,6 +708,7 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
             p1e.append(s.p1_err)
             methods.append(s.method)
             run_means.append(list(s.run_means))
+            r1s.append([s.batch_r1, s.batch_r1_limit])
             f = fits.get(g.tag) if fits is not None and g.tag in fits else _tail_fit(rho)
             if f is not None:
                 xs.append(g.R / g.r)
@@ -722,7 +723,7 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
                     label=f"measured (95% CI, {' / '.join(sorted(set(methods)))})")
         entry = {"R_over_r": x.tolist(), "mean_rho": mean.tolist(), "ci_lo": lo.tolist(),
                  "ci_hi": hi.tolist(), "ci_method": methods,
-                 "run_means": run_means, "P1": p1, "P1_err": p1e,
+                 "run_means": run_means, "batch_r1_and_limit": r1s, "P1": p1, "P1_err": p1e,
                  "sigma_R_over_r": xs, "sigma": sig, "sigma_err": sige}
         try:
             ef = an.fit_mean_outflow(x, mean, np.where(err > 0, err, np.max(err[err > 0], initial=1.0)))

@@ -349,6 +349,33 @@ def test_batch_means_cover_a_correlated_series():
     assert hit_bb / trials < 0.8
 
 
+def test_batch_correlation_flags_a_level_that_outlives_the_batches():
+    """Independent batch means (iid, or AR(1) with a correlation time of ~50
+    samples against batches of 500) are rarely flagged; a slow level (AR(1)
+    with a time of 2000 samples, batches of 1000) mostly is, and there the
+    batch-means interval undercovers, which is what the flag warns of."""
+    rng = np.random.default_rng(8)
+    trials = 100
+    for make in (lambda: rng.normal(size=10_000), lambda: _ar1(10_000, 0.98, rng)):
+        flags = 0
+        for _ in range(trials):
+            r1, limit = an.batch_correlation([make()])
+            flags += r1 > limit
+        assert flags / trials < 0.08
+    flags = covered = 0
+    for _ in range(trials):
+        x = 3.0 * rng.normal(size=20_000) + 0.1 * _ar1(20_000, 0.9995, rng)
+        s = an.outflow_stats(x)
+        flags += s.batches_correlated
+        covered += s.mean_lo < 0.0 < s.mean_hi
+    assert flags / trials > 0.7
+    assert covered / trials < 0.8
+    # pooled over runs; NaN when no run has three batches
+    r1, limit = an.batch_correlation([rng.normal(size=1000) for _ in range(4)])
+    assert -0.5 < r1 < limit < 0.4
+    assert np.isnan(an.batch_correlation([np.ones(2)])[0])
+
+
 def test_between_runs_interval_sees_a_quenched_offset():
     """Five runs, each iid around its own mean (offsets of sd 0.1, invisible
     inside a run): the interval comes from the scatter of the run means and

@@ -180,6 +180,9 @@ def test_info(run_cli, finished_run):
     from granclog.analysis import outflow_stats
     st = outflow_stats(d.observables["rho"])
     assert f"[{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, batch means)" in out
+    # the independence of the batch means is tested and reported either way
+    assert f"batch means: lag-1 correlation {st.batch_r1:.2f}" in out
+    assert ("the interval is too narrow" in out) == st.batches_correlated
     assert "snapshots 4 at avalanches 10, 20, 30, 40" in out
     assert "N=150" in out and "R=1.0" in out
 
