@@ -166,7 +166,10 @@ def info(path):
                 continue
             A = d.config["protocol"]["avalanches"]
             rho = f"{d.observables['rho'].mean():.4f}" if d.n_measured else "-"
-            click.echo(f"{f}: {d.stage:7s} {d.n_measured}/{A} avalanches  <rho> {rho}")
+            flag = ""
+            if d.n_measured >= 2 and _module("analysis").outflow_stats(d.observables["rho"]).batches_correlated:
+                flag = "  (batch means correlated: see granclog info FILE)"
+            click.echo(f"{f}: {d.stage:7s} {d.n_measured}/{A} avalanches  <rho> {rho}{flag}")
         return
     d = load_run(path, arrays=False)
     c, cfg = d.counters, d.config

@@ -9,9 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
+from granclog.analysis import outflow_stats
 from granclog.store import load_run
 from tests.conftest import SMALL_TOML, assert_same_run, cli_env, granclog_proc, snapshot_dir
 
@@ -177,7 +179,6 @@ def test_info(run_cli, finished_run):
     assert "stage     done" in out
     assert "measured  40/40 avalanches" in out
     assert f"<rho>     {rho:.4f} [" in out
-    from granclog.analysis import outflow_stats
     st = outflow_stats(d.observables["rho"])
     assert f"[{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, batch means)" in out
     # the independence of the batch means is tested and reported either way
@@ -278,6 +279,14 @@ def test_info_folder(tmp_path, run_cli, finished_run):
     assert len(lines) == 2
     assert "seed=1.h5: done    40/40 avalanches" in lines[0]
     assert "seed=2.h5: unreadable" in lines[1]
+    assert ("batch means correlated" in lines[0]) == outflow_stats(
+        load_run(finished_run).observables["rho"]).batches_correlated
+    # a run whose outflow keeps a slow level (first half 1, second half 9) is flagged
+    with h5py.File(tmp_path / "R=1.0" / "seed=1.h5", "r+") as f:
+        v = f["observables/rho/value"]
+        v[...] = np.where(np.arange(v.shape[0]) < v.shape[0] // 2, 1, 9)
+    code, out, err = run_cli(["info", tmp_path])
+    assert "seed=1.h5: done    40/40 avalanches  <rho> 5.0000  (batch means correlated" in out
     code, _, err = run_cli(["info", tmp_path / "R=1.0" / "nothing"])
     assert code == 2 and "no such file" in err
 
