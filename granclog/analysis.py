@@ -900,10 +900,11 @@ def batch_correlation(runs, n_batches: int = 20):
     runs, and the level above which it is significant: -> (r1, limit).
 
     The batch-means interval of :func:`runs_mean_ci` treats the means of
-    consecutive batches as independent. When the pile keeps a level for a
-    good part of a run (seen at the wide holes), successive batch means
-    are correlated and that interval is too narrow; only independent runs
-    (the between-runs interval) can then give an honest one. For independent
+    consecutive batches as independent. When the pile's level drifts over
+    several batches (seen at the wide holes), successive batch means are
+    correlated and that interval is too narrow; only independent runs (the
+    between-runs interval) can then give an honest one. A level that a run
+    keeps for its whole length no test within the run can see. For independent
     batch means r1 is about -1/b +- 1/sqrt(k) (b batches per run, k in all),
     so ``limit = -1/b + 2/sqrt(k)``, a one-sided test at about 2.5%. NaN when
     no run has three batches.

@@ -11,6 +11,7 @@ so ``granclog --help`` answers at once.
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -197,7 +198,7 @@ def info(path):
         lines.append(f"  <rho>     {rho.mean():.4f}{ci}")
         lines.append(f"            max {rho.max()}, P(1) = {(rho == 1).mean():.3f}, "
                      f"truncated {int(d.observables['truncated'].sum())}")
-        if st and st.batch_r1 == st.batch_r1:
+        if st and not math.isnan(st.batch_r1):
             r1, lim = st.batch_r1, st.batch_r1_limit
             lines.append(f"            batch means: lag-1 correlation {r1:.2f} > {lim:.2f}, so they are "
                          "correlated and the interval is too narrow: pool independent seeds"
