@@ -853,6 +853,11 @@ class OutflowStats:
         return bool(self.batch_r1 > self.batch_r1_limit)
 
 
+def _batches(r, n_batches):
+    """Run r cut into n_batches consecutive batches (fewer when it is shorter)."""
+    return np.array_split(r, min(n_batches, r.size))
+
+
 def _means_interval(sizes, means, m, ci):
     """t interval about the pooled mean m from independent part means weighted
     by their sizes: -> (lo, hi)."""
@@ -885,7 +890,7 @@ def runs_mean_ci(runs, ci: float = 0.95, n_batches: int = 20):
     m = float(np.concatenate(per).mean())
     z = stats.norm.ppf(0.5 + ci / 2)
     # two or more samples make two or more batches
-    batches = [b for r in per for b in np.array_split(r, min(n_batches, r.size))]
+    batches = [b for r in per for b in _batches(r, n_batches)]
     lo, hi = _means_interval([b.size for b in batches], [b.mean() for b in batches], m, ci)
     method = "batch means"
     if len(per) >= 3:
@@ -915,7 +920,7 @@ def batch_correlation(runs, n_batches: int = 20):
         r = np.asarray(r, dtype=float).ravel()
         if r.size < 3:
             continue
-        b = np.array([x.mean() for x in np.array_split(r, min(n_batches, r.size))])
+        b = np.array([x.mean() for x in _batches(r, n_batches)])
         d = b - b.mean()
         num += float(np.sum(d[:-1] * d[1:]))
         den += float(np.sum(d * d))

@@ -28,6 +28,7 @@ import sys
 import tempfile
 import time
 import warnings
+from dataclasses import replace
 
 import numba
 import numpy as np
@@ -81,8 +82,8 @@ def measure_pair(e, n_av, rounds=3):
     two runs made one after the other. Medians, the per-round ratios, and
     whether every run gave the same records and final positions."""
     state = e.state_dict()
-    p_sw = EngineParams(**{**e.params.__dict__, "schedule": "sweep"})
-    p_act = EngineParams(**{**e.params.__dict__, "schedule": "active"})
+    p_sw = replace(e.params, schedule="sweep")
+    p_act = replace(e.params, schedule="active")
     sw, act = [], []
     for _ in range(rounds):
         sw.append(run_once(p_sw, e.seed, e.measure, state, n_av))
@@ -166,8 +167,7 @@ def breakdown(e, n_snap=40, seed=7):
         duration = nxt.avalanche().duration
         if duration >= 1:
             s = int(rng.integers(1, duration + 1))
-            cut = Engine.from_state(EngineParams(**{**p.__dict__, "max_steps": s}), e.seed, e.measure,
-                                    state)
+            cut = Engine.from_state(replace(p, max_steps=s), e.seed, e.measure, state)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 cut.avalanche()
