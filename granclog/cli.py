@@ -17,7 +17,7 @@ from pathlib import Path
 
 import click
 
-from granclog import __version__
+from granclog import MODEL_VERSION, __version__
 
 DEFAULT_OUT = "granclog_default.h5"
 PLOT_FIGURES = ("fig1", "fig2", "fig3", "fig4", "laws", "arches")   # = granclog.plot.FIGURES
@@ -151,7 +151,7 @@ def burnin(path):
 @_common
 def info(path):
     """Print what the run file PATH holds and how far it got (a folder: one line per run file)."""
-    from granclog.store import load_run
+    from granclog.store import describe_versions, load_run
 
     if Path(path).is_dir():
         files = sorted(Path(path).rglob("*.h5"))
@@ -159,24 +159,32 @@ def info(path):
             from granclog.errors import FileFormatError
 
             raise FileFormatError(f"{path}: a folder without run files (*.h5)")
+        versions: dict[int, int] = {}
         for f in files:
             try:
                 d = load_run(f, arrays=False)
             except Exception as exc:  # noqa: BLE001 - report and go on
                 click.echo(f"{f}: unreadable: {exc}")
                 continue
+            versions[d.model_version] = versions.get(d.model_version, 0) + 1
             A = d.config["protocol"]["avalanches"]
             rho = f"{d.observables['rho'].mean():.4f}" if d.n_measured else "-"
             flag = ""
             if d.n_measured >= 2 and _module("analysis").outflow_stats(d.observables["rho"]).batches_correlated:
                 flag = "  (batch means correlated: see granclog info FILE)"
-            click.echo(f"{f}: {d.stage:7s} {d.n_measured}/{A} avalanches  <rho> {rho}{flag}")
+            click.echo(f"{f}: {d.stage:7s} model {d.model_version}  {d.n_measured}/{A} avalanches  "
+                       f"<rho> {rho}{flag}")
+        if len(versions) > 1:
+            click.echo(f"warning: {path} mixes model versions " + describe_versions(versions)
+                       + "; their runs are not comparable, and granclog plot will not pool them")
         return
     d = load_run(path, arrays=False)
     c, cfg = d.counters, d.config
     A = cfg["protocol"]["avalanches"]
     lines = [
-        f"{d.path}: granclog run file (schema {d.schema_version})",
+        f"{d.path}: granclog run file (schema {d.schema_version}, model version {d.model_version}"
+        + ("" if d.model_version == MODEL_VERSION else f"; this granclog runs model {MODEL_VERSION}: "
+           "it cannot resume or extend this file") + ")",
         f"  scene     N={cfg['grains']['N']} Lx={cfg['bin']['Lx']:g} Ly={cfg['bin']['Ly']:g} "
         f"r={cfg['grains']['radius']:.6g} R={cfg['hole']['R']} edge={cfg['hole']['edge']} "
         f"seed={cfg['seed']} delta={cfg['dynamics']['delta']:g} epsilon={cfg['dynamics']['epsilon']:g} "

@@ -20,3 +20,7 @@ class EngineError(GranclogError):
 
 class FileFormatError(GranclogError):
     """A file that is not a (complete) granclog run file."""
+
+
+class ModelVersionError(FileFormatError):
+    """A run file made by another version of the model than the installed engine."""

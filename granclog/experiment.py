@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granclog import MODEL_VERSION
 from granclog.errors import ConfigError, GranclogError
 from granclog.progress import Progress
 from granclog.store import (
@@ -34,6 +35,7 @@ from granclog.store import (
     RunLock,
     load_run,
     remove_stale_tmp,
+    require_model_version,
     write_checkpoint,
 )
 
@@ -85,7 +87,7 @@ def is_complete(path, cfg) -> bool:
         stored = data.config_obj()
     except (FileFormatError, ConfigError):
         return False
-    if data.stage != "done" or cfg.diff(stored):
+    if data.stage != "done" or cfg.diff(stored) or data.model_version != MODEL_VERSION:
         return False
     A = cfg.protocol.avalanches
     return (
@@ -226,6 +228,7 @@ class Runner:
 
     def _check_existing(self):
         data = load_run(self.out)
+        require_model_version(data, "resume or extend")
         err = config_mismatch(self.cfg, data.config_obj(), self.out)
         if err is not None:
             raise err

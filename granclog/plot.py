@@ -43,6 +43,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import EllipseCollection
 from matplotlib.figure import Figure
 
+from granclog import MODEL_VERSION
 from granclog import analysis as an
 
 __all__ = [
@@ -942,6 +943,17 @@ def plot_paths(paths, figdir: Path, loader=None, only=None) -> list[Path]:
     runs = collect_runs(paths, loader)
     if not runs:
         return []
+    versions: dict[int, int] = {}
+    for r in runs:
+        v = getattr(r, "model_version", MODEL_VERSION)
+        versions[v] = versions.get(v, 0) + 1
+    if len(versions) > 1:
+        from granclog.errors import ModelVersionError
+        from granclog.store import describe_versions
+
+        raise ModelVersionError(
+            f"{', '.join(map(str, paths))}: runs of model versions {describe_versions(versions)} "
+            "are not comparable; plot each version's files separately")
     return plot_runs(runs, Path(figdir), only)
 
 

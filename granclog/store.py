@@ -11,7 +11,8 @@ Layout (schema :data:`SCHEMA_VERSION`)::
     /observables/<name>/           value [n] int64, step [n] int64 (1-based measured avalanche index)
                                    for name in RECORD_FIELDS: rho duration moves moved_grains foot truncated
     /observables/burnin/<name>/    the same for the burn-in (step 0 = the opening flow)
-    /granclog                      attrs schema_version, creator_version
+    /granclog                      attrs schema_version, creator_version, model_version (the
+                                   dynamics that made the file; absent in files of model 1)
     /granclog/state                attrs stage ("init" | "burnin" | "measure" | "done")
     /granclog/state/counters       attrs: the runner's counters and the engine's counters (engine_*)
     /granclog/state/engine/<k>     every array of Engine.state_dict()
@@ -41,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from granclog import __version__
+from granclog import MODEL_VERSION, __version__
 from granclog.errors import FileFormatError, GranclogError
 
 SCHEMA_VERSION = 1
@@ -77,6 +78,7 @@ class RunData:
     source_toml: str = ""
     engine_state: dict = field(default_factory=dict, repr=False)
     schema_version: int = SCHEMA_VERSION
+    model_version: int = MODEL_VERSION
 
     def config_obj(self):
         """The stored config as a :class:`granclog.config.Config`."""
@@ -165,6 +167,23 @@ class RunLock:
 # ------------------------------------------------------------------ writing
 
 
+def require_model_version(data: RunData, action: str) -> None:
+    """Refuse to ``action`` a run file made by another model version."""
+    if data.model_version != MODEL_VERSION:
+        from granclog.errors import ModelVersionError
+
+        raise ModelVersionError(
+            f"{data.path}: made by model version {data.model_version}, this granclog runs model "
+            f"version {MODEL_VERSION}; cannot {action} it (start a new run file with -o)"
+        )
+
+
+def describe_versions(versions: dict) -> str:
+    """'1 (3 files) and 2 (5 files)' for a {model version: file count} dict."""
+    parts = [f"{v} ({n} file{'s' if n != 1 else ''})" for v, n in sorted(versions.items())]
+    return ", ".join(parts[:-1]) + " and " + parts[-1] if len(parts) > 1 else parts[0]
+
+
 def _fsync_path(path: Path) -> None:
     fd = os.open(path, os.O_RDONLY)
     try:
@@ -241,6 +260,7 @@ def _create_layout(f, cfg, N: int) -> None:
     gg = f.create_group("granclog")
     gg.attrs["schema_version"] = SCHEMA_VERSION
     gg.attrs["creator_version"] = __version__
+    gg.attrs["model_version"] = MODEL_VERSION
 
 
 def _append(ds, values) -> None:
@@ -488,4 +508,5 @@ def _read(f, path: Path, arrays: bool) -> RunData:
         source_toml=source,
         engine_state=engine_state,
         schema_version=schema,
+        model_version=int(f["granclog"].attrs.get("model_version", 1)),
     )

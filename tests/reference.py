@@ -218,3 +218,32 @@ def check_invariants(eng, at_rest=True, check_rest_of=None, overlaps=True):
         idx = range(p.N) if check_rest_of is None else check_rest_of
         for i in idx:
             assert is_at_rest(sc, pos, i, p.delta, eta), f"grain {i} at {pos[i]} is not at rest"
+
+
+def hanging(pos, Lx, r, R, edge, eps, eta):
+    """Indices of grains that hang in the air, judged without the engine's rule.
+
+    A grain hangs when nothing below holds it: it is off the floor (or over the
+    hole), and no grain whose centre lies more than ``eta`` below its own is
+    within ``2r + eps`` of it, nor (corner model) does it overhang a hole edge
+    it touches from above. Written as one all-pairs distance matrix, with no
+    supports, sides, falls or rolls, so that it cannot share a blind spot with
+    ``geometry.grain_update``.
+    """
+    pos = np.asarray(pos, dtype=float)
+    x, y = pos[:, 0], pos[:, 1]
+    xc = Lx / 2
+    floor = (y - r <= eps) & ((edge != "corner") | (np.abs(x - xc) >= R))
+    held = floor.copy()
+    n = len(pos)
+    for i0 in range(0, n, 512):
+        sl = slice(i0, i0 + 512)
+        dx = mi(x[None, :] - x[sl, None], Lx)
+        dy = y[None, :] - y[sl, None]
+        below = (dy < -eta) & (dx * dx + dy * dy <= (2 * r + eps) ** 2)
+        held[sl] |= below.any(axis=1)
+    if edge == "corner" and R > 0:
+        for ex in (xc - R, xc + R):
+            dx = mi(ex - x, Lx)
+            held |= (y > eta) & (np.abs(dx) < r) & (np.hypot(dx, y) <= r + eps)
+    return np.flatnonzero(~held)

@@ -13,6 +13,7 @@ import h5py
 import numpy as np
 import pytest
 
+from granclog import MODEL_VERSION
 from granclog.analysis import outflow_stats
 from granclog.store import load_run
 from tests.conftest import SMALL_TOML, assert_same_run, cli_env, granclog_proc, snapshot_dir
@@ -277,7 +278,7 @@ def test_info_folder(tmp_path, run_cli, finished_run):
     assert code == 0, err
     lines = out.splitlines()
     assert len(lines) == 2
-    assert "seed=1.h5: done    40/40 avalanches" in lines[0]
+    assert f"seed=1.h5: done    model {MODEL_VERSION}  40/40 avalanches" in lines[0]
     assert "seed=2.h5: unreadable" in lines[1]
     assert ("batch means correlated" in lines[0]) == outflow_stats(
         load_run(finished_run).observables["rho"]).batches_correlated
@@ -286,7 +287,7 @@ def test_info_folder(tmp_path, run_cli, finished_run):
         v = f["observables/rho/value"]
         v[...] = np.where(np.arange(v.shape[0]) < v.shape[0] // 2, 1, 9)
     code, out, err = run_cli(["info", tmp_path])
-    assert "seed=1.h5: done    40/40 avalanches  <rho> 5.0000  (batch means correlated" in out
+    assert f"seed=1.h5: done    model {MODEL_VERSION}  40/40 avalanches  <rho> 5.0000  (batch means correlated" in out
     code, _, err = run_cli(["info", tmp_path / "R=1.0" / "nothing"])
     assert code == 2 and "no such file" in err
 
@@ -327,3 +328,44 @@ def test_readme_opens_with_two_commands_and_ci_runs_the_same_tests():
     assert "set -euxo pipefail" in ci
     assert "pip install '.[test]'" in ci and "python -m pytest" in ci
     assert os.access(REPO / ".ci" / "run", os.X_OK)
+
+
+def _as_model(path, version):
+    """Stamp a run file as made by another model version (attribute absent: model 1)."""
+    with h5py.File(path, "r+") as f:
+        if version == 1:
+            del f["granclog"].attrs["model_version"]
+        else:
+            f["granclog"].attrs["model_version"] = version
+
+
+def test_other_model_version_is_refused(tmp_path, run_cli, finished_run):
+    """Resume, extend and burn-in of a file of another model version: one line naming both
+    versions, exit 2, the file untouched; info says so; plot and info never pool silently."""
+    old = tmp_path / "old.h5"
+    shutil.copy2(finished_run, old)
+    _as_model(old, 1 if MODEL_VERSION != 1 else 99)
+    theirs = load_run(old).model_version
+    assert theirs != MODEL_VERSION
+    before = old.read_bytes()
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(load_run(old).config_toml)
+    for argv in (["run", cfg, "-o", old], ["run", cfg, "-o", old, "--set", "protocol.avalanches=80"],
+                 ["burnin", old]):
+        code, out, err = run_cli(argv)
+        assert code == 2, (argv, err)
+        assert err.strip().count("\n") == 0 and "Traceback" not in err
+        assert f"model version {theirs}" in err and f"model version {MODEL_VERSION}" in err
+    assert old.read_bytes() == before
+    code, out, err = run_cli(["info", old])
+    assert code == 0 and f"model version {theirs}" in out and "cannot resume" in out
+    # a folder that mixes versions: info warns, plot refuses
+    (tmp_path / "mix").mkdir()
+    shutil.copy2(old, tmp_path / "mix" / "a.h5")
+    shutil.copy2(finished_run, tmp_path / "mix" / "b.h5")
+    code, out, err = run_cli(["info", tmp_path / "mix"])
+    assert code == 0 and "mixes model versions" in out
+    code, out, err = run_cli(["plot", tmp_path / "mix", "-o", tmp_path / "figs"])
+    assert code == 2 and "model versions" in err and not (tmp_path / "figs").exists()
+    code, out, err = run_cli(["plot", tmp_path / "mix" / "b.h5", "-o", tmp_path / "figs"])
+    assert code == 0, err
