@@ -6,4 +6,4 @@ __version__ = "0.1.0"
 #: makes. Bumped, in a commit of its own, by every change that alters a
 #: trajectory; run files record it, and a file of another version is never
 #: resumed, extended or pooled with this one (docs/model.md lists the versions).
-MODEL_VERSION = 1
+MODEL_VERSION = 2

@@ -167,7 +167,8 @@ def grid_build(pos, n, cells, gcell, coltop, fp, ip):
 @jit
 def drop_height(x, ytop, pos, cells, coltop, fp, ip):
     """First contact height of a grain falling straight down at x from ytop,
-    against every grain below ytop, the floor and the edges (-inf: none).
+    against every grain more than eta below ytop (as in geometry.fall_target),
+    the floor and the edges (-inf: none).
 
     Scans the columns within 2r from the highest occupied row down and stops
     as soon as no lower row can give a higher contact.
@@ -189,6 +190,7 @@ def drop_height(x, ytop, pos, cells, coltop, fp, ip):
                 hc = math.sqrt(r * r - ex * ex)
                 if hc > h:
                     h = hc
+    ylim = ytop - fp[ETA]
     top = -1
     for dcx in range(-kc, kc + 1):
         xx = (cx + dcx) % ncx
@@ -206,7 +208,7 @@ def drop_height(x, ytop, pos, cells, coltop, fp, ip):
             if cells[c, 2] < 0.0:
                 continue
             yj = cells[c, 1]
-            if yj >= ytop:
+            if yj >= ylim:
                 continue
             dx = geo.min_image(cells[c, 0] - x, Lx)
             if abs(dx) >= d:

@@ -251,16 +251,21 @@ def fall_target(x, y, bdx, by, cnt, fp, ip):
     """Height at which a grain falling straight down from (x, y) first touches
     an obstacle among the buffer, the floor and the hole edges; -inf if none.
 
-    Grains count when |dx| < 2r and they lie below (y_j < y); their contact
-    height is y_j + sqrt(4r^2 - dx^2). The floor stops the centre at y = r
-    where it exists; an edge at sqrt(r^2 - dx_e^2) when |dx_e| < r.
+    Grains count when |dx| < 2r and they lie more than eta below (y_j < y -
+    eta, the threshold a support must pass): a grain beside the faller at its
+    own height cannot stop a fall, which moves away from it (a roll that ends
+    on the horizontal leaves its pivot there with |dx| = 2r only up to
+    rounding). Their contact height is y_j + sqrt(4r^2 - dx^2). The floor
+    stops the centre at y = r where it exists; an edge at sqrt(r^2 - dx_e^2)
+    when |dx_e| < r.
     """
     r = fp[RAD]
     d = 2.0 * r
+    ylim = y - fp[ETA]
     h = -INF
     for k in range(cnt):
         dx = bdx[k]
-        if abs(dx) >= d or by[k] >= y:
+        if abs(dx) >= d or by[k] >= ylim:
             continue
         hc = by[k] + math.sqrt(d * d - dx * dx)
         if hc > h:
@@ -288,7 +293,7 @@ def mod2pi(v):
 
 
 @jit_inline
-def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps, tlim):
+def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps, eta, tlim):
     """Rotation t >= 0 after which a centre rolling on the circle (pivot P,
     radius a), starting at angle theta0 and turning with sign sigma, first
     comes within distance c of the obstacle centre O. Coordinates are relative
@@ -296,7 +301,12 @@ def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps, tlim):
     cannot happen before ``tlim`` (the centre moves at most a * tlim).
 
     An obstacle already touched (|current distance - c| <= eps) blocks at once
-    (t = 0) if the roll moves into it, and is ignored if it moves away.
+    (t = 0) if the roll moves into it, and is ignored if it moves away -- or
+    if the path only grazes it: when the path circle comes no more than eta
+    inside the contact distance (c - |D - a| < eta, D the pivot-obstacle
+    distance), the pass costs an overlap below eta, far inside the tolerance.
+    Blocking on such a graze would hold a grain squeezed between two
+    neighbours at its own height, nothing below it.
     """
     gap = math.sqrt(ox * ox + oy * oy) - c
     touching = gap <= eps
@@ -316,6 +326,8 @@ def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps, tlim):
     if cs <= -1.0:
         return INF
     if touching:
+        if c - abs(D - a) < eta:
+            return INF
         # d|C - O|^2/dt at the start, without trigonometry: C'(0) = sigma (pdy, -pdx)
         dfdt = -2.0 * sigma * (ox * pdy - oy * pdx)
         if dfdt < 0.0:
@@ -353,6 +365,7 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
     """
     r = fp[RAD]
     eps = fp[EPS]
+    eta = fp[ETA]
     pdy = py - y
     theta0 = math.atan2(-pdy, -pdx)
     if sigma < 0.0:
@@ -377,7 +390,7 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
         far = d + max(a * t, eps)
         if ox * ox + oy * oy > far * far * (1.0 + 1e-12):
             continue
-        te = entry_angle(pdx, pdy, a, ox, oy, d, theta0, sigma, eps, t)
+        te = entry_angle(pdx, pdy, a, ox, oy, d, theta0, sigma, eps, eta, t)
         if te < t:
             t = te
             lim = LIM_OBSTACLE
@@ -386,7 +399,7 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
             if pkind == KIND_EDGE and side == pref:
                 continue
             ex = edge_dx(x, side, fp)
-            te = entry_angle(pdx, pdy, a, ex, -y, r, theta0, sigma, eps, t)
+            te = entry_angle(pdx, pdy, a, ex, -y, r, theta0, sigma, eps, eta, t)
             if te < t:
                 t = te
                 lim = LIM_OBSTACLE

@@ -69,11 +69,13 @@ def supports(sc: Scene, x, y, others, eta=None):
     return left, right, floor
 
 
-def fall_target(sc: Scene, x, y, others):
+def fall_target(sc: Scene, x, y, others, eta=None):
+    """Highest contact height below (x, y); only grains more than eta below are obstacles."""
+    eta = max(1e-3 * sc.eps, 1e-12) if eta is None else eta
     h = -math.inf
     for xj, yj in others:
         dx = float(mi(xj - x, sc.Lx))
-        if abs(dx) < 2 * sc.r and yj < y:
+        if abs(dx) < 2 * sc.r and yj < y - eta:
             h = max(h, yj + math.sqrt(4 * sc.r**2 - dx * dx))
     if sc.floor_under(x):
         h = max(h, sc.r)
@@ -128,8 +130,10 @@ def roll(sc: Scene, x, y, others, pivot, sigma, tmax, samples=20001):
         cxa, cya = centre(0.0)
         cx1, cy1 = centre(1e-7)
         d1 = np.hypot(obs[:, 0] - (cx1 - cxa), obs[:, 1] - (y + cy1 - cya)) - obs[:, 2]
-        # the closest the whole path circle comes to O is |PO - a|
-        enters = np.abs(np.hypot(obs[:, 0] - px, obs[:, 1] - py) - a) < obs[:, 2]
+        # the closest the whole path circle comes to O is |PO - a|; a path that
+        # comes less than eta inside the contact distance only grazes O
+        eta = max(1e-3 * sc.eps, 1e-12)
+        enters = obs[:, 2] - np.abs(np.hypot(obs[:, 0] - px, obs[:, 1] - py) - a) >= eta
         if np.any(touching & (d1 < d0) & enters):
             return 0.0, "obstacle"
         obs = obs[~touching]
@@ -190,7 +194,7 @@ def is_at_rest(sc: Scene, pos, i, delta, eta):
     if left and right:
         return True
     if not left and not right:
-        return y - fall_target(sc, x, y, others) < eta
+        return y - fall_target(sc, x, y, others, eta) < eta
     pivot = left or right
     sigma = -1.0 if left else 1.0
     a = 2 * sc.r if pivot[0] == "grain" else sc.r
@@ -215,6 +219,8 @@ def check_invariants(eng, at_rest=True, check_rest_of=None, overlaps=True):
     assert np.all(pos[over_floor, 1] >= p.radius - p.epsilon), "grain sunk into the floor"
     if at_rest:
         eta = eng.grid_info()["eta"]
+        hang = hanging(pos, p.Lx, p.radius, sc.R, p.edge, p.epsilon, eta)
+        assert not len(hang), f"grains {hang[:5].tolist()} hang in the air"
         idx = range(p.N) if check_rest_of is None else check_rest_of
         for i in idx:
             assert is_at_rest(sc, pos, i, p.delta, eta), f"grain {i} at {pos[i]} is not at rest"

@@ -61,11 +61,13 @@ def scenes(draw):
     placed = []
     n = draw(st.integers(0, 8))
     for _ in range(n):
-        ang = draw(st.floats(0, 2 * math.pi))
+        # horizontal neighbours (what a roll that ends on the horizontal leaves
+        # behind), a hair above or below the centre, as well as any direction
+        ang = draw(st.one_of(st.floats(0, 2 * math.pi), st.sampled_from([0.0, math.pi])))
         gap = draw(st.one_of(st.just(0.0), st.floats(1e-3, 1.2)))
         d = 2 * R0 + gap
         xj = (x + d * math.cos(ang)) % LX
-        yj = y + d * math.sin(ang)
+        yj = y + d * math.sin(ang) + draw(st.sampled_from([0.0, 0.0, -8.9e-16, 1e-15, -5e-10, 5e-10, -2e-9]))
         if valid_spot(xj, yj, placed, R, edge):
             placed.append((xj, yj))
     return x, y, placed, R, edge
@@ -143,6 +145,29 @@ def test_fall_target_matches_brute_force(sc):
     # drop_height scans whole columns: it must match the brute force always
     hd = dyn.drop_height(x, y, pos, cells, coltop, fp, ip)
     assert hd == pytest.approx(expect, abs=1e-12) or (hd == expect == -math.inf)
+
+
+@pytest.mark.parametrize("dy", [0.0, -8.9e-16, -5e-10, 1e-15])
+@pytest.mark.parametrize("side", [-1.0, 1.0])
+def test_a_grain_beside_at_its_own_height_does_not_stop_a_fall(dy, side):
+    """The hanging-grain defect of model version 1: a neighbour at the grain's
+    own height (within eta) with |dx| one rounding step below 2r put the
+    contact height above the centre, the fall was judged blocked, and the grain
+    hung in the air. Only a grain more than eta below is an obstacle: it falls."""
+    x, y = LX / 2 + 5.0, 6.0
+    xj = x + side * 2 * R0
+    while abs(xj - x) >= 2 * R0:      # the offset the kernel sees, one rounding step below 2r
+        xj = np.nextafter(xj, x)
+    placed = [(xj, y + dy)]
+    pos, cells, coltop, fp, ip, bj, bdx, by, cnt = kernel_view(x, y, placed, 1.0, "corner")
+    assert cnt == 1 and abs(bdx[0]) < 2 * R0
+    assert geo.fall_target(x, y, bdx, by, cnt, fp, ip) == R0       # only the floor is below
+    st_, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, 0.1)
+    assert st_ == geo.ST_FALL and nx == x and ny == pytest.approx(y - 0.1, abs=1e-15)
+    assert dyn.drop_height(x, y, pos, cells, coltop, fp, ip) == R0
+    scn = ref.Scene(LX, R0, 1.0, "corner", EPS)
+    assert not ref.is_at_rest(scn, np.vstack([pos, [[x, y]]]), 1, 0.1, fp[kp.ETA])
+    assert list(ref.hanging(np.vstack([pos, [[x, y]]]), LX, R0, 1.0, "corner", EPS, fp[kp.ETA])) == [0, 1]
 
 
 @SETTINGS

@@ -15,6 +15,9 @@ from granclog.engine import Engine, EngineParams
 #: sha256 of the positions and records of ``trajectory_digest``'s run, per model version
 TRAJECTORY_SHA256 = {
     1: "8a7617eb4529df82929fe9d14bc608077a8066b3c1f21b467e8d9bbdb2afc1fc",
+    # only a grain more than eta below stops a fall; a roll that only grazes a
+    # touched grain is not blocked by it (no grain hangs in the air)
+    2: "7a10e9bca52c0e12a48630befe3ebed4e5d2e8caba7fcdf54b21fa4d712e0696",
 }
 
 
