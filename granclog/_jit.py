@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numba
 
-KERNEL_MODULES = ("_jit.py", "rng.py", "kparams.py", "geometry.py", "dynamics.py", "observables.py")
+KERNEL_MODULES = ("_jit.py", "rng.py", "kparams.py", "geometry.py", "dynamics.py", "observables.py",
+                  "invariants.py")
 
 
 def _cache_dir() -> str:

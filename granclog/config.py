@@ -19,6 +19,14 @@ Keys beyond the DESIGN contract (all optional):
     the engine (default 100, >= 1).
 ``output.keep_burnin``
     store the burn-in records under ``/observables/burnin/<name>`` (default true).
+``dynamics.check``
+    verify the invariants of the resting pile after every avalanche (no
+    overlap, every grain inside the bin and at rest by the rule, none hanging;
+    ``granclog.invariants``) and stop the run at the first violation, leaving
+    the last checkpoint as it was (default false).
+``dynamics.check_every``
+    with ``dynamics.check``: also check every pair of grains by brute force,
+    without the cell grid, every K avalanches (default 0: never).
 """
 
 from __future__ import annotations
@@ -49,9 +57,11 @@ __all__ = [
 DEFAULT_CONFIG_NAME = "default.toml"
 
 #: keys that may differ between a file and the config that resumes it: the
-#: checkpoint interval, and the avalanche target (raising it extends a finished
-#: run; it may not fall below the avalanches already measured)
-RESUME_EXEMPT = frozenset({"output.checkpoint_every_s", "protocol.avalanches"})
+#: checkpoint interval, the avalanche target (raising it extends a finished
+#: run; it may not fall below the avalanches already measured), and the
+#: invariant checks (they change no trajectory)
+RESUME_EXEMPT = frozenset({"output.checkpoint_every_s", "protocol.avalanches", "dynamics.check",
+                           "dynamics.check_every"})
 
 
 # --------------------------------------------------------------------------
@@ -82,6 +92,8 @@ class DynamicsConfig:
     epsilon: float = 1e-6
     schedule: str = "active"
     max_steps: int = 1_000_000
+    check: bool = False
+    check_every: int = 0
 
 
 @dataclass(frozen=True)
@@ -130,6 +142,8 @@ KINDS: dict[str, str] = {
     "dynamics.epsilon": "float",
     "dynamics.schedule": "str",
     "dynamics.max_steps": "int",
+    "dynamics.check": "bool",
+    "dynamics.check_every": "int",
     "protocol.burnin_avalanches": "int",
     "protocol.burnin_outflow": "int",
     "protocol.avalanches": "int",
@@ -489,6 +503,8 @@ def _validate(c: Config) -> None:
         bad("dynamics.epsilon", f"must be <= 0.1 * grains.radius = {0.1 * r:g}, got {d.epsilon:g}")
     if d.max_steps < 1:
         bad("dynamics.max_steps", f"must be >= 1, got {d.max_steps}")
+    if d.check_every < 0:
+        bad("dynamics.check_every", f"must be >= 0 (0: no brute-force check), got {d.check_every}")
     # cell grid (MODEL.md): ncols = floor(Lx sqrt2 / (2r - eps)) + 1, stencil 5x5
     ncols = math.floor(Lx * math.sqrt(2.0) / (2 * r - d.epsilon)) + 1
     side = Lx / ncols

@@ -279,6 +279,24 @@ class Engine:
         """(left, right) foot indices of the current arch, -1 where none."""
         return tuple(int(v) for v in dyn.find_feet(self._pos, self._cells, self.fp, self.ip))
 
+    def violation(self, brute_force: bool = False) -> str | None:
+        """The first broken invariant of the resting pile (granclog.invariants), as a
+        sentence naming the grain, or None. ``brute_force`` adds the all-pairs check."""
+        from . import invariants as inv
+
+        p = self.params
+        bj = np.empty(dyn.NBUF, dtype=np.int64)
+        st, i = inv.check_grains(self._pos, self._cells, self.fp, self.ip, bj, np.empty(bj.size),
+                                 np.empty(bj.size))
+        if st == inv.OK and brute_force:
+            st, i = inv.brute_force(self.positions, p.Lx, p.radius, float(self.fp[kp.HOLE_R]), p.edge,
+                                    p.epsilon, float(self.fp[kp.ETA]))
+        if st == inv.OK:
+            return None
+        x, y = (float(v) for v in self._pos[i])
+        return (f"after avalanche {int(self._counters[dyn.C_AVALANCHES]) - 1}: grain {i} at "
+                f"({x!r}, {y!r}) {inv.TEXT[st]}")
+
     def grid_info(self) -> dict:
         return {"ncx": int(self.ip[kp.NCX]), "ncy": int(self.ip[kp.NCY]),
                 "cell": float(self.fp[kp.CELL]), "stencil": int(self.ip[kp.K]),

@@ -18,6 +18,10 @@ class EngineError(GranclogError):
     """The simulation cannot go on (pile past Ly, no foot to delete, ...)."""
 
 
+class InvariantError(EngineError):
+    """``dynamics.check`` found a broken invariant of the model: a defect of the engine."""
+
+
 class FileFormatError(GranclogError):
     """A file that is not a (complete) granclog run file."""
 

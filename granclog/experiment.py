@@ -161,7 +161,9 @@ class Runner:
             while burnin avalanches < burnin_avalanches or burnin outflow < burnin_outflow:
                 rec = engine.avalanche(); keep rec as burn-in record k; after_avalanche()
                 # (an EngineError in any avalanche: restore the engine state from just
-                #  before it, checkpoint what was measured, re-raise)
+                #  before it, checkpoint what was measured, re-raise;
+                #  dynamics.check: engine.violation() after every avalanche, and a
+                #  violation raises InvariantError with nothing written)
             engine.begin_measurement()                          # zero moved flags + histograms
             checkpoint(stage="measure")
             if until == "burnin": return
@@ -415,7 +417,7 @@ class Runner:
 
         before = self.engine.state_dict()
         try:
-            return step()
+            rec = step()
         except EngineError as exc:
             self.engine = Engine.from_state(self.params, self.cfg.seed, self.cfg.measure_spec(), before)
             self.checkpoint()
@@ -424,6 +426,23 @@ class Runner:
                 f"{exc} (after {c['measured']} measured avalanches; {self.out} keeps everything "
                 "measured up to the failing avalanche)"
             ) from exc
+        self._check_invariants()
+        return rec
+
+    def _check_invariants(self) -> None:
+        """With ``dynamics.check``: stop at the first broken invariant, writing nothing
+        (the file keeps its last checkpoint, made before the bad avalanche)."""
+        from granclog.errors import InvariantError
+
+        d = self.cfg.dynamics
+        if not d.check:
+            return
+        n = self.engine.counters["avalanches"]
+        bad = self.engine.violation(brute_force=d.check_every > 0 and n % d.check_every == 0)
+        if bad is not None:
+            raise InvariantError(
+                f"dynamics.check: {bad}; stopped, {self.out} keeps its last checkpoint "
+                "(what ran since then was not saved); please report this with the file and the config")
 
     def _snapshot(self) -> None:
         c = self.counters

@@ -1,0 +1,108 @@
+"""The invariants of the model at the end of an avalanche, checked on a live engine.
+
+After every avalanche (docs/model.md):
+
+* ``N`` grains, every one finite and inside the bin;
+* no two centres closer than ``2r - epsilon``;
+* every grain at rest by the rules: ``geometry.grain_update`` makes no move
+  (both supports, the floor, or a move shorter than ``eta``);
+* no grain hangs: every grain off the floor touches a grain more than ``eta``
+  below it, or a hole edge it overhangs. This second predicate does not use
+  the rule at all, so the two cannot share a blind spot.
+
+``check_grains`` is the kernel (the cell grid's neighbours of every grain, a
+status code and the first bad grain out); ``brute_force`` checks overlaps and
+hanging grains over all pairs in numpy, without the grid. The runner calls
+:func:`violation` after every avalanche when ``dynamics.check`` is on.
+"""
+import math
+
+import numpy as np
+
+from . import geometry as geo
+from ._jit import jit
+from .kparams import DELTA, EDGE, EDGE_CORNER, EPS, ETA, HOLE_R, LX, LY, N, RAD, REACH, XC
+
+OK = 0
+BAD_POSITION = 1    # NaN, or outside the bin
+OVERLAP = 2         # two centres closer than 2r - epsilon
+NOT_AT_REST = 3     # the rule moves it
+HANGS = 4           # nothing below holds it
+
+TEXT = {
+    BAD_POSITION: "is not a finite position inside the bin",
+    OVERLAP: "overlaps a neighbour beyond epsilon",
+    NOT_AT_REST: "is not at rest: the rule moves it",
+    HANGS: "hangs in the air: no grain more than eta below it, no floor and no edge holds it",
+}
+
+
+@jit
+def _held_from_below(x, y, bdx, by, cnt, fp, ip):
+    """Does anything below hold a grain at (x, y)? Distances only, no rule."""
+    r = fp[RAD]
+    eps = fp[EPS]
+    eta = fp[ETA]
+    if y - r <= eps and (ip[EDGE] != EDGE_CORNER or abs(x - fp[XC]) >= fp[HOLE_R]):
+        return True
+    reach2 = (2.0 * r + eps) * (2.0 * r + eps)
+    for k in range(cnt):
+        dy = by[k] - y
+        if dy < -eta and bdx[k] * bdx[k] + dy * dy <= reach2:
+            return True
+    if ip[EDGE] == EDGE_CORNER and fp[HOLE_R] > 0.0 and y > eta:
+        for side in range(2):
+            ex = geo.edge_dx(x, side, fp)
+            if abs(ex) < r and math.hypot(ex, y) <= r + eps:
+                return True
+    return False
+
+
+@jit
+def check_grains(pos, cells, fp, ip, bj, bdx, by):
+    """(status, grain): the first grain that breaks an invariant, or (OK, -1)."""
+    n = ip[N]
+    r = fp[RAD]
+    lo2 = (2.0 * r - fp[EPS]) ** 2
+    reach = fp[REACH]
+    for i in range(n):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        if not (math.isfinite(x) and math.isfinite(y) and 0.0 <= x < fp[LX]
+                and y > 0.0 and y + r <= fp[LY]):
+            return BAD_POSITION, i
+        cnt = geo.gather(i, x, y, cells, fp, ip, reach, bj, bdx, by)
+        for k in range(cnt):
+            dy = by[k] - y
+            if bdx[k] * bdx[k] + dy * dy < lo2:
+                return OVERLAP, i
+        st, _, _ = geo.grain_update(x, y, bdx, by, cnt, fp, ip, fp[DELTA])
+        if st != geo.ST_REST and st != geo.ST_BLOCKED:
+            return NOT_AT_REST, i
+        if not _held_from_below(x, y, bdx, by, cnt, fp, ip):
+            return HANGS, i
+    return OK, -1
+
+
+def brute_force(pos, Lx, r, R, edge, eps, eta):
+    """(status, grain) over all pairs, without the grid: overlaps and hanging grains."""
+    pos = np.asarray(pos, dtype=np.float64)
+    x, y = pos[:, 0], pos[:, 1]
+    on_floor = (y - r <= eps) & ((edge != "corner") | (np.abs(x - Lx / 2) >= R))
+    held = on_floor.copy()
+    for i0 in range(0, len(pos), 256):
+        dx = x[None, :] - x[i0:i0 + 256, None]
+        dx -= Lx * np.round(dx / Lx)
+        dy = y[None, :] - y[i0:i0 + 256, None]
+        d2 = dx * dx + dy * dy
+        d2[np.arange(d2.shape[0]), i0 + np.arange(d2.shape[0])] = np.inf
+        close = np.flatnonzero((d2 < (2 * r - eps) ** 2).any(axis=1))
+        if close.size:
+            return OVERLAP, int(i0 + close[0])
+        held[i0:i0 + 256] |= ((dy < -eta) & (d2 <= (2 * r + eps) ** 2)).any(axis=1)
+    if edge == "corner" and R > 0:
+        for ex in (Lx / 2 - R, Lx / 2 + R):
+            d = ex - x
+            held |= (y > eta) & (np.abs(d) < r) & (np.hypot(d, y) <= r + eps)
+    bad = np.flatnonzero(~held)
+    return (HANGS, int(bad[0])) if bad.size else (OK, -1)
