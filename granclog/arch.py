@@ -20,7 +20,11 @@ grain). The arch feet that the dynamics deletes (dynamics.find_feet) need not
 belong to the chain.
 
 This runs in Python on a window around the hole (grains within 12 diameters
-of the hole centre), once per avalanche when ``measure.arches`` is on.
+of the hole centre), once per avalanche when ``measure.arches`` is on. The
+bin is cut open at the seam opposite the hole (x - xc in [-Lx/2, Lx/2), and
+contacts are not taken across the cut), so a chain must bridge the hole: in a
+bin narrower than the window, two floor grains that touch across the periodic
+seam are not an arch.
 """
 from __future__ import annotations
 
@@ -56,7 +60,7 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
     right = (on_floor & (x > 0)) | touch_r
     if not left.any() or not right.any():
         return None
-    dx = _min_image(x[:, None] - x[None, :], Lx)
+    dx = x[:, None] - x[None, :]        # no minimum image: the bin is cut at the seam
     dy = y[:, None] - y[None, :]
     adj = dx * dx + dy * dy <= (d + eps) ** 2
     np.fill_diagonal(adj, False)
@@ -104,5 +108,6 @@ def arch_stats(pos, Lx, r, R, eps, edge="corner"):
         return 0, float("nan")
     if len(chain) == 1:
         return 1, 0.0
-    span = abs(float(_min_image(pos[chain[-1], 0] - pos[chain[0], 0], Lx)))
+    ends = _min_image(pos[[chain[0], chain[-1]], 0] - 0.5 * Lx, Lx)   # across the hole, not the seam
+    span = abs(float(ends[1] - ends[0]))
     return len(chain), span
