@@ -113,3 +113,93 @@ def test_check_mode_stops_at_a_hanging_grain_and_keeps_the_file(tmp_path, run_cl
     # without the check the same file runs (the check changes no trajectory)
     code, _, err = run_cli(["run", cfgp, "-o", out, "--set", "protocol.avalanches=3"])
     assert code == 0, err
+
+
+# ------------------------------------------------------------ stored frames of runs
+
+R_EPS = 1e-6
+#: (id, config overrides): every Fig. 4 hole and the wide ones, both edge models,
+#: R = r and r -+ epsilon, epsilon from 1e-12 to 1e-3
+SCENES = [
+    *[(f"corner-R{R:g}", {"hole.R": R}) for R in (0.75, 1.0, 1.25, 1.5, 2.0, 2.25, 2.5)],
+    *[(f"line-R{R:g}", {"hole.R": R, "hole.edge": "line"}) for R in (1.25, 2.0)],
+    ("R=r", {"hole.R": R0, "grains.N": 200}),
+    ("R=r-eps", {"hole.R": R0 - R_EPS, "grains.N": 200}),
+    ("R=r+eps", {"hole.R": R0 + R_EPS, "grains.N": 200}),
+    ("eps=1e-12", {"hole.R": 2.0, "dynamics.epsilon": 1e-12}),
+    ("eps=1e-3", {"hole.R": 2.0, "dynamics.epsilon": 1e-3}),
+    ("line-eps=1e-3", {"hole.R": 2.0, "hole.edge": "line", "dynamics.epsilon": 1e-3}),
+]
+
+FRAMES_TOML = """\
+seed = 1
+[bin]
+Lx = 20.0
+Ly = 80.0
+[grains]
+N = 400
+[dynamics]
+max_steps = 200000
+[protocol]
+burnin_avalanches = 0
+avalanches = {avalanches}
+[measure]
+contact_angles = false
+snapshot_every = 1
+[output]
+checkpoint_every_s = 600.0
+"""
+
+
+def check_stored_frames(path, rest_sample=1, seed=0):
+    """Every stored frame of a run file, by both predicates, plus the brute-force rest
+    test on ``rest_sample`` random grains per frame. Returns the number of frames."""
+    d = load_run(path)
+    c = d.config
+    Lx, r, R, edge, eps = (c["bin"]["Lx"], c["grains"]["radius"], c["hole"]["R"], c["hole"]["edge"],
+                           c["dynamics"]["epsilon"])
+    eta = eta_of(eps)
+    cfg = d.config_obj()
+    base = Engine.from_state(cfg.engine_params(), cfg.seed, cfg.measure_spec(), d.engine_state)
+    rng = np.random.default_rng(seed)
+    sc = ref.Scene(Lx, r, R, edge, eps)
+    for k, frame in enumerate(d.snapshots):
+        where = f"{path} frame {k} (avalanche {int(d.snapshot_steps[k])})"
+        assert frame.shape == (c["grains"]["N"], 2), f"{where}: N not conserved"
+        assert with_positions(base, frame).violation() is None, where
+        assert inv.brute_force(frame, Lx, r, R, edge, eps, eta) == (inv.OK, -1), where
+        hang = ref.hanging(frame, Lx, r, R, edge, eps, eta)
+        assert not len(hang), f"{where}: grains {hang.tolist()} hang"
+        for i in rng.choice(len(frame), rest_sample, replace=False):
+            assert ref.is_at_rest(sc, frame, int(i), c["dynamics"]["delta"], eta), f"{where}: grain {i}"
+    return len(d.snapshots)
+
+
+def frames_run(tmp_path, overrides, avalanches):
+    sets = [f"{k}={v!r}".replace("'", '"') for k, v in overrides.items()]
+    cfg = parse_config(FRAMES_TOML.format(avalanches=avalanches), sets)
+    out = tmp_path / "frames.h5"
+    assert run_experiment(cfg, out)["status"] == "done"
+    return out
+
+
+@pytest.mark.parametrize("overrides", [s[1] for s in SCENES], ids=[s[0] for s in SCENES])
+def test_no_grain_hangs_in_any_stored_frame(tmp_path, overrides):
+    """250 avalanches per scene, every end-of-avalanche frame stored and checked.
+    (Model version 1 had hanging grains in 225 of 300 such frames at R = 2.)"""
+    assert check_stored_frames(frames_run(tmp_path, overrides, 250), rest_sample=2) == 250
+
+
+@pytest.mark.validate
+@pytest.mark.parametrize("overrides", [s[1] for s in SCENES], ids=[s[0] for s in SCENES])
+def test_no_grain_hangs_in_long_runs(tmp_path, overrides):
+    assert check_stored_frames(frames_run(tmp_path, overrides, 2000), rest_sample=2) == 2000
+
+
+@pytest.mark.validate
+def test_no_grain_hangs_on_the_papers_scene(tmp_path):
+    """N = 4000, Lx = 50, R = 2 (Fig. 4), 300 frames after 100 burn-in avalanches
+    (model version 1: a hanging grain in 9 of 60 such frames)."""
+    out = frames_run(tmp_path, {"grains.N": 4000, "bin.Lx": 50.0, "bin.Ly": 200.0, "hole.R": 2.0,
+                                "protocol.burnin_avalanches": 100}, 300)
+    assert check_stored_frames(out, rest_sample=3) == 300
