@@ -15,6 +15,14 @@ machine inflates them less than wall time; medians over repeats):
 ``--breakdown`` adds where a visit's time goes: snapshots of the candidates
 at random steps of real avalanches, whose neighbour search (geometry.gather)
 and move rule (geometry.grain_update) are then timed alone, class by class.
+
+``--against TREE`` runs the engine of another checkout (a folder holding its
+``granclog/`` package, e.g. ``git worktree add /tmp/m1 <commit>``), loaded
+under another name, alternately with this one from the same saved state of
+the main scene (3 rounds), and reports the per-round ratios: what a change of
+the model costs per move. ``--check`` times ``dynamics.check`` (the invariant
+check after every avalanche, and the all-pairs brute force) against the
+avalanches of the main scene.
 """
 from __future__ import annotations
 
@@ -93,6 +101,65 @@ def measure_pair(e, n_av, rounds=3):
                for r in sw + act)
     ratios = [a_["av_per_s"] / s_["av_per_s"] for s_, a_ in zip(sw, act)]
     return medians(sw), medians(act), ratios, same
+
+
+def other_engine(tree):
+    """The ``granclog.engine`` module of another checkout, imported as ``granclog_other``."""
+    import importlib
+    import shutil
+    from pathlib import Path
+
+    d = tempfile.mkdtemp()
+    shutil.copytree(Path(tree) / "granclog", Path(d) / "granclog_other")
+    sys.path.insert(0, d)
+    return importlib.import_module("granclog_other.engine")
+
+
+def measure_against(e, other, n_av, rounds=3):
+    """This engine and another checkout's (module ``other``) on the same state of
+    e, alternating (other, this) ``rounds`` times. Returns the medians of each and
+    the per-round ratios of ns per move and of avalanches per second (this / other)."""
+    state = e.state_dict()
+    p = e.params
+    po = other.EngineParams(**{f: getattr(p, f) for f in p.__dataclass_fields__})
+    mo = other.MeasureSpec(**{f: getattr(e.measure, f) for f in e.measure.__dataclass_fields__})
+    this, theirs = [], []
+    other.Engine.from_state(po, e.seed, mo, state).avalanche()   # compile or load its kernels
+    for _ in range(rounds):
+        eo = other.Engine.from_state(po, e.seed, mo, state)
+        c0 = eo.counters
+        t = time.process_time()
+        recs = [eo.avalanche() for _ in range(n_av)]
+        dt = time.process_time() - t
+        moves = eo.counters["moves"] - c0["moves"]
+        theirs.append({"av_per_s": n_av / dt, "moves_per_av": moves / n_av,
+                       "ns_per_move": dt / max(moves, 1) * 1e9,
+                       "rho": float(np.mean([r.rho for r in recs]))})
+        this.append(run_once(p, e.seed, e.measure, state, n_av))
+    ns = [a_["ns_per_move"] / b_["ns_per_move"] for a_, b_ in zip(this, theirs)]
+    av = [a_["av_per_s"] / b_["av_per_s"] for a_, b_ in zip(this, theirs)]
+    return medians(this), medians(theirs), ns, av
+
+
+def check_cost(e, n_av, brute_every=1000):
+    """CPU time of dynamics.check against the avalanches it follows, on the state of e."""
+    eng = Engine.from_state(e.params, e.seed, e.measure, e.state_dict())
+    eng.violation(brute_force=True)          # compile or load the check kernel
+    t_av = t_chk = t_brute = 0.0
+    for _ in range(n_av):
+        t = time.process_time()
+        eng.avalanche()
+        t_av += time.process_time() - t
+        t = time.process_time()
+        assert eng.violation() is None
+        t_chk += time.process_time() - t
+    for _ in range(3):
+        t = time.process_time()
+        assert eng.violation(brute_force=True) is None
+        t_brute += (time.process_time() - t) / 3
+    per_av = t_av / n_av
+    return {"s_per_av": per_av, "check_s": t_chk / n_av, "brute_s": t_brute,
+            "overhead": (t_chk / n_av + t_brute / brute_every) / per_av}
 
 
 def compile_time():
@@ -251,6 +318,10 @@ def main():
     ap.add_argument("--no-main", action="store_true", help="skip the main scene")
     ap.add_argument("--breakdown", action="store_true",
                     help="also time the neighbour search and the move rule alone (main scene)")
+    ap.add_argument("--against", metavar="TREE", default=None,
+                    help="also run another checkout's engine alternately with this one (main scene)")
+    ap.add_argument("--check", action="store_true",
+                    help="also time dynamics.check against the avalanches (main scene)")
     ap.add_argument("--replot", metavar="JSON", default=None,
                     help="only redraw --plot from the scaling rows of an earlier --json")
     a = ap.parse_args()
@@ -284,6 +355,26 @@ def main():
                   "active": act, "sweep": sw, "ratio": statistics.median(ratios),
                   "ratios": ratios, "identical": same,
                   "deposit_per_s": dep_rate}}
+        if a.against:
+            mine, theirs, ns, av = measure_against(e_act, other_engine(a.against), n_av)
+            print(f"\nagainst {a.against} (its engine, then this one, alternating, 3 rounds, medians)")
+            print("| engine | avalanches/s | moves/avalanche | ns/move | <rho> |")
+            print("|---|---|---|---|---|")
+            for name, m in ((a.against, theirs), ("this checkout", mine)):
+                print(f"| {name} | {m['av_per_s']:.2f} | {m['moves_per_av']:.0f} | "
+                      f"{m['ns_per_move']:.0f} | {m['rho']:.2f} |")
+            print(f"ns per move, this / other: median {statistics.median(ns):.3f} "
+                  f"(rounds: {', '.join(f'{r:.3f}' for r in ns)}); avalanches/s, this / other: "
+                  f"median {statistics.median(av):.3f}")
+            result["against"] = {"tree": a.against, "this": mine, "other": theirs,
+                                 "ns_ratios": ns, "av_ratios": av}
+        if a.check:
+            c = check_cost(e_act, n_av)
+            print(f"\ndynamics.check: {c['check_s'] * 1e3:.3f} ms per avalanche (every grain, on the "
+                  f"grid), brute force {c['brute_s'] * 1e3:.1f} ms per call, against "
+                  f"{c['s_per_av'] * 1e3:.1f} ms per avalanche: overhead {100 * c['overhead']:.2f}% "
+                  "with check_every = 1000")
+            result["check"] = c
         if a.breakdown:
             b = breakdown(e_act, 10 if a.quick else 40)
             cpm = act["checks_per_move"]
