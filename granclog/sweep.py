@@ -47,6 +47,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from granclog.config import RESUME_EXEMPT
 from granclog.errors import ConfigError
 
 __all__ = [
@@ -67,7 +68,10 @@ WORKER_ENV = {
 #: keys that may differ between a sweep folder's sweep.toml and a rerun: the list of R
 #: values (a sweep may be extended; each run file still checks its own config) and the
 #: checkpoint cadence (which does not change results)
-_SWEEP_EXEMPT = ("hole.R", "output.checkpoint_every_s")
+#: keys a sweep folder may change between calls: hole.R (a sweep may gain R values) and
+#: what a single run may change on resume (config.RESUME_EXEMPT: the checkpoint cadence,
+#: the avalanche target, which extends finished runs, and the invariant checks)
+_SWEEP_EXEMPT = RESUME_EXEMPT | {"hole.R"}
 
 _STATUS_ORDER = ("failed", "interrupted", "done", "resumed", "skipped")
 
@@ -161,9 +165,8 @@ def sweep_toml(cfg, runs: list[SweepRun], seeds: int, outdir: Path) -> str:
 def check_sweep_file(cfg, outdir: Path) -> None:
     """Refuse a sweep folder made by a different sweep (ConfigError naming the key).
 
-    All keys but ``hole.R`` (a sweep may gain R values) and the checkpoint
-    cadence must match; ``--seeds`` may change too (seed k's seed depends only
-    on the root seed and k).
+    All keys but those of ``_SWEEP_EXEMPT`` must match; ``--seeds`` may change
+    too (seed k's seed depends only on the root seed and k).
     """
     from granclog.config import tomllib
 

@@ -320,3 +320,19 @@ def test_summary_table_lists_every_run():
     assert lines[2].split()[:5] == ["1.5", "1", "failed", "0/40", "-"]
     assert "2 runs: 1 failed, 1 done" in t
     assert "seed index 1 (seed 9, d/R=1.5/seed=1.h5) failed: EngineError: boom" in t
+
+
+def test_sweep_folder_accepts_what_a_resume_may_change(tmp_path):
+    """A sweep folder may gain R values, a higher avalanche target (which extends
+    its finished runs) and the invariant checks; any other key is another sweep."""
+    from granclog.errors import ConfigError
+    from granclog.sweep import SWEEP_FILE, check_sweep_file, plan_sweep, sweep_toml
+
+    cfg = parse_config(SWEEP_TOML)
+    (tmp_path / SWEEP_FILE).write_text(sweep_toml(cfg, plan_sweep(cfg, tmp_path, 2), 2, tmp_path))
+    for ok in (["protocol.avalanches=500"], ["dynamics.check=true", "dynamics.check_every=10"],
+               ["hole.R=[1.0, 1.5, 2.0]"], ["output.checkpoint_every_s=5.0"]):
+        check_sweep_file(parse_config(SWEEP_TOML, ok), tmp_path)
+    with pytest.raises(ConfigError) as exc:
+        check_sweep_file(parse_config(SWEEP_TOML, ["grains.N=151"]), tmp_path)
+    assert exc.value.key == "grains.N"
