@@ -1,5 +1,5 @@
-"""The arch over the hole, as a separate observable (MODEL.md leaves its
-definition to us).
+"""The arch over the hole, as a separate observable (the model leaves its
+definition to us; docs/model.md).
 
 Definition (docs/model.md): at rest, the *arch* is the lowest chain of
 mutually touching grains that connects a *left base* grain to a *right base*

@@ -505,7 +505,7 @@ def _validate(c: Config) -> None:
         bad("dynamics.max_steps", f"must be >= 1, got {d.max_steps}")
     if d.check_every < 0:
         bad("dynamics.check_every", f"must be >= 0 (0: no brute-force check), got {d.check_every}")
-    # cell grid (MODEL.md): ncols = floor(Lx sqrt2 / (2r - eps)) + 1, stencil 5x5
+    # cell grid (docs/model.md): ncols = floor(Lx sqrt2 / (2r - eps)) + 1, stencil 5x5
     ncols = math.floor(Lx * math.sqrt(2.0) / (2 * r - d.epsilon)) + 1
     side = Lx / ncols
     nrows = math.ceil(Ly / side) + 1

@@ -302,7 +302,7 @@ def touches_edge(x, y, side, fp, ip):
 
 @jit
 def find_feet(pos, cells, fp, ip):
-    """The two feet of the arch (MODEL.md): the left foot is the grain with the
+    """The two feet of the arch (docs/model.md): the left foot is the grain with the
     largest x <= xc that rests on the floor or touches the left edge, the
     right foot the grain with the smallest x > xc resting on the floor or
     touching the right edge. -1 where a side has none."""

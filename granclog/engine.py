@@ -1,4 +1,4 @@
-"""The engine: the model of MODEL.md behind a small Python API.
+"""The engine: the model of docs/model.md behind a small Python API.
 
 ``Engine`` holds the arrays of one bin and calls the numba kernels of
 ``granclog.dynamics``; it does no IO and prints nothing. Its whole future is

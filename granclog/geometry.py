@@ -7,7 +7,7 @@ grain pivot lands exactly at the pivot's stored height). The floor and the
 two hole edges come from the parameters. Nothing here touches the grid, the
 schedule or IO; ``tests/reference.py`` has brute-force versions of each.
 
-Conventions (MODEL.md): contact within ``epsilon`` of ``2r`` (grains) or of
+Conventions (docs/model.md): contact within ``epsilon`` of ``2r`` (grains) or of
 ``r`` (hole edges); a support is a contact whose contact point lies strictly
 below the centre -- by more than ``eta``, the resolution of moves, so that a
 centre left a rounding step above the line of two contacts is not held by

@@ -203,7 +203,7 @@ def is_at_rest(sc: Scene, pos, i, delta, eta):
 
 
 def check_invariants(eng, at_rest=True, check_rest_of=None, overlaps=True):
-    """The invariants of MODEL.md after an avalanche, by brute force."""
+    """The invariants of docs/model.md after an avalanche, by brute force."""
     p = eng.params
     pos = eng.positions
     assert pos.shape == (p.N, 2), "N not conserved"

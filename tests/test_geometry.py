@@ -204,7 +204,7 @@ def test_roll_matches_brute_force(sc, delta):
 
 
 def test_roll_over_edge_at_R_equal_r_reaches_floor_level():
-    """MODEL.md: at R = r a roll about one edge reaches y = 0 as it grazes the other."""
+    """docs/model.md: at R = r a roll about one edge reaches y = 0 as it grazes the other."""
     R = R0
     xc = LX / 2
     x, y = xc - R + R0 * math.cos(1.0), R0 * math.sin(1.0)
