@@ -22,6 +22,10 @@ class InvariantError(EngineError):
     """``dynamics.check`` found a broken invariant of the model: a defect of the engine."""
 
 
+class DiskFullError(GranclogError):
+    """Not enough free space (or quota) to write a file; the file already there is kept."""
+
+
 class FileFormatError(GranclogError):
     """A file that is not a (complete) granclog run file."""
 

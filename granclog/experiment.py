@@ -10,11 +10,19 @@ Resumption is exact because the engine's randomness is counter based and its
 whole state is in ``Engine.state_dict()``: a resumed run recomputes the
 avalanches lost since the last checkpoint and produces the same records.
 
-Signals: on SIGINT/SIGTERM (main thread only) the runner finishes the current
-avalanche (or deposition chunk), writes a checkpoint and raises
+Signals: on SIGINT/SIGTERM/SIGHUP (main thread only) the runner finishes the
+current avalanche (or deposition chunk), writes a checkpoint and raises
 :class:`Interrupted`; the CLI then exits with status 128 + signal number
-(130 for SIGINT, 143 for SIGTERM).  A second SIGINT aborts at once with
-``KeyboardInterrupt`` (the file still holds the previous checkpoint).
+(130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP: a closed terminal or ssh
+session).  The handlers are installed even where the signal was inherited as
+ignored (a background job of a script ignores SIGINT), so ``kill -INT`` still
+checkpoints.  A second SIGINT aborts at once with ``KeyboardInterrupt`` (the
+file still holds the previous checkpoint).
+
+A file found at the output path is judged before anything runs: it must be a
+readable run file (:func:`granclog.store.load_run`) of this model version and
+config whose stored pile is valid (:func:`granclog.store.check_state`); any
+problem is a one-line FileFormatError naming the file (exit 2).
 """
 
 from __future__ import annotations
@@ -27,12 +35,13 @@ from pathlib import Path
 import numpy as np
 
 from granclog import MODEL_VERSION
-from granclog.errors import ConfigError, GranclogError
+from granclog.errors import ConfigError, FileFormatError, GranclogError, ModelVersionError
 from granclog.progress import Progress
 from granclog.store import (
     STAGES,
     Pending,
     RunLock,
+    check_state,
     load_run,
     remove_stale_tmp,
     require_model_version,
@@ -45,6 +54,17 @@ __all__ = ["run_experiment", "is_complete", "Interrupted", "UNTIL"]
 #: (measurement begun, none measured), "done" = all measured
 UNTIL = ("init", "burnin", "done")
 _DEPOSIT_CHUNK = 64
+#: the signals that checkpoint and stop a run (those this platform has)
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+#: what to do about a run file that cannot be resumed
+_MOVE_AWAY = "move it away and run again to start this run afresh"
+
+
+def _bad_run_file(exc: FileFormatError) -> FileFormatError:
+    """``exc`` with the advice for a file at the output path that cannot be resumed."""
+    if isinstance(exc, ModelVersionError):  # says what to do already
+        return exc
+    return FileFormatError(f"{exc}; {_MOVE_AWAY}")
 
 
 class Interrupted(GranclogError):
@@ -127,6 +147,7 @@ class Runner:
         self.out = Path(out)
         self.quiet = quiet
         self._signal = None
+        self._lock: RunLock | None = None
         self._t_start = time.monotonic()
 
     # ----------------------------------------------------------- summary
@@ -147,8 +168,9 @@ class Runner:
 
         Main loop (pseudocode)::
 
-            if OUT exists: check it (FileFormatError), compare its config (ConfigError)
-                           if it already reached `until`: return "already-done"
+            if OUT exists: check it and its stored pile (FileFormatError), compare its
+                           config (ConfigError); if it already reached `until`: return
+                           "already-done"
             lock OUT.lock (RunLockedError if held); delete a stale OUT.tmp
             engine = Engine.from_state(file state) if OUT exists else Engine(params, seed)
             # stage "init"
@@ -177,7 +199,8 @@ class Runner:
 
             after_avalanche():
                 if stop_after avalanches ran in this call: checkpoint; return "stopped"
-                if SIGINT/SIGTERM arrived: checkpoint; raise Interrupted
+                verify the lock (RunLockedError if another process took a deleted OUT.lock)
+                if SIGINT/SIGTERM/SIGHUP arrived: checkpoint; raise Interrupted
                 if checkpoint_every_s elapsed since the last checkpoint: checkpoint
 
         Records and snapshots are buffered in memory between checkpoints; a
@@ -196,7 +219,7 @@ class Runner:
                 self.stage, self.counters = data.stage, data.counters
                 return self._summary("already-done", self._done_message(data.stage))
         self.out.parent.mkdir(parents=True, exist_ok=True)
-        lock = RunLock(self.out).acquire()
+        lock = self._lock = RunLock(self.out).acquire()
         try:
             remove_stale_tmp(self.out)
             if self.out.exists():  # reload under the lock
@@ -213,6 +236,7 @@ class Runner:
                         signal.signal(s, h)
         finally:
             lock.release()
+            self._lock = None
 
     def _done_message(self, stage: str) -> str:
         if stage == "done":
@@ -229,7 +253,10 @@ class Runner:
         return _stage_index(stage) >= _stage_index("burnin")
 
     def _check_existing(self):
-        data = load_run(self.out)
+        try:
+            data = load_run(self.out, lazy_snapshots=True)  # the runner needs no snapshots
+        except FileFormatError as exc:
+            raise _bad_run_file(exc) from None
         require_model_version(data, "resume or extend")
         err = config_mismatch(self.cfg, data.config_obj(), self.out)
         if err is not None:
@@ -239,6 +266,10 @@ class Runner:
             raise ConfigError("protocol.avalanches", f"{A} is below the {n} avalanches already "
                               f"measured in {self.out}; ask for at least {n}, or write to a new "
                               "file with -o")
+        try:
+            check_state(data)
+        except FileFormatError as exc:
+            raise _bad_run_file(exc) from None
         return data
 
     def _setup(self, data) -> None:
@@ -257,12 +288,19 @@ class Runner:
             )
             self.own_hist = dict(angles_initial=np.zeros(nb, np.int64))
         else:
-            self.engine = Engine.from_state(self.params, self.cfg.seed, m, data.engine_state)
+            from granclog.errors import EngineError
+
+            try:
+                self.engine = Engine.from_state(self.params, self.cfg.seed, m, data.engine_state)
+                self.own_hist = {"angles_initial": np.array(data.histograms["angles_initial"])}
+            except (KeyError, ValueError, TypeError, IndexError, EngineError) as exc:
+                raise _bad_run_file(FileFormatError(
+                    f"{self.out}: damaged run file: the engine state cannot be restored "
+                    f"({type(exc).__name__}: {exc})")) from None
             self.stage = data.stage
             self.counters = {k: v for k, v in data.counters.items() if not k.startswith("engine_")}
             if self.stage == "done" and self.counters["measured"] < self.cfg.protocol.avalanches:
                 self.stage = "measure"   # extend: the engine state is exactly where it stopped
-            self.own_hist = {"angles_initial": np.array(data.histograms["angles_initial"])}
         self._elapsed0 = float(self.counters["elapsed_s"])
         self._t_start = time.monotonic()
         self._last_ckpt = time.monotonic()
@@ -278,7 +316,8 @@ class Runner:
                 raise KeyboardInterrupt
             self._signal = signum
 
-        for s in (signal.SIGINT, signal.SIGTERM):
+        # installed whatever the inherited disposition (SIG_IGN for SIGINT in a background job)
+        for s in STOP_SIGNALS:
             old[s] = signal.signal(s, handler)
         return old
 
@@ -295,11 +334,13 @@ class Runner:
         write_checkpoint(
             self.out, self.cfg, stage=self.stage, counters=counters,
             engine_state=eng.state_dict(), positions=eng.positions,
-            moved_since=eng.moved_since, histograms=hist, pending=self.pending,
+            moved_since=eng.moved_since, histograms=hist, pending=self.pending, lock=self._lock,
         )
         self._last_ckpt = time.monotonic()
 
     def _after_work(self, count_avalanche: bool = True) -> None:
+        if self._lock is not None:
+            self._lock.verify()  # one os.stat; recreates a deleted OUT.lock (see store.py)
         if count_avalanche:
             self._n_this_call += 1
             if self.stop_after is not None and self._n_this_call >= self.stop_after:

@@ -21,21 +21,48 @@ Layout (schema :data:`SCHEMA_VERSION`)::
                                    contact-angle sum "angles" over "angles_samples" samples, ...)
                                    plus angles_initial: the deposited pile's contact-angle counts
 
-Atomicity: the run file is never modified in place.  A checkpoint copies the
-committed file to ``OUT.tmp``, appends the records buffered since the last
-checkpoint and the new state, flushes, fsyncs and ``os.replace``-s it onto
-``OUT`` (then fsyncs the directory).  A ``kill -9`` at any instant leaves either
-the old or the new complete file.  A left-over ``OUT.tmp`` is garbage and is
-overwritten by the next writer.
+Atomicity: the run file is never modified in place.  A checkpoint builds the
+new file in memory (HDF5's ``core`` driver without a backing store): an
+object-level copy of the committed file, the records buffered since the last
+checkpoint and the new state.  It then writes that image to ``OUT.tmp`` with
+plain ``os.write``, fsyncs it and ``os.replace``-s it onto ``OUT`` (then fsyncs
+the directory); :func:`write_text_atomic` does the same for text files.  A
+``kill -9`` at any instant leaves either the old or the new complete file.  A
+left-over ``OUT.tmp`` is garbage and is overwritten by the next writer.  The
+in-memory image costs up to twice the file's size in memory during a checkpoint.
 
-A writer holds an exclusive ``fcntl.flock`` on the side file ``OUT.lock``
-(which is left in place: deleting a lock file races with other writers).
+Full disk: HDF5 never writes to disk (a write error inside HDF5 leaves the
+library in a state that can crash the process), so a full disk or quota is an
+ordinary ``OSError`` (ENOSPC, EDQUOT) of ``os.write``/``os.fsync``: the ``.tmp``
+is removed and :class:`granclog.errors.DiskFullError` names the file and the
+space needed (the image size plus a small margin), ``OUT`` is untouched.
+Before writing, the free space (``shutil.disk_usage``) is compared with that,
+and a checkpoint that cannot fit is refused at once.
+
+Reading: :func:`load_run` reads a file (snapshots optionally on first access);
+it judges the layout, not the physics, so that any file can be inspected.
+:func:`check_state` judges the stored pile (N, every grain inside the bin, no
+overlaps) before a run resumes from it.
+
+Locking: a writer holds an exclusive ``fcntl.flock`` on the side file
+``OUT.lock`` (it holds the writer's pid and is left in place when the writer
+ends).  Because a lock on a deleted file protects nothing, :class:`RunLock`
+checks after taking the flock that the path ``OUT.lock`` still names the
+locked inode (else it retries), and :meth:`RunLock.verify` -- called by the
+runner after every avalanche or deposition chunk and before every checkpoint --
+recreates and relocks ``OUT.lock`` if it was deleted.  A second writer started
+after that finds the lock held and is refused; one that took a new
+``OUT.lock`` in the short window before makes the first writer stop at its next
+verify, without writing (:class:`RunLockedError` either way), so at most one
+process ever goes on writing.  ``fcntl`` is imported only when a lock is taken:
+reading run files works where it does not exist (Windows).
 """
 
 from __future__ import annotations
 
-import fcntl
+import errno
 import os
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,13 +70,15 @@ from typing import Any
 import numpy as np
 
 from granclog import MODEL_VERSION, __version__
-from granclog.errors import FileFormatError, GranclogError
+from granclog.errors import DiskFullError, FileFormatError, GranclogError
 
 SCHEMA_VERSION = 1
 CREATOR = "granclog"
 STAGES = ("init", "burnin", "measure", "done")
 RECORD_FIELDS = ("rho", "duration", "moves", "moved_grains", "foot", "truncated")
 _OBS_CHUNK = 1024
+_WRITE_CHUNK = 1 << 24  # bytes per os.write of a file image
+_DISK_FULL = frozenset(e for e in (errno.ENOSPC, getattr(errno, "EDQUOT", None)) if e is not None)
 
 
 class RunLockedError(GranclogError):
@@ -58,7 +87,12 @@ class RunLockedError(GranclogError):
 
 @dataclass
 class RunData:
-    """Everything a run file holds, read into memory by :func:`load_run`."""
+    """Everything a run file holds, read into memory by :func:`load_run`.
+
+    ``snapshots`` (frames, N, 2) is read from ``path`` on first access when
+    :func:`load_run` was asked for lazy snapshots (the frames the file held when
+    it was loaded: a later checkpoint only appends frames).
+    """
 
     path: Path
     config: dict  # nested dict of the resolved config
@@ -67,7 +101,7 @@ class RunData:
     counters: dict
     positions: np.ndarray  # (N, 2)
     moved_since: np.ndarray  # (N,) bool
-    snapshots: np.ndarray  # (frames, N, 2)
+    _snapshots: np.ndarray | None = field(repr=False)  # (frames, N, 2); None: not read yet
     snapshot_steps: np.ndarray  # (frames,)
     observables: dict  # name -> int64 array, measured avalanches only
     burnin: dict  # name -> int64 array
@@ -91,6 +125,17 @@ class RunData:
     @property
     def n_measured(self) -> int:
         return int(len(self.observables.get("rho", ())))
+
+    @property
+    def snapshots(self) -> np.ndarray:
+        """The stored frames, (frames, N, 2) float64 (read on first access if lazy)."""
+        if self._snapshots is None:
+            self._snapshots = _read_snapshots(self.path, len(self.snapshot_steps))
+        return self._snapshots
+
+    @snapshots.setter
+    def snapshots(self, value) -> None:
+        self._snapshots = value
 
 
 @dataclass
@@ -120,48 +165,121 @@ class Pending:
 
 
 class RunLock:
-    """Exclusive writer lock on ``OUT.lock``; refuses a second writer at once."""
+    """Exclusive writer lock on ``OUT.lock``; refuses a second writer at once.
+
+    See the module docstring for the scheme: the flock is taken on the inode
+    that the path ``OUT.lock`` names, and :meth:`verify` keeps it that way.
+    """
+
+    _TRIES = 20
 
     def __init__(self, path: Path):
         self.path = Path(path)
         self.lock_path = self.path.with_name(self.path.name + ".lock")
-        self._fh = None
+        self._fd: int | None = None
+        self._ident = None  # (st_dev, st_ino) of the locked file
+
+    def _take(self) -> tuple[int, tuple]:
+        """Lock the file the path names now: (fd, identity); _Held(pid text) if held."""
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - Windows
+            raise GranclogError(f"{self.path}: writing run files needs fcntl.flock "
+                                "(Linux, macOS); reading them works everywhere") from None
+        for _ in range(self._TRIES):
+            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                try:
+                    holder = os.pread(fd, 64, 0).decode(errors="replace").strip()
+                except OSError:
+                    holder = ""
+                os.close(fd)
+                raise _Held(holder) from None
+            except BaseException:
+                os.close(fd)
+                raise
+            st = os.fstat(fd)
+            ident = (st.st_dev, st.st_ino)
+            if _file_ident(self.lock_path) == ident:
+                try:  # the pid is for the refusal message only: a full disk must not stop us
+                    os.ftruncate(fd, 0)
+                    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+                except OSError:
+                    pass
+                return fd, ident
+            os.close(fd)  # deleted or replaced between open and flock: lock what is there now
+        raise RunLockedError(f"{self.path}: the lock file {self.lock_path} keeps being deleted or "
+                             "replaced; is another program removing it?")
 
     def acquire(self) -> "RunLock":
-        fh = open(self.lock_path, "a+")
         try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.seek(0)
-            holder = fh.read().strip()
-            fh.close()
-            who = f" (pid {holder})" if holder else ""
+            self._fd, self._ident = self._take()
+        except _Held as held:
             raise RunLockedError(
-                f"{self.path}: another granclog process{who} is writing this run file "
+                f"{self.path}: another granclog process{held.who} is writing this run file "
                 f"(lock {self.lock_path} is held); wait for it to finish or stop it first"
             ) from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"{os.getpid()}\n")
-        fh.flush()
-        self._fh = fh
         return self
 
+    def verify(self) -> None:
+        """Make sure this writer still holds the lock that ``OUT.lock`` names.
+
+        Cheap (one ``os.stat``) when nothing happened.  If ``OUT.lock`` was
+        deleted or replaced, it is recreated and locked again; if another
+        process holds the new one, :class:`RunLockedError` is raised and the
+        caller must stop writing.
+
+        Raises
+        ------
+        RunLockedError
+            Another process took the lock after ``OUT.lock`` was deleted.
+        """
+        if self._fd is None:
+            raise RuntimeError("RunLock.verify() without acquire()")
+        if _file_ident(self.lock_path) == self._ident:
+            return
+        try:
+            fd, ident = self._take()
+        except _Held as held:
+            raise RunLockedError(
+                f"{self.path}: the lock file {self.lock_path} was deleted while this process was "
+                f"writing, and another granclog process{held.who} has taken it since; stopping "
+                "without writing (the run file holds the last checkpoint)"
+            ) from None
+        os.close(self._fd)  # the lock on the deleted inode protects nothing
+        self._fd, self._ident = fd, ident
+
     def release(self) -> None:
-        if self._fh is not None:
+        if self._fd is not None:
+            fd, self._fd = self._fd, None
             try:
-                self._fh.seek(0)
-                self._fh.truncate()
-                fcntl.flock(self._fh.fileno(), fcntl.LOCK_UN)
+                if _file_ident(self.lock_path) == self._ident:
+                    os.ftruncate(fd, 0)
+            except OSError:
+                pass
             finally:
-                self._fh.close()
-                self._fh = None
+                os.close(fd)  # closing releases the flock
 
     def __enter__(self):
         return self.acquire()
 
     def __exit__(self, *exc):
         self.release()
+
+
+class _Held(Exception):
+    def __init__(self, holder: str):
+        self.who = f" (pid {holder})" if holder else ""
+
+
+def _file_ident(path: Path):
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return None
+    return (st.st_dev, st.st_ino)
 
 
 # ------------------------------------------------------------------ writing
@@ -184,12 +302,90 @@ def describe_versions(versions: dict) -> str:
     return ", ".join(parts[:-1]) + " and " + parts[-1] if len(parts) > 1 else parts[0]
 
 
-def _fsync_path(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.3f} MB" if n < 1e7 else f"{n / 1e6:.1f} MB"
+
+
+def _free_bytes(folder: Path) -> int | None:
     try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+        return int(shutil.disk_usage(folder).free)
+    except OSError:
+        return None
+
+
+def _space_needed(size: int) -> int:
+    """Free bytes to ask for a file of ``size`` bytes: a margin for the filesystem's blocks."""
+    return size + size // 100 + (1 << 16)
+
+
+def _disk_full(path: Path, need: int, what: str, keeps: str) -> DiskFullError:
+    folder = path.parent if str(path.parent) else Path(".")
+    free = _free_bytes(folder)
+    have = f", {_mb(free)} free" if free is not None else ""
+    return DiskFullError(f"{path}: not enough disk space to write {what}: it needs about {_mb(need)} "
+                         f"free in {folder}{have}; free some space and run the same command again "
+                         f"({keeps})")
+
+
+def _unlink(path: Path) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def _write_bytes_atomic(path: Path, data, tmp: Path, *, what: str, keeps: str) -> None:
+    """Write ``data`` to ``tmp``, fsync, ``os.replace`` onto ``path``, fsync the folder.
+
+    On any failure ``tmp`` is removed and ``path`` is untouched; a full disk
+    or quota (ENOSPC, EDQUOT) is a :class:`DiskFullError`."""
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_BINARY", 0), 0o666)
+        try:
+            view = memoryview(data).cast("B")
+            while len(view):
+                n = os.write(fd, view[:_WRITE_CHUNK])
+                view = view[n:]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        _unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno in _DISK_FULL:
+            raise _disk_full(path, _space_needed(memoryview(data).nbytes), what, keeps) from None
+        raise
+    _fsync_dir(path)
+
+
+def write_text_atomic(path: str | Path, text: str, *, encoding: str = "utf-8") -> None:
+    """Replace the text file ``path`` atomically and durably.
+
+    The text goes to a temporary file next to ``path`` (``NAME.tmp<pid>``),
+    which is fsynced and ``os.replace``-d onto ``path``; then the folder is
+    fsynced.  A crash at any moment leaves either the old or the new file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write (its folder must exist).
+    text : str
+        The whole new content.
+    encoding : str, optional
+        Text encoding, default UTF-8.
+
+    Raises
+    ------
+    DiskFullError
+        The disk or quota is full; the temporary file is removed and ``path``
+        is unchanged.
+    OSError
+        Any other failure to write (the temporary file is removed).
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    _write_bytes_atomic(path, text.encode(encoding), tmp, what="it",
+                        keeps=f"{path.name} is unchanged")
 
 
 def _fsync_dir(path: Path) -> None:
@@ -283,23 +479,46 @@ def write_checkpoint(
     moved_since: np.ndarray,
     histograms: dict,
     pending: Pending,
+    lock: RunLock | None = None,
 ) -> None:
     """Commit ``pending`` and the current state to ``path`` atomically.
 
-    The caller must hold the :class:`RunLock`.  On success ``pending`` is
-    emptied; on any failure ``path`` is left as it was.
+    The caller must hold the :class:`RunLock` (pass it as ``lock`` to have it
+    verified before ``OUT.tmp`` is touched).  On success ``pending`` is
+    emptied; on any failure ``path`` is left as it was and ``pending`` is kept.
+    A full disk or quota raises :class:`DiskFullError` (nothing is left behind).
     """
-    import h5py
-
     if stage not in STAGES:  # pragma: no cover
         raise ValueError(stage)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
+    image = _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved_since,
+                              histograms, pending)
+    if lock is not None:
+        lock.verify()
+    keeps = (f"{path.name} holds its last checkpoint" if path.exists()
+             else "nothing was written")
+    _unlink(tmp)  # a left-over .tmp is garbage; its space counts as free
+    free, need = _free_bytes(path.parent if str(path.parent) else Path(".")), _space_needed(len(image))
+    if free is not None and free < need:
+        raise _disk_full(path, need, "the checkpoint", keeps)
+    _write_bytes_atomic(path, image, tmp, what="the checkpoint", keeps=keeps)
+    pending.__init__()
+
+
+def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved_since, histograms,
+                      pending) -> bytes:
+    """The new run file as bytes, built in memory (HDF5 never writes to the disk)."""
+    import h5py
+
     N = int(cfg.grains.N)
     old = h5py.File(path, "r") if path.exists() else None
     try:
-        # HDF5 file format version 2 (libver >= 1.8), as H5MD recommends
-        with h5py.File(tmp, "w", libver=("v108", "v110")) as f:
+        # in memory (core driver, no backing store); HDF5 file format version 2
+        # (libver >= 1.8), as H5MD recommends
+        f = h5py.File(f"{path}.image", "w", driver="core", backing_store=False,
+                      block_size=1 << 20, libver=("v108", "v110"))
+        try:
             if old is not None:
                 # object-level copy (not a byte copy): the new file is compact, so
                 # repeated checkpoints never accumulate freed space
@@ -330,18 +549,12 @@ def write_checkpoint(
                     _append(f[f"{group}/{name}/step"], np.array(steps, np.int64))
             _write_state(f["granclog"], stage, counters, engine_state, positions, moved_since, histograms)
             f.flush()
-        _fsync_path(tmp)
-        os.replace(tmp, path)
-        _fsync_dir(path)
-    except BaseException:
+            return f.id.get_file_image()
+        finally:
+            f.close()
+    finally:
         if old is not None:
             old.close()
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
-    pending.__init__()
 
 
 def _put(g, name: str, value) -> None:
@@ -405,9 +618,37 @@ def check_file(path: str | Path) -> None:
     load_run(path, arrays=False)
 
 
-def load_run(path: str | Path, *, arrays: bool = True) -> RunData:
-    """Read a run file; any problem is a :class:`FileFormatError` with a clear message."""
+def load_run(path: str | Path, *, arrays: bool = True, lazy_snapshots: bool | None = None) -> RunData:
+    """Read a run file; any problem is a :class:`FileFormatError` with a clear message.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run file.
+    arrays : bool, optional
+        Also read the engine state and the histograms (default).  With
+        ``arrays=False`` they are empty dicts: the cheap way to read the
+        config, stage, counters and records of a big file.
+    lazy_snapshots : bool, optional
+        Read ``RunData.snapshots`` only when it is first accessed (from
+        ``path``, which must then still be there).  Default: lazy when
+        ``arrays`` is false, read at once otherwise.
+
+    Returns
+    -------
+    RunData
+
+    Raises
+    ------
+    FileFormatError
+        Not a (complete, readable) granclog run file.  The stored state is
+        not judged here (see :func:`check_state`), so that a damaged pile
+        can still be inspected.
+    """
     import h5py
+
+    if lazy_snapshots is None:
+        lazy_snapshots = not arrays
 
     path = Path(path)
     if not path.exists():
@@ -429,14 +670,14 @@ def load_run(path: str | Path, *, arrays: bool = True) -> RunData:
         ) from None
     try:
         with f:
-            return _read(f, path, arrays)
+            return _read(f, path, arrays, lazy_snapshots)
     except FileFormatError:
         raise
     except Exception as exc:
         raise FileFormatError(f"{path}: damaged granclog run file: {type(exc).__name__}: {exc}") from None
 
 
-def _read(f, path: Path, arrays: bool) -> RunData:
+def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
     creator = f.get("h5md/creator")
     name = creator.attrs.get("name") if creator is not None else None
     if isinstance(name, bytes):
@@ -482,12 +723,12 @@ def _read(f, path: Path, arrays: bool) -> RunData:
             f"/observables holds {n_meas}"
         )
     pos = f["particles/grains/position"]
+    snap_steps = pos["step"][()]
+    snaps = None if lazy_snapshots else pos["value"][: len(snap_steps)]
     if arrays:
-        snaps = pos["value"][()]
         engine_state = {k: v[()] for k, v in st["engine"].items()}
         hist = {k: v[()] for k, v in st["histograms"].items()}
     else:
-        snaps = np.zeros((pos["value"].shape[0], 0, 2))
         engine_state, hist = {}, {}
     return RunData(
         path=path,
@@ -497,8 +738,8 @@ def _read(f, path: Path, arrays: bool) -> RunData:
         counters=counters,
         positions=st["positions"][()],
         moved_since=st["moved_since"][()],
-        snapshots=snaps,
-        snapshot_steps=pos["step"][()],
+        _snapshots=snaps,
+        snapshot_steps=snap_steps,
         snapshot_times=pos["time"][()],
         observables=obs,
         observable_steps=obs_steps,
@@ -510,3 +751,171 @@ def _read(f, path: Path, arrays: bool) -> RunData:
         schema_version=schema,
         model_version=int(f["granclog"].attrs.get("model_version", 1)),
     )
+
+
+def _read_snapshots(path: Path, frames: int) -> np.ndarray:
+    """The first ``frames`` stored frames of ``path`` (for lazy RunData.snapshots)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            value = f["particles/grains/position/value"]
+            if value.shape[0] < frames:
+                raise FileFormatError(f"{path}: holds {value.shape[0]} snapshots, {frames} when "
+                                      "it was loaded (replaced by another run file?)")
+            return value[:frames]
+    except FileFormatError:
+        raise
+    except Exception as exc:
+        raise FileFormatError(f"{path}: cannot read the snapshots: {type(exc).__name__}: {exc}") from None
+
+
+# ------------------------------------------------------------------ state check
+
+#: rows of the all-pairs overlap test per numpy block
+_PAIR_CHUNK = 128
+
+
+def check_state(data: RunData) -> None:
+    """Refuse a run file whose stored pile the engine cannot continue from.
+
+    Judges the engine state (``/granclog/state/engine/positions``, what a
+    resumed run starts from) and its copy ``/granclog/state/positions`` against
+    the file's own config: ``N`` grains (the deposited ones at stage
+    ``"init"``), each finite and inside the bin (``0 <= x < Lx``, ``y > 0``,
+    ``y + r <= Ly``, and ``y >= r - epsilon`` wherever there is floor under
+    the centre, i.e. everywhere but over the hole of the ``corner`` model), no
+    two centres closer than ``2r - epsilon`` (all pairs, minimum image in x).
+    It does not judge whether the pile is at rest (``dynamics.check`` does
+    that as the run goes on).  :func:`load_run` does not call it, so that
+    ``granclog info`` can still read a damaged file.
+
+    Parameters
+    ----------
+    data : RunData
+        Loaded with ``arrays=True`` (the engine state is needed).
+
+    Raises
+    ------
+    FileFormatError
+        One line naming the file, the first bad grain (index and position)
+        and what is wrong with it.
+    ValueError
+        ``data`` has no engine state (loaded with ``arrays=False``).
+    """
+    if not data.engine_state:
+        raise ValueError("check_state needs the engine state: load_run(path, arrays=True)")
+    p, c = data.path, data.config
+    N = int(c["grains"]["N"])
+    eng = data.engine_state
+    where = "/granclog/state/engine/positions"
+    pos = np.asarray(eng.get("positions", np.zeros((0, 0))))
+    if pos.shape != (N, 2) or not np.issubdtype(pos.dtype, np.floating):
+        raise FileFormatError(f"{p}: {where} holds an array of shape {pos.shape} and type {pos.dtype}; "
+                              f"the config's N = {N} grains need ({N}, 2) floats")
+    sc = np.asarray(eng.get("scalars", ()))
+    if sc.ndim != 1 or sc.size < 1 or not np.issubdtype(sc.dtype, np.integer):
+        raise FileFormatError(f"{p}: /granclog/state/engine/scalars is missing or damaged")
+    n_dep = int(sc[0])
+    if not (0 <= n_dep <= N and (n_dep == N or data.stage == "init")):
+        raise FileFormatError(f"{p}: the engine state says {n_dep} of N = {N} grains are deposited, "
+                              f"impossible at stage {data.stage!r}")
+    if int(data.counters.get("deposited", n_dep)) != n_dep:
+        raise FileFormatError(f"{p}: the counters say {data.counters['deposited']} grains are "
+                              f"deposited, the engine state {n_dep}")
+    copy = np.asarray(data.positions)
+    if copy.shape != (n_dep, 2) or not np.issubdtype(copy.dtype, np.floating):
+        raise FileFormatError(f"{p}: /granclog/state/positions holds an array of shape {copy.shape} "
+                              f"and type {copy.dtype}; the engine state has {n_dep} grains deposited")
+    geom = dict(Lx=float(c["bin"]["Lx"]), Ly=float(c["bin"]["Ly"]), r=float(c["grains"]["radius"]),
+                R=float(c["hole"]["R"]), edge=str(c["hole"]["edge"]),
+                epsilon=float(c["dynamics"]["epsilon"]))
+    for name, xy in ((where, pos[:n_dep]), ("/granclog/state/positions", copy)):
+        xy = xy.astype(np.float64)
+        bad = bad_grain(xy, **geom)
+        if bad is not None:
+            i, what = bad
+            raise FileFormatError(f"{p}: grain {i} at {_xy(xy[i])} in {name} {what}")
+
+
+def _xy(v) -> str:
+    return f"({float(v[0])!r}, {float(v[1])!r})"
+
+
+def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
+              epsilon: float) -> tuple[int, str] | None:
+    """The first grain of a pile that breaks the geometry of the bin, or None.
+
+    Parameters
+    ----------
+    positions : (n, 2) array
+        Centres of the grains.
+    Lx, Ly, r, R, edge, epsilon
+        The bin's width and height, the grain radius, the hole's half-width
+        and edge model (``"corner"`` or ``"line"``), the contact tolerance.
+
+    Returns
+    -------
+    (int, str) or None
+        The lowest index of a grain that is not finite, lies outside the bin,
+        sinks into the floor or overlaps another grain (for an overlap, the
+        lower index of the first pair), and a phrase saying what is wrong
+        (the partner and the distance, for an overlap); None for a valid pile.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    x, y = pos[:, 0], pos[:, 1]
+    xc = 0.5 * Lx
+    floor_text = ("(the line model has floor everywhere)" if edge == "line"
+                  else f"(there is floor where |x - Lx/2| >= R = {R:g})")
+    with np.errstate(invalid="ignore"):
+        floor_here = np.ones(len(x), bool) if edge == "line" else ~(np.abs(x - xc) < R)
+        tests = [
+            (~(np.isfinite(x) & np.isfinite(y)), "is not a finite position"),
+            (~((x >= 0.0) & (x < Lx)), f"lies outside the bin: x must be in [0, Lx = {Lx:g})"),
+            (~(y > 0.0), "lies below the floor: y must be > 0"),
+            (floor_here & (y < r - epsilon), "sinks into the floor: a centre over the floor must have "
+             f"y >= r - epsilon = {r - epsilon:.9g} {floor_text}"),
+            (y + r > Ly, f"sticks out of the top of the bin: y + r must be <= Ly = {Ly:g}"),
+        ]
+    bad_any = np.zeros(len(x), bool)
+    for mask, _ in tests:
+        bad_any |= mask
+    if bad_any.any():
+        i = int(np.argmax(bad_any))
+        return i, next(text for mask, text in tests if mask[i])
+    pair = _first_overlap(pos, Lx, 2.0 * r - epsilon)
+    if pair is None:
+        return None
+    i, j, d = pair
+    return i, (f"overlaps grain {j} at {_xy(pos[j])}: centres {d:.9g} apart, closer than "
+               f"2r - epsilon = {2.0 * r - epsilon:.9g}")
+
+
+def _first_overlap(pos: np.ndarray, Lx: float, dmin: float):
+    """(i, j, distance) of the overlapping pair with the lowest (i, j), i < j; or None.
+
+    All pairs, minimum image in x; grains sorted by height so that each block
+    of rows is compared only with the grains less than ``dmin`` above it."""
+    n = len(pos)
+    order = np.argsort(pos[:, 1], kind="stable")
+    xs, ys = pos[order, 0], pos[order, 1]
+    lo2 = dmin * dmin
+    best = None
+    for a in range(0, n, _PAIR_CHUNK):
+        b = min(n, a + _PAIR_CHUNK)
+        hi = int(np.searchsorted(ys, ys[b - 1] + dmin, side="right"))
+        dx = xs[None, a:hi] - xs[a:b, None]
+        dx -= Lx * np.round(dx / Lx)
+        dy = ys[None, a:hi] - ys[a:b, None]
+        close = dx * dx + dy * dy < lo2
+        close &= np.arange(a, hi)[None, :] > np.arange(a, b)[:, None]  # each pair once, no self
+        if not close.any():
+            continue
+        rows, cols = np.nonzero(close)
+        gi, gj = order[a + rows], order[a + cols]
+        lo, hi_ = np.minimum(gi, gj), np.maximum(gi, gj)
+        k = int(np.lexsort((hi_, lo))[0])
+        cand = (int(lo[k]), int(hi_[k]), float(np.hypot(dx[rows[k], cols[k]], dy[rows[k], cols[k]])))
+        if best is None or cand[:2] < best[:2]:
+            best = cand
+    return best

@@ -110,15 +110,26 @@ def test_sigkill_at_random_moments_resumes_exactly(tmp_path, reference):
     assert not (tmp_path / "killed.h5.tmp").exists()
 
 
-@pytest.mark.parametrize("sig,code,name", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
-def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, name):
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("sig,code,name,inherit_ignored", [
+    (signal.SIGINT, 130, "SIGINT", False),
+    (signal.SIGTERM, 143, "SIGTERM", False),
+    (signal.SIGHUP, 129, "SIGHUP", False),
+    # a background job of a script starts with SIGINT ignored; kill -INT must still checkpoint
+    (signal.SIGINT, 130, "SIGINT", True),
+], ids=["SIGINT", "SIGTERM", "SIGHUP", "SIGINT-inherited-ignored"])
+def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, name, inherit_ignored):
     cfg = tmp_path / "sig.toml"
     # far more avalanches than can run before the signal; a long checkpoint interval, so the
     # only mid-measurement checkpoint is the one the signal causes
     cfg.write_text(KILL_TOML.replace("avalanches = 600", "avalanches = 100000")
                    .replace("checkpoint_every_s = 0.0", "checkpoint_every_s = 1000.0"))
     out = tmp_path / "sig.h5"
-    proc = granclog_popen("run", cfg, "-o", out, "-q")
+    proc = granclog_popen("run", cfg, "-o", out, "-q",
+                          preexec_fn=_ignore_sigint if inherit_ignored else None)
     t0 = time.monotonic()
     while True:  # wait until the measurement has begun (end-of-burn-in checkpoint)
         assert proc.poll() is None, proc.communicate()
@@ -145,6 +156,64 @@ def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, na
     np.testing.assert_array_equal(d2.observables["rho"][:n], d.observables["rho"])
     if n + 3 <= ref.n_measured:
         np.testing.assert_array_equal(d2.observables["rho"], ref.observables["rho"][:n + 3])
+
+
+def test_sighup_checkpoints_and_the_same_command_resumes_exactly(tmp_path, reference):
+    """A closed ssh session: SIGHUP checkpoints like SIGTERM, exit 129; running the same
+    command again finishes with the records of an uninterrupted run."""
+    cfg = tmp_path / "hup.toml"
+    cfg.write_text(KILL_TOML)  # a checkpoint after every avalanche: seconds to run
+    out = tmp_path / "hup.h5"
+    proc = granclog_popen("run", cfg, "-o", out, "-q")
+    try:
+        t0 = time.monotonic()
+        while True:  # a checkpoint of the measurement
+            assert proc.poll() is None, proc.communicate()
+            if out.exists() and load_run(out, arrays=False).n_measured > 0:
+                break
+            assert time.monotonic() - t0 < 120
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGHUP)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 129, err
+    assert "interrupted by SIGHUP" in err and "Traceback" not in err
+    d = load_run(out)
+    assert d.stage == "measure" and 0 < d.n_measured < 600
+    p = granclog_proc("run", cfg, "-o", out, "-q")
+    assert p.returncode == 0, p.stderr
+    assert_same_run(load_run(out), reference["kill"])
+
+
+def test_second_writer_refused_after_the_lock_file_was_deleted(tmp_path):
+    """Deleting OUT.lock under a running writer: the writer recreates it at once, and a
+    second writer is refused in one line (exit 1) as if nothing had happened."""
+    cfg = tmp_path / "long.toml"
+    cfg.write_text(KILL_TOML.replace("avalanches = 600", "avalanches = 100000"))
+    out = tmp_path / "busy.h5"
+    lock = tmp_path / "busy.h5.lock"
+    first = granclog_popen("run", cfg, "-o", out, "-q")
+    try:
+        assert _wait_for_new_checkpoint(first, out, None)
+        lock.unlink()
+        t0 = time.monotonic()
+        while not (lock.exists() and lock.read_text().strip() == str(first.pid)):
+            assert first.poll() is None, first.communicate()
+            assert time.monotonic() - t0 < 60, "the writer did not recreate its lock file"
+            time.sleep(0.01)
+        p = granclog_proc("run", cfg, "-o", out)
+        assert first.poll() is None, "first writer ended too early for the test"
+        assert p.returncode == 1, p.stderr
+        assert "another granclog process" in p.stderr and f"pid {first.pid}" in p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1
+    finally:
+        first.send_signal(signal.SIGTERM)
+        first.communicate(timeout=60)
+    assert first.returncode == 143
+    assert load_run(out).n_measured > 0
 
 
 def test_second_writer_refused(tmp_path):

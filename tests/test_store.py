@@ -129,6 +129,108 @@ def test_second_lock_refused(tmp_path):
     RunLock(out).acquire().release()  # free again
 
 
+def test_deleted_lock_file_is_recreated_and_refuses_a_second_writer(tmp_path):
+    out = tmp_path / "run.h5"
+    lock_path = tmp_path / "run.h5.lock"
+    first = RunLock(out).acquire()
+    lock_path.unlink()  # a cleaner, a user
+    first.verify()      # the runner does this after every avalanche and before every checkpoint
+    assert lock_path.read_text() == f"{os.getpid()}\n"
+    with pytest.raises(RunLockedError, match=f"another granclog process \\(pid {os.getpid()}\\)"):
+        RunLock(out).acquire()
+    first.release()
+    RunLock(out).acquire().release()
+
+
+def test_writer_whose_deleted_lock_was_taken_stops(tmp_path):
+    out = tmp_path / "run.h5"
+    first = RunLock(out).acquire()
+    (tmp_path / "run.h5.lock").unlink()
+    second = RunLock(out).acquire()  # came in before the first writer's next verify
+    with pytest.raises(RunLockedError, match="was deleted while this process was writing"):
+        first.verify()
+    with pytest.raises(RunLockedError):
+        first.verify()  # and it stays refused while the second one writes
+    second.verify()
+    first.release()
+    second.release()
+
+
+def test_lock_is_taken_on_the_file_the_path_names(tmp_path, monkeypatch):
+    """The lock file is deleted between open and flock: the lock must not stay on the
+    deleted inode (where it would exclude nobody)."""
+    import fcntl
+
+    out = tmp_path / "run.h5"
+    lock_path = tmp_path / "run.h5.lock"
+    real, calls = fcntl.flock, []
+
+    def flock(fd, op):
+        calls.append(op)
+        if len(calls) == 1:
+            lock_path.unlink()
+        return real(fd, op)
+
+    monkeypatch.setattr(fcntl, "flock", flock)
+    lock = RunLock(out).acquire()
+    monkeypatch.undo()
+    assert len(calls) == 2
+    assert os.fstat(lock._fd).st_ino == os.stat(lock_path).st_ino
+    with pytest.raises(RunLockedError):
+        RunLock(out).acquire()
+    lock.release()
+
+
+def test_a_run_stops_when_another_process_took_its_deleted_lock(tmp_path, monkeypatch):
+    from granclog.engine import Engine
+    from granclog.experiment import run_experiment
+
+    cfg = parse_config(SMALL_TOML)
+    out = tmp_path / "run.h5"
+    real, n, thief = Engine.avalanche, {"n": 0}, []
+
+    def avalanche(self):
+        n["n"] += 1
+        if n["n"] == 10:
+            (tmp_path / "run.h5.lock").unlink()
+            thief.append(RunLock(out).acquire())
+        return real(self)
+
+    monkeypatch.setattr(Engine, "avalanche", avalanche)
+    with pytest.raises(RunLockedError, match="was deleted while this process was writing"):
+        run_experiment(cfg, out)
+    d = load_run(out)  # the last checkpoint before the theft
+    assert d.n_measured == 10 - 5 - 1  # burn-in: 5 avalanches; the 10th was not saved
+    thief[0].release()
+
+
+def test_importing_the_store_does_not_import_fcntl(tmp_path):
+    """``fcntl`` only where a lock is taken: reading run files works without it (Windows)."""
+    import subprocess
+    import sys
+
+    from tests.conftest import cli_env
+
+    cfg = parse_config(SMALL_TOML)
+    good = tmp_path / "good.h5"
+    _write(good, cfg, 3)
+    code = ("import sys\n"
+            "import granclog.store, granclog.experiment\n"
+            "print('fcntl imported:', 'fcntl' in sys.modules)\n"
+            "sys.modules['fcntl'] = None  # as on Windows: import fcntl fails\n"
+            f"d = granclog.store.load_run({str(good)!r})\n"
+            "print('measured', d.n_measured)\n"
+            "try:\n"
+            f"    granclog.store.RunLock({str(tmp_path / 'x.h5')!r}).acquire()\n"
+            "except granclog.errors.GranclogError as exc:\n"
+            "    print('lock:', exc)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(),
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "fcntl imported: False" in p.stdout and "measured 3" in p.stdout
+    assert "lock:" in p.stdout and "needs fcntl.flock" in p.stdout
+
+
 def bad_files(tmp_path):
     cfg = parse_config(SMALL_TOML)
     good = tmp_path / "good.h5"
