@@ -19,16 +19,22 @@ horizontal distance between the centres of its two end grains (0 for one
 grain). The arch feet that the dynamics deletes (dynamics.find_feet) need not
 belong to the chain.
 
-This runs in Python on a window around the hole (grains within 12 diameters
-of the hole centre), once per avalanche when ``measure.arches`` is on. The
-bin is cut open at the seam opposite the hole (x - xc in [-Lx/2, Lx/2), and
-contacts are not taken across the cut), so a chain must bridge the hole: in a
-bin narrower than the window, two floor grains that touch across the periodic
-seam are not an arch.
+The search runs on a window around the hole (grains within 12 diameters of
+the hole centre), once per avalanche when ``measure.arches`` is on, with
+scipy (imported inside :func:`find_arch`, so importing this module stays
+cheap): the contacts come from a k-d tree (``scipy.spatial.cKDTree``); the
+lowest height limit is the bottleneck of a minimum spanning tree
+(``scipy.sparse.csgraph``), which equals the smallest grain height at which
+the grains below it join a left base to a right base; the chain is a
+breadth-first search at that limit from every left base at once, neighbours
+in index order (ties between chains of equal length are broken as by a plain
+breadth-first search over the grains in index order). The bin is cut open at
+the seam opposite the hole (x - xc in [-Lx/2, Lx/2), and contacts are not
+taken across the cut: the k-d tree has no periodic box), so a chain must
+bridge the hole: in a bin narrower than the window, two floor grains that
+touch across the periodic seam are not an arch.
 """
 from __future__ import annotations
-
-from collections import deque
 
 import numpy as np
 
@@ -60,45 +66,63 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
     right = (on_floor & (x > 0)) | touch_r
     if not left.any() or not right.any():
         return None
-    dx = x[:, None] - x[None, :]        # no minimum image: the bin is cut at the seam
-    dy = y[:, None] - y[None, :]
-    adj = dx * dx + dy * dy <= (d + eps) ** 2
-    np.fill_diagonal(adj, False)
-    nbrs = [np.flatnonzero(row) for row in adj]
+    from scipy.sparse import coo_matrix, csr_matrix
+    from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
+    from scipy.spatial import cKDTree
 
-    def bfs(limit):
-        """Fewest-grain chain from a left base to a right base using grains with y <= limit."""
-        ok = y <= limit
-        prev = np.full(win.size, -2)
-        q = deque()
-        for s in np.flatnonzero(left & ok):
-            prev[s] = -1
-            q.append(s)
-        while q:
-            u = q.popleft()
-            if right[u]:
-                path = [u]
-                while prev[path[-1]] >= 0:
-                    path.append(prev[path[-1]])
-                return path[::-1]
-            for v in nbrs[u]:
-                if ok[v] and prev[v] == -2:
-                    prev[v] = u
-                    q.append(v)
-        return None
+    n = win.size
+    # contacts: a k-d tree without periodic box (the bin is cut at the seam), with a
+    # radius a hair above 2r + eps; then the exact test |dx|^2 + |dy|^2 <= (2r + eps)^2
+    tree = cKDTree(np.column_stack([x, y]))
+    pairs = tree.query_pairs((d + eps) * (1.0 + 1e-9), output_type="ndarray")
+    pi, pj = pairs[:, 0], pairs[:, 1]
+    dx = x[pi] - x[pj]
+    dy = y[pi] - y[pj]
+    keep = dx * dx + dy * dy <= (d + eps) ** 2
+    pi, pj = pi[keep], pj[keep]
 
+    # the lowest height limit: the bottleneck (minimax) path from a source S = n,
+    # joined to every left base, to a sink T = n + 1, joined to every right base, where
+    # an edge weighs the height rank of its higher grain. A minimum spanning tree holds
+    # a bottleneck path between any two of its nodes, so the limit is the highest grain
+    # on the tree path from S to T (the smallest limit that still connects, exactly).
     heights = np.unique(y)
-    if bfs(heights[-1]) is None:
-        return None
-    lo, hi = 0, len(heights) - 1          # smallest height limit that still connects
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if bfs(heights[mid]) is None:
-            lo = mid + 1
-        else:
-            hi = mid
-    path = bfs(heights[lo])
-    return win[np.array(path)]
+    rank = np.searchsorted(heights, y)
+    w = rank + 1.0                                    # > 0: a zero weight is no edge
+    ls, rs = np.flatnonzero(left), np.flatnonzero(right)
+    S, T = n, n + 1
+    rows = np.concatenate([pi, np.full(ls.size, S), rs])
+    cols = np.concatenate([pj, ls, np.full(rs.size, T)])
+    wts = np.concatenate([np.maximum(w[pi], w[pj]), w[ls], w[rs]])
+    mst = minimum_spanning_tree(coo_matrix((wts, (rows, cols)), shape=(n + 2, n + 2)))
+    _, prev = breadth_first_order(mst, S, directed=False, return_predecessors=True)
+    if prev[T] < 0:
+        return None                                   # no chain at any height
+    u, top = int(prev[T]), 0
+    while u != S:
+        top = max(top, int(rank[u]))
+        u = int(prev[u])
+    limit = heights[top]
+
+    # fewest-grain chain at that limit: breadth-first from all left bases at once
+    # (source node n, its edges and every grain's in index order, as in a plain
+    # breadth-first search over the grains; the first right base reached ends it)
+    ok = y <= limit
+    m = ok[pi] & ok[pj]
+    s = np.flatnonzero(left & ok)
+    rows = np.concatenate([pi[m], pj[m], np.full(s.size, n)])
+    cols = np.concatenate([pj[m], pi[m], s])
+    o = np.lexsort((cols, rows))
+    rows, cols = rows[o], cols[o]
+    indptr = np.zeros(n + 2, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n + 1), out=indptr[1:])
+    g = csr_matrix((np.ones(rows.size), cols, indptr), shape=(n + 1, n + 1))
+    order, prev = breadth_first_order(g, n, directed=True, return_predecessors=True)
+    hit = order[1:][right[order[1:]]]
+    path = [int(hit[0])]
+    while prev[path[-1]] != n:
+        path.append(int(prev[path[-1]]))
+    return win[np.array(path[::-1])]
 
 
 def arch_stats(pos, Lx, r, R, eps, edge="corner"):

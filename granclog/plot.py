@@ -10,23 +10,35 @@ avalanche records are concatenated and their histograms summed. A sweep folder
 (``DIR/R=1.25/seed=3.h5``) is searched recursively for ``*.h5`` files.
 
 Figures (each only when the data allow it; ``only`` / ``granclog plot --only``
-picks some of :data:`FIGURES`: fig1, fig2, fig3, fig4, laws, arches):
+picks some of :data:`FIGURES`: fig1, fig2, fig3, fig4, laws, arches). Every file
+is named ``<figure>_<what>_<parameters>.png`` (and ``.pdf``): ``<figure>`` is the
+``--only`` name, ``<what>`` says what is drawn, and ``<parameters>`` are those of
+``N<N>_Lx<Lx>_R<R>`` (in this order) that have one value over everything drawn
+in the figure (those that vary within it are left out):
 
-- ``fig1_snapshot_<tag>``: discs to scale, hole marked, never-disturbed grains
-  shaded, surface profile h(x);
-- ``fig2_angles_<tag>``: P(phi), initial against steady state, at the stored bin
-  width and rebinned to 5 deg;
-- ``fig3_displacements``: P(Delta s) on log-log axes for the family of sizes,
-  fitted slopes, and the slope against L^-1/2 with its extrapolation;
-  ``fig3_components``: the same for |Delta x| and |Delta y|;
-- ``fig4_outflow[_<family>]``: P(rho) on log-log axes for the R family, with
-  maximum-likelihood tail fits;
-- ``laws[_<family>]``: <rho> against R/r with the fit exp(alpha (R/r - 1)),
-  sigma(R) against R/r with a straight line, and P(1) against R/r;
-- ``arches``: grains per arch and arch span against R/r, when the runs hold
-  per-arch records ``arch_size``/``arch_span`` (observables or engine state).
+- ``fig1_snapshot_N<N>_Lx<Lx>_R<R>``: discs to scale, hole marked,
+  never-disturbed grains shaded, surface profile h(x);
+- ``fig2_angles_N<N>_Lx<Lx>_R<R>``: P(phi), initial against steady state, at the
+  stored bin width and rebinned to 5 deg;
+- ``fig3_displacements_..._R<R>``: P(Delta s) on log-log axes for the family of
+  sizes, fitted slopes, and the slope against L^-1/2 with its extrapolation;
+  ``fig3_components_..._R<R>``: the same for |Delta x| and |Delta y| (one
+  pair per hole; N and Lx in the name when the family has one size);
+- ``fig4_outflow_N<N>_Lx<Lx>``: P(rho) on log-log axes for the R family, with
+  maximum-likelihood tail fits (``..._R<R>`` too when the family has one hole);
+- ``laws_outflow_N<N>_Lx<Lx>``: <rho> against R/r with the fit
+  exp(alpha (R/r - 1)), sigma(R) against R/r with a straight line, and P(1)
+  against R/r;
+- ``arches_stats_...``: grains per arch and arch span against R/r, when the runs
+  hold per-arch records ``arch_size``/``arch_span`` (observables or engine state).
 
 All numbers behind the figures go to ``summary.json`` in the figure folder.
+A reused folder never mixes figures of earlier data with the new summary: the
+figures are drawn into a hidden folder first, then :func:`plot_runs` deletes
+the files of the folder that it owns (names of this scheme and
+``summary.json``, see :func:`owned_files`; other files are left alone) and
+moves the new ones in. Progress (loading files, drawing figures) goes to stderr
+unless ``quiet``.
 """
 
 from __future__ import annotations
@@ -34,6 +46,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,6 +64,8 @@ __all__ = [
     "collect_runs",
     "group_runs",
     "FIGURES",
+    "FIGURE_FILES",
+    "owned_files",
     "plot_paths",
     "plot_runs",
     "fig_snapshot",
@@ -219,33 +234,85 @@ def group_runs(runs) -> list[RunGroup]:
     return out
 
 
-def collect_runs(paths, loader=None) -> list:
-    """Load every run file in ``paths`` (files, or folders searched for ``*.h5``)."""
-    if loader is None:
-        from granclog.store import load_run as loader
+def _run_files(paths) -> list[tuple[Path, bool]]:
+    """(file, found in a folder) for every path: a file, or a folder's ``*.h5``."""
     files: list[tuple[Path, bool]] = []
     for p in map(Path, paths):
         if p.is_dir():
             files.extend((f, True) for f in sorted(p.rglob("*.h5")))
         else:
             files.append((p, False))
+    return files
+
+
+def collect_runs(paths, loader=None, quiet: bool = True) -> list:
+    """Load every run file in ``paths`` (files, or folders searched for ``*.h5``);
+    with ``quiet=False``, report progress on stderr (granclog.progress)."""
+    from granclog.progress import Progress
+
+    if loader is None:
+        from granclog.store import load_run as loader
+    files = _run_files(paths)
     seen, runs = set(), []
-    for f, in_folder in files:
-        rp = f.resolve()
-        if rp in seen:
-            continue
-        seen.add(rp)
-        try:
-            runs.append(loader(f))
-        except Exception as exc:  # noqa: BLE001
-            if not in_folder:
-                raise
-            # a file of a folder that is being written or is damaged: say so, go on
-            warnings.warn(f"skipping {f}: {exc}", stacklevel=2)
+    with Progress("loading run files", len(files), unit="file", quiet=quiet) as bar:
+        for f, in_folder in files:
+            rp = f.resolve()
+            if rp in seen:
+                bar.update(1)
+                continue
+            seen.add(rp)
+            try:
+                runs.append(loader(f))
+            except Exception as exc:  # noqa: BLE001
+                if not in_folder:
+                    raise
+                # a file of a folder that is being written or is damaged: say so, go on
+                warnings.warn(f"skipping {f}: {exc}", stacklevel=2)
+            bar.update(1)
     return runs
 
 
 # ---------------------------------------------------------------- output
+
+#: The file stems of each figure of :data:`FIGURES` (``<figure>_<what>``); a file
+#: name adds the parameters of :func:`_params` and ``.png`` / ``.pdf``.
+FIGURE_FILES = {"fig1": ("fig1_snapshot",), "fig2": ("fig2_angles",),
+                "fig3": ("fig3_displacements", "fig3_components"), "fig4": ("fig4_outflow",),
+                "laws": ("laws_outflow",), "arches": ("arches_stats",)}
+
+_NUM = r"-?\d+(?:\.\d+)?(?:e[+-]\d+)?"          # a number as "{:g}" writes it
+_N, _LX, _R = r"_N\d+", rf"_Lx{_NUM}", rf"_R{_NUM}"
+#: The names :func:`plot_runs` writes, and so may delete in a reused folder.
+_OWNED = re.compile(
+    r"(?:"
+    rf"(?:fig1_snapshot|fig2_angles){_N}{_LX}{_R}"
+    rf"|fig3_(?:displacements|components)(?:{_N})?(?:{_LX})?{_R}"
+    rf"|(?:fig4_outflow|laws_outflow){_N}{_LX}(?:{_R})?"
+    rf"|arches_stats(?:{_N})?(?:{_LX})?(?:{_R})?"
+    r")\.(?:png|pdf)|summary\.json")
+
+
+def _params(groups) -> str:
+    """``_N<N>_Lx<Lx>_R<R>``, keeping those parameters that have one value over
+    ``groups`` (RunGroup objects), in this order; "" when all three vary."""
+    out = ""
+    for fmt in (lambda g: f"N{g.N}", lambda g: f"Lx{g.Lx:g}", lambda g: f"R{g.R:g}"):
+        vals = {fmt(g) for g in groups}
+        if len(vals) == 1:
+            out += "_" + vals.pop()
+    return out
+
+
+def owned_files(figdir) -> list[Path]:
+    """The files directly in ``figdir`` that :func:`plot_runs` writes: figures
+    named as in :data:`FIGURE_FILES` (both formats) and ``summary.json``. Nothing
+    else is ever deleted."""
+    figdir = Path(figdir)
+    if not figdir.is_dir():
+        return []
+    return sorted(p for p in figdir.iterdir()
+                  if _OWNED.fullmatch(p.name) and (p.is_file() or p.is_symlink()))
+
 
 def _new_fig(w, h):
     fig = Figure(figsize=(w, h), layout="constrained")
@@ -421,7 +488,7 @@ def fig_angles(group: RunGroup, figdir: Path, summary: dict | None = None) -> li
                  fontsize=8)
     if summary is not None:
         summary.setdefault("angles", {})[group.tag] = summ
-    return _save(fig, figdir, f"fig2_angles_{group.tag}")
+    return _save(fig, figdir, f"fig2_angles{_params([group])}")
 
 
 # ---------------------------------------------------------------- fig 3
@@ -473,9 +540,9 @@ def fig_displacements(groups, figdir: Path, summary: dict | None = None,
 
     Groups with displacement histograms are split into families of equal hole,
     grain radius and dynamics (differing in N and Lx); each family gets its own
-    figure pair (``fig3_displacements``, ``fig3_components``, with a suffix
-    when there are several families). The extrapolation needs two or more
-    distinct Lx.
+    figure pair (``fig3_displacements_<params>``, ``fig3_components_<params>``:
+    the parameters of N, Lx, R that are one value over the family). The
+    extrapolation needs two or more distinct Lx.
     """
     fams: dict = {}
     for g in groups:
@@ -488,7 +555,7 @@ def fig_displacements(groups, figdir: Path, summary: dict | None = None,
     allsumm = {}
     for key in sorted(fams, key=lambda k: tuple(map(str, k))):
         fam = sorted(fams[key], key=lambda t: (t[0].Lx, t[0].N))
-        suffix = "" if len(fams) == 1 else f"_R{key[0]:g}"
+        suffix = _params([g for g, _ in fam])
         w, summ = _fig_displacements_family(fam, figdir, suffix, disp_range, power)
         written += w
         allsumm.update(summ if len(fams) == 1 else {f"R{key[0]:g}": summ})
@@ -679,7 +746,7 @@ def fig_outflow(groups, figdir: Path, summary: dict | None = None, fits: dict | 
                      r"solid: power law above $\rho_{min}$, dotted: geometric (ML fits); "
                      "LR > 0 favours the power law", fontsize=8)
         ax.legend(fontsize=7, loc="lower left")
-        name = "fig4_outflow" if len(fams) == 1 else f"fig4_outflow_{g0.family_tag}"
+        name = f"fig4_outflow{_params(fam)}"
         written += _save(fig, figdir, name)
         if summary is not None:
             summary.setdefault("outflow", {}).update(summ)
@@ -780,7 +847,7 @@ def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | Non
         a3.set_xlabel(r"$R/r$")
         a3.set_ylabel(r"$P(1)$")
         a3.set_title("paper: P(1) decreases with R", fontsize=8)
-        name = "laws" if len(fams) == 1 else f"laws_{fam[0].family_tag}"
+        name = f"laws_outflow{_params(fam)}"
         written += _save(fig, figdir, name)
         if summary is not None:
             summary.setdefault("laws", {})[fam[0].family_tag] = entry
@@ -812,8 +879,7 @@ def _arch_arrays(run):
     return None
 
 
-def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
-    """Arch statistics: P(grains per arch) and mean grains / span against R/r."""
+def _arch_data(groups):
     data = []
     for g in groups:
         arrs = [_arch_arrays(r) for r in g.runs]
@@ -821,13 +887,16 @@ def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
         if sum(a[0].size for a in arrs) < 2:
             continue
         data.append((g, arrs))
-    if not data:
-        return []
     data.sort(key=lambda t: t[0].R)
+    return data
+
+
+def _arches_figure(data):
+    """The arch figure of ``_arch_data`` (non-empty) and its summary entries."""
     fig = _new_fig(12.0, 3.8)
     a1, a2, a3 = fig.subplots(1, 3)
     summ = {}
-    x, ms, mse, sp, spe, hole, methods = [], [], [], [], [], [], set()
+    x, ms, mse, sp, spe, hole, radii, methods = [], [], [], [], [], [], set(), set()
     for i, (g, arrs) in enumerate(data):
         size = np.concatenate([a[0] for a in arrs])
         span = np.concatenate([a[1] for a in arrs])
@@ -847,6 +916,7 @@ def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
         sp.append(span.mean())
         spe.append((slo, shi))
         hole.append(2 * g.R)
+        radii.add(g.r)
         summ[g.tag] = {"R_over_r": g.R / g.r, "arches": int(size.size), "mean_grains": float(size.mean()),
                        "mean_grains_ci": [lo, hi], "mean_span": float(span.mean()),
                        "mean_span_ci": [slo, shi]}
@@ -855,21 +925,46 @@ def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
     a1.set_ylabel("P(grains per arch)")
     a1.legend(fontsize=7)
     x = np.asarray(x)
-    ms, sp = np.asarray(ms), np.asarray(sp)
-    mse, spe = np.asarray(mse), np.asarray(spe)
+    ms, sp, hole = np.asarray(ms), np.asarray(sp), np.asarray(hole)
+    mse, spe = np.asarray(mse, dtype=float), np.asarray(spe, dtype=float)
     a2.errorbar(x, ms, yerr=[ms - mse[:, 0], mse[:, 1] - ms], fmt="o", color="k", ms=4, capsize=2)
     a2.set_xlabel(r"$R/r$")
     a2.set_ylabel("mean grains per arch")
     a2.set_title(f"95% CI ({' / '.join(sorted(methods))})", fontsize=8)
     a3.errorbar(x, sp, yerr=[sp - spe[:, 0], spe[:, 1] - sp], fmt="s", color="k", ms=4, capsize=2,
                 mfc="none", label="mean span")
-    a3.plot(x, hole, ":", color="0.5", label="hole width 2R")
+    # the hole width, across the whole panel (also for a single R), inside the y range
+    pad = 0.06 * (x.max() - x.min()) if x.max() > x.min() else 0.1 * max(x.max(), 0.1)
+    xlim = (x.min() - pad, x.max() + pad)
+    if len(radii) == 1:            # 2R = 2 r (R/r): a straight line across the panel
+        hx = np.asarray(xlim)
+        hole = 2 * radii.pop() * hx
+        a3.plot(hx, hole, ":", color="0.4", lw=1.4, label="hole width 2R")
+    else:                          # grains of several sizes: 2R at each point
+        a3.plot(x, hole, ":", marker="_", ms=10, color="0.4", lw=1.4, label="hole width 2R")
+    a2.set_xlim(*xlim)                # the two panels against R/r share their x range
+    a3.set_xlim(*xlim)
+    ys = np.concatenate([sp, spe.ravel(), hole])
+    ys = ys[np.isfinite(ys)]
+    y0, y1 = float(ys.min()), float(ys.max())
+    m = 0.08 * (y1 - y0) if y1 > y0 else 0.1 * max(abs(y1), 1.0)
+    a3.set_ylim(y0 - m, y1 + m)
     a3.set_xlabel(r"$R/r$")
     a3.set_ylabel("mean arch span")
-    a3.legend(fontsize=7, loc="upper left")
+    a3.legend(fontsize=7, loc="best")
+    return fig, summ
+
+
+def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
+    """Arch statistics: P(grains per arch) and mean grains / span against R/r,
+    with the hole width 2R for comparison."""
+    data = _arch_data(groups)
+    if not data:
+        return []
+    fig, summ = _arches_figure(data)
     if summary is not None:
         summary["arches"] = summ
-    return _save(fig, figdir, "arches")
+    return _save(fig, figdir, f"arches_stats{_params([g for g, _ in data])}")
 
 
 # ---------------------------------------------------------------- driver
@@ -894,53 +989,101 @@ def _jsonable(o):
 FIGURES = ("fig1", "fig2", "fig3", "fig4", "laws", "arches")
 
 
-def plot_runs(runs, figdir: Path, only=None) -> list[Path]:
-    """Draw every figure the runs allow into ``figdir`` (or only those named in
-    ``only``, a subset of :data:`FIGURES`); return the files written."""
-    figdir = Path(figdir)
+def _check_only(only):
     want = set(FIGURES if not only else only)
     unknown = want - set(FIGURES)
     if unknown:
         raise ValueError(f"unknown figure(s) {sorted(unknown)}; choose from {', '.join(FIGURES)}")
+    return want
+
+
+def plot_runs(runs, figdir: Path, only=None, quiet: bool = True) -> list[Path]:
+    """Draw every figure the runs allow into ``figdir`` (or only those named in
+    ``only``, a subset of :data:`FIGURES`); return the files written.
+
+    The figures are drawn into a hidden folder inside ``figdir`` first. When
+    something was drawn, the files of ``figdir`` that this function owns
+    (:func:`owned_files`: the figures it names and ``summary.json``) are deleted
+    and the new ones moved in, so that no figure of earlier data is left beside
+    the new summary; nothing else in ``figdir`` is touched. When nothing could
+    be drawn (or drawing fails), ``figdir`` is left as it was. With
+    ``quiet=False``, progress goes to stderr (granclog.progress).
+    """
+    import shutil
+    import tempfile
+
+    from granclog.progress import Progress
+
+    figdir = Path(figdir)
+    want = _check_only(only)
     groups = group_runs(runs)
-    written: list[Path] = []
     summary: dict = {"groups": {g.tag: {"runs": [str(getattr(r, "path", "")) for r in g.runs],
                                         "avalanches": g.n_avalanches, "truncated": g.n_truncated}
                                 for g in groups}}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        for g in groups:
-            if "fig1" in want:
-                written += fig_snapshot(g.first, figdir, name=f"fig1_snapshot_{g.tag}")
-            if "fig2" in want:
-                written += fig_angles(g, figdir, summary)
-        if "fig3" in want:
-            written += fig_displacements(groups, figdir, summary)
-        fits: dict = {}
-        if "fig4" in want:
-            written += fig_outflow(groups, figdir, summary, fits)
-        if "laws" in want:
-            written += fig_laws(groups, figdir, summary, fits)
-        if "arches" in want:
-            written += fig_arches(groups, figdir, summary)
-    if written:
+    existed = figdir.exists()
+    stage = None
+    fits: dict = {}
+    steps = []                       # in drawing order: fig4 fills the fits that laws uses
+    for g in groups:
+        if "fig1" in want:
+            steps.append(lambda g=g: fig_snapshot(g.first, stage, name=f"fig1_snapshot{_params([g])}"))
+        if "fig2" in want:
+            steps.append(lambda g=g: fig_angles(g, stage, summary))
+    if "fig3" in want:
+        steps.append(lambda: fig_displacements(groups, stage, summary))
+    if "fig4" in want:
+        steps.append(lambda: fig_outflow(groups, stage, summary, fits))
+    if "laws" in want:
+        steps.append(lambda: fig_laws(groups, stage, summary, fits))
+    if "arches" in want:
+        steps.append(lambda: fig_arches(groups, stage, summary))
+    try:
         figdir.mkdir(parents=True, exist_ok=True)
-        sp = figdir / "summary.json"
-        sp.write_text(json.dumps(_jsonable(summary), indent=1))
-        written.append(sp)
-    return written
+        stage = Path(tempfile.mkdtemp(prefix=".granclog-plot-", dir=figdir))
+        drawn: list[Path] = []
+        with warnings.catch_warnings(), Progress("drawing figures", len(steps), unit="step",
+                                                 quiet=quiet) as bar:
+            warnings.simplefilter("ignore", RuntimeWarning)
+            for step in steps:
+                drawn += step()
+                bar.update(1)
+        if not drawn:
+            return []
+        (stage / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+        drawn.append(stage / "summary.json")
+        for p in owned_files(figdir):
+            p.unlink()
+        written: list[Path] = []
+        for p in dict.fromkeys(drawn):       # in drawing order, each file once
+            written.append(p.replace(figdir / p.name))
+        return written
+    finally:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+        if not existed and figdir.is_dir() and next(figdir.iterdir(), None) is None:
+            figdir.rmdir()
 
 
-def plot_paths(paths, figdir: Path, loader=None, only=None) -> list[Path]:
+def plot_paths(paths, figdir: Path, loader=None, only=None, quiet: bool = True) -> list[Path]:
     """Draw every figure the data in ``paths`` allow (``only``: just these of
     :data:`FIGURES`); return the files written.
 
     Each path is a run file or a folder searched recursively for ``*.h5`` run
-    files (e.g. a sweep folder ``DIR/R=1.25/seed=3.h5``). Runs that differ only
-    in the seed are combined. ``loader`` (default :func:`granclog.store.load_run`)
-    reads one file.
+    files (e.g. a sweep folder ``DIR/R=1.25/seed=3.h5``); a folder without any
+    is a :class:`granclog.errors.FileFormatError`. Runs that differ only in the
+    seed are combined. ``loader`` (default :func:`granclog.store.load_run`)
+    reads one file. The figures it owns in ``figdir`` are replaced (see
+    :func:`plot_runs`), after the data have been read and checked. With
+    ``quiet=False``, progress (loading files, drawing figures) goes to stderr:
+    tqdm bars on a terminal, a log line every ~10 s otherwise.
     """
-    runs = collect_runs(paths, loader)
+    _check_only(only)
+    for p in map(Path, paths):
+        if p.is_dir() and next(p.rglob("*.h5"), None) is None:
+            from granclog.errors import FileFormatError
+
+            raise FileFormatError(f"{p}: a folder without run files (*.h5)")
+    runs = collect_runs(paths, loader, quiet=quiet)
     if not runs:
         return []
     versions: dict[int, int] = {}
@@ -954,15 +1097,67 @@ def plot_paths(paths, figdir: Path, loader=None, only=None) -> list[Path]:
         raise ModelVersionError(
             f"{', '.join(map(str, paths))}: runs of model versions {describe_versions(versions)} "
             "are not comparable; plot each version's files separately")
-    return plot_runs(runs, Path(figdir), only)
+    return plot_runs(runs, Path(figdir), only, quiet=quiet)
 
 
 # ---------------------------------------------------------------- speed/accuracy
 
+def _readable_log_xticks(ax, max_ticks: int = 5):
+    """A few labelled ticks on a log x axis, as plain numbers (45, 100, 2000),
+    never the crowded 4.4x10^1 4.6x10^1 ... that matplotlib puts on the minor
+    ticks when the data span less than a decade or two. Below a decade: the
+    most (up to ``max_ticks``, none closer than 1/7 of the axis) of 1-2-5 steps
+    or round values evenly spaced in x; then 1-2-5 steps while they are at most
+    seven (about two decades); beyond, whole decades, thinned to
+    ``max_ticks`` + 1. Minor ticks (unlabelled) only on axes beyond a decade."""
+    from matplotlib.ticker import (FixedLocator, FuncFormatter, LogLocator, MaxNLocator,
+                                   NullFormatter, NullLocator)
+
+    lo, hi = ax.get_xlim()
+    if not (lo > 0 and hi > lo):
+        return
+    ax.set_xlim(lo, hi)                         # freeze: the ticks are for these limits
+    ratio = hi / lo
+    k = np.arange(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
+    one_two_five = (10.0 ** k[:, None] * np.array([1.0, 2.0, 5.0])).ravel()
+    one_two_five = one_two_five[(one_two_five >= lo) & (one_two_five <= hi)]
+    if ratio < 10:
+        # the most ticks, up to max_ticks, no two closer than 1/7 of the axis, of:
+        # 1-2-5 steps, or round values evenly spaced in x (which crowd to the right
+        # on a log axis)
+        span = math.log10(ratio)
+
+        def fits(t):
+            return len(t) <= max_ticks and (len(t) < 2 or np.diff(np.log10(t)).min() >= span / 7)
+
+        cands = [one_two_five]
+        for nb in range(max_ticks + 1, 0, -1):
+            t = MaxNLocator(nbins=nb, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
+            cands.append(t[(t >= lo) & (t <= hi)])
+        ax.xaxis.set_major_locator(FixedLocator(max((t for t in cands if fits(t)), key=len,
+                                                    default=np.zeros(0))))
+        ax.xaxis.set_minor_locator(NullLocator())
+    else:
+        if len(one_two_five) <= 7:          # 1-2-5 steps, short labels (two decades or so)
+            ax.xaxis.set_major_locator(FixedLocator(one_two_five))
+        else:
+            ax.xaxis.set_major_locator(LogLocator(base=10, numticks=max_ticks + 1))
+        ax.xaxis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10) * 1.0, numticks=12))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.4g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
 def fig_tradeoff(rows: list[dict], path: Path, panels) -> Path:
     """Cost (CPU s per avalanche) against the error of each observable, relative to
     its delta -> 0 limit, for a `granclog tradeoff` study (rows of tradeoff.summarise).
-    ``panels`` lists (column stem, label) pairs."""
+    ``panels`` lists (column stem, label) pairs. Written as PNG to ``path``."""
+    fig = _tradeoff_figure(rows, panels)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _tradeoff_figure(rows: list[dict], panels) -> Figure:
     fig = Figure(figsize=(13, 7.5))
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, 3)
@@ -1004,6 +1199,7 @@ def fig_tradeoff(rows: list[dict], path: Path, panels) -> Path:
         if any(not isinstance(c, type(None)) and c.get_label().startswith("eps=")
                for c in ax.containers):
             ax.set_xscale("log")
+            _readable_log_xticks(ax)
         else:
             ax.text(0.5, 0.5, "no reference (needs 2 deltas)", ha="center",
                     transform=ax.transAxes, fontsize=8)
@@ -1013,6 +1209,4 @@ def fig_tradeoff(rows: list[dict], path: Path, panels) -> Path:
             ax.legend(fontsize=7)
     fig.suptitle("granclog: cost against error (labels: delta; bars: 95% CI)")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    return path
+    return fig

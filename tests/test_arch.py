@@ -120,3 +120,158 @@ def test_arches_of_real_piles_bridge_the_hole(Lx):
         size, span = arch_stats(pos, Lx, r, R, p.epsilon)
         assert size == len(chain) and span >= 2 * R - 2 * r - 1e-9
     assert found >= 5, found        # (a drained crater beside the hole holds no arch)
+
+
+# ---------------------------------------------------------------- brute-force twin
+
+def _find_arch_dense(pos, Lx, r, R, eps, edge="corner"):
+    """The arch search as it was before the k-d tree / csgraph version: a dense
+    adjacency matrix and a Python breadth-first search, with a bisection over the
+    grain heights. Kept verbatim as the reference for find_arch."""
+    from collections import deque
+
+    from granclog.arch import WINDOW_DIAMETERS, _min_image
+
+    xc = 0.5 * Lx
+    d = 2.0 * r
+    rel = _min_image(pos[:, 0] - xc, Lx)
+    win = np.flatnonzero((np.abs(rel) <= R + WINDOW_DIAMETERS * d) & (pos[:, 1] <= WINDOW_DIAMETERS * d))
+    if win.size == 0:
+        return None
+    x = rel[win]
+    y = pos[win, 1]
+    on_floor = (y - r <= eps) & ((edge != "corner") | (np.abs(x) >= R))
+    if edge == "corner" and R > 0:
+        touch_l = np.hypot(x + R, y) <= r + eps
+        touch_r = np.hypot(x - R, y) <= r + eps
+    else:
+        touch_l = touch_r = np.zeros(win.size, bool)
+    left = (on_floor & (x <= 0)) | touch_l
+    right = (on_floor & (x > 0)) | touch_r
+    if not left.any() or not right.any():
+        return None
+    dx = x[:, None] - x[None, :]        # no minimum image: the bin is cut at the seam
+    dy = y[:, None] - y[None, :]
+    adj = dx * dx + dy * dy <= (d + eps) ** 2
+    np.fill_diagonal(adj, False)
+    nbrs = [np.flatnonzero(row) for row in adj]
+
+    def bfs(limit):
+        """Fewest-grain chain from a left base to a right base using grains with y <= limit."""
+        ok = y <= limit
+        prev = np.full(win.size, -2)
+        q = deque()
+        for s in np.flatnonzero(left & ok):
+            prev[s] = -1
+            q.append(s)
+        while q:
+            u = q.popleft()
+            if right[u]:
+                path = [u]
+                while prev[path[-1]] >= 0:
+                    path.append(prev[path[-1]])
+                return path[::-1]
+            for v in nbrs[u]:
+                if ok[v] and prev[v] == -2:
+                    prev[v] = u
+                    q.append(v)
+        return None
+
+    heights = np.unique(y)
+    if bfs(heights[-1]) is None:
+        return None
+    lo, hi = 0, len(heights) - 1          # smallest height limit that still connects
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if bfs(heights[mid]) is None:
+            lo = mid + 1
+        else:
+            hi = mid
+    path = bfs(heights[lo])
+    return win[np.array(path)]
+
+
+def _same_arch(pos, Lx, R, eps, edge="corner"):
+    new = find_arch(pos, Lx, r, R, eps, edge)
+    old = _find_arch_dense(pos, Lx, r, R, eps, edge)
+    assert (new is None) == (old is None), (new, old)
+    if new is not None:
+        assert new.tolist() == old.tolist()
+    return new is not None
+
+
+@pytest.mark.parametrize("Lx", [20.0, 50.0])
+@pytest.mark.parametrize("R,edge", [(0.6, "corner"), (1.0, "corner"), (1.5, "corner"),
+                                    (2.2, "corner"), (1.5, "line")])
+def test_find_arch_matches_the_dense_search_on_real_piles(Lx, R, edge):
+    """The k-d tree / csgraph search finds the very chain (same grains, same order)
+    as the dense adjacency + Python BFS it replaced, after every avalanche of real
+    piles: three seeds, holes from R < r (one-grain arches) to R = 2.2, both edges."""
+    N = int(20 * Lx / d)            # a pile higher than the search window
+    found = compared = 0
+    for seed in (1, 2, 3):
+        p = EngineParams(Lx=Lx, Ly=80.0, N=N, R=R, edge=edge)
+        e = Engine(p, seed, MeasureSpec())
+        e.deposit(N)
+        e.open_hole()
+        for _ in range(12):
+            found += _same_arch(e.positions, Lx, R, p.epsilon, edge)
+            compared += 1
+            e.avalanche()
+    assert found >= compared // 3, (found, compared)
+
+
+def test_find_arch_matches_the_dense_search_on_exact_lattices():
+    """Perfect triangular lattices (every row at one exact height, every contact at
+    exactly 2r): many lowest chains of the same length, so the tie-breaking must be
+    the dense search's (breadth-first, neighbours in index order), for any numbering
+    of the grains, for holes of every size."""
+    rng = np.random.default_rng(0)
+    found = 0
+    for Lx in (20.0, 50.0):
+        for R in (0.5, 0.9, 1.3, 1.8, 2.5, 3.4):
+            for shift in (0.0, 0.37, r):
+                pts = []
+                for row in range(12):
+                    x0 = shift + (row % 2) * r
+                    for k in range(int(Lx // d)):
+                        pts.append(((x0 + r + k * d) % Lx, r + row * d * math.sqrt(3) / 2))
+                pts = np.array(pts)
+                # open the hole: drop the floor grains over it, and a few above
+                over = (np.abs(pts[:, 0] - Lx / 2) < R) & (pts[:, 1] < r + 1e-9)
+                pts = pts[~over]
+                for _ in range(3):
+                    perm = rng.permutation(len(pts))
+                    found += _same_arch(pts[perm], Lx, R, 1e-6)
+                    drop = rng.random(len(pts)) < 0.15
+                    found += _same_arch(pts[perm][~drop[perm]], Lx, R, 1e-6)
+    assert found >= 100, found
+
+
+def test_find_arch_matches_the_dense_search_at_the_contact_threshold():
+    """Two floor grains either side of a small hole, their distance stepped one
+    floating-point ulp at a time through 2r + eps: the k-d tree contacts are the
+    dense test's |dx|^2 + |dy|^2 <= (2r + eps)^2, bit for bit."""
+    eps = 1e-6
+    R = 0.6
+    ax = XC - 0.7
+    bx = ax + d + eps
+    for _ in range(40):
+        bx = np.nextafter(bx, -np.inf)
+    seen = set()
+    for _ in range(80):
+        bx = np.nextafter(bx, np.inf)
+        pos = np.array([(ax, r), (bx, r), (3.0, r)])
+        seen.add(_same_arch(pos, LX, R, eps))
+    assert seen == {True, False}
+
+
+def test_arch_module_imports_scipy_lazily():
+    """scipy is imported by find_arch, not by importing granclog.arch."""
+    import subprocess
+    import sys
+
+    code = ("import sys, granclog.arch; "
+            "print(any(m == 'scipy' or m.startswith('scipy.') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -136,7 +137,8 @@ def test_fig_displacements_family_and_extrapolation(tmp_path):
     summary = {}
     out = gp.fig_displacements(gp.group_runs(runs), tmp_path, summary)
     names = {p.name for p in out}
-    assert {"fig3_displacements.png", "fig3_displacements.pdf", "fig3_components.png"} <= names
+    assert {"fig3_displacements_R0.7.png", "fig3_displacements_R0.7.pdf",
+            "fig3_components_R0.7.png"} <= names
     assert _nonempty(out)
     d = summary["displacements"]
     for (N, L) in ((300, 20), (625, 40), (2500, 80), (10000, 160)):
@@ -159,13 +161,13 @@ def test_fig_outflow_and_laws(tmp_path):
     assert len(groups) == 5 and all(len(g.runs) == 2 for g in groups)
     summary, fits = {}, {}
     out = gp.fig_outflow(groups, tmp_path, summary, fits)
-    assert {p.name for p in out} == {"fig4_outflow.png", "fig4_outflow.pdf"}
+    assert {p.name for p in out} == {"fig4_outflow_N1000_Lx50.png", "fig4_outflow_N1000_Lx50.pdf"}
     o = summary["outflow"]
     assert o["N1000_Lx50_R2"]["avalanches"] == 4000
     # synthetic geometric tails: the test must not favour the power law
     assert all(v["tail"]["verdict"] != "power law favoured" for v in o.values() if "tail" in v)
     out2 = gp.fig_laws(groups, tmp_path, summary, fits)
-    assert {p.name for p in out2} == {"laws.png", "laws.pdf"}
+    assert {p.name for p in out2} == {"laws_outflow_N1000_Lx50.png", "laws_outflow_N1000_Lx50.pdf"}
     law = summary["laws"]["N1000_Lx50"]
     q = np.minimum(0.95, 0.25 * np.array([0.75, 1.0, 1.25, 1.5, 2.0]))
     true_mean = 1 / (1 - q)
@@ -198,9 +200,10 @@ def test_plot_paths_on_sweep_folder(tmp_path):
     figdir = tmp_path / "figs"
     out = gp.plot_paths([sweep], figdir, loader=loader)
     names = {p.name for p in out}
-    for stem in ("fig4_outflow", "laws", "fig1_snapshot_N500_Lx25_R1.25", "fig2_angles_N500_Lx25_R2"):
+    for stem in ("fig4_outflow_N500_Lx25", "laws_outflow_N500_Lx25", "fig1_snapshot_N500_Lx25_R1.25",
+                 "fig2_angles_N500_Lx25_R2"):
         assert f"{stem}.png" in names and f"{stem}.pdf" in names
-    assert "fig3_displacements.png" not in names     # no displacement data
+    assert not any(n.startswith("fig3_") for n in names)     # no displacement data
     summ = json.loads((figdir / "summary.json").read_text())
     assert summ["groups"]["N500_Lx25_R1.25"]["avalanches"] == 1600     # seeds combined
     assert all(p.exists() for p in out)
@@ -254,7 +257,8 @@ def test_plot_paths_on_real_sweep_folder(tmp_path):
     out = gp.plot_paths([sweep], figdir)
     names = {p.name for p in out}
     for stem in ("fig1_snapshot_N150_Lx20_R0.75", "fig2_angles_N150_Lx20_R1.25",
-                 "fig3_displacements_R0.75", "fig3_displacements_R1.25", "fig4_outflow"):
+                 "fig3_displacements_N150_Lx20_R0.75", "fig3_displacements_N150_Lx20_R1.25",
+                 "fig4_outflow_N150_Lx20"):
         assert f"{stem}.png" in names and f"{stem}.pdf" in names, stem
     assert _nonempty([p for p in out if p.suffix in (".png", ".pdf")])
     summ = json.loads((figdir / "summary.json").read_text())
@@ -275,6 +279,7 @@ def test_fig_arches(tmp_path):
     summary = {}
     out = gp.fig_arches(gp.group_runs(runs), tmp_path, summary)
     assert _nonempty(out)
+    assert {p.name for p in out} == {"arches_stats_N200_Lx20.png", "arches_stats_N200_Lx20.pdf"}
     m = [summary["arches"][f"N200_Lx20_R{R:g}"]["mean_grains"] for R in (0.75, 1.25, 2.0)]
     assert m[0] < m[1] < m[2]
     assert gp.fig_arches(gp.group_runs([fake_run()]), tmp_path) == []
@@ -287,3 +292,56 @@ def test_truncated_avalanches_left_out_of_rho():
     run.observables["rho"][:10] = 10 ** 6
     g = gp.group_runs([run])[0]
     assert len(g.rho()) == 90 and g.rho().max() < 10 ** 6 and g.n_truncated == 10
+
+
+# ---------------------------------------------------------------- naming scheme
+
+_SCHEME = re.compile(r"(fig1|fig2|fig3|fig4|laws|arches)_([a-z]+)((?:_N\d+)?(?:_Lx[0-9.e+-]+)?(?:_R[0-9.e+-]+)?)"
+                     r"\.(png|pdf)")
+
+
+def _families_sweep(tmp_path):
+    """Two families (N = 500, Lx = 25 and N = 800, Lx = 40), two R each, arches,
+    angles in the first, displacements in one run: every kind of figure."""
+    sweep = tmp_path / "sweep"
+    fakes = {}
+    for N, Lx in ((500, 25.0), (800, 40.0)):
+        for R in (1.25, 2.0):
+            for s in (1,):
+                p = sweep / f"N={N}" / f"R={R:g}" / f"seed={s}.h5"
+                p.parent.mkdir(parents=True, exist_ok=True)
+                p.write_bytes(b"")
+                run = fake_run(N=N, Lx=Lx, R=R, seed=s, n_aval=600, path=str(p),
+                               displacements=(N, R) == (500, 2.0), angles=N == 500)
+                rng = np.random.default_rng(s)
+                run.observables["arch_size"] = 2 + rng.poisson(2 * R, 600)
+                run.observables["arch_span"] = 2 * R + rng.random(600)
+                fakes[p.resolve()] = run
+    return sweep, (lambda path: fakes[Path(path).resolve()])
+
+
+def test_every_figure_follows_one_naming_scheme(tmp_path):
+    """<figure>_<what>[_N<N>][_Lx<Lx>][_R<R>].png|pdf: the figure is the --only name,
+    then the parameters with one value over what the figure shows, always in that
+    order, and the same file name whether or not other data share the folder."""
+    sweep, loader = _families_sweep(tmp_path)
+    out = gp.plot_paths([sweep], tmp_path / "figs", loader=loader)
+    figs = [p for p in out if p.name != "summary.json"]
+    assert figs and all(_SCHEME.fullmatch(p.name) for p in figs), [p.name for p in figs]
+    kinds = {_SCHEME.fullmatch(p.name).group(1) for p in figs}
+    assert kinds == set(gp.FIGURES)
+    for p in figs:
+        m = _SCHEME.fullmatch(p.name)
+        assert m.group(1) + "_" + m.group(2) in gp.FIGURE_FILES[m.group(1)]
+    names = {p.stem for p in figs}
+    assert {"fig1_snapshot_N500_Lx25_R1.25", "fig1_snapshot_N800_Lx40_R2", "fig2_angles_N500_Lx25_R2",
+            "fig3_displacements_N500_Lx25_R2", "fig3_components_N500_Lx25_R2",
+            "fig4_outflow_N500_Lx25", "fig4_outflow_N800_Lx40",
+            "laws_outflow_N500_Lx25", "laws_outflow_N800_Lx40", "arches_stats"} <= names
+    # the same figure of one family alone: the same name
+    alone = gp.plot_paths([sweep / "N=500"], tmp_path / "alone", loader=loader, only=["fig4", "laws"])
+    assert {p.name for p in alone} == {"fig4_outflow_N500_Lx25.png", "fig4_outflow_N500_Lx25.pdf",
+                                       "laws_outflow_N500_Lx25.png", "laws_outflow_N500_Lx25.pdf",
+                                       "summary.json"}
+    # and every file written is one that a later plot into the folder replaces
+    assert gp.owned_files(tmp_path / "figs") == sorted(out)
