@@ -34,7 +34,9 @@ import warnings
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy import optimize, stats
+
+# scipy is imported inside the functions that use it: importing scipy.stats takes
+# seconds, and `granclog info` or `--help` should not pay for it
 
 __all__ = [
     "log_binned_density",
@@ -232,6 +234,8 @@ def fit_linear(x, y, err=None) -> LineFit:
             k = (y[1] - y[0]) / (x[1] - x[0])
             b = y[0] - k * x[0]
             return LineFit(k, float("nan"), b, float("nan"), ((np.nan, np.nan), (np.nan, np.nan)), 2)
+        from scipy import stats
+
         r = stats.linregress(x, y)
         sxx = np.sum((x - x.mean()) ** 2)
         cov_kb = -x.mean() * r.stderr ** 2 if sxx > 0 else np.nan
@@ -527,6 +531,8 @@ def bootstrap_ci(samples, statistic=np.mean, n_boot: int = 1000, ci: float = 0.9
     if block is None:
         if method is None:
             method = "BCa" if x.size <= 5000 else "percentile"
+        from scipy import stats
+
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             # batch: keep the (resamples x n) work array near 16 MB for long series
@@ -654,6 +660,8 @@ def fit_mean_law(R_over_r, mean_rho, err, law: str = "paper") -> MeanLawFit:
                 best = (st.chi2, xc, st)
         _, xc, st = best
         p0 = (math.exp(st.intercept), xc, -st.slope)
+    from scipy import optimize
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optimize.OptimizeWarning)
         kw = {}
@@ -865,6 +873,8 @@ def _means_interval(sizes, means, m, ci):
     mu = np.asarray(means, dtype=float)
     k = mu.size
     se = math.sqrt(k / (k - 1) * float(np.sum(w * w * (mu - m) ** 2)))
+    from scipy import stats
+
     t = stats.t.ppf(0.5 + ci / 2, k - 1)
     return m - t * se, m + t * se
 
@@ -888,6 +898,8 @@ def runs_mean_ci(runs, ci: float = 0.95, n_batches: int = 20):
     if not per or sum(r.size for r in per) < 2:
         raise ValueError("need at least two samples")
     m = float(np.concatenate(per).mean())
+    from scipy import stats
+
     z = stats.norm.ppf(0.5 + ci / 2)
     # two or more samples make two or more batches
     batches = [b for r in per for b in _batches(r, n_batches)]

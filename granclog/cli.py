@@ -2,8 +2,10 @@
 
 Exit status: 0 success; 2 bad config, bad arguments or a bad/foreign run file
 (one line ``Error: <key>: <problem>``, no traceback, nothing written);
-128 + signal (130 SIGINT, 143 SIGTERM) when interrupted after a checkpoint;
-1 for anything else.  ``--debug`` (anywhere on the command line) shows tracebacks.
+128 + signal (130 SIGINT, 143 SIGTERM; 129 SIGHUP for a sweep) when interrupted
+after a checkpoint; 1 for anything else (a sweep with runs that did not finish,
+another process writing the file).  ``--debug`` (anywhere on the command line)
+shows tracebacks.  Warnings (a hole no grain can pass) are one line on stderr.
 
 Heavy modules (numba, h5py, matplotlib, dask) are imported inside the commands,
 so ``granclog --help`` answers at once.
@@ -45,6 +47,13 @@ def _set_flag(name):
     return cb
 
 
+def _nonempty(ctx, param, value):
+    """Refuse an empty option value (``-o ""`` would silently fall back to a default name)."""
+    if value is not None and not str(value).strip():
+        raise click.BadParameter("must not be empty", ctx=ctx, param=param)
+    return value
+
+
 _set_option = click.option(
     "--set", "overrides", multiple=True, metavar="KEY=VALUE",
     help="Override a config key, e.g. --set hole.R=1.25 (repeatable; values are TOML).",
@@ -63,14 +72,29 @@ def _echo(msg: str) -> None:
         click.echo(msg, err=True)
 
 
+def _warn(msg: str) -> None:
+    """A warning: one line on stderr (also with --quiet, which silences progress only)."""
+    click.echo(f"warning: {msg}", err=True)
+
+
 def _print_summary(s: dict) -> None:
-    _echo(s.get("message") or f"{s['path']}: {s['status']}")
+    msg = s.get("message") or f"{s['path']}: {s['status']}"
+    if s.get("status") == "done" and not s.get("measured"):
+        # nothing to average: no "<rho> = 0.0000"
+        msg = f"{s['path']}: finished; no avalanches measured (protocol.avalanches = {s.get('avalanches', 0)})"
+    _echo(msg)
 
 
-def _load(config, overrides):
+def _load(config, overrides, *, warn: bool = True):
+    """load_config, and the warning (once, for a whole sweep) when no grain can pass the hole."""
     from granclog.config import load_config
 
-    return load_config(config, list(overrides))
+    cfg = load_config(config, list(overrides))
+    if warn:
+        w = cfg.hole_warning()
+        if w:
+            _warn(w)
+    return cfg
 
 
 def _module(name: str):
@@ -88,14 +112,17 @@ def _module(name: str):
 
 
 def _run(cfg, out: Path, until: str) -> dict:
-    from granclog.experiment import run_experiment
+    from granclog.experiment import is_complete, run_experiment
 
+    if not _State.quiet and not (until == "done" and out.exists() and is_complete(out, cfg)):
+        _module("progress").compile_notice()  # a first run: say why it is slow to start
     return run_experiment(cfg, out, quiet=_State.quiet, until=until)
 
 
 @cli.command()
-@click.argument("config", type=click.Path(dir_okay=False), required=False)
-@click.option("-o", "--out", type=click.Path(dir_okay=False), help="Run file (default: CONFIG's name with .h5).")
+@click.argument("config", type=click.Path(), required=False)
+@click.option("-o", "--out", type=click.Path(dir_okay=False), callback=_nonempty,
+              help="Run file (default: CONFIG's name with .h5).")
 @_set_option
 @click.option("--plot/--no-plot", "do_plot", default=None,
               help="Draw figures next to OUT when done (default: only for the built-in scene).")
@@ -103,6 +130,7 @@ def _run(cfg, out: Path, until: str) -> dict:
 def run(config, out, overrides, do_plot):
     """Deposit, burn in and measure; resume OUT if it exists.
 
+    CONFIG is a TOML file or the name of a shipped config (`granclog configs`).
     Without CONFIG, run the built-in default scene (the paper's Fig. 1) into
     granclog_default.h5 and draw its figures into granclog_default_figs/.
     """
@@ -118,12 +146,13 @@ def run(config, out, overrides, do_plot):
     if do_plot if do_plot is not None else config is None:
         figdir = out.with_name(out.stem + "_figs")
         figs = _module("plot").plot_paths([out], figdir)
-        _echo(f"{len(figs)} figures in {figdir}/")
+        _echo(f"{_figure_count(figs)} in {figdir}/")
 
 
 @cli.command()
-@click.argument("config", type=click.Path(dir_okay=False), required=False)
-@click.option("-o", "--out", type=click.Path(dir_okay=False), required=True, help="Run file to create.")
+@click.argument("config", type=click.Path(), required=False)
+@click.option("-o", "--out", type=click.Path(dir_okay=False), required=True, callback=_nonempty,
+              help="Run file to create.")
 @_set_option
 @_common
 def init(config, out, overrides):
@@ -146,11 +175,94 @@ def burnin(path):
     _print_summary(_run(cfg, Path(path), "burnin"))
 
 
+def _finite(x):
+    """A float for JSON: None for NaN/inf (JSON has neither)."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _jsonable(v):
+    import numpy as np
+
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, float):
+        return _finite(v)
+    if isinstance(v, bytes):
+        return v.decode(errors="replace")
+    return v
+
+
+def _batches_correlated(rho) -> bool:
+    """OutflowStats.batches_correlated without the interval (and so without scipy)."""
+    r1, limit = _module("analysis").batch_correlation([rho])
+    return bool(r1 > limit)
+
+
+def info_record(d) -> dict:
+    """The JSON object ``granclog info --json`` prints for one run file.
+
+    Parameters
+    ----------
+    d : granclog.store.RunData
+        A run file read with ``load_run(path, arrays=False)``.
+
+    Returns
+    -------
+    dict
+        ``path``, ``schema_version``, ``model_version``, ``model_current``
+        (whether this granclog can resume it), ``stage``, ``counters``,
+        ``config`` (the resolved config as a nested dict), ``avalanches`` (the
+        target), ``n_measured``, ``rho`` (None without measured avalanches;
+        else ``mean``, ``max``, ``p1`` = P(rho = 1), ``truncated``, and from
+        two avalanches on the 95% interval ``ci_lo``, ``ci_hi`` (``ci``,
+        ``ci_method``) and the batch-means test ``batch_r1``,
+        ``batch_r1_limit``, ``batches_correlated``), ``burnin_records``,
+        ``snapshots`` (count), ``snapshot_steps``, ``wall_time_s``.  NaN is
+        written as null.
+    """
+    rho = None
+    if d.n_measured:
+        r = d.observables["rho"]
+        rho = {"mean": float(r.mean())}
+        if d.n_measured >= 2:
+            st = _module("analysis").outflow_stats(r)
+            rho.update(ci_lo=st.mean_lo, ci_hi=st.mean_hi, ci=0.95, ci_method=st.method,
+                       batch_r1=st.batch_r1, batch_r1_limit=st.batch_r1_limit,
+                       batches_correlated=st.batches_correlated)
+        rho.update(max=int(r.max()), p1=float((r == 1).mean()),
+                   truncated=int(d.observables["truncated"].sum()))
+    return _jsonable({
+        "path": str(d.path), "schema_version": d.schema_version, "model_version": d.model_version,
+        "model_current": d.model_version == MODEL_VERSION, "stage": d.stage,
+        "counters": dict(d.counters), "config": d.config,
+        "avalanches": d.config["protocol"]["avalanches"], "n_measured": d.n_measured, "rho": rho,
+        "burnin_records": len(d.burnin_steps), "snapshots": len(d.snapshot_steps),
+        "snapshot_steps": [int(x) for x in d.snapshot_steps],
+        "wall_time_s": float(d.counters.get("elapsed_s", 0.0)),
+    })
+
+
+def _of(done, target) -> str:
+    """'k/target', or 'k' when there is no target (a target of 0 is "no requirement")."""
+    return f"{done}/{target}" if target else f"{done}"
+
+
 @cli.command()
 @click.argument("path", type=click.Path())
+@click.option("--json", "as_json", is_flag=True,
+              help="One JSON object (a folder: one JSON object per run file and line).")
 @_common
-def info(path):
+def info(path, as_json):
     """Print what the run file PATH holds and how far it got (a folder: one line per run file)."""
+    import json
+
     from granclog.store import describe_versions, load_run
 
     if Path(path).is_dir():
@@ -164,23 +276,34 @@ def info(path):
             try:
                 d = load_run(f, arrays=False)
             except Exception as exc:  # noqa: BLE001 - report and go on
-                click.echo(f"{f}: unreadable: {exc}")
+                if as_json:
+                    click.echo(json.dumps({"path": str(f), "error": str(exc)}))
+                else:
+                    click.echo(f"{f}: unreadable: {exc}")
                 continue
             versions[d.model_version] = versions.get(d.model_version, 0) + 1
+            if as_json:
+                click.echo(json.dumps(info_record(d)))
+                continue
             A = d.config["protocol"]["avalanches"]
             rho = f"{d.observables['rho'].mean():.4f}" if d.n_measured else "-"
             flag = ""
-            if d.n_measured >= 2 and _module("analysis").outflow_stats(d.observables["rho"]).batches_correlated:
+            if d.n_measured >= 2 and _batches_correlated(d.observables["rho"]):
                 flag = "  (batch means correlated: see granclog info FILE)"
             click.echo(f"{f}: {d.stage:7s} model {d.model_version}  {d.n_measured}/{A} avalanches  "
                        f"<rho> {rho}{flag}")
         if len(versions) > 1:
-            click.echo(f"warning: {path} mixes model versions " + describe_versions(versions)
-                       + "; their runs are not comparable, and granclog plot will not pool them")
+            msg = (f"warning: {path} mixes model versions " + describe_versions(versions)
+                   + "; their runs are not comparable, and granclog plot will not pool them")
+            click.echo(msg, err=as_json)  # JSON lines stay JSON: the warning goes to stderr
         return
     d = load_run(path, arrays=False)
+    if as_json:
+        click.echo(json.dumps(info_record(d)))
+        return
     c, cfg = d.counters, d.config
     A = cfg["protocol"]["avalanches"]
+    p = cfg["protocol"]
     lines = [
         f"{d.path}: granclog run file (schema {d.schema_version}, model version {d.model_version}"
         + ("" if d.model_version == MODEL_VERSION else f"; this granclog runs model {MODEL_VERSION}: "
@@ -192,8 +315,8 @@ def info(path):
         f"  stage     {d.stage}" + {
             "init": f" (deposited {c.get('deposited', 0)}/{cfg['grains']['N']})",
             "burnin": (f" (hole {'open' if c.get('hole_open') else 'closed'}, "
-                       f"{c.get('burnin_avalanches', 0)}/{cfg['protocol']['burnin_avalanches']} avalanches, "
-                       f"{c.get('burnin_outflow', 0)}/{cfg['protocol']['burnin_outflow']} grains out)"),
+                       f"{_of(c.get('burnin_avalanches', 0), p['burnin_avalanches'])} avalanches, "
+                       f"{_of(c.get('burnin_outflow', 0), p['burnin_outflow'])} grains out)"),
             "measure": " (measuring)",
             "done": " (finished)",
         }[d.stage],
@@ -223,9 +346,44 @@ def info(path):
     click.echo("\n".join(lines))
 
 
+@cli.command("config")
+@click.argument("config", required=False)
+@_set_option
+@_common
+def config_cmd(config, overrides):
+    """Print the resolved config CONFIG as TOML (every key, after --set).
+
+    CONFIG is a TOML file or the name of a shipped config; without it, the
+    built-in default scene.  The config gets the checks `granclog run` makes
+    (a list of hole sizes, a sweep, is printed as it is).
+    """
+    click.echo(_load(config, overrides).to_toml(), nl=False)
+
+
+@cli.command("configs")
+@_common
+def configs_cmd():
+    """List the configs shipped with granclog (`granclog run NAME` runs one)."""
+    from granclog.config import shipped_configs
+
+    names = shipped_configs()
+    width = max(map(len, names))
+    for name, desc in names.items():
+        click.echo(f"{name:<{width}}  {desc}".rstrip())
+
+
+def _figure_count(figs) -> str:
+    """'3 figures (png, pdf)': figures, not files (each figure is written in two formats)."""
+    images = [Path(f) for f in figs if Path(f).suffix in (".png", ".pdf", ".svg")]
+    n = len({f.with_suffix("") for f in images})
+    fmts = sorted({f.suffix[1:] for f in images})
+    return f"{n} figure{'s' if n != 1 else ''}" + (f" ({', '.join(fmts)})" if fmts else "")
+
+
 @cli.command()
 @click.argument("paths", nargs=-1, required=True, type=click.Path())
-@click.option("-o", "--out", "figdir", required=True, type=click.Path(file_okay=False), help="Figure folder.")
+@click.option("-o", "--out", "figdir", required=True, type=click.Path(file_okay=False), callback=_nonempty,
+              help="Figure folder.")
 @click.option("--only", multiple=True, type=click.Choice(PLOT_FIGURES),
               help="Draw only this figure (repeatable; default: every figure the data allow).")
 @_common
@@ -245,20 +403,28 @@ def plot(paths, figdir, only):
 
 
 @cli.command()
-@click.argument("config", type=click.Path(dir_okay=False))
-@click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False), help="Sweep folder.")
+@click.argument("config", type=click.Path())
+@click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False), callback=_nonempty,
+              help="Sweep folder.")
 @click.option("--seeds", default=1, show_default=True, type=click.IntRange(min=1), help="Seeds per R.")
 @click.option("--scheduler", default=None, metavar="ADDRESS", help="Existing Dask scheduler (tcp://host:port).")
 @click.option("--workers", default=None, type=click.IntRange(min=1), help="Local cluster workers.")
 @_set_option
 @_common
 def sweep(config, outdir, seeds, scheduler, workers, overrides):
-    """Run every hole size R listed in CONFIG, times --seeds seeds, on Dask."""
+    """Run every hole size R listed in CONFIG, times --seeds seeds, on Dask.
+
+    SIGINT, SIGTERM and SIGHUP stop it (exit 130, 143, 129): the workers stop,
+    each unfinished run keeps its last checkpoint, and the same command resumes.
+    """
+    sw = _module("sweep")
+    if scheduler is not None:
+        scheduler = sw.check_scheduler_address(scheduler)
     cfg = _load(config, overrides)
-    res = _module("sweep").run_sweep(cfg, Path(outdir), seeds=seeds, scheduler=scheduler, workers=workers, quiet=_State.quiet)
-    failed = [r for r in (res or []) if isinstance(r, dict) and r.get("status") == "failed"]
-    if failed:
-        raise click.ClickException(f"{len(failed)} run(s) failed; rerun the same command to retry them")
+    res = sw.run_sweep(cfg, Path(outdir), seeds=seeds, scheduler=scheduler, workers=workers, quiet=_State.quiet)
+    msg = sw.unfinished_message(res or [])
+    if msg:
+        raise click.ClickException(msg)
 
 
 def _float_list(option: str, text: str) -> list[float]:
@@ -276,11 +442,12 @@ def _float_list(option: str, text: str) -> list[float]:
 
 
 @cli.command()
-@click.argument("config", type=click.Path(dir_okay=False))
+@click.argument("config", type=click.Path())
 @click.option("--delta", "deltas", required=True, metavar="LIST", help="Comma-separated delta values.")
 @click.option("--epsilon", "epsilons", required=True, metavar="LIST", help="Comma-separated epsilon values.")
 @click.option("--avalanches", default=None, type=click.IntRange(min=1), help="Avalanches per point.")
-@click.option("-o", "--out", type=click.Path(dir_okay=False), default=None, help="CSV file.")
+@click.option("-o", "--out", type=click.Path(dir_okay=False), default=None, callback=_nonempty,
+              help="CSV file.")
 @_set_option
 @_common
 def tradeoff(config, deltas, epsilons, avalanches, out, overrides):
@@ -291,6 +458,8 @@ def tradeoff(config, deltas, epsilons, avalanches, out, overrides):
     for dv in d:
         for ev in e:  # same checks as a config with these values
             cfg.with_values(**{"dynamics.delta": dv, "dynamics.epsilon": ev}).validate_physics()
+    if not _State.quiet:
+        _module("progress").compile_notice()
     _module("tradeoff").run_tradeoff(cfg, d, e, avalanches=avalanches, out=Path(out) if out else None)
 
 
@@ -302,7 +471,22 @@ def _error(msg: str) -> None:
 
 
 def run_cli(argv=None) -> int:
-    """Run the CLI and return its exit status (the one error boundary)."""
+    """Run the CLI and return its exit status (the one error boundary).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 success; 2 a bad config, argument or run file (``ConfigError``,
+        ``FileFormatError``, a usage error: one line ``Error: <key>:
+        <problem>`` on stderr, no traceback unless ``--debug``); 128 + signal
+        number when interrupted after a checkpoint (130 SIGINT, 143 SIGTERM,
+        129 SIGHUP); 1 anything else.
+    """
     from granclog.errors import ConfigError, FileFormatError, GranclogError
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -355,6 +539,7 @@ def run_cli(argv=None) -> int:
 
 
 def main(argv=None) -> None:
+    """The ``granclog`` (and ``python -m granclog``) entry point: exit with :func:`run_cli`'s status."""
     sys.exit(run_cli(argv))
 
 

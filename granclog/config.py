@@ -32,6 +32,7 @@ Keys beyond the DESIGN contract (all optional):
 from __future__ import annotations
 
 import math
+import os
 import sys
 from dataclasses import dataclass, field, fields, replace
 from importlib import resources
@@ -51,10 +52,15 @@ __all__ = [
     "parse_config",
     "parse_set",
     "default_config_text",
+    "dump_toml",
+    "shipped_configs",
+    "shipped_config_text",
     "DEFAULT_CONFIG_NAME",
 ]
 
 DEFAULT_CONFIG_NAME = "default.toml"
+#: package folder of the shipped configs (the built-in scene and the paper's configs)
+CONFIGS_PACKAGE_DIR = "configs"
 
 #: keys that may differ between a file and the config that resumes it: the
 #: checkpoint interval, the avalanche target (raising it extends a finished
@@ -214,15 +220,15 @@ class Config:
         return out
 
     def to_toml(self) -> str:
-        """The full config as TOML text; ``parse_config(cfg.to_toml()) == cfg``."""
-        d = self.to_dict()
-        lines = [f"seed = {_toml_value(d.pop('seed'))}"]
-        for sec, vals in d.items():
-            lines.append("")
-            lines.append(f"[{sec}]")
-            for k, v in vals.items():
-                lines.append(f"{k} = {_toml_value(v)}")
-        return "\n".join(lines) + "\n"
+        """The full config as TOML text.
+
+        Returns
+        -------
+        str
+            Every key, written by :func:`dump_toml` (``tomli-w``), so that
+            ``parse_config(cfg.to_toml()) == cfg``.
+        """
+        return dump_toml(self.to_dict())
 
     def with_values(self, **dotted: Any) -> "Config":
         """A copy with some dotted keys replaced (``cfg.with_values(**{"hole.R": 1.0})``), validated."""
@@ -282,6 +288,46 @@ class Config:
         for c in self.expand():
             c.engine_params().validate()
 
+    def blocked_R(self) -> tuple[float, ...]:
+        """The hole sizes of this config through which no grain can pass.
+
+        In the ``corner`` edge model a grain passes between the edges only if
+        ``|x - xc| <= R - r``, so none passes when ``R < r``; in the ``line``
+        model any ``R > 0`` lets grains leave, so only ``R = 0`` blocks the hole.
+        At such a size every avalanche has ``rho = 1`` (only the deleted foot
+        leaves).
+
+        Returns
+        -------
+        tuple of float
+            The blocking values of ``hole.R`` (empty for a hole that lets grains pass).
+        """
+        r = self.grains.radius
+        if self.hole.edge == "line":
+            return tuple(R for R in self.R_values if R <= 0)
+        return tuple(R for R in self.R_values if R < r)
+
+    def hole_warning(self) -> str | None:
+        """One line saying that no grain can pass the hole, or None.
+
+        Returns
+        -------
+        str or None
+            E.g. ``"hole.R = 0.5 < grains.radius = 0.707: no grain can pass the
+            hole; every avalanche has rho = 1"`` (one line for all the blocking
+            values of a sweep), None when every hole size lets grains pass.
+        """
+        bad = self.blocked_R()
+        if not bad:
+            return None
+        vals = ", ".join(f"{R:g}" for R in bad)
+        what = "avalanche has" if len(bad) == len(self.R_values) else "avalanche there has"
+        if self.hole.edge == "line":
+            why = f"hole.R = {vals} with hole.edge = 'line'"
+        else:
+            why = f"hole.R = {vals} < grains.radius = {self.grains.radius:.3g}"
+        return f"{why}: no grain can pass the hole; every {what} rho = 1"
+
     def diff(self, other: "Config", exempt=RESUME_EXEMPT) -> list[str]:
         """Dotted keys whose values differ (ignoring ``exempt``)."""
         a, b = self.flat(), other.flat()
@@ -293,10 +339,87 @@ class Config:
 
 
 def default_config_text() -> str:
-    return resources.files("granclog").joinpath("configs", DEFAULT_CONFIG_NAME).read_text()
+    """The TOML text of the built-in default scene (``granclog/configs/default.toml``)."""
+    return resources.files("granclog").joinpath(CONFIGS_PACKAGE_DIR, DEFAULT_CONFIG_NAME).read_text(
+        encoding="utf-8")
+
+
+def _configs_dir():
+    return resources.files("granclog").joinpath(CONFIGS_PACKAGE_DIR)
+
+
+def shipped_configs() -> dict[str, str]:
+    """The configs shipped inside the package, by name.
+
+    They are the built-in scene (``default``) and one config per figure of
+    the paper with its ``*_quick`` variant (``fig1``, ``fig2``,
+    ``fig3_N{300,625,2500,10000}``, ``fig4``, ``fig4_wide``, ``arches``).
+    A bare name that is not a file (``granclog run fig2_quick``) loads one.
+
+    Returns
+    -------
+    dict of str to str
+        ``{name: description}``, sorted by name; the description is the
+        comment block that opens the file, without its ``#``.
+    """
+    out = {}
+    for f in sorted(_configs_dir().iterdir(), key=lambda f: f.name):
+        if not f.name.endswith(".toml"):
+            continue
+        head = []
+        for line in f.read_text(encoding="utf-8").lstrip("\ufeff").splitlines():
+            if not line.startswith("#"):
+                break
+            head.append(line.lstrip("#").strip())
+        out[f.name[: -len(".toml")]] = " ".join(x for x in head if x)
+    return out
+
+
+def shipped_config_text(name: str) -> str:
+    """The TOML text of the shipped config ``name`` (with or without ``.toml``).
+
+    Parameters
+    ----------
+    name : str
+        A name listed by :func:`shipped_configs`.
+
+    Raises
+    ------
+    ConfigError
+        If no shipped config has that name.
+    """
+    stem = _stem(name)
+    if stem not in shipped_configs():
+        raise ConfigError(name, _not_found_message(name))
+    return _configs_dir().joinpath(stem + ".toml").read_text(encoding="utf-8")
+
+
+def _stem(name: str) -> str:
+    return name[: -len(".toml")] if name.endswith(".toml") else name
+
+
+def _is_bare_name(path: str) -> bool:
+    """A name without a folder part (``fig2_quick``, ``fig2_quick.toml``)."""
+    return bool(path) and "/" not in path and os.sep not in path and path not in (".", "..")
+
+
+def _not_found_message(path: str) -> str:
+    if not _is_bare_name(path):
+        return "config file not found"
+    names = ", ".join(n for n in shipped_configs() if n != "default")
+    return f"config file not found, and not the name of a shipped config ({names}; see `granclog configs`)"
 
 
 def parse_toml_text(text: str, origin: str = "config") -> dict:
+    """Parse TOML text (a leading UTF-8 byte-order mark is allowed).
+
+    Raises
+    ------
+    ConfigError
+        Keyed ``origin`` when the text is not valid TOML.
+    """
+    if text.startswith("\ufeff"):  # a BOM, as some editors save UTF-8
+        text = text[1:]
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -328,7 +451,27 @@ def parse_set(item: str) -> tuple[str, Any]:
 
 
 def parse_config(text: str, overrides: list[str] | tuple[str, ...] = (), origin: str = "config") -> Config:
-    """Parse and validate TOML text (+ ``--set`` overrides); no engine checks."""
+    """Parse and validate TOML text and ``--set`` overrides (no engine checks).
+
+    Parameters
+    ----------
+    text : str
+        TOML text; a leading byte-order mark is ignored.
+    overrides : sequence of str
+        ``key=value`` items (:func:`parse_set`), applied in order.
+    origin : str
+        What the text was read from, the key of a "not valid TOML" error.
+
+    Returns
+    -------
+    Config
+        Its ``source_toml`` is ``text``.
+
+    Raises
+    ------
+    ConfigError
+        Naming the offending key.
+    """
     data = parse_toml_text(text, origin)
     for item in overrides:
         key, value = parse_set(item)
@@ -336,22 +479,49 @@ def parse_config(text: str, overrides: list[str] | tuple[str, ...] = (), origin:
     return _build(data, text)
 
 
-def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] = (), *, physics: bool = True) -> Config:
-    """Read a config file (``None``: the built-in default scene), apply ``--set``
-    overrides, validate everything, including the engine's checks when
-    ``physics`` is true."""
+def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] = (), *,
+                physics: bool = True) -> Config:
+    """Read a config, apply ``--set`` overrides and validate everything.
+
+    Parameters
+    ----------
+    path : str, Path or None
+        A TOML file (UTF-8, with or without a byte-order mark); a bare name
+        that is not a file, such as ``"fig2_quick"`` or ``"fig2_quick.toml"``,
+        names a shipped config (:func:`shipped_configs`); None is the built-in
+        default scene.
+    overrides : sequence of str
+        ``key=value`` items, as given to ``--set``.
+    physics : bool
+        Also run the engine's own checks (:meth:`Config.validate_physics`).
+
+    Returns
+    -------
+    Config
+
+    Raises
+    ------
+    ConfigError
+        Naming the offending key (or the file, when it is missing or not TOML).
+    """
     if path is None:
         text = default_config_text()
         origin = f"<built-in {DEFAULT_CONFIG_NAME}>"
     else:
         p = Path(path)
-        try:
-            text = p.read_text()
-        except FileNotFoundError:
-            raise ConfigError(str(path), "config file not found") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(str(path), f"cannot read config file: {exc}") from None
-        origin = str(path)
+        if not p.is_file() and _is_bare_name(str(path)) and _stem(str(path)) in shipped_configs():
+            text = shipped_config_text(str(path))
+            origin = f"<shipped {_stem(str(path))}.toml>"
+        else:
+            try:
+                text = p.read_text(encoding="utf-8-sig")
+            except FileNotFoundError:
+                raise ConfigError(str(path), _not_found_message(str(path))) from None
+            except IsADirectoryError:
+                raise ConfigError(str(path), "is a folder, not a config file") from None
+            except (OSError, UnicodeDecodeError) as exc:
+                raise ConfigError(str(path), f"cannot read config file: {exc}") from None
+            origin = str(path)
     cfg = parse_config(text, overrides, origin)
     if physics:
         cfg.validate_physics()
@@ -505,13 +675,29 @@ def _validate(c: Config) -> None:
         bad("dynamics.max_steps", f"must be >= 1, got {d.max_steps}")
     if d.check_every < 0:
         bad("dynamics.check_every", f"must be >= 0 (0: no brute-force check), got {d.check_every}")
-    # cell grid (docs/model.md): ncols = floor(Lx sqrt2 / (2r - eps)) + 1, stencil 5x5
-    ncols = math.floor(Lx * math.sqrt(2.0) / (2 * r - d.epsilon)) + 1
-    side = Lx / ncols
-    nrows = math.ceil(Ly / side) + 1
-    if ncols * nrows > MAX_CELLS:
-        bad("grains.radius", f"radius {r:g} is too small for the cell grid: {ncols} x {nrows} cells "
-            f"exceed {MAX_CELLS:,}")
+    # cell grid (docs/model.md): ncols = floor(Lx sqrt2 / (2r - eps)) + 1, nrows = ceil(Ly / side) + 1,
+    # stencil 5x5.  A huge bin (bin.Ly = 1e308) is sized in logarithms: no huge integers, no overflow.
+    log_cols = math.log10(Lx) + math.log10(math.sqrt(2.0) / (2 * r - d.epsilon))
+    if log_cols < 12:
+        ncols = math.floor(Lx * math.sqrt(2.0) / (2 * r - d.epsilon)) + 1
+        side = Lx / ncols
+        log_cols = math.log10(ncols)
+    else:
+        side = 10 ** (math.log10(Lx) - log_cols)
+    log_rows = math.log10(Ly) - math.log10(side)
+    if log_rows < 12:
+        log_rows = math.log10(math.ceil(Ly / side) + 1)
+    if log_cols + log_rows > math.log10(MAX_CELLS) + 1e-12:
+        # blame the key that grew the grid most against the default scene (cells ~ Lx Ly / r^2)
+        d0b, d0g = BinConfig(), GrainsConfig()
+        growth = {"grains.radius": 2 * (math.log(d0g.radius) - math.log(r)),
+                  "bin.Lx": math.log(Lx / d0b.Lx), "bin.Ly": math.log(Ly / d0b.Ly)}
+        key = max(growth, key=growth.get)
+        why = {"grains.radius": f"radius {r:g} is too small for the cell grid",
+               "bin.Lx": f"a bin {Lx:g} wide is too wide for the cell grid at grains.radius = {r:g}",
+               "bin.Ly": f"a bin {Ly:g} high is too high for the cell grid at grains.radius = {r:g}"}[key]
+        bad(key, f"{why}: {_count(log_cols)} x {_count(log_rows)} = {_count(log_cols + log_rows)} "
+            f"cells exceed {MAX_CELLS:,}")
     if 2 * r + d.delta + d.epsilon >= 2 * side:
         bad("dynamics.delta", f"delta = {d.delta:g} is too large for the 5x5 neighbour stencil: need "
             f"2r + delta + epsilon < 2 x cell side = {2 * side:g}")
@@ -539,15 +725,33 @@ def _validate(c: Config) -> None:
         bad("output.checkpoint_every_s", f"must be >= 0, got {c.output.checkpoint_every_s}")
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(v)  # pragma: no cover
+def _count(log10: float) -> str:
+    """A count given by its log10, readably: ``12,345,678`` or ``1.4e+308`` (never 300 digits)."""
+    if log10 < 9:
+        return f"{round(10 ** log10):,}"
+    e = math.floor(log10)
+    m = round(10 ** (log10 - e), 1)
+    if m >= 10:
+        m, e = 1.0, e + 1
+    return f"{m:.2g}e+{e}"
+
+
+def dump_toml(data: dict) -> str:
+    """TOML text of a nested dict of TOML values, written by ``tomli-w``.
+
+    Any string is escaped as TOML requires (newlines, quotes, control
+    characters), so ``tomllib.loads(dump_toml(d)) == d`` for every dict of
+    strings, booleans, integers, finite floats, lists and tables.
+
+    Parameters
+    ----------
+    data : dict
+        Top-level keys first, tables (dicts) after them, as TOML orders them.
+
+    Returns
+    -------
+    str
+    """
+    import tomli_w
+
+    return tomli_w.dumps(data)

@@ -25,18 +25,25 @@ Order of :func:`run_sweep` (pseudocode)::
                  or Client(LocalCluster(W workers, 1 thread each, env NUMBA_NUM_THREADS=1 ...))
         submit run_one(run) for each run in todo     # worker: run_experiment(cfg, path)
         for each future as_completed: update the progress bar, collect its record
-            (an exception, a dead worker: a "failed" record with its parameters)
-    print the summary table; return every record (the CLI exits 1 if one failed)
-    (Ctrl-C / SIGTERM: close the cluster, print the table, raise Interrupted: exit 130 / 143)
+            (an exception, a dead worker: a "failed" record with its parameters; a file at
+             its path that is not its run file: "bad-file"; another writer: "locked"),
+            and report each run that did not finish in one line on stderr
+    print the summary table; return every record (the CLI exits 1 if one did not finish)
+    (SIGINT / SIGTERM / SIGHUP, with handlers of its own, since a sweep started in the
+     background by a script inherits SIGINT ignored: close the cluster, print the table,
+     raise Interrupted: exit 130 / 143 / 129.  The workers of a LocalCluster ignore SIGINT
+     (a Ctrl-C reaches the whole process group): the client stops them.)
 
 A run interrupted anywhere resumes from its last checkpoint the next time (that
 is :func:`granclog.experiment.run_experiment`'s job); a finished file is never
-rewritten.  A failed run does not stop the others, and the next sweep retries it.
+rewritten.  A failed run does not stop the others, and the next sweep retries it
+(a "bad-file" run once its file is moved away, a "locked" one once the other writer is done).
 """
 
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 import threading
@@ -52,7 +59,8 @@ from granclog.errors import ConfigError
 
 __all__ = [
     "SweepRun", "derive_seed", "format_R", "plan_sweep", "run_sweep", "run_one",
-    "SWEEP_FILE", "WORKER_ENV", "warm_numba_cache",
+    "SWEEP_FILE", "WORKER_ENV", "warm_numba_cache", "check_scheduler_address",
+    "unfinished_message", "STOP_SIGNALS", "UNFINISHED",
 ]
 
 SWEEP_FILE = "sweep.toml"
@@ -73,7 +81,16 @@ WORKER_ENV = {
 #: the avalanche target, which extends finished runs, and the invariant checks)
 _SWEEP_EXEMPT = RESUME_EXEMPT | {"hole.R"}
 
-_STATUS_ORDER = ("failed", "interrupted", "done", "resumed", "skipped")
+_STATUS_ORDER = ("failed", "bad-file", "locked", "interrupted", "done", "resumed", "skipped")
+
+#: statuses of a run that did not finish for a reason other than an interruption:
+#: "failed" (an error; a dead worker), "bad-file" (what lies at its path is not a run file
+#: of this sweep: move it away), "locked" (another process is writing its file)
+UNFINISHED = ("failed", "bad-file", "locked")
+
+#: the signals that stop a sweep (checkpointed runs, the table, exit 128 + signal):
+#: Ctrl-C, a job's time limit, a closed terminal or ssh session
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 
 
 # --------------------------------------------------------------------------- plan
@@ -140,26 +157,36 @@ def plan_sweep(cfg, outdir, seeds: int = 1) -> list[SweepRun]:
 
 
 def sweep_toml(cfg, runs: list[SweepRun], seeds: int, outdir: Path) -> str:
-    """The text of ``DIR/sweep.toml``: seeds, the runs, and the full (list-valued) config."""
-    from granclog.config import _toml_value
+    """The text of ``DIR/sweep.toml``: seeds, the runs and the full (list-valued) config.
 
-    lines = [
-        "# granclog sweep: one run file per (R, seed index); rerunning the same sweep resumes it",
-        f"seeds = {int(seeds)}",
-        f"root_seed = {int(cfg.seed)}",
-        "runs = [",
-    ]
-    for r in runs:
-        rel = r.path.relative_to(outdir).as_posix()
-        lines.append(f"  {{ R = {_toml_value(r.R)}, index = {r.index}, seed = {r.seed}, "
-                     f"path = {_toml_value(rel)} }},")
-    lines.append("]")
-    d = cfg.to_dict()
-    lines += ["", "[config]", f"seed = {_toml_value(d.pop('seed'))}"]
-    for sec, vals in d.items():
-        lines += ["", f"[config.{sec}]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in vals.items()]
-    return "\n".join(lines) + "\n"
+    Parameters
+    ----------
+    cfg : granclog.config.Config
+        The sweep's config (``hole.R`` may be a list).
+    runs : list of SweepRun
+        :func:`plan_sweep` ``(cfg, outdir, seeds)``.
+    seeds : int
+        Seeds per hole size.
+    outdir : Path
+        The sweep folder; run paths are written relative to it.
+
+    Returns
+    -------
+    str
+        TOML (written by ``tomli-w``): ``seeds``, ``root_seed``, ``runs`` (one
+        table per run: ``R``, ``index``, ``seed``, ``path``) and ``[config]``.
+    """
+    from granclog.config import dump_toml
+
+    data = {
+        "seeds": int(seeds),
+        "root_seed": int(cfg.seed),
+        "runs": [{"R": float(r.R), "index": int(r.index), "seed": int(r.seed),
+                  "path": r.path.relative_to(outdir).as_posix()} for r in runs],
+        "config": cfg.to_dict(),
+    }
+    return ("# granclog sweep: one run file per (R, seed index); rerunning the same sweep resumes it\n"
+            + dump_toml(data))
 
 
 def check_sweep_file(cfg, outdir: Path) -> None:
@@ -193,9 +220,10 @@ def check_sweep_file(cfg, outdir: Path) -> None:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    """Write ``text`` to ``path`` atomically and durably (the store's fsync-and-rename)."""
+    from granclog.store import write_text_atomic
+
+    write_text_atomic(path, text)
 
 
 # --------------------------------------------------------------------------- worker side
@@ -215,13 +243,31 @@ def _file_progress(path: Path) -> tuple[str | None, int]:
 
 
 def run_one(run: SweepRun) -> dict:
-    """Run (or resume) one run of a sweep; never raises: errors become a "failed" record.
+    """Run (or resume) one run of a sweep (executed on a Dask worker).
 
-    Executed on a Dask worker.  The record holds the run's parameters, status
-    ("done": ran from scratch, "resumed": continued a checkpoint, "skipped":
-    already finished, "failed"), measured/avalanches, ``rho_mean``, ``wall_s``
-    (this call), the stage and measured count it started from, ``error`` and the
-    worker's numba thread count.
+    Parameters
+    ----------
+    run : SweepRun
+        One entry of :func:`plan_sweep`.
+
+    Returns
+    -------
+    dict
+        The run's record: its parameters (``R``, ``index``, ``seed``,
+        ``path``), ``status`` ("done": ran from scratch, "resumed": continued
+        a checkpoint, "skipped": already finished, "failed": an error,
+        "bad-file": what lies at its path is not a run file of this run,
+        "locked": another process is writing its file), ``measured`` /
+        ``avalanches``, ``rho_mean`` (NaN without measured avalanches),
+        ``wall_s`` (this call), the stage and measured count it started from
+        (``from_stage``, ``from_measured``), ``error`` (one line, no class
+        name for "bad-file" and "locked"), ``traceback``, and the worker's
+        numba thread count and compilations.
+
+    Notes
+    -----
+    Never raises for a run's own failure (it becomes the record); only
+    KeyboardInterrupt and SystemExit propagate.
     """
     os.environ.update(WORKER_ENV)  # (the cluster or worker plugin set them already)
     t0 = time.monotonic()
@@ -238,6 +284,8 @@ def run_one(run: SweepRun) -> dict:
         s = run_experiment(run.cfg, run.path, quiet=True, handle_signals=False)
         rec["numba_compiled"] = numba_compilations()
         rec["measured"], rec["rho_mean"] = int(s["measured"]), float(s["rho_mean"])
+        if rec["measured"] == 0:
+            rec["rho_mean"] = float("nan")
         if s["status"] == "already-done":
             rec["status"] = "skipped"
         elif s["status"] == "done":
@@ -245,12 +293,34 @@ def run_one(run: SweepRun) -> dict:
         else:  # pragma: no cover - run_experiment(until="done") without stop_after ends "done"
             rec["error"] = f"run ended with status {s['status']!r}"
     except BaseException as exc:  # noqa: BLE001 - contain every failure to its run
-        rec["error"] = f"{type(exc).__name__}: {exc}"
+        from granclog.errors import FileFormatError
+        from granclog.store import RunLockedError
+
         rec["traceback"] = traceback.format_exc()
+        if isinstance(exc, RunLockedError):
+            rec["status"] = "locked"
+            rec["error"] = f"another process{_lock_holder(run.path)} is writing {run.path}"
+        elif isinstance(exc, FileFormatError):
+            rec["status"] = "bad-file"  # the advice is the sweep's own (_failure_line)
+            rec["error"] = str(exc).split("; move it away")[0]
+        elif isinstance(exc, ConfigError) and str(run.path) in str(exc) and "differs" in str(exc):
+            rec["status"] = "bad-file"  # a run file of another config at this run's path
+            rec["error"] = str(exc).split("; resume with the same config")[0]
+        else:
+            rec["error"] = f"{type(exc).__name__}: {exc}"
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
             raise
     rec["wall_s"] = time.monotonic() - t0
     return rec
+
+
+def _lock_holder(path: Path) -> str:
+    """' (pid N)' of the process holding a run file's lock, as its lock file says, or ''."""
+    try:
+        pid = Path(path).with_name(Path(path).name + ".lock").read_text().strip()
+    except OSError:
+        return ""
+    return f" (pid {pid})" if pid.isdigit() else ""
 
 
 def numba_compilations() -> int:
@@ -295,11 +365,22 @@ def _failed_record(run: SweepRun, exc: BaseException, wall_s: float) -> dict:
 
 
 def warm_numba_cache(cfg) -> float:
-    """Compile (or load) the engine's kernels once in this process, so that the
-    on-disk numba cache is complete before workers start and they load it
-    instead of racing to compile.  Runs a tiny engine of the sweep's own
-    options: deposit, open the hole, avalanches, state round trip.  Returns the
-    seconds it took."""
+    """Compile (or load) the engine's kernels once in this process.
+
+    Then the on-disk numba cache is complete before workers start, and they
+    load it instead of racing to compile.  Runs a tiny engine of the sweep's
+    own options: deposit, open the hole, avalanches, state round trip.
+
+    Parameters
+    ----------
+    cfg : granclog.config.Config
+        The sweep's config (its first hole size is used).
+
+    Returns
+    -------
+    float
+        The seconds it took.
+    """
     from dataclasses import replace
 
     from granclog.engine import Engine
@@ -339,6 +420,19 @@ def _worker_setup_env(dask_worker=None):
             pass
 
 
+def dask_setup(worker=None) -> None:
+    """Preload hook of the workers of the sweep's own LocalCluster (``preload=["granclog.sweep"]``).
+
+    One thread, and SIGINT ignored: a Ctrl-C in a terminal reaches every process
+    of the group, and a worker would die with a KeyboardInterrupt traceback; the
+    sweep's client stops the workers itself.  (Workers of an external scheduler
+    are left alone: their signals are their owner's.)
+    """
+    _worker_setup_env(worker)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _single_thread_plugin():
     from distributed.diagnostics.plugin import WorkerPlugin
 
@@ -351,17 +445,55 @@ def _single_thread_plugin():
     return GranclogSingleThread()
 
 
+_ADDRESS = re.compile(r"(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):(?P<port>[0-9]+)")
+
+
+def check_scheduler_address(address: str) -> str:
+    """Check the form of a Dask scheduler address (``tcp://host:port``).
+
+    Parameters
+    ----------
+    address : str
+        ``[scheme://]host:port`` with scheme tcp, tls, ws, wss or ucx (default tcp).
+
+    Returns
+    -------
+    str
+        ``address`` itself.
+
+    Raises
+    ------
+    ConfigError
+        Keyed ``--scheduler``, for anything else (before any work is done).
+    """
+    m = _ADDRESS.fullmatch(address.strip()) if isinstance(address, str) else None
+    ok = (m is not None and (m["scheme"] or "tcp") in ("tcp", "tls", "ws", "wss", "ucx")
+          and 0 < int(m["port"]) < 65536)
+    if not ok:
+        raise ConfigError("--scheduler", f"{address!r} is not a Dask scheduler address; expected "
+                          "tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786)")
+    return address.strip()
+
+
 def _client(scheduler: str | None, workers: int | None, n_todo: int, stack):
     """A dask Client: to ``scheduler``, or to a new LocalCluster (closed by ``stack``)."""
     import logging
 
     from distributed import Client, LocalCluster
 
+    from granclog.errors import GranclogError
+
     if scheduler:
         if workers:
             print("granclog sweep: --workers is ignored with --scheduler (the scheduler's workers run "
                   "the sweep)", file=sys.stderr)
-        client = stack.enter_context(Client(scheduler, timeout="30s"))
+        try:
+            client = stack.enter_context(Client(scheduler, timeout="30s"))
+        except ValueError as exc:  # an address dask cannot parse
+            raise ConfigError("--scheduler", f"{scheduler!r}: {exc}") from None
+        except (OSError, TimeoutError) as exc:
+            raise GranclogError(f"--scheduler {scheduler}: no Dask scheduler answered there within "
+                                f"30 s ({exc})") from None
         # workers started by hand or by a job queue may lack NUMBA_NUM_THREADS=1; a worker
         # plugin reaches the present workers and every worker that joins later
         client.register_plugin(_single_thread_plugin())
@@ -370,6 +502,7 @@ def _client(scheduler: str | None, workers: int | None, n_todo: int, stack):
     cluster = stack.enter_context(LocalCluster(
         n_workers=W, threads_per_worker=1, processes=True, env=dict(WORKER_ENV),
         host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
+        preload=["granclog.sweep"],  # dask_setup: one thread, SIGINT ignored
     ))
     return stack.enter_context(Client(cluster))
 
@@ -378,19 +511,50 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
               workers: int | None = None, quiet: bool = False, out=None) -> list[dict]:
     """Run every (R, seed) of ``cfg`` into ``outdir``; return one record per run.
 
-    ``scheduler``: address of a running Dask scheduler (``tcp://host:port``);
-    without it a ``LocalCluster`` of ``workers`` single-threaded worker
-    processes (default: one per core, at most one per run) is started and
-    closed (from a script, call this under ``if __name__ == "__main__":``, since
-    the workers are spawned processes).  ``quiet`` turns the progress bar off;
-    the summary table goes to ``out`` (default stdout) in every case.  Records are in plan order; see
-    :func:`run_one` for their keys.  Raises ConfigError before running anything
-    if ``outdir`` holds a different sweep.
+    Parameters
+    ----------
+    cfg : granclog.config.Config
+        The sweep's config; every value of ``hole.R`` is one hole size.
+    outdir : str or Path
+        The sweep folder (created); ``DIR/sweep.toml`` and ``DIR/R=<R>/seed=<k>.h5``.
+    seeds : int
+        Seeds per hole size (seed index k = 0 .. seeds-1, :func:`derive_seed`).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:port``).  Without it
+        a ``LocalCluster`` of ``workers`` single-threaded worker processes
+        (default: one per core, at most one per run) is started and closed
+        (from a script, call this under ``if __name__ == "__main__":``, since
+        the workers are spawned processes).
+    workers : int, optional
+        Workers of the LocalCluster.
+    quiet : bool
+        No progress bar or log lines (failures are still reported on stderr).
+    out : file, optional
+        Where the summary table goes (default stdout), in every case.
+
+    Returns
+    -------
+    list of dict
+        One record per run, in plan order; see :func:`run_one` for the keys.
+        :func:`unfinished_message` tells whether some did not finish.
+
+    Raises
+    ------
+    ConfigError
+        Before running anything: ``outdir`` holds a different sweep, or a bad
+        ``--scheduler`` address.
+    granclog.experiment.Interrupted
+        On SIGINT, SIGTERM or SIGHUP (main thread only; handlers are installed
+        for the time of the sweep, also when the signal was inherited as
+        ignored): the cluster is closed, the table printed, and every
+        unfinished run keeps its last checkpoint.
     """
     from contextlib import ExitStack
 
     from granclog.experiment import is_complete
 
+    if scheduler is not None:
+        scheduler = check_scheduler_address(scheduler)
     outdir = Path(outdir)
     runs = plan_sweep(cfg, outdir, seeds)
     check_sweep_file(cfg, outdir)
@@ -406,51 +570,91 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
             todo.append(i)
 
     if todo:
+        got: dict = {}
+        old = _install_stop_handlers(got)
         try:
-            warm_numba_cache(cfg)
-        except Exception as exc:  # noqa: BLE001 - the workers then compile for themselves
-            if not quiet:
-                print(f"granclog sweep: warming the numba cache failed ({exc}); going on",
-                      file=sys.stderr)
-        got = {}
-        old = _on_sigterm_raise(got)
-        try:
-            with ExitStack() as stack:
-                client = _client(scheduler, workers, len(todo), stack)
-                _execute(client, runs, todo, records, quiet)
-        except KeyboardInterrupt:
-            # Ctrl-C or SIGTERM (a job's time limit): the cluster is closed; every run file
-            # keeps its last checkpoint.  Report what happened, then exit 128 + signal.
-            from granclog.experiment import Interrupted
+            try:
+                _warm(cfg, quiet)
+                with ExitStack() as logs, ExitStack() as stack:
+                    try:
+                        client = _client(scheduler, workers, len(todo), stack)
+                        _execute(client, runs, todo, records, quiet)
+                    except KeyboardInterrupt:
+                        _silence_shutdown_logs(logs)  # while `stack` closes the cluster
+                        raise
+            except KeyboardInterrupt:
+                # Ctrl-C, SIGTERM (a job's time limit), SIGHUP (a closed session): the cluster is
+                # closed; every run file keeps its last checkpoint.  Report, then exit 128 + signal.
+                from granclog.experiment import Interrupted
 
-            signum = got.get("signum", signal.SIGINT)
-            for i in todo:
-                if i not in records:
-                    records[i] = _interrupted_record(runs[i])
-            print_summary([records[i] for i in range(len(runs))], out=out)
-            n = sum(r["status"] == "interrupted" for r in records.values())
-            raise Interrupted(signum, f"sweep interrupted by {signal.Signals(signum).name}: {n} unfinished "
-                              "run(s) keep their last checkpoint; run the same command again to "
-                              "resume") from None
+                got.setdefault("signum", signal.SIGINT)
+                signum = got["signum"]
+                for i in todo:
+                    if i not in records:
+                        records[i] = _interrupted_record(runs[i])
+                print_summary([records[i] for i in range(len(runs))], out=out)
+                n = sum(r["status"] == "interrupted" for r in records.values())
+                raise Interrupted(signum, f"sweep interrupted by {signal.Signals(signum).name}: {n} "
+                                  "unfinished run(s) keep their last checkpoint; run the same command "
+                                  "again to resume") from None
         finally:
-            if old is not None:
-                signal.signal(signal.SIGTERM, old)
+            for sig, h in old.items():
+                signal.signal(sig, h)
 
     result = [records[i] for i in range(len(runs))]
     print_summary(result, out=out)
     return result
 
 
-def _on_sigterm_raise(got: dict):
-    """Make SIGTERM raise KeyboardInterrupt (main thread only); returns the old handler."""
+def _warm(cfg, quiet: bool) -> None:
+    """warm_numba_cache, saying so when the kernels must be compiled (a cold cache)."""
+    from granclog.progress import compile_notice
+
+    if not quiet:
+        compile_notice()
+    try:
+        warm_numba_cache(cfg)
+    except Exception as exc:  # noqa: BLE001 - the workers then compile for themselves
+        if not quiet:
+            print(f"granclog sweep: warming the numba cache failed ({exc}); going on", file=sys.stderr)
+
+
+def _install_stop_handlers(got: dict) -> dict:
+    """Make SIGINT, SIGTERM and SIGHUP raise KeyboardInterrupt, once (main thread only).
+
+    Installed explicitly: a process started in the background by a script
+    inherits SIGINT as ignored, and Python then never raises KeyboardInterrupt.
+    The first signal is recorded in ``got["signum"]`` and raises; later ones are
+    ignored, so that the shutdown (closing the cluster) is not cut short.
+    Returns the old handlers, to restore.
+    """
     if threading.current_thread() is not threading.main_thread():
-        return None
+        return {}
 
     def handler(signum, frame):
+        if "signum" in got:
+            return
         got["signum"] = signum
         raise KeyboardInterrupt
 
-    return signal.signal(signal.SIGTERM, handler)
+    old = {}
+    for name in STOP_SIGNALS:
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            old[sig] = signal.signal(sig, handler)
+    return old
+
+
+def _silence_shutdown_logs(stack) -> None:
+    """Mute distributed's (and asyncio's, tornado's) loggers until ``stack`` closes (after
+    the cluster): an interrupted cluster logs cancelled tasks and closed comms as errors."""
+    import logging
+
+    for name in ("distributed", "tornado", "asyncio"):
+        lg = logging.getLogger(name)
+        old = lg.level
+        lg.setLevel(logging.CRITICAL + 1)
+        stack.callback(lg.setLevel, old)
 
 
 def _interrupted_record(run: SweepRun) -> dict:
@@ -493,14 +697,14 @@ def _execute(client, runs, todo, records, quiet) -> None:
                 rec = _failed_record(runs[i], exc, time.monotonic() - t_submit)
             records[i] = rec
             n_done += 1
-            if rec["status"] == "failed":
+            if rec["status"] in UNFINISHED:
                 failed += 1
-                tqdm.write(_failure_line(rec), file=sys.stderr)  # reported even when quiet
+                tqdm.write(_failure_line(rec), file=sys.stderr)  # the one report, even when quiet
             elif not quiet and not tty:
                 print(f"granclog sweep: {n_done}/{len(runs)} runs; {runs[i].name} {rec['status']} "
                       f"in {rec['wall_s']:.1f} s", file=sys.stderr, flush=True)
             bar.set_postfix_str(f"last {runs[i].name} {rec['status']}" +
-                                (f", {failed} failed" if failed else ""), refresh=False)
+                                (f", {failed} not finished" if failed else ""), refresh=False)
             bar.update(1)
             f.release()
     finally:
@@ -508,12 +712,51 @@ def _execute(client, runs, todo, records, quiet) -> None:
 
 
 def _failure_line(rec: dict) -> str:
-    return (f"granclog sweep: run R={format_R(rec['R'])} seed index {rec['index']} "
-            f"(seed {rec['seed']}, {rec['path']}) failed: {rec['error']}")
+    """The one line that reports a run that did not finish (printed as it happens)."""
+    who = f"granclog sweep: R={format_R(rec['R'])} seed {rec['index']}"
+    if rec["status"] == "locked":
+        return f"{who}: {rec['error']}; run the same command again when that process is done"
+    if rec["status"] == "bad-file":
+        return f"{who}: {rec['error']}; move {rec['path']} away, then run the same command again"
+    return f"{who} (seed {rec['seed']}, {rec['path']}) failed: {rec['error']}"
+
+
+def unfinished_message(records: list[dict]) -> str | None:
+    """What to tell the user about the runs that did not finish, or None if all did.
+
+    Parameters
+    ----------
+    records : list of dict
+        :func:`run_sweep`'s records.
+
+    Returns
+    -------
+    str or None
+        E.g. ``"2 of 4 runs did not finish: 1 bad file (move it away, then run
+        the same command again), 1 failed (the same command retries it)"``.
+    """
+    n = {s: sum(r["status"] == s for r in records) for s in UNFINISHED}
+    total = sum(n.values())
+    if not total:
+        return None
+    parts = []
+    if n["bad-file"]:
+        parts.append(f"{n['bad-file']} with a file at its path that is not a run file of this sweep "
+                     "(move it away, then run the same command again)")
+    if n["locked"]:
+        parts.append(f"{n['locked']} being written by another process (run the same command again "
+                     "when it is done)")
+    if n["failed"]:
+        parts.append(f"{n['failed']} failed (the same command retries {'it' if n['failed'] == 1 else 'them'})")
+    return f"{total} of {len(records)} runs did not finish: " + "; ".join(parts)
 
 
 def format_summary(records: list[dict]) -> str:
-    """The summary table: one line per run, then the totals by status."""
+    """The summary table: one line per run, then the totals by status.
+
+    Why a run did not finish is reported once, on stderr, as it happens
+    (:func:`_failure_line`), not again here.
+    """
     head = f"{'R':>8} {'seed':>4} {'status':>11} {'avalanches':>13} {'<rho>':>8} {'wall s':>8}  file"
     lines = [head]
     for r in records:
@@ -523,11 +766,9 @@ def format_summary(records: list[dict]) -> str:
                      f"{r['wall_s']:>8.1f}  {r['path']}")
     counts = {s: sum(r["status"] == s for r in records) for s in _STATUS_ORDER}
     lines.append(f"{len(records)} runs: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
-    for r in records:
-        if r["status"] == "failed":
-            lines.append(_failure_line(r))
     return "\n".join(lines)
 
 
 def print_summary(records: list[dict], out=None) -> None:
+    """Print :func:`format_summary` to ``out`` (default stdout)."""
     print(format_summary(records), file=out if out is not None else sys.stdout, flush=True)

@@ -8,7 +8,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from granclog.config import Config, default_config_text, load_config, parse_config, parse_set
+from granclog.config import (
+    Config,
+    default_config_text,
+    dump_toml,
+    load_config,
+    parse_config,
+    parse_set,
+    shipped_config_text,
+    shipped_configs,
+    tomllib,
+)
 from granclog.errors import ConfigError
 
 
@@ -156,10 +166,13 @@ def test_round_trip_property(Lx, N, R, seed, delta, eps, edge, ca):
     assert again.flat() == cfg.flat()
 
 
-CONFIGS = __import__("pathlib").Path(__file__).resolve().parent.parent / "configs"
+#: the shipped configs: package data (the repository's top-level configs/ links to this folder)
+CONFIGS = __import__("pathlib").Path(__file__).resolve().parent.parent / "granclog" / "configs"
+PAPER = ["fig1", "fig2", "fig3_N300", "fig3_N625", "fig3_N2500", "fig3_N10000", "fig4", "fig4_wide", "arches"]
 
 
-@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.toml")), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sorted(p for p in CONFIGS.glob("*.toml") if p.stem != "default"),
+                         ids=lambda p: p.name)
 def test_shipped_configs_load_and_have_a_quick_twin(path):
     """Every shipped config passes the engine checks; each paper-scale config has a
     quick variant of the same scene kind (same hole sizes, schedule and measurements)."""
@@ -171,6 +184,33 @@ def test_shipped_configs_load_and_have_a_quick_twin(path):
     assert quick.dynamics == cfg.dynamics
     assert quick.measure.arches == cfg.measure.arches
     assert quick.protocol.avalanches <= cfg.protocol.avalanches
+
+
+def test_shipped_configs_are_package_data_and_load_by_name(tmp_path, monkeypatch):
+    """The paper's configs ship inside the package (so a wheel has them); a bare name
+    that is not a file loads one; the repository's configs/ is the same folder."""
+    names = shipped_configs()
+    assert set(names) == {"default"} | set(PAPER) | {n + "_quick" for n in PAPER}
+    assert names["fig2_quick"].startswith("Fig. 2, quick")
+    monkeypatch.chdir(tmp_path)  # no file of that name here
+    for name in ("fig2_quick", "fig2_quick.toml"):
+        cfg = load_config(name)
+        assert cfg == load_config(CONFIGS / "fig2_quick.toml")
+        assert cfg.source_toml == (CONFIGS / "fig2_quick.toml").read_text()
+    assert load_config("default") == load_config(None)
+    assert shipped_config_text("fig4") == (CONFIGS / "fig4.toml").read_text()
+    # a folder of that name does not hide the shipped config; a file of that name wins
+    (tmp_path / "fig4").mkdir()
+    assert load_config("fig4") == load_config(CONFIGS / "fig4.toml")
+    (tmp_path / "fig2_quick").write_text("seed = 99\n")
+    assert load_config("fig2_quick").seed == 99
+    # an unknown bare name says where the names are listed
+    with pytest.raises(ConfigError) as e:
+        load_config("fig9_quick")
+    assert e.value.key == "fig9_quick" and "granclog configs" in e.value.message
+    assert "fig2_quick" in e.value.message
+    repo_configs = CONFIGS.parent.parent / "configs"
+    assert sorted(p.name for p in repo_configs.glob("*.toml")) == sorted(p.name for p in CONFIGS.glob("*.toml"))
 
 
 def test_paper_scale_configs():
@@ -186,3 +226,70 @@ def test_paper_scale_configs():
     assert (f4.grains.N, f4.bin.Lx, f4.bin.Ly) == (4000, 50.0, 200.0)
     assert list(f4.hole.R) == [0.75, 1.0, 1.25, 1.5, 2.0]
     assert (f4.protocol.burnin_outflow, f4.protocol.avalanches) == (8000, 500000)
+
+
+# ----------------------------------------------------------------------------- edge cases
+
+
+def test_huge_bin_blames_the_bin_and_prints_a_readable_count():
+    """bin.Ly = 1e308 is the key to blame (not grains.radius), and the cell count is short."""
+    import re
+
+    with pytest.raises(ConfigError) as e:
+        parse_config("[bin]\nLx = 20.0\nLy = 40.0\n[grains]\nN = 150\n", ["bin.Ly=1e308"])
+    assert e.value.key == "bin.Ly", e.value
+    assert "e+30" in e.value.message and "cells" in e.value.message
+    assert not re.search(r"\d{12}", str(e.value)), e.value  # no 300-digit number
+    assert len(str(e.value)) < 200
+    with pytest.raises(ConfigError) as e:
+        parse_config("", ["bin.Lx=1e300", "bin.Ly=1e300"])
+    assert e.value.key == "bin.Lx" and not re.search(r"\d{12}", str(e.value))
+    with pytest.raises(ConfigError) as e:  # a tiny grain still blames the radius, counted exactly
+        parse_config("", ["grains.radius=0.0001"])
+    assert e.value.key == "grains.radius" and "cells exceed 50,000,000" in e.value.message
+    parse_config("", ["bin.Ly=2e4"])  # a tall bin with a grid that fits is fine
+
+
+def test_utf8_bom_is_accepted(tmp_path):
+    """A config saved with a UTF-8 byte-order mark (some Windows editors) reads as without."""
+    text = "seed = 5\n[hole]\nR = 1.25\n"
+    p = tmp_path / "bom.toml"
+    p.write_text(text, encoding="utf-8-sig")
+    assert p.read_bytes().startswith(b"\xef\xbb\xbf")
+    assert load_config(p) == parse_config(text)
+    assert load_config(p).source_toml == text
+    assert parse_config("\ufeff" + text) == parse_config(text)
+
+
+def test_toml_writer_escapes_what_toml_requires():
+    """The writer (tomli-w) escapes newlines, quotes, backslashes and control characters,
+    which the old hand-written one emitted raw (invalid TOML)."""
+    data = {"seed": 3, "s": "two\nlines", "q": 'a "quoted" \\ back\tslash \x01\x7f',
+            "t": {"u": "caf\u00e9 \u2603", "R": [0.75, 1.0], "big": 2**63 - 1, "f": 0.1 + 0.2,
+                  "b": True}}
+    text = dump_toml(data)
+    assert tomllib.loads(text) == data
+    cfg = parse_config("seed = 3\n[hole]\nR = [0.75, 1.5]\nedge = 'line'\n")
+    assert tomllib.loads(cfg.to_toml()) == cfg.to_dict()
+    assert parse_config(cfg.to_toml()) == cfg
+
+
+@pytest.mark.parametrize("edge,R,blocked", [
+    ("corner", 0.0, True), ("corner", 0.5, True), ("corner", 0.7, True),
+    ("corner", 0.7071067811865476, False),  # R = r: a grain fits with zero clearance (docs/model.md)
+    ("corner", 1.5, False), ("line", 0.0, True), ("line", 0.1, False), ("line", 0.5, False),
+])
+def test_hole_warning_only_where_no_grain_can_pass(edge, R, blocked):
+    cfg = parse_config("", [f"hole.edge={edge}", f"hole.R={R!r}"])
+    w = cfg.hole_warning()
+    assert (w is not None) == blocked
+    if blocked:
+        assert "\n" not in w and "no grain can pass" in w and "rho = 1" in w and f"{R:g}" in w
+        assert ("grains.radius = 0.707" in w) == (edge == "corner")
+
+
+def test_hole_warning_of_a_sweep_is_one_line():
+    cfg = parse_config("", ["hole.R=[0.25, 0.5, 1.0, 1.5]"])
+    assert cfg.blocked_R() == (0.25, 0.5)
+    w = cfg.hole_warning()
+    assert w.count("\n") == 0 and "0.25, 0.5 <" in w and "1.5" not in w

@@ -230,6 +230,9 @@ def test_ctrl_c_closes_the_cluster_and_exits_130(tmp_path):
             proc.wait()
     assert proc.returncode == 130, stderr
     assert "interrupted by SIGINT" in stderr and "run the same command again" in stderr
+    # the workers got the SIGINT too (the whole group, as from a terminal): they ignore it,
+    # and the cluster's shutdown logs nothing
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     row = [ln.split() for ln in stdout.splitlines() if ln.strip().startswith("1.0")]
     assert row and row[0][2] == "interrupted"
     t0 = time.monotonic()  # no orphans: the worker processes (and the resource tracker) go away
@@ -238,6 +241,109 @@ def test_ctrl_c_closes_the_cluster_and_exits_130(tmp_path):
         time.sleep(0.1)
     d = load_run(f, arrays=False)  # the table shows what the file holds after the workers stopped
     assert d.stage == "measure" and row[0][3] == f"{d.n_measured}/1000000"
+
+
+def _ignore_sigint():
+    """preexec_fn: start with SIGINT ignored, as a background job of a script does (`cmd &`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("signame,inherit_ignored,code", [
+    ("SIGINT", True, 130),    # `kill -INT` to a sweep a script started in the background
+    ("SIGHUP", False, 129),   # the ssh session closed
+], ids=["SIGINT-inherited-ignored", "SIGHUP"])
+def test_signal_to_a_background_sweep_stops_it_resumably(tmp_path, signame, inherit_ignored, code):
+    """The sweep installs its own handlers for SIGINT, SIGTERM and SIGHUP: a SIGINT
+    inherited as ignored still stops it, SIGHUP stops it like SIGTERM; it exits 128 +
+    signal with the table, no traceback, and every run resumes from its checkpoint."""
+    from granclog.experiment import run_experiment
+
+    cfg_path = tmp_path / "long.toml"
+    cfg_path.write_text(KILL_TOML.replace(f"avalanches = {KILL_A}", "avalanches = 1000000"))
+    cfg = parse_config(cfg_path.read_text())
+    out = tmp_path / "sweep"
+    plan = plan_sweep(cfg, out, 1)
+    proc = granclog_popen("sweep", cfg_path, "-o", out, "--workers", 2, start_new_session=True,
+                          preexec_fn=_ignore_sigint if inherit_ignored else None)
+    try:
+        t0 = time.monotonic()
+        while True:  # both runs have measured a checkpointed avalanche
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() - t0 < 150, "no checkpoint appeared"
+            try:
+                states = [_file_state(r.path) for r in plan]
+            except Exception:  # noqa: BLE001 - a file being replaced
+                states = [None]
+            if all(s and s[0] == "measure" and s[1] > 0 for s in states):
+                break
+            time.sleep(0.05)
+        os.kill(proc.pid, getattr(signal, signame))  # the sweep's process only, as `kill` does
+        stdout, stderr = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == code, stderr
+    assert f"interrupted by {signame}" in stderr and "Traceback" not in stderr, stderr
+    assert "2 runs: 2 interrupted" in stdout
+    t0 = time.monotonic()  # the workers are gone
+    while subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True).returncode == 0:
+        assert time.monotonic() - t0 < 15, "processes of the sweep are still running"
+        time.sleep(0.1)
+    for r in plan:  # resumable: the checkpoint loads and the run goes on from it
+        before = load_run(r.path, arrays=False).n_measured
+        s = run_experiment(r.cfg, r.path, stop_after=2)
+        assert s["status"] == "stopped" and s["measured"] == before + 2
+
+
+def test_stop_handlers_are_installed_and_restored(monkeypatch):
+    """The handlers replace even an inherited SIG_IGN, raise once, and are put back."""
+    from granclog.sweep import STOP_SIGNALS, _install_stop_handlers
+
+    names = [n for n in STOP_SIGNALS if hasattr(signal, n)]
+    assert {"SIGINT", "SIGTERM", "SIGHUP"} <= set(STOP_SIGNALS)
+    saved = {n: signal.getsignal(getattr(signal, n)) for n in names}
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        got = {}
+        old = _install_stop_handlers(got)
+        assert old[signal.SIGINT] == signal.SIG_IGN
+        for n in names:
+            assert callable(signal.getsignal(getattr(signal, n)))
+        with pytest.raises(KeyboardInterrupt):
+            signal.getsignal(signal.SIGHUP)(signal.SIGHUP, None)
+        assert got == {"signum": signal.SIGHUP}
+        signal.getsignal(signal.SIGINT)(signal.SIGINT, None)  # a second signal: shutdown goes on
+        assert got == {"signum": signal.SIGHUP}
+        for sig, h in old.items():
+            signal.signal(sig, h)
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        for n, h in saved.items():
+            signal.signal(getattr(signal, n), h)
+
+
+def test_run_one_reports_a_locked_and_a_bad_file(tmp_path):
+    """Without Dask: a run another process is writing is "locked", a file at its path that
+    is not a run file is "bad-file", each with the line that says what to do."""
+    from granclog.store import RunLock
+    from granclog.sweep import _failure_line, run_one, unfinished_message
+
+    runs = plan_sweep(parse_config(SWEEP_TOML), tmp_path, 1)
+    runs[0].path.parent.mkdir(parents=True)
+    runs[1].path.parent.mkdir(parents=True)
+    runs[1].path.write_bytes(b"junk")
+    with RunLock(runs[0].path):
+        recs = [run_one(r) for r in runs]
+    assert [r["status"] for r in recs] == ["locked", "bad-file"]
+    assert recs[0]["error"] == f"another process (pid {os.getpid()}) is writing {runs[0].path}"
+    assert _failure_line(recs[0]).startswith("granclog sweep: R=1.0 seed 0: another process")
+    line = _failure_line(recs[1])
+    assert line.startswith(f"granclog sweep: R=1.5 seed 0: {runs[1].path}: not an HDF5 file")
+    assert line.endswith(f"; move {runs[1].path} away, then run the same command again")
+    assert "Error" not in line and "rerun" not in line
+    msg = unfinished_message(recs)
+    assert msg.startswith("2 of 2 runs did not finish") and "move it away" in msg and "another process" in msg
 
 
 # ----------------------------------------------------------------------------- external scheduler
@@ -289,10 +395,12 @@ def test_external_scheduler_and_contained_failure(tmp_path, sweep_config):
         good = out / "R=1.0" / "seed=0.h5"
         assert is_complete(good, plan_sweep(parse_config(SWEEP_TOML), out, 1)[0].cfg)
         lines = p.stdout.splitlines()
-        assert any(" 1.5 " in ln and " failed " in ln for ln in lines), p.stdout
+        assert any(" 1.5 " in ln and " bad-file " in ln for ln in lines), p.stdout
         assert any(" 1.0 " in ln and " done " in ln for ln in lines), p.stdout
-        assert "R=1.5 seed index 0" in p.stderr and str(bad) in p.stderr  # reported with its parameters
-        assert "failed" in p.stderr
+        # reported once, with its parameters and the file to move away (a rerun cannot help)
+        bad_lines = [ln for ln in p.stderr.splitlines() if "R=1.5 seed 0" in ln]
+        assert len(bad_lines) == 1 and str(bad) in bad_lines[0] and f"move {bad} away" in bad_lines[0]
+        assert "rerun" not in p.stderr and "FileFormatError" not in p.stderr
 
         # a rerun retries the failed run (once its file is fixed) and skips the finished one
         mtime = good.stat().st_mtime_ns
@@ -319,7 +427,14 @@ def test_summary_table_lists_every_run():
     assert lines[1].split()[:5] == ["1.0", "0", "done", "40/40", "1.7000"]
     assert lines[2].split()[:5] == ["1.5", "1", "failed", "0/40", "-"]
     assert "2 runs: 1 failed, 1 done" in t
-    assert "seed index 1 (seed 9, d/R=1.5/seed=1.h5) failed: EngineError: boom" in t
+    # why a run failed is reported once, on stderr as it happens, not again under the table
+    assert "boom" not in t and len(lines) == 4
+    from granclog.sweep import _failure_line, unfinished_message
+
+    assert _failure_line(recs[1]) == ("granclog sweep: R=1.5 seed 1 (seed 9, d/R=1.5/seed=1.h5) failed: "
+                                      "EngineError: boom")
+    assert unfinished_message(recs) == "1 of 2 runs did not finish: 1 failed (the same command retries it)"
+    assert unfinished_message(recs[:1]) is None
 
 
 def test_sweep_folder_accepts_what_a_resume_may_change(tmp_path):
