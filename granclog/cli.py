@@ -78,11 +78,7 @@ def _warn(msg: str) -> None:
 
 
 def _print_summary(s: dict) -> None:
-    msg = s.get("message") or f"{s['path']}: {s['status']}"
-    if s.get("status") == "done" and not s.get("measured"):
-        # nothing to average: no "<rho> = 0.0000"
-        msg = f"{s['path']}: finished; no avalanches measured (protocol.avalanches = {s.get('avalanches', 0)})"
-    _echo(msg)
+    _echo(s.get("message") or f"{s['path']}: {s['status']}")
 
 
 def _load(config, overrides, *, warn: bool = True):
@@ -145,7 +141,7 @@ def run(config, out, overrides, do_plot):
     _print_summary(s)
     if do_plot if do_plot is not None else config is None:
         figdir = out.with_name(out.stem + "_figs")
-        figs = _module("plot").plot_paths([out], figdir)
+        figs = _module("plot").plot_paths([out], figdir, quiet=_State.quiet)
         _echo(f"{_figure_count(figs)} in {figdir}/")
 
 
@@ -394,7 +390,8 @@ def plot(paths, figdir, only):
     for p in paths:
         if not Path(p).is_dir():
             check_file(p)
-    figs = _module("plot").plot_paths([Path(p) for p in paths], Path(figdir), only=only)
+    figs = _module("plot").plot_paths([Path(p) for p in paths], Path(figdir), only=only,
+                                      quiet=_State.quiet)
     for f in figs:
         click.echo(str(f))
     if not figs:

@@ -380,8 +380,9 @@ class Runner:
             self._measure()
             self.stage = "done"
             self.checkpoint()
-        return self._summary("done", f"{self.out}: finished {c['measured']} avalanches, "
-                             f"<rho> = {c['measured_outflow'] / max(c['measured'], 1):.4f}")
+        mean = (f"<rho> = {c['measured_outflow'] / c['measured']:.4f}" if c["measured"]
+                else "nothing to average")
+        return self._summary("done", f"{self.out}: finished {c['measured']} avalanches, {mean}")
 
     def _deposit(self) -> None:
         eng, N = self.engine, self.cfg.grains.N

@@ -130,7 +130,7 @@ def test_zero_avalanches_prints_no_mean(tmp_path, run_cli):
     out = tmp_path / "zero.h5"
     code, _, err = run_cli(["run", cfg, "-o", out, "--set", "protocol.avalanches=0"])
     assert code == 0, err
-    assert "no avalanches measured" in err and "0.0000" not in err
+    assert "finished 0 avalanches, nothing to average" in err and "0.0000" not in err
     code, out_text, _ = run_cli(["info", out])
     assert code == 0 and "measured  0/0 avalanches" in out_text and "<rho>" not in out_text
     assert json.loads(run_cli(["info", out, "--json"])[1])["rho"] is None
