@@ -854,6 +854,18 @@ class OutflowStats:
     run_means: tuple = ()  # the mean of each independent run
     batch_r1: float = math.nan         # lag-1 correlation of successive batch means (batch_correlation)
     batch_r1_limit: float = math.nan   # above it the batches are significantly correlated
+    tau_int: float = math.nan          # integrated autocorrelation time of rho, in avalanches
+    batch_len: float = math.nan        # avalanches per batch of the batch-means interval
+
+    @property
+    def ess(self) -> float:
+        """Effective sample size: avalanches / tau_int."""
+        return self.n / self.tau_int if self.tau_int > 0 else math.nan
+
+    @property
+    def batches_short(self) -> bool:
+        """Batches shorter than 5 tau_int: the batch-means interval is too narrow."""
+        return bool(self.batch_len < 5.0 * self.tau_int)
 
     @property
     def batches_correlated(self) -> bool:
@@ -943,6 +955,47 @@ def batch_correlation(runs, n_batches: int = 20):
     return num / den, -nruns / k + 2.0 / math.sqrt(k)
 
 
+def _autocorr(x):
+    """Normalised autocorrelation function of x (biased estimator, by FFT)."""
+    d = np.asarray(x, dtype=float) - np.mean(x)
+    n = d.size
+    nfft = 1 << (2 * n - 1).bit_length()
+    f = np.fft.rfft(d, nfft)
+    acf = np.fft.irfft(f * np.conj(f), nfft)[:n]
+    return acf / acf[0]
+
+
+def integrated_autocorr_time(runs, c: float = 5.0) -> float:
+    """Integrated autocorrelation time ``tau_int = 1 + 2 sum_{t=1}^{W} rho(t)`` of one
+    series or of several independent runs of one process, with Sokal's automatic
+    window: the smallest ``W >= c tau_int(W)``.
+
+    For several runs the autocorrelation functions are averaged, weighted by
+    length, over the lags of the shortest run. NaN for a constant series, where
+    there is nothing to correlate. A series much shorter than about 50 tau_int
+    underestimates it.
+
+    Parameters
+    ----------
+    runs : array_like or list of array_like
+        One series, or a list of independent series.
+    c : float
+        Window constant (5 in Sokal's and emcee's estimators).
+    """
+    per = runs if isinstance(runs, (list, tuple)) else [runs]
+    per = [np.asarray(r, dtype=float).ravel() for r in per]
+    per = [r for r in per if r.size >= 2 and np.ptp(r) > 0]
+    if not per:
+        return math.nan
+    m = min(r.size for r in per)
+    w = np.array([r.size for r in per], dtype=float)
+    acf = sum(wi * _autocorr(r)[:m] for wi, r in zip(w, per)) / w.sum()
+    taus = 2.0 * np.cumsum(acf) - 1.0
+    ok = np.arange(m) < c * taus
+    W = int(np.argmin(ok)) if not ok.all() else m - 1
+    return float(taus[W])
+
+
 def outflow_stats(rho, ci: float = 0.95, n_batches: int = 20) -> OutflowStats:
     """Mean outflow and ``P(rho=1)`` with CIs from :func:`runs_mean_ci`.
 
@@ -962,7 +1015,9 @@ def outflow_stats(rho, ci: float = 0.95, n_batches: int = 20) -> OutflowStats:
     m, lo, hi, se, method = runs_mean_ci(per, ci, n_batches)
     p1, _, _, p1_se, _ = runs_mean_ci([r == 1 for r in per], ci, n_batches)
     r1, r1_limit = batch_correlation(per, n_batches)
+    sizes = [b.size for r in per if r.size for b in _batches(r, n_batches)]
     return OutflowStats(n=int(n), mean=m, mean_lo=lo, mean_hi=hi, mean_err=se, p1=p1,
                         p1_err=p1_se, method=method,
                         run_means=tuple(float(r.mean()) for r in per if r.size),
-                        batch_r1=r1, batch_r1_limit=r1_limit)
+                        batch_r1=r1, batch_r1_limit=r1_limit,
+                        tau_int=integrated_autocorr_time(per), batch_len=float(np.mean(sizes)))

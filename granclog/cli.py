@@ -219,7 +219,9 @@ def info_record(d) -> dict:
         else ``mean``, ``max``, ``p1`` = P(rho = 1), ``truncated``, and from
         two avalanches on the 95% interval ``ci_lo``, ``ci_hi`` (``ci``,
         ``ci_method``) and the batch-means test ``batch_r1``,
-        ``batch_r1_limit``, ``batches_correlated``), ``burnin_records``,
+        ``batch_r1_limit``, ``batches_correlated``, the integrated
+        autocorrelation time ``tau_int``, the effective sample size ``ess``,
+        ``batch_len`` and ``batches_short``: batches under 5 tau_int), ``burnin_records``,
         ``snapshots`` (count), ``snapshot_steps``, ``wall_time_s``.  NaN is
         written as null.
     """
@@ -231,7 +233,8 @@ def info_record(d) -> dict:
             st = _module("analysis").outflow_stats(r)
             rho.update(ci_lo=st.mean_lo, ci_hi=st.mean_hi, ci=0.95, ci_method=st.method,
                        batch_r1=st.batch_r1, batch_r1_limit=st.batch_r1_limit,
-                       batches_correlated=st.batches_correlated)
+                       batches_correlated=st.batches_correlated, tau_int=st.tau_int,
+                       ess=st.ess, batch_len=st.batch_len, batches_short=st.batches_short)
         rho.update(max=int(r.max()), p1=float((r == 1).mean()),
                    truncated=int(d.observables["truncated"].sum()))
     return _jsonable({
@@ -325,6 +328,11 @@ def info(path, as_json):
         lines.append(f"  <rho>     {rho.mean():.4f}{ci}")
         lines.append(f"            max {rho.max()}, P(1) = {(rho == 1).mean():.3f}, "
                      f"truncated {int(d.observables['truncated'].sum())}")
+        if st and not math.isnan(st.tau_int):
+            lines.append(f"            tau_int {st.tau_int:.1f} avalanches (effective sample size "
+                         f"{st.ess:.0f}); batches of {st.batch_len:.0f} = {st.batch_len / st.tau_int:.1f} "
+                         "tau_int" + (": under 5 tau_int, the batch-means interval is too narrow; "
+                                      "pool independent seeds" if st.batches_short else ""))
         if st and not math.isnan(st.batch_r1):
             r1, lim = st.batch_r1, st.batch_r1_limit
             lines.append(f"            batch means: lag-1 correlation {r1:.2f} > {lim:.2f}, so they are "

@@ -493,3 +493,36 @@ def test_bootstrap_long_series_is_batched():
     est, lo, hi = an.bootstrap_ci(x, np.mean, n_boot=100)
     assert lo < est < hi and abs(est - 1) < 0.01
     assert hi - lo < 0.02
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.5, 0.9, 0.98])
+def test_integrated_autocorr_time_of_ar1(phi):
+    """AR(1): tau_int = (1 + phi) / (1 - phi) (1, 3, 19, 99); 2e5 samples, several runs pooled."""
+    from granclog.analysis import integrated_autocorr_time
+
+    rng = np.random.default_rng(5)
+    runs = []
+    for _ in range(4):
+        e = rng.standard_normal(50_000)
+        x = np.empty_like(e)
+        x[0] = e[0] / math.sqrt(1 - phi * phi)
+        for t in range(1, x.size):
+            x[t] = phi * x[t - 1] + e[t]
+        runs.append(x)
+    true = (1 + phi) / (1 - phi)
+    assert integrated_autocorr_time(runs) == pytest.approx(true, rel=0.12)
+    assert integrated_autocorr_time(runs[0]) == pytest.approx(true, rel=0.3)
+    assert math.isnan(integrated_autocorr_time(np.ones(100)))
+
+
+def test_outflow_stats_reports_tau_and_short_batches():
+    from granclog.analysis import outflow_stats
+
+    rng = np.random.default_rng(2)
+    slow = np.repeat(rng.integers(1, 10, 40), 250)      # levels kept for 250 avalanches
+    st = outflow_stats(slow)
+    assert st.batch_len == 500 and st.tau_int > 100 and st.batches_short
+    assert st.ess == pytest.approx(slow.size / st.tau_int)
+    fast = rng.integers(1, 10, 10_000)
+    st = outflow_stats(fast)
+    assert st.tau_int == pytest.approx(1.0, abs=0.2) and not st.batches_short
