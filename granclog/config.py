@@ -8,7 +8,7 @@ The defaults of every key are the values of the built-in default scene
 the default scene.  ``hole.R`` may be a list of floats: such a config describes
 a sweep (see :meth:`Config.expand`); a single run needs one value.
 
-Keys beyond the DESIGN contract (all optional):
+Keys beyond the core contract of the README (all optional):
 
 ``measure.angle_bin_deg``
     contact-angle histogram bin width in degrees (default 1.0, in (0, 90], must divide 360).
