@@ -110,6 +110,12 @@ def log_binned_density(samples, bins_per_decade: int = 10, xmin=None,
         ``counts / (n_total * width)``.
     counts : ndarray of int
         Number of samples in each bin. Bins can be empty (density 0).
+
+    Raises
+    ------
+    ValueError
+        ``bins_per_decade <= 0``, no samples, no positive finite sample, or
+        ``xmin <= 0``.
     """
     x = np.asarray(samples, dtype=float).ravel()
     if bins_per_decade <= 0:
@@ -171,6 +177,12 @@ def density_from_histogram(edges, counts, total=None):
     centres, density, counts : ndarray
         Geometric bin centres (arithmetic if an edge is 0), density
         ``counts / (total * width)``, and the counts as int64.
+
+    Raises
+    ------
+    ValueError
+        Shapes that do not match, edges that do not increase strictly,
+        negative counts, or a total that is not positive.
     """
     e = np.asarray(edges, dtype=float)
     c = np.asarray(counts)
@@ -198,6 +210,24 @@ class LineFit:
     """``y = slope * x + intercept`` with 1-sigma standard errors.
 
     ``chi2``/``dof`` are given for weighted fits (``nan`` when unweighted).
+    Calling the fit, ``fit(x)``, evaluates the line.
+
+    Attributes
+    ----------
+    slope, slope_err : float
+        Slope and its standard error (nan for an unweighted line through two points).
+    intercept, intercept_err : float
+        Intercept and its standard error.
+    cov : tuple
+        2 x 2 covariance of (slope, intercept), as nested tuples.
+    n : int
+        Number of points.
+    chi2 : float
+        Chi-square of a weighted fit; nan when unweighted.
+    dof : int
+        Degrees of freedom, ``n - 2``.
+    weighted : bool
+        The fit used the stated errors.
     """
 
     slope: float
@@ -222,6 +252,24 @@ def fit_linear(x, y, err=None) -> LineFit:
     chi-square tells whether the errors are consistent with the scatter.
     Without ``err`` it is ordinary least squares (``scipy.stats.linregress``),
     errors from the residual scatter.
+
+    Parameters
+    ----------
+    x, y : array_like
+        1-D, of equal length >= 2.
+    err : float or array_like, optional
+        1-sigma errors of ``y`` (broadcast to ``x``), positive and finite.
+
+    Returns
+    -------
+    LineFit
+        Two points without ``err``: the line through them, errors nan.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, fewer than two points, errors that are not positive and
+        finite, or (weighted) degenerate ``x`` values.
     """
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -269,6 +317,25 @@ def fit_loglog_slope(centres, density, xrange, counts=None) -> LineFit:
     otherwise all bins weigh the same and the slope error comes from the
     scatter. The returned ``LineFit`` is in log10 units: ``P ~ 10**intercept *
     x**slope``.
+
+    Parameters
+    ----------
+    centres, density : array_like
+        Bin centres and densities (e.g. from :func:`log_binned_density`).
+    xrange : (float, float)
+        The fitted range of centres, both ends included.
+    counts : array_like, optional
+        Samples per bin; bins with none are left out.
+
+    Returns
+    -------
+    LineFit
+        Of ``log10(density)`` against ``log10(centre)``.
+
+    Raises
+    ------
+    ValueError
+        Fewer than two usable bins in ``xrange``, or as :func:`fit_linear`.
     """
     c = np.asarray(centres, dtype=float)
     d = np.asarray(density, dtype=float)
@@ -304,6 +371,29 @@ class TailFit:
     ratio power law vs exponential (``R > 0``: power law more likely), ``p`` its
     two-sided significance (Vuong test). ``verdict`` reads the test at
     ``p < 0.1``.
+
+    Attributes
+    ----------
+    alpha, alpha_err : float
+        Power-law exponent and its standard error.
+    xmin : float
+        Lower bound of the fitted tail.
+    xmin_fixed : bool
+        ``xmin`` was given, not estimated.
+    n_tail : int
+        Samples in the tail.
+    n : int
+        Positive samples (up to ``xmax``).
+    lam, lam_err : float
+        Rate of the exponential (geometric) alternative and its error.
+    R, p : float
+        Normalised log-likelihood ratio and its significance.
+    verdict : str
+        ``"power law favoured"``, ``"exponential favoured"`` or ``"cannot tell"``.
+    discrete : bool
+        The data were fitted as integers.
+    ks_D : float
+        Kolmogorov-Smirnov distance between the tail and the power-law fit.
     """
 
     alpha: float
@@ -321,6 +411,7 @@ class TailFit:
     ks_D: float
 
     def as_dict(self) -> dict:
+        """The fields as a plain dict."""
         return asdict(self)
 
 
@@ -386,13 +477,27 @@ def fit_tail(samples, discrete: bool = True, xmin=None, xmax=None,
     xmax : float, optional
         Upper bound of the fitted range (default none).
     xmin_range : (float, float), optional
-        Range searched for ``xmin`` when it is estimated.
+        Range searched for ``xmin`` when it is estimated (lower end included,
+        upper end excluded).
+    max_candidates : int
+        About how many candidate ``xmin`` values are tried.
+    min_tail : int
+        Samples a candidate ``xmin`` must leave in the tail (at most half of
+        the samples are asked for).
 
     Returns
     -------
     TailFit
         With ``alpha`` searched in :data:`ALPHA_RANGE` (not ``powerlaw``'s
         default ``[0, 3]``).
+
+    Raises
+    ------
+    ValueError
+        Fewer than 10 positive samples (up to ``xmax``), ``discrete=True``
+        with non-integer samples, no candidate ``xmin`` (in ``xmin_range``,
+        leaving enough samples in the tail), or a power-law fit that fails
+        for every candidate.
     """
     import powerlaw  # imported here: it is slow to import
 
@@ -447,7 +552,24 @@ def tail_alpha_jackknife(samples, xmin: float, n_batches: int = 20, discrete: bo
     cut into ``n_batches`` consecutive batches; the power law is refitted
     (``fit_tail`` at the fixed ``xmin``) without each batch in turn. Unlike
     ``TailFit.alpha_err``, which counts every tail sample as independent, this
-    sees correlations shorter than a batch. Returns nan when a refit fails.
+    sees correlations shorter than a batch.
+
+    Parameters
+    ----------
+    samples : array_like
+        The samples, in time order.
+    xmin : float
+        Fixed lower bound of the tail (e.g. ``fit_tail(samples).xmin``).
+    n_batches : int
+        Number of consecutive batches.
+    discrete : bool
+        As for :func:`fit_tail`.
+
+    Returns
+    -------
+    float
+        ``sqrt((k-1)/k * sum((alpha_i - mean)**2))`` over the ``k`` refits;
+        nan when a refit fails (ValueError of :func:`fit_tail`).
     """
     x = np.asarray(samples, dtype=float).ravel()
     parts = np.array_split(np.arange(x.size), n_batches)
@@ -520,7 +642,16 @@ def bootstrap_ci(samples, statistic=np.mean, n_boot: int = 1000, ci: float = 0.9
     Returns
     -------
     (estimate, lo, hi) : tuple of float
-        ``estimate = statistic(samples)`` and the interval bounds.
+        ``estimate = statistic(samples)`` and the interval bounds.  When
+        scipy's interval (``block=None``) is not finite, e.g. a degenerate
+        BCa, ``lo = hi = estimate`` for constant data, nan otherwise.
+
+    Raises
+    ------
+    ValueError
+        Fewer than two samples, ``ci`` outside (0, 1), a ``block`` outside
+        ``1 .. len(samples)``, or a ``method`` other than ``'percentile'``
+        with ``block``.
     """
     x = np.asarray(samples, dtype=float).ravel()
     if x.size < 2:
@@ -562,7 +693,23 @@ def bootstrap_ci(samples, statistic=np.mean, n_boot: int = 1000, ci: float = 0.9
 
 @dataclass(frozen=True)
 class ExpLawFit:
-    """``<rho> = A exp(alpha (R/r - 1))`` with 1-sigma errors."""
+    """``<rho> = A exp(alpha (R/r - 1))`` with 1-sigma errors.
+
+    Calling the fit, ``fit(R_over_r)``, evaluates the law.
+
+    Attributes
+    ----------
+    alpha, alpha_err : float
+        Exponent and its error.
+    A, A_err : float
+        Prefactor and its error.
+    chi2 : float
+        Chi-square of the weighted fit.
+    dof : int
+        Degrees of freedom (points - 2).
+    cov : tuple
+        Covariance of (A, alpha), as nested tuples.
+    """
 
     alpha: float
     alpha_err: float
@@ -578,7 +725,22 @@ class ExpLawFit:
 
 def fit_mean_outflow(R_over_r, mean_rho, err) -> ExpLawFit:
     """Weighted fit of ``<rho> = A exp(alpha (R/r - 1))``: ``fit_mean_law``
-    with the paper's law, as an :class:`ExpLawFit`."""
+    with the paper's law, as an :class:`ExpLawFit`.
+
+    Parameters
+    ----------
+    R_over_r, mean_rho, err : array_like
+        Hole sizes in grain radii, mean outflows and their 1-sigma errors.
+
+    Returns
+    -------
+    ExpLawFit
+
+    Raises
+    ------
+    ValueError, RuntimeError
+        As :func:`fit_mean_law`.
+    """
     f = fit_mean_law(R_over_r, mean_rho, err, "paper")
     return ExpLawFit(alpha=f.params["alpha"], alpha_err=f.errors["alpha"], A=f.params["A"],
                      A_err=f.errors["A"], chi2=f.chi2, dof=f.dof, cov=f.cov)
@@ -587,7 +749,25 @@ def fit_mean_outflow(R_over_r, mean_rho, err) -> ExpLawFit:
 @dataclass(frozen=True)
 class MeanLawFit:
     """A weighted fit of one law for ``<rho>(R/r)``: parameter values and
-    1-sigma errors by name, chi^2 and degrees of freedom."""
+    1-sigma errors by name, chi^2 and degrees of freedom.
+
+    Calling the fit, ``fit(R_over_r)``, evaluates the law.
+
+    Attributes
+    ----------
+    law : str
+        Its name in :data:`MEAN_LAWS`.
+    formula : str
+        The law as text.
+    params, errors : dict
+        Parameter values and their 1-sigma errors, by name, in the law's order.
+    chi2 : float
+        Chi-square of the fit.
+    dof : int
+        Degrees of freedom (points - parameters).
+    cov : tuple
+        Covariance of the parameters, as nested tuples.
+    """
 
     law: str
     formula: str
@@ -633,7 +813,27 @@ def fit_mean_law(R_over_r, mean_rho, err, law: str = "paper") -> MeanLawFit:
     values: a straight line through ``log <rho>`` against R/r or (R/r)^2; for
     the divergence, xc is scanned over a grid above the largest R/r and the
     best straight line of ``log <rho>`` against ``log(xc - R/r)`` seeds the fit.
-    Raises ValueError for too few points, RuntimeError if the fit fails.
+
+    Parameters
+    ----------
+    R_over_r, mean_rho : array_like
+        Hole sizes in grain radii and mean outflows (positive), of equal length.
+    err : float or array_like
+        1-sigma errors of the means (positive, finite).
+    law : {"paper", "area", "divergence"}
+        The law (:data:`MEAN_LAWS`).
+
+    Returns
+    -------
+    MeanLawFit
+
+    Raises
+    ------
+    ValueError
+        An unknown law, fewer points than parameters or arrays of unequal
+        length, or means or errors that are not positive.
+    RuntimeError
+        ``curve_fit`` did not converge.
     """
     if law not in MEAN_LAWS:
         raise ValueError(f"unknown law {law!r}; one of {sorted(MEAN_LAWS)}")
@@ -682,7 +882,19 @@ def fit_mean_law(R_over_r, mean_rho, err, law: str = "paper") -> MeanLawFit:
 
 @dataclass(frozen=True)
 class FiniteSizeFit:
-    """``slope(L) = value + b * L**power``; ``value`` is the L -> infinity limit."""
+    """``slope(L) = value + b * L**power``; ``value`` is the L -> infinity limit.
+
+    Calling it, ``fit(L)``, evaluates the line at ``L**power``.
+
+    Attributes
+    ----------
+    value, value_err : float
+        The limit (the intercept) and its error.
+    power : float
+        The exponent of L.
+    fit : LineFit
+        The straight line against ``L**power``.
+    """
 
     value: float
     value_err: float
@@ -700,6 +912,26 @@ def extrapolate_finite_size(L, slopes, errs=None, power: float = -0.5) -> Finite
     the intercept is the limit and its error comes from ``errs`` (ordinary
     least squares from the scatter if ``errs`` is None). With only two sizes the
     line goes through both points and the error comes from ``errs`` alone.
+
+    Parameters
+    ----------
+    L : array_like
+        System sizes (positive).
+    slopes : array_like
+        The quantity at each size.
+    errs : array_like, optional
+        Its 1-sigma errors.
+    power : float
+        Exponent of the correction, negative.
+
+    Returns
+    -------
+    FiniteSizeFit
+
+    Raises
+    ------
+    ValueError
+        ``power >= 0``, a size that is not positive, or as :func:`fit_linear`.
     """
     if power >= 0:
         raise ValueError("power must be negative, so that L**power -> 0")
@@ -719,6 +951,24 @@ NOMINAL_PEAKS_DEG = (0.0, 60.0, 120.0, 180.0, 240.0, 300.0)
 
 @dataclass(frozen=True)
 class PeakInfo:
+    """One peak of a contact-angle distribution (:func:`contact_angle_summary`).
+
+    Attributes
+    ----------
+    nominal_deg : float
+        The nominal angle (0, 60, ...).
+    at_deg : float
+        Centre of the highest bin within the window.
+    height : float
+        P of that bin (distribution normalised to sum 1).
+    fwhm_deg : float
+        Full width at half height above the baseline; nan if unresolved.
+    contrast : float
+        Height over the uniform level ``bin_deg/360``.
+    mass : float
+        Sum of P over the bins whose centres lie within one bin width.
+    """
+
     nominal_deg: float   # 0, 60, ...
     at_deg: float        # centre of the highest bin within the window
     height: float        # P of that bin (distribution normalised to sum 1)
@@ -729,6 +979,26 @@ class PeakInfo:
 
 @dataclass(frozen=True)
 class AngleSummary:
+    """Peaks of a contact-angle histogram (:func:`contact_angle_summary`).
+
+    Attributes
+    ----------
+    bin_deg : float
+        Bin width in degrees.
+    p : ndarray
+        The distribution, normalised to sum 1.
+    centres_deg : ndarray
+        Bin centres in [0, 360).
+    n_contacts : int
+        The histogram's total count (as an int).
+    baseline : float
+        Median of ``p``.
+    uniform : float
+        Level of a uniform distribution, ``bin_deg/360``.
+    peaks : tuple of PeakInfo
+        One per nominal angle.
+    """
+
     bin_deg: float
     p: np.ndarray = field(repr=False)   # normalised distribution
     centres_deg: np.ndarray = field(repr=False)
@@ -738,6 +1008,7 @@ class AngleSummary:
     peaks: tuple
 
     def table(self) -> list[dict]:
+        """The peaks as a list of plain dicts (one per :class:`PeakInfo`)."""
         return [asdict(pk) for pk in self.peaks]
 
 
@@ -750,6 +1021,25 @@ def rebin(counts, factor: int, offset: int = 0):
     bins, ``rebin(c, 5, offset=2)`` gives 5-bin groups ``[5k-2, 5k+3)`` whose
     centres sit half a fine bin from the multiples of 5: a peak at exactly 60 deg
     is then not split between two coarse bins.
+
+    Parameters
+    ----------
+    counts : array_like
+        1-D histogram, its length a multiple of ``factor``.
+    factor : int
+        Bins per group, >= 1.
+    offset : int
+        Fine bins by which the groups start earlier (periodic).
+
+    Returns
+    -------
+    ndarray
+        ``len(counts) // factor`` group sums.
+
+    Raises
+    ------
+    ValueError
+        ``factor < 1``, ``counts`` not 1-D, or its length not a multiple of ``factor``.
     """
     c = np.asarray(counts)
     factor = int(factor)
@@ -761,7 +1051,23 @@ def rebin(counts, factor: int, offset: int = 0):
 
 
 def l1_distance(p, q) -> float:
-    """L1 distance ``sum |p - q|`` of two histograms, each normalised to sum 1 (0..2)."""
+    """L1 distance ``sum |p - q|`` of two histograms, each normalised to sum 1.
+
+    Parameters
+    ----------
+    p, q : array_like
+        Histograms of the same shape.
+
+    Returns
+    -------
+    float
+        In [0, 2].
+
+    Raises
+    ------
+    ValueError
+        The shapes differ.
+    """
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
     if p.shape != q.shape:
@@ -809,6 +1115,28 @@ def contact_angle_summary(counts, bin_deg: float, window_deg: float | None = Non
     of the nominal angle: contacts at exactly 60 deg fall on a bin edge and are
     split between the two bins beside it by rounding, which halves the
     height of the highest bin but not the mass.
+
+    Parameters
+    ----------
+    counts : array_like
+        Counts per bin, covering 360 deg in bins of ``bin_deg``.
+    bin_deg : float
+        Bin width in degrees.
+    window_deg : float, optional
+        Half-width of the window searched around each nominal angle.
+    peaks : sequence of float
+        Nominal angles in degrees.
+    start_deg : float
+        Lower edge of bin 0.
+
+    Returns
+    -------
+    AngleSummary
+
+    Raises
+    ------
+    ValueError
+        The bins do not cover 360 deg, or the histogram is empty.
     """
     c = np.asarray(counts, dtype=float)
     nb = c.size
@@ -843,6 +1171,32 @@ def contact_angle_summary(counts, bin_deg: float, window_deg: float | None = Non
 
 @dataclass(frozen=True)
 class OutflowStats:
+    """Mean outflow and ``P(rho = 1)`` of one hole size (:func:`outflow_stats`).
+
+    Attributes
+    ----------
+    n : int
+        Avalanches.
+    mean, mean_lo, mean_hi : float
+        Mean outflow and its confidence interval.
+    mean_err : float
+        Half-width of the CI / z, a 1-sigma equivalent.
+    p1, p1_err : float
+        ``P(rho = 1)`` and its 1-sigma error, by the same method as the mean.
+    method : str
+        Which interval was the wider: ``"batch means"`` or ``"between runs"``.
+    run_means : tuple of float
+        The mean of each independent run.
+    batch_r1, batch_r1_limit : float
+        Lag-1 correlation of successive batch means and the level above
+        which it is significant (:func:`batch_correlation`).
+    tau_int : float
+        Integrated autocorrelation time of rho, in avalanches
+        (:func:`integrated_autocorr_time`).
+    batch_len : float
+        Mean avalanches per batch of the batch-means interval.
+    """
+
     n: int
     mean: float
     mean_lo: float
@@ -893,7 +1247,7 @@ def _means_interval(sizes, means, m, ci):
 
 def runs_mean_ci(runs, ci: float = 0.95, n_batches: int = 20):
     """Mean of one or more independent series with a CI that survives long
-    correlations: -> (mean, lo, hi, se, method).
+    correlations.
 
     *Batch means*: each run is cut into ``n_batches`` consecutive batches;
     the batch means are treated as independent (t interval, dof = number of
@@ -904,6 +1258,28 @@ def runs_mean_ci(runs, ci: float = 0.95, n_batches: int = 20):
     a second interval (dof = runs - 1) that also sees whatever a run keeps for
     its whole length (a slowly evolving pile). The wider of the two is
     returned. The mean is the pooled mean of all samples.
+
+    Parameters
+    ----------
+    runs : iterable of array_like
+        One series per independent run; empty ones are left out.
+    ci : float
+        Confidence level of the two-sided intervals.
+    n_batches : int
+        Batches per run (fewer for a run with fewer samples).
+
+    Returns
+    -------
+    mean, lo, hi, se : float
+        Pooled mean, interval bounds and ``se = (hi - lo) / (2 z)``, z the
+        normal quantile of ``ci`` (a 1-sigma equivalent).
+    method : str
+        ``"batch means"`` or ``"between runs"``.
+
+    Raises
+    ------
+    ValueError
+        Fewer than two samples in all.
     """
     per = [np.asarray(r, dtype=float).ravel() for r in runs]
     per = [r for r in per if r.size]
@@ -926,7 +1302,7 @@ def runs_mean_ci(runs, ci: float = 0.95, n_batches: int = 20):
 
 def batch_correlation(runs, n_batches: int = 20):
     """Lag-1 correlation of successive batch means within runs, pooled over
-    runs, and the level above which it is significant: -> (r1, limit).
+    runs, and the level above which it is significant.
 
     The batch-means interval of :func:`runs_mean_ci` treats the means of
     consecutive batches as independent. When the pile's level drifts over
@@ -937,6 +1313,24 @@ def batch_correlation(runs, n_batches: int = 20):
     batch means r1 is about -1/b +- 1/sqrt(k) (b batches per run, k in all),
     so ``limit = -1/b + 2/sqrt(k)``, a one-sided test at about 2.5%. NaN when
     no run has three batches.
+
+    Parameters
+    ----------
+    runs : iterable of array_like
+        One series per run (a list, even for one run); series of fewer than
+        three samples are skipped.
+    n_batches : int
+        Batches per run, as in :func:`runs_mean_ci`.
+
+    Returns
+    -------
+    r1 : float
+        Pooled lag-1 correlation of the batch means (each run's about its
+        own mean).
+    limit : float
+        ``-(runs used)/k + 2/sqrt(k)``, i.e. ``-1/b + 2/sqrt(k)`` for runs of
+        b batches each.  Both nan when no run is used or the batch means do
+        not vary.
     """
     num = den = 0.0
     k = nruns = 0
@@ -981,6 +1375,12 @@ def integrated_autocorr_time(runs, c: float = 5.0) -> float:
         One series, or a list of independent series.
     c : float
         Window constant (5 in Sokal's and emcee's estimators).
+
+    Returns
+    -------
+    float
+        ``tau_int`` in samples; nan when no series has two or more samples
+        and varies (constant or too short series are left out).
     """
     per = runs if isinstance(runs, (list, tuple)) else [runs]
     per = [np.asarray(r, dtype=float).ravel() for r in per]
@@ -1004,6 +1404,26 @@ def outflow_stats(rho, ci: float = 0.95, n_batches: int = 20) -> OutflowStats:
     hundreds of avalanches or more at the larger holes, so the intervals use
     batch means (and the scatter between runs when there are three or more),
     not the independent-sample formulas.
+
+    Parameters
+    ----------
+    rho : array_like, or list or tuple of array_like
+        Outflow per avalanche.
+    ci : float
+        Confidence level.
+    n_batches : int
+        Batches per run (:func:`runs_mean_ci`).
+
+    Returns
+    -------
+    OutflowStats
+        With the batch correlation test (:func:`batch_correlation`) and
+        ``tau_int`` (:func:`integrated_autocorr_time`).
+
+    Raises
+    ------
+    ValueError
+        Fewer than two avalanches in all.
     """
     if isinstance(rho, (list, tuple)):
         per = [np.asarray(r, dtype=float).ravel() for r in rho]

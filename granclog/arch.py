@@ -46,8 +46,38 @@ def _min_image(dx, Lx):
 
 
 def find_arch(pos, Lx, r, R, eps, edge="corner"):
-    """Indices (into pos) of the arch chain from left base to right base, or
-    None when no chain spans the hole."""
+    """The arch over the hole: the lowest chain of touching grains from a left
+    base grain to a right base grain (module docstring).
+
+    Parameters
+    ----------
+    pos : ndarray
+        (N, 2) grain centres of a pile at rest.
+    Lx : float
+        Bin width; the hole is centred at ``Lx/2``.
+    r : float
+        Grain radius.
+    R : float
+        Hole half-width.
+    eps : float
+        Contact tolerance: grains touch within ``2r + eps``, a base grain
+        lies within ``eps`` of the floor or of an edge.
+    edge : {"corner", "line"}
+        Edge model; only the ``corner`` model has edges that hold grains.
+
+    Returns
+    -------
+    ndarray of int or None
+        Indices into ``pos`` of the chain's grains in order, from the left
+        base to the right base (one index for a grain that touches both
+        edges); None when no chain spans the hole.
+
+    Notes
+    -----
+    Only grains with ``|x - Lx/2| <= R + 12 * 2r`` (minimum image) and
+    ``y <= 12 * 2r`` are searched, and no contact is taken across the
+    periodic seam opposite the hole. Needs scipy.
+    """
     xc = 0.5 * Lx
     d = 2.0 * r
     rel = _min_image(pos[:, 0] - xc, Lx)
@@ -126,7 +156,21 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
 
 
 def arch_stats(pos, Lx, r, R, eps, edge="corner"):
-    """(size, span) of the arch, or (0, nan) when no chain spans the hole."""
+    """Size and span of the arch over the hole (:func:`find_arch`).
+
+    Parameters
+    ----------
+    pos, Lx, r, R, eps, edge
+        As for :func:`find_arch`.
+
+    Returns
+    -------
+    size : int
+        Grains in the chain, both bases included; 0 when no chain spans the hole.
+    span : float
+        Horizontal distance between the centres of the two end grains,
+        measured across the hole; 0.0 for a one-grain arch, nan without an arch.
+    """
     chain = find_arch(pos, Lx, r, R, eps, edge)
     if chain is None:
         return 0, float("nan")

@@ -176,7 +176,24 @@ MAX_CELLS = 50_000_000
 
 @dataclass(frozen=True)
 class Config:
-    """A complete, validated run configuration (immutable)."""
+    """A complete, validated run configuration (immutable).
+
+    Attributes
+    ----------
+    seed : int
+        Root seed of the run, in ``[0, 2**63)``.
+    bin, grains, hole, dynamics, protocol, measure, output
+        One frozen dataclass per TOML section (:data:`SECTIONS`), one field
+        per key; ``hole.R`` is a float, or a tuple of floats for a sweep.
+    source_toml : str
+        The TOML text the config was read from (before ``--set``); not
+        compared.
+
+    Notes
+    -----
+    :func:`load_config` and :func:`parse_config` build and validate configs;
+    the constructor itself checks nothing.
+    """
 
     seed: int = 1
     bin: BinConfig = field(default_factory=BinConfig)
@@ -192,14 +209,23 @@ class Config:
     # ---------------------------------------------------------------- views
     @property
     def is_sweep(self) -> bool:
+        """True when ``hole.R`` is a list of values (a sweep)."""
         return isinstance(self.hole.R, tuple)
 
     @property
     def R_values(self) -> tuple[float, ...]:
+        """The hole sizes: ``hole.R`` as a tuple of floats (one value for a single run)."""
         return self.hole.R if isinstance(self.hole.R, tuple) else (self.hole.R,)
 
     def to_dict(self) -> dict[str, Any]:
-        """Nested plain dict (``hole.R`` as float or list)."""
+        """The config as a nested plain dict.
+
+        Returns
+        -------
+        dict
+            ``{"seed": int, section: {key: value}}`` for every section and
+            key; ``hole.R`` is a float or a list.  ``source_toml`` is left out.
+        """
         out: dict[str, Any] = {"seed": self.seed}
         for name in SECTIONS:
             sec = getattr(self, name)
@@ -211,7 +237,14 @@ class Config:
         return out
 
     def flat(self) -> dict[str, Any]:
-        """Flat dict of dotted keys."""
+        """The config as a flat dict of dotted keys.
+
+        Returns
+        -------
+        dict
+            ``{"seed": int, "section.key": value}``, in the order of
+            :meth:`to_dict`.
+        """
         d = self.to_dict()
         out: dict[str, Any] = {"seed": d.pop("seed")}
         for sec, vals in d.items():
@@ -231,17 +264,42 @@ class Config:
         return dump_toml(self.to_dict())
 
     def with_values(self, **dotted: Any) -> "Config":
-        """A copy with some dotted keys replaced (``cfg.with_values(**{"hole.R": 1.0})``), validated."""
+        """A copy with some dotted keys replaced, validated.
+
+        Parameters
+        ----------
+        **dotted
+            New values by dotted key (``cfg.with_values(**{"hole.R": 1.0})``,
+            ``cfg.with_values(seed=2)``).
+
+        Returns
+        -------
+        Config
+            With the same ``source_toml``.
+
+        Raises
+        ------
+        ConfigError
+            An unknown key or an invalid value (no engine checks).
+        """
         data = self.to_dict()
         for key, value in dotted.items():
             _set_dotted(data, key, value)
         return _build(data, self.source_toml)
 
     def replace_seed(self, seed: int) -> "Config":
+        """A copy with another ``seed`` (:meth:`with_values`; ConfigError if out of range)."""
         return self.with_values(seed=seed)
 
     def expand(self) -> list["Config"]:
-        """One config per value of every list-valued key (``hole.R``)."""
+        """One config per value of every list-valued key (``hole.R``).
+
+        Returns
+        -------
+        list of Config
+            For a sweep, one copy per value of ``hole.R`` in the listed order,
+            each with that single float; otherwise ``[self]``.
+        """
         if not self.is_sweep:
             return [self]
         return [replace(self, hole=replace(self.hole, R=float(R))) for R in self.hole.R]
@@ -256,7 +314,18 @@ class Config:
         return float(self.hole.R)
 
     def engine_params(self):
-        """The engine's :class:`EngineParams` (needs a single ``hole.R``)."""
+        """The engine's :class:`~granclog.engine.EngineParams` of this config.
+
+        Returns
+        -------
+        EngineParams
+            Not validated (see :meth:`validate_physics`).
+
+        Raises
+        ------
+        ConfigError
+            Keyed ``hole.R`` when it is a list (a sweep).
+        """
         from granclog.engine import EngineParams
 
         return EngineParams(
@@ -273,6 +342,15 @@ class Config:
         )
 
     def measure_spec(self):
+        """The engine's :class:`~granclog.engine.MeasureSpec` (section ``measure``).
+
+        Returns
+        -------
+        MeasureSpec
+            ``displacements``, ``contact_angles``, ``angle_bin_deg``,
+            ``contact_angles_every`` and ``arches`` of this config; not
+            validated.
+        """
         from granclog.engine import MeasureSpec
 
         return MeasureSpec(
@@ -284,7 +362,14 @@ class Config:
         )
 
     def validate_physics(self) -> None:
-        """Run the engine's own consistency checks for every expanded config."""
+        """Run the engine's own consistency checks for every expanded config.
+
+        Raises
+        ------
+        ConfigError
+            From :meth:`granclog.engine.EngineParams.validate`, for the first
+            value of ``hole.R`` that fails.
+        """
         for c in self.expand():
             c.engine_params().validate()
 
@@ -329,7 +414,21 @@ class Config:
         return f"{why}: no grain can pass the hole; every {what} rho = 1"
 
     def diff(self, other: "Config", exempt=RESUME_EXEMPT) -> list[str]:
-        """Dotted keys whose values differ (ignoring ``exempt``)."""
+        """Dotted keys whose values differ between ``self`` and ``other``.
+
+        Parameters
+        ----------
+        other : Config
+            The config to compare with.
+        exempt : collection of str
+            Keys to ignore; default :data:`RESUME_EXEMPT`, the keys a resume
+            may change.
+
+        Returns
+        -------
+        list of str
+            In the order of :meth:`flat`; empty when the configs agree.
+        """
         a, b = self.flat(), other.flat()
         return [k for k in a if k not in exempt and a[k] != b.get(k)]
 
@@ -339,7 +438,14 @@ class Config:
 
 
 def default_config_text() -> str:
-    """The TOML text of the built-in default scene (``granclog/configs/default.toml``)."""
+    """The TOML text of the built-in default scene.
+
+    Returns
+    -------
+    str
+        The content of the package file ``granclog/configs/default.toml``
+        (the paper's Fig. 1).
+    """
     return resources.files("granclog").joinpath(CONFIGS_PACKAGE_DIR, DEFAULT_CONFIG_NAME).read_text(
         encoding="utf-8")
 
@@ -431,6 +537,22 @@ def parse_set(item: str) -> tuple[str, Any]:
 
     A value that is not valid TOML (``--set hole.edge=line``) is taken as a
     bare string, so quoting is optional for strings.
+
+    Parameters
+    ----------
+    item : str
+        ``key=value``; spaces around the key and the value are stripped.
+
+    Returns
+    -------
+    (str, object)
+        The dotted key and its value (not yet checked against the key's type).
+
+    Raises
+    ------
+    ConfigError
+        No ``=``, an empty key or value, or an unknown key (with the closest
+        known key as a hint).
     """
     if "=" not in item:
         raise ConfigError(item.strip() or "--set", "expected --set key=value")

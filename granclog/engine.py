@@ -24,6 +24,28 @@ MAX_CELLS = 50_000_000   # grid memory bound (int32 cells: 200 MB)
 
 
 class AvalancheRecord(NamedTuple):
+    """What one avalanche (or the opening flow) did, as plain ints.
+
+    The fields are those of ``RECORD_FIELDS``, in that order.
+
+    Attributes
+    ----------
+    rho : int
+        Outflow: grains that left through the hole, the deleted foot
+        included (a re-deposited grain that falls straight through again
+        counts once more).
+    duration : int
+        Time steps in which at least one grain moved.
+    moves : int
+        Grain moves made.
+    moved_grains : int
+        Distinct grains that moved, left or were deleted.
+    foot : int
+        The deleted foot: 0 left, 1 right, -1 none (the opening flow).
+    truncated : int
+        1 if the avalanche was cut at ``max_steps`` time steps, else 0.
+    """
+
     rho: int
     duration: int
     moves: int
@@ -39,6 +61,38 @@ def _finite(key, v):
 
 @dataclass(frozen=True)
 class EngineParams:
+    """The scene and the dynamics of one engine (immutable; one hole size).
+
+    Attributes
+    ----------
+    Lx : float
+        Width of the bin, periodic in x (config ``bin.Lx``).
+    Ly : float
+        Height of the bin; a pile that grows past it is an error (``bin.Ly``).
+    N : int
+        Number of grains (``grains.N``).
+    radius : float
+        Grain radius r (``grains.radius``), default ``1/sqrt(2)``.
+    R : float
+        Half-width of the hole, centred at ``Lx/2`` (``hole.R``); one float.
+    edge : {"corner", "line"}
+        Model of the hole's edges (``hole.edge``).
+    delta : float
+        Length of one move (``dynamics.delta``).
+    epsilon : float
+        Contact tolerance (``dynamics.epsilon``).
+    max_steps : int
+        Time steps after which an avalanche is cut (``dynamics.max_steps``).
+    schedule : {"active", "sweep"}
+        Scheduler: visit only woken grains, or every grain in every step
+        (``dynamics.schedule``); both give the same trajectory.
+
+    Notes
+    -----
+    Nothing is checked on construction; call :meth:`validate` (the
+    :class:`Engine` does).
+    """
+
     Lx: float = 50.0
     Ly: float = 200.0
     N: int = 2000
@@ -51,17 +105,56 @@ class EngineParams:
     schedule: str = "active"
 
     def grid(self):
-        """(ncx, ncy, cell side, stencil half-width k)."""
+        """The cell grid of these parameters (no validation).
+
+        Returns
+        -------
+        ncx, ncy : int
+            Number of cell columns and rows.
+        cell : float
+            Side of the square cells.
+        k : int
+            Half-width of the neighbour stencil, ``ceil(reach / cell)``.
+        """
         ncx, ncy, cell = kp.grid_shape(self.Lx, self.Ly, self.radius, self.epsilon)
         k = kp.stencil_of(kp.reach_of(self.radius, self.delta, self.epsilon), cell)
         return ncx, ncy, cell, k
 
     def max_delta(self) -> float:
-        """Largest delta whose reach 2r + delta + eps the 5 x 5 stencil covers."""
+        """Largest ``delta`` whose reach ``2r + delta + eps`` the 5 x 5 stencil covers.
+
+        Returns
+        -------
+        float
+            The bound on ``delta`` for this grid (it depends on ``Lx``,
+            ``radius`` and ``epsilon``, not on ``delta``).
+        """
         _, _, cell, _ = self.grid()
         return MAX_STENCIL * cell / (1 + 1e-9) - 2 * self.radius - self.epsilon
 
     def validate(self) -> "EngineParams":
+        """Check that the engine can run these parameters.
+
+        Returns
+        -------
+        EngineParams
+            ``self``, unchanged.
+
+        Raises
+        ------
+        ConfigError
+            Keyed by the config key to blame: a value that is not a finite
+            number (``bin.Lx``, ``bin.Ly``, ``grains.radius``, ``hole.R``,
+            ``dynamics.delta``, ``dynamics.epsilon``) or not an integer >= 1
+            (``grains.N``, ``dynamics.max_steps``); ``radius <= 0``;
+            ``epsilon`` outside ``(0, 0.1 r]``; ``delta <= 0``; an unknown
+            ``edge`` or ``schedule``; ``Lx`` or ``Ly <= 0``; a cell grid of
+            more than ``MAX_CELLS`` cells (``grains.radius``); a ``delta``
+            too large for the 5 x 5 stencil (see :meth:`max_delta`); a bin
+            too narrow for the stencil (``bin.Lx``); ``R`` outside
+            ``[0, Lx/2)``; a bin too low for a loose pile of N grains
+            (packing fraction 0.80, ``bin.Ly``).
+        """
         for key, v in (("bin.Lx", self.Lx), ("bin.Ly", self.Ly), ("grains.radius", self.radius),
                        ("hole.R", self.R), ("dynamics.delta", self.delta),
                        ("dynamics.epsilon", self.epsilon)):
@@ -104,6 +197,25 @@ class EngineParams:
 
 @dataclass(frozen=True)
 class MeasureSpec:
+    """What the engine measures once :meth:`Engine.begin_measurement` was called.
+
+    Attributes
+    ----------
+    displacements : bool
+        Accumulate the histograms of the displacements ``|Delta s|``,
+        ``|Delta x|``, ``|Delta y|`` of the grains in each avalanche.
+    contact_angles : bool
+        Add the contact-angle counts of the pile to the steady-state sum
+        every ``contact_angles_every`` measured avalanches.
+    angle_bin_deg : float
+        Width of the contact-angle bins in degrees, in (0, 90], dividing 360.
+    contact_angles_every : int
+        Measured avalanches between two contact-angle samples (>= 1).
+    arches : bool
+        Record the size and span of the arch over the hole
+        (:func:`granclog.arch.arch_stats`) before each measured avalanche.
+    """
+
     displacements: bool = False
     contact_angles: bool = True
     angle_bin_deg: float = 1.0
@@ -111,6 +223,19 @@ class MeasureSpec:
     arches: bool = False
 
     def validate(self) -> "MeasureSpec":
+        """Check the measurement options.
+
+        Returns
+        -------
+        MeasureSpec
+            ``self``, unchanged.
+
+        Raises
+        ------
+        ConfigError
+            ``measure.angle_bin_deg`` not finite, outside (0, 90] or not
+            dividing 360; ``measure.contact_angles_every`` below 1.
+        """
         b = self.angle_bin_deg
         _finite("measure.angle_bin_deg", b)
         if not 0 < b <= 90 or abs(360.0 / b - round(360.0 / b)) > 1e-9:
@@ -127,6 +252,44 @@ class Engine:
     Call order: ``deposit(n)`` until ``n_deposited == N``, ``open_hole()``,
     then ``avalanche()`` as often as wanted; ``begin_measurement()`` zeroes
     the measured histograms and the moved-since flags.
+
+    Parameters
+    ----------
+    params : EngineParams
+        The scene; validated here.
+    seed : int
+        Root of every random number, in ``[0, 2**63)``.
+    measure : MeasureSpec, optional
+        What to measure (default ``MeasureSpec()``); validated here.
+
+    Attributes
+    ----------
+    params : EngineParams
+    measure : MeasureSpec
+    seed : int
+    n_deposited : int
+        Grains deposited so far (``params.N`` once the fill is complete).
+    opened : bool
+        The hole is open.
+    measuring : bool
+        :meth:`begin_measurement` was called.
+    measured : int
+        Avalanches since :meth:`begin_measurement`.
+    angles_samples : int
+        Contact-angle samples in the steady-state sum since
+        :meth:`begin_measurement`.
+
+    Raises
+    ------
+    ConfigError
+        Bad parameters (:meth:`EngineParams.validate`), measurement options
+        (:meth:`MeasureSpec.validate`) or ``seed`` (key ``"seed"``).
+
+    Notes
+    -----
+    The engine does no IO and prints nothing. Its whole future is determined
+    by :meth:`state_dict`, since every random number is a function of (seed,
+    stream, counters): :meth:`from_state` continues bit for bit.
     """
 
     def __init__(self, params: EngineParams, seed: int, measure: MeasureSpec | None = None):
@@ -169,7 +332,24 @@ class Engine:
 
     # ------------------------------------------------------------ stages
     def deposit(self, n: int) -> int:
-        """BDRM-deposit up to n more grains into the closed bin; returns how many."""
+        """BDRM-deposit up to ``n`` more grains into the closed bin.
+
+        Parameters
+        ----------
+        n : int
+            Grains to add; fewer are added when ``N`` would be exceeded.
+
+        Returns
+        -------
+        int
+            How many grains were added.
+
+        Raises
+        ------
+        EngineError
+            The hole is already open, or the kernel failed (e.g. the pile
+            grows past ``Ly``, a deposited grain found no resting place).
+        """
         if self.opened:
             raise EngineError("the hole is open: the initial filling is over")
         hi = min(self.params.N, self.n_deposited + int(n))
@@ -182,7 +362,26 @@ class Engine:
         return added
 
     def open_hole(self) -> AvalancheRecord:
-        """Open the hole and let the grains without floor flow until the first clog."""
+        """Open the hole and let the grains without floor flow until the first clog.
+
+        Every grain is a candidate of the first time step; no foot is deleted.
+
+        Returns
+        -------
+        AvalancheRecord
+            The opening flow (``foot = -1``).
+
+        Raises
+        ------
+        EngineError
+            Not all ``N`` grains are deposited, the hole is already open, or
+            the kernel failed.
+
+        Warns
+        -----
+        RuntimeWarning
+            The flow was cut at ``max_steps`` (``truncated = 1``).
+        """
         if self.n_deposited < self.params.N:
             raise EngineError(f"only {self.n_deposited} of {self.params.N} grains deposited")
         if self.opened:
@@ -192,7 +391,35 @@ class Engine:
         return self._run(break_arch=False, all_candidates=True)
 
     def avalanche(self) -> AvalancheRecord:
-        """Break the arch over the hole and run the avalanche to the next clog."""
+        """Break the arch over the hole and run the avalanche to the next clog.
+
+        One foot of the arch (``dynamics.find_feet``; left or right at random
+        when both exist) is deleted and re-deposited, then the grains move
+        until none does (or ``max_steps`` time steps ran).
+
+        Returns
+        -------
+        AvalancheRecord
+
+        Raises
+        ------
+        EngineError
+            The hole is not open, or the kernel failed (e.g. no grain rests
+            beside the hole on either side, the pile grows past ``Ly``).
+
+        Warns
+        -----
+        RuntimeWarning
+            The avalanche was cut at ``max_steps`` (``truncated = 1``).
+
+        Notes
+        -----
+        While measuring, the arch is recorded before the break (with
+        ``measure.arches``), ``measured`` is incremented and, with
+        ``measure.contact_angles``, every ``contact_angles_every``-th
+        measured avalanche adds :meth:`contact_angle_counts` to the
+        steady-state sum.
+        """
         if not self.opened:
             raise EngineError("open the hole first")
         if self.measuring and self.measure.arches:
@@ -214,6 +441,14 @@ class Engine:
         self._arch_span = np.append(self._arch_span, span)
 
     def begin_measurement(self):
+        """Start (or restart) the measurement.
+
+        Zeroes the moved-since flags, the displacement histograms and their
+        zero counts, the steady-state contact-angle sum, the arch records and
+        the ``measured`` and ``angles_samples`` counts; from now on the
+        moved-since flags are kept and, with ``measure.displacements``, the
+        displacements are accumulated.
+        """
         self.measuring = True
         self.measured = 0
         self.angles_samples = 0
@@ -247,41 +482,113 @@ class Engine:
     # ------------------------------------------------------------ views
     @property
     def positions(self) -> np.ndarray:
+        """Centres of the deposited grains, ``(n_deposited, 2)`` float64.
+
+        A view of the engine's own array (copy it to keep it); x in
+        ``[0, Lx)``, y > 0.
+        """
         return self._pos[:self.n_deposited]
 
     @property
     def moved_since(self) -> np.ndarray:
+        """``(N,)`` bool (a copy): the grains that moved, left or were deleted
+        since :meth:`begin_measurement` (all False before it)."""
         return self._moved_since.astype(bool)
 
     @property
     def counters(self) -> dict:
+        """The engine's global counters, as a new dict of ints.
+
+        Returns
+        -------
+        dict
+            ``step`` (time steps run, over all avalanches), ``deposits``
+            (BDRM deposits, re-deposits included), ``avalanches`` (the
+            opening flow included), ``outflow`` (grains that left, in all),
+            ``visits`` (grain updates evaluated) and ``moves`` (moves made).
+        """
         c = self._counters
         return {"step": int(c[dyn.C_STEP]), "deposits": int(c[dyn.C_DEPOSITS]),
                 "avalanches": int(c[dyn.C_AVALANCHES]), "outflow": int(c[dyn.C_OUTFLOW]),
                 "visits": int(c[dyn.C_VISITS]), "moves": int(c[dyn.C_MOVES])}
 
     def histograms(self) -> dict:
+        """The measurement histograms accumulated since :meth:`begin_measurement`.
+
+        Returns
+        -------
+        dict of str to ndarray
+            Copies: ``disp_edges`` (float64, the log-spaced bin edges from
+            1e-15 to 1e3, 10 per decade); ``disp_s``, ``disp_x``, ``disp_y``
+            (int64 counts of ``|Delta s|``, ``|Delta x|``, ``|Delta y|`` of
+            the grains that moved and stayed in the bin, one entry per grain
+            and avalanche, out-of-range values in the end bins); ``disp_zero``
+            (int64 (3,), the zero displacements of each kind, grains that did
+            not move included); ``angles`` (int64, the summed steady-state
+            contact-angle counts) and ``angles_samples`` (int64, how many
+            samples that sum holds).
+        """
         return {"disp_edges": dyn.disp_edges(), "disp_s": self._hist[0].copy(),
                 "disp_x": self._hist[1].copy(), "disp_y": self._hist[2].copy(),
                 "disp_zero": self._hzero.copy(), "angles": self._angles.copy(),
                 "angles_samples": np.int64(self.angles_samples)}
 
     def contact_angle_counts(self) -> np.ndarray:
+        """Histogram of the contact angles of the current pile.
+
+        Returns
+        -------
+        ndarray of int64
+            ``360 / angle_bin_deg`` bins; bin b is centred on
+            ``b * angle_bin_deg``. Every grain-grain contact (centre distance
+            <= ``2r + epsilon``) counts both directions, phi and phi + 180.
+        """
         from .observables import contact_angle_counts
         return contact_angle_counts(self.positions, self._cells, self.fp, self.ip,
                                     float(self.measure.angle_bin_deg))
 
     def surface_profile(self, nbins=None):
+        """The surface h(x) of the pile: the top of the highest grain over each column.
+
+        Parameters
+        ----------
+        nbins : int, optional
+            Number of columns across ``Lx``; default columns one grain
+            diameter wide.
+
+        Returns
+        -------
+        x_centres, h : ndarray
+            Column centres and heights (0 where a column holds no grain).
+        """
         from .observables import surface_profile
         return surface_profile(self.positions, self.params.Lx, self.params.radius, nbins)
 
     def feet(self):
-        """(left, right) foot indices of the current arch, -1 where none."""
+        """The feet of the current arch, as ``dynamics.find_feet`` finds them.
+
+        Returns
+        -------
+        (int, int)
+            Indices of the left and right foot, -1 where a side has none.
+        """
         return tuple(int(v) for v in dyn.find_feet(self._pos, self._cells, self.fp, self.ip))
 
     def violation(self, brute_force: bool = False) -> str | None:
-        """The first broken invariant of the resting pile (granclog.invariants), as a
-        sentence naming the grain, or None. ``brute_force`` adds the all-pairs check."""
+        """The first broken invariant of the resting pile (:mod:`granclog.invariants`).
+
+        Parameters
+        ----------
+        brute_force : bool
+            When the grid check passes, also run the all-pairs check
+            (:func:`granclog.invariants.brute_force`).
+
+        Returns
+        -------
+        str or None
+            A sentence naming the avalanche, the grain and its position and
+            what is wrong; None when every invariant holds.
+        """
         from . import invariants as inv
 
         p = self.params
@@ -298,12 +605,33 @@ class Engine:
                 f"({x!r}, {y!r}) {inv.TEXT[st]}")
 
     def grid_info(self) -> dict:
+        """The engine's cell grid and tolerances.
+
+        Returns
+        -------
+        dict
+            ``ncx``, ``ncy`` (cell columns and rows), ``cell`` (cell side),
+            ``stencil`` (stencil half-width k), ``reach`` and ``eta`` (the
+            shortest move made).
+        """
         return {"ncx": int(self.ip[kp.NCX]), "ncy": int(self.ip[kp.NCY]),
                 "cell": float(self.fp[kp.CELL]), "stencil": int(self.ip[kp.K]),
                 "reach": float(self.fp[kp.REACH]), "eta": float(self.fp[kp.ETA])}
 
     # ------------------------------------------------------------ state
     def state_dict(self) -> dict:
+        """Everything needed to resume this engine bit for bit.
+
+        Returns
+        -------
+        dict of str to ndarray
+            Copies: ``positions`` (all N), ``counters``, ``candidates`` (the
+            grains of the next step), ``moved_since``, ``disp_hist``,
+            ``disp_zero``, ``angles``, ``arch_size``, ``arch_span`` and
+            ``scalars`` (n_deposited, opened, measuring, measured,
+            angles_samples). Pass it to :meth:`from_state` with the same
+            parameters, seed and measurement options.
+        """
         c = int(self._counters[dyn.C_NEXT])
         return {
             "positions": self._pos.copy(),
@@ -322,6 +650,35 @@ class Engine:
     @classmethod
     def from_state(cls, params: EngineParams, seed: int, measure: MeasureSpec | None,
                    state: dict) -> "Engine":
+        """An engine that continues exactly where the one of ``state`` stood.
+
+        Parameters
+        ----------
+        params : EngineParams
+            The parameters of the saved engine.
+        seed : int
+            Its seed.
+        measure : MeasureSpec or None
+            Its measurement options (None: the default).
+        state : dict
+            :meth:`state_dict` of that engine (``arch_size`` and
+            ``arch_span`` may be missing).
+
+        Returns
+        -------
+        Engine
+
+        Raises
+        ------
+        ConfigError
+            Bad ``params``, ``measure`` or ``seed``, as for :class:`Engine`.
+        EngineError
+            ``state`` holds another number of grains than ``params.N``, or
+            its positions cannot be put into the cell grid (two centres in
+            one cell).
+        KeyError, ValueError, IndexError
+            A missing key, or arrays of the wrong shape or content.
+        """
         eng = cls(params, seed, measure)
         sc = np.asarray(state["scalars"])
         eng.n_deposited, opened, measuring, eng.measured, eng.angles_samples = (int(v) for v in sc)

@@ -68,7 +68,20 @@ def _bad_run_file(exc: FileFormatError) -> FileFormatError:
 
 
 class Interrupted(GranclogError):
-    """The run was stopped by a signal after writing a checkpoint."""
+    """The run was stopped by a signal after writing a checkpoint.
+
+    Parameters
+    ----------
+    signum : int
+        The signal that stopped it (SIGINT, SIGTERM or SIGHUP).
+    message : str
+        What happened and how to resume.
+
+    Attributes
+    ----------
+    signum : int
+        As given; the CLI exits with status ``128 + signum``.
+    """
 
     def __init__(self, signum: int, message: str):
         self.signum = signum
@@ -84,7 +97,25 @@ def _stage_index(stage: str) -> int:
 
 
 def config_mismatch(cfg, stored, path) -> ConfigError | None:
-    """A ConfigError naming the first key where ``cfg`` and the file's config differ."""
+    """A ConfigError naming the first key where ``cfg`` and the file's config differ.
+
+    Parameters
+    ----------
+    cfg : granclog.config.Config
+        The config asked for.
+    stored : granclog.config.Config
+        The config stored in the run file.
+    path : str or Path
+        The run file, for the message.
+
+    Returns
+    -------
+    ConfigError or None
+        Keyed by the first differing key of :meth:`Config.diff` (the keys of
+        ``config.RESUME_EXEMPT`` may differ), with both values and the number
+        of further differing keys in the message; None when nothing differs.
+        It is returned, not raised.
+    """
     diffs = cfg.diff(stored)
     if not diffs:
         return None
@@ -99,7 +130,26 @@ def config_mismatch(cfg, stored, path) -> ConfigError | None:
 
 
 def is_complete(path, cfg) -> bool:
-    """True if ``path`` is a readable, finished run of exactly ``cfg``."""
+    """True if ``path`` is a readable, finished run of exactly ``cfg``.
+
+    Parameters
+    ----------
+    path : str or Path
+        A run file (it need not exist).
+    cfg : granclog.config.Config
+        The config of the run.
+
+    Returns
+    -------
+    bool
+        True when the file is at stage ``"done"``, was made by this model
+        version, its config equals ``cfg`` (but for the keys of
+        ``config.RESUME_EXEMPT``), it holds exactly
+        ``cfg.protocol.avalanches`` measured avalanches and its last
+        snapshot is at that step.  False otherwise, also for a missing or
+        unreadable file or a stored config that does not parse (nothing is
+        raised for those).
+    """
     from granclog.errors import FileFormatError
 
     try:
@@ -122,14 +172,57 @@ def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = Non
                    until: str = "done", handle_signals: bool = True) -> dict:
     """Create or resume the run ``out`` of ``cfg`` and advance it to ``until``.
 
-    ``stop_after``: checkpoint and return after that many avalanches (the
-    opening flow counts) in this call -- for tests and time-sliced workers.
-    Returns a summary dict (keys: path, status, stage, measured, avalanches,
-    rho_mean, elapsed_s, seed, R, N, message); status is "done", "reached"
-    (``until`` reached before "done"), "already-done" (nothing to do) or
-    "stopped" (``stop_after`` hit).  Raises ConfigError (bad config, or config
-    differs from the file), FileFormatError (bad file), RunLockedError
-    (another writer), Interrupted (signal), EngineError.
+    Parameters
+    ----------
+    cfg : granclog.config.Config
+        The run's config, with a single ``hole.R``.
+    out : str or Path
+        The run file; created (with its folder) or resumed.  A file already
+        there must be a run of this model version and config (the keys of
+        ``config.RESUME_EXEMPT`` may differ) with a valid stored pile.
+    quiet : bool
+        No progress bars.
+    stop_after : int, optional
+        Checkpoint and return after that many avalanches (the opening flow
+        counts) in this call -- for tests and time-sliced workers.
+    until : {"done", "burnin", "init"}
+        How far to go: all avalanches measured, the burn-in finished
+        (measurement begun, none measured), or the initial pile deposited.
+    handle_signals : bool
+        Install SIGINT/SIGTERM/SIGHUP handlers for the call (main thread
+        only), which checkpoint and raise :class:`Interrupted`.
+
+    Returns
+    -------
+    dict
+        A summary: ``path``, ``status``, ``stage``, ``measured``,
+        ``avalanches`` (the config's target), ``rho_mean`` (NaN without
+        measured avalanches), ``elapsed_s`` (run time over all calls),
+        ``seed``, ``R``, ``N``, ``message``.  ``status`` is "done",
+        "reached" (``until`` reached before "done"), "already-done"
+        (nothing to do) or "stopped" (``stop_after`` hit).
+
+    Raises
+    ------
+    ValueError
+        ``until`` is not one of :data:`UNTIL`.
+    ConfigError
+        A bad config (a list-valued ``hole.R`` included), a config that
+        differs from the file's, or ``protocol.avalanches`` below the
+        avalanches the file has measured.
+    FileFormatError
+        The file at ``out`` is not a resumable run file;
+        :class:`ModelVersionError` when another model version made it.
+    RunLockedError
+        Another process is writing ``out``.
+    Interrupted
+        A signal arrived (with ``handle_signals``); a checkpoint was written.
+    EngineError
+        The simulation failed; everything measured before the failing
+        avalanche is checkpointed.  :class:`InvariantError` with
+        ``dynamics.check`` (nothing written since the last checkpoint).
+    DiskFullError
+        A checkpoint did not fit; the file keeps its last checkpoint.
     """
     if until not in UNTIL:
         raise ValueError(f"until must be one of {UNTIL}")

@@ -60,7 +60,35 @@ def _held_from_below(x, y, bdx, by, cnt, fp, ip):
 
 @jit
 def check_grains(pos, cells, fp, ip, bj, bdx, by):
-    """(status, grain): the first grain that breaks an invariant, or (OK, -1)."""
+    """(status, grain): the first grain that breaks an invariant, or (OK, -1).
+
+    Numba kernel. Grains are checked in index order, each against its
+    neighbours in the cell grid; the first failing test of the first bad
+    grain is reported.
+
+    Parameters
+    ----------
+    pos : ndarray
+        (N, 2) float64 grain centres.
+    cells : ndarray
+        The engine's cell grid (``dynamics.new_grid``), consistent with ``pos``.
+    fp, ip : ndarray
+        The packed float and int parameters (``kparams.pack``).
+    bj, bdx, by : ndarray
+        Scratch neighbour buffers of ``dynamics.NBUF`` entries (int64,
+        float64, float64).
+
+    Returns
+    -------
+    status : int
+        ``OK``; ``BAD_POSITION`` (not finite, or outside ``0 <= x < Lx``,
+        ``y > 0``, ``y + r <= Ly``); ``OVERLAP`` (a neighbour closer than
+        ``2r - epsilon``); ``NOT_AT_REST`` (``geometry.grain_update`` would
+        move it); ``HANGS`` (no floor, grain more than ``eta`` below within
+        ``2r + epsilon``, or overhung hole edge holds it).
+    grain : int
+        Index of that grain, -1 for ``OK``.
+    """
     n = ip[N]
     r = fp[RAD]
     lo2 = (2.0 * r - fp[EPS]) ** 2
@@ -85,7 +113,38 @@ def check_grains(pos, cells, fp, ip, bj, bdx, by):
 
 
 def brute_force(pos, Lx, r, R, edge, eps, eta):
-    """(status, grain) over all pairs, without the grid: overlaps and hanging grains."""
+    """(status, grain) over all pairs, without the grid: overlaps and hanging grains.
+
+    Plain numpy, independent of the cell grid and of the rule; positions and
+    rest are not checked (see :func:`check_grains`).
+
+    Parameters
+    ----------
+    pos : array_like
+        (n, 2) grain centres.
+    Lx : float
+        Bin width (minimum image in x).
+    r : float
+        Grain radius.
+    R : float
+        Hole half-width (the engine passes 0 while the hole is closed).
+    edge : {"corner", "line"}
+        Edge model.
+    eps : float
+        Contact tolerance epsilon.
+    eta : float
+        Shortest move (``kparams.eta_of(eps)``).
+
+    Returns
+    -------
+    status : int
+        ``OVERLAP`` when two centres are closer than ``2r - eps``; else
+        ``HANGS`` when a grain is held neither by the floor, nor by a grain
+        more than ``eta`` below it within ``2r + eps``, nor by a hole edge it
+        overhangs; else ``OK``.
+    grain : int
+        The lowest index of a grain that fails that test, -1 for ``OK``.
+    """
     pos = np.asarray(pos, dtype=np.float64)
     x, y = pos[:, 0], pos[:, 1]
     on_floor = (y - r <= eps) & ((edge != "corner") | (np.abs(x - Lx / 2) >= R))

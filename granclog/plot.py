@@ -125,44 +125,62 @@ def _freeze(x):
 
 @dataclass
 class RunGroup:
-    """Runs of one set of physical parameters (they differ only in the seed)."""
+    """Runs of one set of physical parameters (they differ only in the seed).
+
+    Attributes
+    ----------
+    runs : list
+        The runs (:class:`granclog.store.RunData`, or objects with the same
+        attributes).
+    key : tuple
+        The physical parameters they share (:func:`group_runs`).
+    """
 
     runs: list
     key: tuple = field(repr=False)
 
     @property
     def first(self):
+        """The first run; its config stands for the group's."""
         return self.runs[0]
 
     def cfg(self, *keys, default=None):
+        """The first run's config value at ``keys`` (``cfg("hole", "R")``), or ``default``."""
         return _cfg(self.first, *keys, default=default)
 
     @property
     def N(self):
+        """Number of grains (``grains.N``; the first run's grain count without it)."""
         return int(self.cfg("grains", "N", default=len(self.first.positions)))
 
     @property
     def Lx(self):
+        """Bin width ``bin.Lx``."""
         return float(self.cfg("bin", "Lx"))
 
     @property
     def R(self):
+        """Hole half-width ``hole.R``."""
         return float(self.cfg("hole", "R"))
 
     @property
     def r(self):
+        """Grain radius ``grains.radius``."""
         return float(self.cfg("grains", "radius"))
 
     @property
     def epsilon(self):
+        """Contact tolerance ``dynamics.epsilon`` (default 1e-6)."""
         return float(self.cfg("dynamics", "epsilon", default=1e-6))
 
     @property
     def tag(self):
+        """``"N<N>_Lx<Lx>_R<R>"``, the group's name in file names and summary.json."""
         return f"N{self.N}_Lx{self.Lx:g}_R{self.R:g}"
 
     @property
     def family_tag(self):
+        """``"N<N>_Lx<Lx>"``, the name of the family of hole sizes."""
         return f"N{self.N}_Lx{self.Lx:g}"
 
     @staticmethod
@@ -176,17 +194,33 @@ class RunGroup:
         return rho
 
     def rho(self):
+        """Outflow of the complete measured avalanches of all runs, concatenated
+        (int64; avalanches cut at ``max_steps`` are left out)."""
         parts = [self._rho_of(r) for r in self.runs]
         return np.concatenate(parts) if parts else np.zeros(0, np.int64)
 
     def rho_per_run(self):
+        """As :meth:`rho`, one array per run."""
         return [self._rho_of(r) for r in self.runs]
 
     @property
     def n_truncated(self):
+        """Measured avalanches cut at ``max_steps``, over all runs."""
         return int(sum(int(np.count_nonzero(_obs(r, "truncated"))) for r in self.runs))
 
     def hist_sum(self, name):
+        """Histogram ``name`` summed over the runs that hold it.
+
+        Returns
+        -------
+        ndarray or None
+            None when no run holds it.
+
+        Raises
+        ------
+        ValueError
+            The runs' histograms differ in shape.
+        """
         arrs = [_hist(r, name) for r in self.runs]
         arrs = [a for a in arrs if a is not None]
         if not arrs:
@@ -196,6 +230,7 @@ class RunGroup:
         return np.sum(arrs, axis=0)
 
     def disp_edges(self):
+        """The displacement bin edges of the first run that stores them, or None."""
         for r in self.runs:
             e = _hist(r, "disp_edges")
             if e is not None:
@@ -204,6 +239,7 @@ class RunGroup:
 
     @property
     def n_avalanches(self):
+        """Measured avalanche records over all runs (truncated ones included)."""
         return int(sum(len(_obs(r, "rho")) for r in self.runs))
 
 
@@ -225,7 +261,23 @@ def _physics_key(run):
 
 
 def group_runs(runs) -> list[RunGroup]:
-    """Group runs that differ only in the seed (and in output/measure options)."""
+    """Group runs that differ only in the seed (and in output/measure options).
+
+    Runs go together when their sections ``bin``, ``grains`` and ``hole``,
+    ``dynamics.delta``, ``dynamics.epsilon``, ``protocol.burnin_avalanches``
+    and ``protocol.burnin_outflow`` agree; the scheduler, ``max_steps``, the
+    run length and the measure and output options may differ.
+
+    Parameters
+    ----------
+    runs : iterable
+        Loaded runs (:class:`granclog.store.RunData`).
+
+    Returns
+    -------
+    list of RunGroup
+        Sorted by (N, Lx, R); runs keep their order within a group.
+    """
     groups: dict = {}
     for r in runs:
         groups.setdefault(_physics_key(r), []).append(r)
@@ -247,7 +299,33 @@ def _run_files(paths) -> list[tuple[Path, bool]]:
 
 def collect_runs(paths, loader=None, quiet: bool = True) -> list:
     """Load every run file in ``paths`` (files, or folders searched for ``*.h5``);
-    with ``quiet=False``, report progress on stderr (granclog.progress)."""
+    with ``quiet=False``, report progress on stderr (granclog.progress).
+
+    Parameters
+    ----------
+    paths : iterable of str or Path
+        Run files, or folders searched recursively (sorted) for ``*.h5``.
+    loader : callable, optional
+        Reads one file; default :func:`granclog.store.load_run`.
+    quiet : bool
+        No progress report.
+
+    Returns
+    -------
+    list
+        The loaded runs, each file once (by resolved path), in path order.
+
+    Raises
+    ------
+    Exception
+        Whatever ``loader`` raises for a file named directly
+        (:class:`granclog.errors.FileFormatError` for ``load_run``).
+
+    Warns
+    -----
+    UserWarning
+        A file found in a folder that cannot be loaded; it is skipped.
+    """
     from granclog.progress import Progress
 
     if loader is None:
@@ -341,7 +419,29 @@ def _fmt(v, e, digits=2):
 # ---------------------------------------------------------------- fig 1
 
 def fig_snapshot(run, figdir: Path, name: str | None = None, profile: bool = True) -> list[Path]:
-    """Fig. 1: the discs to scale, the hole marked, never-disturbed grains shaded."""
+    """Fig. 1: the discs to scale, the hole marked, never-disturbed grains shaded.
+
+    Parameters
+    ----------
+    run : RunData
+        The run drawn (its current positions).
+    figdir : Path
+        Folder of the figure (created).
+    name : str, optional
+        File stem; default ``fig1_snapshot_N<n>_Lx<Lx>_R<R>``.
+    profile : bool
+        Also draw the surface profile h(x).
+
+    Returns
+    -------
+    list of Path
+        The PNG and PDF written; empty when the run holds no positions.
+
+    Notes
+    -----
+    Grains are shaded by ``moved_since`` only once the run has measured
+    avalanches (stage ``"measure"`` or ``"done"``).
+    """
     pos = np.asarray(run.positions, dtype=float)
     if pos.ndim != 2 or pos.shape[0] == 0:
         return []
@@ -444,7 +544,29 @@ def _angle_panel(ax, p_init, p_steady, bin_deg, start_deg=0.0):
 
 
 def fig_angles(group: RunGroup, figdir: Path, summary: dict | None = None) -> list[Path]:
-    """Fig. 2: P(phi) of the initial deposit and of the steady state."""
+    """Fig. 2: P(phi) of the initial deposit and of the steady state.
+
+    Parameters
+    ----------
+    group : RunGroup
+        Its ``angles_initial`` and steady-state ``angles`` histograms are summed.
+    figdir : Path
+        Folder of the figure (created).
+    summary : dict, optional
+        Receives ``summary["angles"][group.tag]``: peak tables
+        (:func:`granclog.analysis.contact_angle_summary`) and the L1 distance
+        between the two distributions, per bin width.
+
+    Returns
+    -------
+    list of Path
+        The PNG and PDF written; empty when neither histogram holds counts.
+
+    Notes
+    -----
+    One panel at the stored bin width and, when it divides 5 deg, a second
+    one rebinned to 5-deg bins centred on the multiples of 5.
+    """
     init = group.hist_sum("angles_initial")
     steady = group.hist_sum("angles")
     samples = group.hist_sum("angles_samples")
@@ -543,6 +665,26 @@ def fig_displacements(groups, figdir: Path, summary: dict | None = None,
     figure pair (``fig3_displacements_<params>``, ``fig3_components_<params>``:
     the parameters of N, Lx, R that are one value over the family). The
     extrapolation needs two or more distinct Lx.
+
+    Parameters
+    ----------
+    groups : list of RunGroup
+        Groups without displacement histograms are skipped.
+    figdir : Path
+        Folder of the figures (created).
+    summary : dict, optional
+        Receives ``summary["displacements"]``: per group the slopes, their
+        errors and fit ranges, and the extrapolation.
+    disp_range : (float, float), optional
+        Fit range of the slopes; default :data:`DISP_FIT_DECADES`, from
+        ``100 epsilon`` to ``0.1`` grain diameter.
+    power : float
+        Exponent of the finite-size correction (``L**power``).
+
+    Returns
+    -------
+    list of Path
+        The files written (PNG and PDF of each figure).
     """
     fams: dict = {}
     for g in groups:
@@ -700,7 +842,28 @@ def _tail_fit(rho, min_n=50):
 
 
 def fig_outflow(groups, figdir: Path, summary: dict | None = None, fits: dict | None = None) -> list[Path]:
-    """Fig. 4: P(rho) on log-log axes for each R family, with tail fits."""
+    """Fig. 4: P(rho) on log-log axes for each R family, with tail fits.
+
+    A family is the groups of equal N, Lx, r and edge model; groups whose
+    outflow never exceeds 1 (no grain passes the hole) are left out.
+
+    Parameters
+    ----------
+    groups : list of RunGroup
+    figdir : Path
+        Folder of the figures (created).
+    summary : dict, optional
+        Receives ``summary["outflow"]``: per group the number of avalanches,
+        P(1), the mean and the tail fit.
+    fits : dict, optional
+        Receives the tail fit (:class:`granclog.analysis.TailFit`, or None
+        when none could be made) by group tag, for :func:`fig_laws`.
+
+    Returns
+    -------
+    list of Path
+        The files written (PNG and PDF per family).
+    """
     written = []
     fams = _families(groups)
     for fam in fams:
@@ -754,7 +917,28 @@ def fig_outflow(groups, figdir: Path, summary: dict | None = None, fits: dict | 
 
 
 def fig_laws(groups, figdir: Path, summary: dict | None = None, fits: dict | None = None) -> list[Path]:
-    """<rho> vs R/r with exp(alpha (R/r-1)), sigma vs R/r with a line, P(1) vs R/r."""
+    """<rho> vs R/r with exp(alpha (R/r-1)), sigma vs R/r with a line, P(1) vs R/r.
+
+    One figure per family of :func:`fig_outflow` with at least two hole sizes
+    of two or more avalanches each; the alternative laws of
+    :data:`granclog.analysis.MEAN_LAWS` are drawn too.
+
+    Parameters
+    ----------
+    groups : list of RunGroup
+    figdir : Path
+        Folder of the figures (created).
+    summary : dict, optional
+        Receives ``summary["laws"][family_tag]``: the means with their
+        intervals, P(1), the tail exponents and the fits.
+    fits : dict, optional
+        Tail fits by group tag from :func:`fig_outflow`; missing ones are fitted here.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
     written = []
     fams = [f for f in _families(groups) if len({g.R for g in f}) >= 2]
     for fam in fams:
@@ -957,7 +1141,24 @@ def _arches_figure(data):
 
 def fig_arches(groups, figdir: Path, summary: dict | None = None) -> list[Path]:
     """Arch statistics: P(grains per arch) and mean grains / span against R/r,
-    with the hole width 2R for comparison."""
+    with the hole width 2R for comparison.
+
+    Parameters
+    ----------
+    groups : list of RunGroup
+        Groups with at least two arch records (``arch_size`` > 0, from the
+        observables or the engine state) are drawn.
+    figdir : Path
+        Folder of the figure (created).
+    summary : dict, optional
+        Receives ``summary["arches"]``: per group the number of arches and
+        the mean grains and span with their 95% intervals.
+
+    Returns
+    -------
+    list of Path
+        The PNG and PDF written; empty without arch records.
+    """
     data = _arch_data(groups)
     if not data:
         return []
@@ -1008,6 +1209,29 @@ def plot_runs(runs, figdir: Path, only=None, quiet: bool = True) -> list[Path]:
     the new summary; nothing else in ``figdir`` is touched. When nothing could
     be drawn (or drawing fails), ``figdir`` is left as it was. With
     ``quiet=False``, progress goes to stderr (granclog.progress).
+
+    Parameters
+    ----------
+    runs : list
+        Loaded runs (:class:`granclog.store.RunData`); grouped by
+        :func:`group_runs`.
+    figdir : Path
+        The figure folder (created; removed again if it was new and stays empty).
+    only : iterable of str, optional
+        Names of :data:`FIGURES` to draw; default all.
+    quiet : bool
+        No progress report.
+
+    Returns
+    -------
+    list of Path
+        The files written, in drawing order, ``summary.json`` last; empty
+        when nothing could be drawn.
+
+    Raises
+    ------
+    ValueError
+        An unknown name in ``only``.
     """
     import shutil
     import tempfile
@@ -1076,6 +1300,35 @@ def plot_paths(paths, figdir: Path, loader=None, only=None, quiet: bool = True) 
     :func:`plot_runs`), after the data have been read and checked. With
     ``quiet=False``, progress (loading files, drawing figures) goes to stderr:
     tqdm bars on a terminal, a log line every ~10 s otherwise.
+
+    Parameters
+    ----------
+    paths : iterable of str or Path
+        Run files and folders.
+    figdir : Path
+        The figure folder.
+    loader : callable, optional
+        Reads one run file.
+    only : iterable of str, optional
+        Names of :data:`FIGURES` to draw; default all.
+    quiet : bool
+        No progress report.
+
+    Returns
+    -------
+    list of Path
+        As :func:`plot_runs`; empty when no run was loaded.
+
+    Raises
+    ------
+    ValueError
+        An unknown name in ``only`` (before anything is read).
+    FileFormatError
+        A folder without run files, or a run file named directly that
+        cannot be read (unreadable files inside a folder are skipped with a
+        warning, see :func:`collect_runs`).
+    ModelVersionError
+        The runs were made by more than one model version.
     """
     _check_only(only)
     for p in map(Path, paths):
@@ -1148,9 +1401,24 @@ def _readable_log_xticks(ax, max_ticks: int = 5):
 
 
 def fig_tradeoff(rows: list[dict], path: Path, panels) -> Path:
-    """Cost (CPU s per avalanche) against the error of each observable, relative to
+    """Cost (CPU time per avalanche, drawn in ms) against the error of each observable, relative to
     its delta -> 0 limit, for a `granclog tradeoff` study (rows of tradeoff.summarise).
-    ``panels`` lists (column stem, label) pairs. Written as PNG to ``path``."""
+    ``panels`` lists (column stem, label) pairs. Written as PNG to ``path``.
+
+    Parameters
+    ----------
+    rows : list of dict
+        One row per (delta, epsilon) point, from ``tradeoff.summarise``.
+    path : Path
+        The PNG file (its folder is created).
+    panels : sequence of (str, str)
+        Column stem and label of each panel (up to six).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     fig = _tradeoff_figure(rows, panels)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -82,7 +82,7 @@ _DISK_FULL = frozenset(e for e in (errno.ENOSPC, getattr(errno, "EDQUOT", None))
 
 
 class RunLockedError(GranclogError):
-    """Another process is writing the same run file."""
+    """Another process is writing the same run file (its ``OUT.lock`` is held)."""
 
 
 @dataclass
@@ -92,6 +92,56 @@ class RunData:
     ``snapshots`` (frames, N, 2) is read from ``path`` on first access when
     :func:`load_run` was asked for lazy snapshots (the frames the file held when
     it was loaded: a later checkpoint only appends frames).
+
+    Attributes
+    ----------
+    path : Path
+        The run file.
+    config : dict
+        The resolved config as a nested dict (``/parameters`` attribute ``toml``).
+    config_toml : str
+        The resolved config as TOML; :meth:`config_obj` parses it.
+    stage : str
+        The stage in progress or next to run: ``"init"``, ``"burnin"``,
+        ``"measure"`` or ``"done"``.
+    counters : dict
+        The runner's counters (``deposited``, ``hole_open``,
+        ``burnin_avalanches``, ``burnin_outflow``, ``measured``,
+        ``measured_outflow``, ``snapshots``, ``last_snapshot``,
+        ``elapsed_s``) and the engine's, prefixed ``engine_``.
+    positions : ndarray
+        ``(n_deposited, 2)`` current positions.
+    moved_since : ndarray
+        ``(N,)`` bool: grains moved since the measurement began.
+    snapshots : ndarray
+        ``(frames, N, 2)`` stored frames (a property; the constructor takes
+        ``_snapshots``, None to read them from ``path`` on first access).
+    snapshot_steps : ndarray
+        ``(frames,)`` measured avalanches done at each frame.
+    snapshot_times : ndarray
+        ``(frames,)`` engine time step of each frame.
+    observables : dict
+        ``RECORD_FIELDS`` name -> int64 array, one entry per measured avalanche.
+    observable_steps : ndarray
+        1-based measured avalanche index of each record.
+    burnin : dict
+        The burn-in records, like ``observables`` (empty without
+        ``output.keep_burnin``).
+    burnin_steps : ndarray
+        Burn-in avalanche index of each record (0: the opening flow).
+    histograms : dict
+        ``/granclog/state/histograms``: :meth:`granclog.engine.Engine.histograms`
+        plus ``angles_initial``; empty when loaded with ``arrays=False``.
+    source_toml : str
+        The config text the run was started from (before ``--set``).
+    engine_state : dict
+        :meth:`granclog.engine.Engine.state_dict` as stored; empty when
+        loaded with ``arrays=False``.
+    schema_version : int
+        Layout version of the file (:data:`SCHEMA_VERSION`).
+    model_version : int
+        Model version of the dynamics that made the file (1 for files that
+        do not record it).
     """
 
     path: Path
@@ -115,7 +165,19 @@ class RunData:
     model_version: int = MODEL_VERSION
 
     def config_obj(self):
-        """The stored config as a :class:`granclog.config.Config`."""
+        """The stored config as a :class:`granclog.config.Config`.
+
+        Returns
+        -------
+        Config
+            Parsed from ``config_toml``, with ``source_toml`` set to the
+            stored original text.
+
+        Raises
+        ------
+        ConfigError
+            The stored config is not valid for this granclog.
+        """
         from granclog.config import parse_config
 
         cfg = parse_config(self.config_toml, origin=f"{self.path}:/parameters")
@@ -124,11 +186,19 @@ class RunData:
 
     @property
     def n_measured(self) -> int:
+        """Number of measured avalanche records (length of ``observables["rho"]``)."""
         return int(len(self.observables.get("rho", ())))
 
     @property
     def snapshots(self) -> np.ndarray:
-        """The stored frames, (frames, N, 2) float64 (read on first access if lazy)."""
+        """The stored frames, (frames, N, 2) float64 (read on first access if lazy).
+
+        Raises
+        ------
+        FileFormatError
+            A lazy read failed: the file is gone, damaged or holds fewer
+            frames than when it was loaded.
+        """
         if self._snapshots is None:
             self._snapshots = _read_snapshots(self.path, len(self.snapshot_steps))
         return self._snapshots
@@ -169,6 +239,24 @@ class RunLock:
 
     See the module docstring for the scheme: the flock is taken on the inode
     that the path ``OUT.lock`` names, and :meth:`verify` keeps it that way.
+
+    Parameters
+    ----------
+    path : Path
+        The run file ``OUT``; the lock file is ``OUT.lock`` beside it.
+
+    Attributes
+    ----------
+    path : Path
+        The run file.
+    lock_path : Path
+        The lock file.
+
+    Notes
+    -----
+    Nothing is locked on construction: call :meth:`acquire`, or use the lock
+    as a context manager (``with RunLock(out):`` acquires and releases it).
+    The lock file holds the writer's pid and is left in place on release.
     """
 
     _TRIES = 20
@@ -214,6 +302,24 @@ class RunLock:
                              "replaced; is another program removing it?")
 
     def acquire(self) -> "RunLock":
+        """Take the lock, without waiting.
+
+        Returns
+        -------
+        RunLock
+            ``self``.
+
+        Raises
+        ------
+        RunLockedError
+            Another process holds the lock (the message names its pid when
+            the lock file says it), or ``OUT.lock`` keeps being deleted or
+            replaced.
+        GranclogError
+            ``fcntl`` is not available (Windows).
+        OSError
+            The lock file cannot be created.
+        """
         try:
             self._fd, self._ident = self._take()
         except _Held as held:
@@ -252,6 +358,10 @@ class RunLock:
         self._fd, self._ident = fd, ident
 
     def release(self) -> None:
+        """Release the lock; a no-op when it is not held.
+
+        ``OUT.lock`` stays, emptied of the pid when it is still this lock's file.
+        """
         if self._fd is not None:
             fd, self._fd = self._fd, None
             try:
@@ -286,7 +396,20 @@ def _file_ident(path: Path):
 
 
 def require_model_version(data: RunData, action: str) -> None:
-    """Refuse to ``action`` a run file made by another model version."""
+    """Refuse to ``action`` a run file made by another model version.
+
+    Parameters
+    ----------
+    data : RunData
+        The loaded run file.
+    action : str
+        What was to be done, for the message (``"resume or extend"``).
+
+    Raises
+    ------
+    ModelVersionError
+        ``data.model_version`` is not this granclog's ``MODEL_VERSION``.
+    """
     if data.model_version != MODEL_VERSION:
         from granclog.errors import ModelVersionError
 
@@ -297,7 +420,18 @@ def require_model_version(data: RunData, action: str) -> None:
 
 
 def describe_versions(versions: dict) -> str:
-    """'1 (3 files) and 2 (5 files)' for a {model version: file count} dict."""
+    """Model versions and their file counts, as text for a message.
+
+    Parameters
+    ----------
+    versions : dict of int to int
+        ``{model version: file count}``, not empty.
+
+    Returns
+    -------
+    str
+        E.g. ``"1 (3 files) and 2 (5 files)"``, versions in increasing order.
+    """
     parts = [f"{v} ({n} file{'s' if n != 1 else ''})" for v, n in sorted(versions.items())]
     return ", ".join(parts[:-1]) + " and " + parts[-1] if len(parts) > 1 else parts[0]
 
@@ -487,6 +621,41 @@ def write_checkpoint(
     verified before ``OUT.tmp`` is touched).  On success ``pending`` is
     emptied; on any failure ``path`` is left as it was and ``pending`` is kept.
     A full disk or quota raises :class:`DiskFullError` (nothing is left behind).
+
+    Parameters
+    ----------
+    path : Path
+        The run file ``OUT``; created with the H5MD layout if missing.
+    cfg : granclog.config.Config
+        The run's config, written to ``/parameters`` (replacing what was there).
+    stage : str
+        One of :data:`STAGES`.
+    counters : dict
+        Written as the attributes of ``/granclog/state/counters``.
+    engine_state : dict
+        :meth:`granclog.engine.Engine.state_dict`.
+    positions : ndarray
+        ``(n, 2)`` current positions.
+    moved_since : ndarray
+        ``(N,)`` moved-since flags.
+    histograms : dict
+        Arrays for ``/granclog/state/histograms``.
+    pending : Pending
+        Records and snapshots since the last checkpoint; appended.
+    lock : RunLock, optional
+        Verified (:meth:`RunLock.verify`) once the new file image is built.
+
+    Raises
+    ------
+    DiskFullError
+        Not enough free space or quota; the free space is checked before
+        writing.
+    RunLockedError
+        ``lock`` was lost to another process; nothing is written.
+    ValueError
+        An unknown ``stage``.
+    OSError
+        Any other failure to read the old file or write the new one.
     """
     if stage not in STAGES:  # pragma: no cover
         raise ValueError(stage)
@@ -614,7 +783,19 @@ def _read_attrs(g) -> dict[str, Any]:
 
 
 def check_file(path: str | Path) -> None:
-    """Raise :class:`FileFormatError` unless ``path`` is a readable granclog run file."""
+    """Raise :class:`FileFormatError` unless ``path`` is a readable granclog run file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to check; read as by ``load_run(path, arrays=False)``.
+
+    Raises
+    ------
+    FileFormatError
+        As :func:`load_run`.  Neither the model version nor the stored pile
+        is judged (see :func:`require_model_version`, :func:`check_state`).
+    """
     load_run(path, arrays=False)
 
 

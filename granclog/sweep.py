@@ -101,6 +101,25 @@ def derive_seed(root: int, k: int) -> int:
 
     ``k = 0`` returns ``root`` itself; ``k >= 1`` a deterministic 63-bit hash of
     ``(root, k)`` (numpy ``SeedSequence``), so every (root, k) has its own stream.
+
+    Parameters
+    ----------
+    root : int
+        The config's seed, in ``[0, 2**63)``.
+    k : int
+        Seed index, >= 0.
+
+    Returns
+    -------
+    int
+        A seed in ``[0, 2**63)``.
+
+    Raises
+    ------
+    ConfigError
+        Keyed ``seed``, for a root out of range.
+    ValueError
+        A negative ``k``.
     """
     root, k = int(root), int(k)
     if not 0 <= root < 2**63:
@@ -116,13 +135,38 @@ def derive_seed(root: int, k: int) -> int:
 
 
 def format_R(R: float) -> str:
-    """Folder-name form of a hole size: the shortest text that reads back exactly."""
+    """Folder-name form of a hole size: the shortest text that reads back exactly.
+
+    Parameters
+    ----------
+    R : float
+        A hole size.
+
+    Returns
+    -------
+    str
+        ``repr(float(R))``, e.g. ``"1.0"``, ``"1.25"`` (as in ``R=1.25/``).
+    """
     return repr(float(R))
 
 
 @dataclass(frozen=True)
 class SweepRun:
-    """One run of a sweep: hole size, seed index and derived seed, config, file."""
+    """One run of a sweep: hole size, seed index and derived seed, config, file.
+
+    Attributes
+    ----------
+    R : float
+        The hole size.
+    index : int
+        Seed index k (0 .. seeds-1).
+    seed : int
+        The run's seed, :func:`derive_seed` ``(root, index)``.
+    cfg : granclog.config.Config
+        The run's config: a single ``hole.R`` and this seed.
+    path : Path
+        Its run file, ``DIR/R=<R>/seed=<index>.h5``.
+    """
 
     R: float
     index: int
@@ -132,14 +176,36 @@ class SweepRun:
 
     @property
     def name(self) -> str:
+        """``"R=<R>/seed=<index>"``, the run's place in the sweep folder."""
         return f"R={format_R(self.R)}/seed={self.index}"
 
     def params(self) -> dict:
+        """``R``, ``index``, ``seed`` and ``path`` (as str), the start of a run record."""
         return {"R": self.R, "index": self.index, "seed": self.seed, "path": str(self.path)}
 
 
 def plan_sweep(cfg, outdir, seeds: int = 1) -> list[SweepRun]:
-    """Every (R, seed index) of the sweep, in order: R as listed, then k = 0 .. seeds-1."""
+    """Every (R, seed index) of the sweep, in order: R as listed, then k = 0 .. seeds-1.
+
+    Parameters
+    ----------
+    cfg : granclog.config.Config
+        The sweep's config (``hole.R`` a value or a list); its seed is the root seed.
+    outdir : str or Path
+        The sweep folder (nothing is written).
+    seeds : int
+        Seeds per hole size.
+
+    Returns
+    -------
+    list of SweepRun
+        ``len(cfg.R_values) * seeds`` runs.
+
+    Raises
+    ------
+    ConfigError
+        Keyed ``--seeds`` when ``seeds < 1``; a seed of a run out of range.
+    """
     if int(seeds) < 1:
         raise ConfigError("--seeds", f"must be >= 1, got {seeds}")
     outdir = Path(outdir)
@@ -194,6 +260,20 @@ def check_sweep_file(cfg, outdir: Path) -> None:
 
     All keys but those of ``_SWEEP_EXEMPT`` must match; ``--seeds`` may change
     too (seed k's seed depends only on the root seed and k).
+
+    Parameters
+    ----------
+    cfg : granclog.config.Config
+        The sweep's config.
+    outdir : Path
+        The sweep folder; a folder without ``sweep.toml`` passes.
+
+    Raises
+    ------
+    ConfigError
+        Keyed by the path of ``sweep.toml`` when it cannot be read, is not
+        TOML or holds no ``[config]``; else keyed by the first key whose
+        value differs.
     """
     from granclog.config import tomllib
 
@@ -261,8 +341,9 @@ def run_one(run: SweepRun) -> dict:
         ``avalanches``, ``rho_mean`` (NaN without measured avalanches),
         ``wall_s`` (this call), the stage and measured count it started from
         (``from_stage``, ``from_measured``), ``error`` (one line, no class
-        name for "bad-file" and "locked"), ``traceback``, and the worker's
-        numba thread count and compilations.
+        name for "bad-file" and "locked"), ``traceback`` (on a failure only),
+        and the worker's ``host``, numba thread count (``numba_threads``) and
+        compilations (``numba_compiled``).
 
     Notes
     -----
@@ -541,8 +622,12 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
     Raises
     ------
     ConfigError
-        Before running anything: ``outdir`` holds a different sweep, or a bad
-        ``--scheduler`` address.
+        Before running anything: ``outdir`` holds a different sweep, a bad
+        ``--scheduler`` address, or ``seeds < 1``.
+    GranclogError
+        No Dask scheduler answered at ``scheduler`` within 30 s.
+    DiskFullError
+        ``sweep.toml`` could not be written.
     granclog.experiment.Interrupted
         On SIGINT, SIGTERM or SIGHUP (main thread only; handlers are installed
         for the time of the sweep, also when the signal was inherited as
