@@ -204,16 +204,21 @@ def test_second_writer_refused_after_the_lock_file_was_deleted(tmp_path):
             assert first.poll() is None, first.communicate()
             assert time.monotonic() - t0 < 60, "the writer did not recreate its lock file"
             time.sleep(0.01)
-        p = granclog_proc("run", cfg, "-o", out)
-        assert first.poll() is None, "first writer ended too early for the test"
-        assert p.returncode == 1, p.stderr
-        assert "another granclog process" in p.stderr and f"pid {first.pid}" in p.stderr
-        assert len(p.stderr.strip().splitlines()) == 1
+        _assert_second_writer_refused(first, cfg, out)
     finally:
         first.send_signal(signal.SIGTERM)
         first.communicate(timeout=60)
     assert first.returncode == 143
     assert load_run(out).n_measured > 0
+
+
+def _assert_second_writer_refused(first, cfg, out):
+    """A second ``granclog run`` on the file that ``first`` is writing: one line, exit 1."""
+    p = granclog_proc("run", cfg, "-o", out)
+    assert first.poll() is None, "first writer ended too early for the test"
+    assert p.returncode == 1, p.stderr
+    assert "another granclog process" in p.stderr and f"pid {first.pid}" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
 
 
 def test_second_writer_refused(tmp_path):
@@ -223,11 +228,7 @@ def test_second_writer_refused(tmp_path):
     first = granclog_popen("run", cfg, "-o", out, "-q")
     try:
         assert _wait_for_new_checkpoint(first, out, None)
-        p = granclog_proc("run", cfg, "-o", out)
-        assert first.poll() is None, "first writer ended too early for the test"
-        assert p.returncode == 1, p.stderr
-        assert "another granclog process" in p.stderr and f"pid {first.pid}" in p.stderr
-        assert len(p.stderr.strip().splitlines()) == 1
+        _assert_second_writer_refused(first, cfg, out)
     finally:
         first.send_signal(signal.SIGTERM)
         first.communicate(timeout=60)
