@@ -268,3 +268,16 @@ def test_bad_files(tmp_path, kind, match):
         load_run(path)
     with pytest.raises(FileFormatError):
         check_file(path)
+
+
+def test_top_level_load_run_is_the_store_one_and_import_stays_light():
+    import subprocess
+    import sys
+
+    import granclog
+    from granclog import store
+
+    assert granclog.load_run is store.load_run
+    code = "import sys, granclog; assert 'h5py' not in sys.modules; granclog.load_run; print('ok')"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
