@@ -1239,9 +1239,9 @@ def _means_interval(sizes, means, m, ci):
     mu = np.asarray(means, dtype=float)
     k = mu.size
     se = math.sqrt(k / (k - 1) * float(np.sum(w * w * (mu - m) ** 2)))
-    from scipy import stats
+    from scipy.special import stdtrit   # = scipy.stats.t.ppf, without importing scipy.stats
 
-    t = stats.t.ppf(0.5 + ci / 2, k - 1)
+    t = stdtrit(k - 1, 0.5 + ci / 2)
     return m - t * se, m + t * se
 
 
@@ -1286,9 +1286,9 @@ def runs_mean_ci(runs, ci: float = 0.95, n_batches: int = 20):
     if not per or sum(r.size for r in per) < 2:
         raise ValueError("need at least two samples")
     m = float(np.concatenate(per).mean())
-    from scipy import stats
+    from scipy.special import ndtri     # = scipy.stats.norm.ppf
 
-    z = stats.norm.ppf(0.5 + ci / 2)
+    z = ndtri(0.5 + ci / 2)
     # two or more samples make two or more batches
     batches = [b for r in per for b in _batches(r, n_batches)]
     lo, hi = _means_interval([b.size for b in batches], [b.mean() for b in batches], m, ci)

@@ -244,6 +244,12 @@ def test_info_imports_scipy_only_for_an_interval(tmp_path, done_run):
             "print('RC', rc, 'HEAVY', heavy)")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(), timeout=120)
     assert "RC [0, 0, 0] HEAVY []" in p.stdout, p.stdout + p.stderr
+    # a finished file's interval needs scipy.special only, not scipy.stats (seconds to import)
+    code = ("import sys; from granclog.cli import run_cli; "
+            f"rc = run_cli(['info', {str(done_run)!r}]); "
+            "print('RC', rc, 'STATS', 'scipy.stats' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(), timeout=120)
+    assert "RC 0 STATS False" in p.stdout and "95% CI" in p.stdout, p.stdout + p.stderr
 
 
 # ----------------------------------------------------------------------------- figures, progress, compile
