@@ -112,6 +112,40 @@ def check_grains(pos, cells, fp, ip, bj, bdx, by):
     return OK, -1
 
 
+#: rows of the all-pairs overlap test per numpy block
+_PAIR_CHUNK = 128
+
+
+def first_overlap(pos: np.ndarray, Lx: float, dmin: float):
+    """(i, j, distance) of the overlapping pair with the lowest (i, j), i < j; or None.
+
+    All pairs, minimum image in x; grains sorted by height so that each block
+    of rows is compared only with the grains less than ``dmin`` above it."""
+    n = len(pos)
+    order = np.argsort(pos[:, 1], kind="stable")
+    xs, ys = pos[order, 0], pos[order, 1]
+    lo2 = dmin * dmin
+    best = None
+    for a in range(0, n, _PAIR_CHUNK):
+        b = min(n, a + _PAIR_CHUNK)
+        hi = int(np.searchsorted(ys, ys[b - 1] + dmin, side="right"))
+        dx = xs[None, a:hi] - xs[a:b, None]
+        dx -= Lx * np.round(dx / Lx)
+        dy = ys[None, a:hi] - ys[a:b, None]
+        close = dx * dx + dy * dy < lo2
+        close &= np.arange(a, hi)[None, :] > np.arange(a, b)[:, None]  # each pair once, no self
+        if not close.any():
+            continue
+        rows, cols = np.nonzero(close)
+        gi, gj = order[a + rows], order[a + cols]
+        lo, hi_ = np.minimum(gi, gj), np.maximum(gi, gj)
+        k = int(np.lexsort((hi_, lo))[0])
+        cand = (int(lo[k]), int(hi_[k]), float(np.hypot(dx[rows[k], cols[k]], dy[rows[k], cols[k]])))
+        if best is None or cand[:2] < best[:2]:
+            best = cand
+    return best
+
+
 def brute_force(pos, Lx, r, R, edge, eps, eta):
     """(status, grain) over all pairs, without the grid: overlaps and hanging grains.
 
@@ -146,6 +180,9 @@ def brute_force(pos, Lx, r, R, edge, eps, eta):
         The lowest index of a grain that fails that test, -1 for ``OK``.
     """
     pos = np.asarray(pos, dtype=np.float64)
+    pair = first_overlap(pos, Lx, 2 * r - eps)
+    if pair is not None:
+        return OVERLAP, pair[0]
     x, y = pos[:, 0], pos[:, 1]
     on_floor = (y - r <= eps) & ((edge != "corner") | (np.abs(x - Lx / 2) >= R))
     held = on_floor.copy()
@@ -153,12 +190,8 @@ def brute_force(pos, Lx, r, R, edge, eps, eta):
         dx = x[None, :] - x[i0:i0 + 256, None]
         dx -= Lx * np.round(dx / Lx)
         dy = y[None, :] - y[i0:i0 + 256, None]
-        d2 = dx * dx + dy * dy
-        d2[np.arange(d2.shape[0]), i0 + np.arange(d2.shape[0])] = np.inf
-        close = np.flatnonzero((d2 < (2 * r - eps) ** 2).any(axis=1))
-        if close.size:
-            return OVERLAP, int(i0 + close[0])
-        held[i0:i0 + 256] |= ((dy < -eta) & (d2 <= (2 * r + eps) ** 2)).any(axis=1)
+        # the grain itself has dy = 0, so it never holds itself
+        held[i0:i0 + 256] |= ((dy < -eta) & (dx * dx + dy * dy <= (2 * r + eps) ** 2)).any(axis=1)
     if edge == "corner" and R > 0:
         for ex in (Lx / 2 - R, Lx / 2 + R):
             d = ex - x

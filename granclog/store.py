@@ -953,10 +953,6 @@ def _read_snapshots(path: Path, frames: int) -> np.ndarray:
 
 # ------------------------------------------------------------------ state check
 
-#: rows of the all-pairs overlap test per numpy block
-_PAIR_CHUNK = 128
-
-
 def check_state(data: RunData) -> None:
     """Refuse a run file whose stored pile the engine cannot continue from.
 
@@ -1064,39 +1060,11 @@ def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
     if bad_any.any():
         i = int(np.argmax(bad_any))
         return i, next(text for mask, text in tests if mask[i])
-    pair = _first_overlap(pos, Lx, 2.0 * r - epsilon)
+    from granclog.invariants import first_overlap
+
+    pair = first_overlap(pos, Lx, 2.0 * r - epsilon)
     if pair is None:
         return None
     i, j, d = pair
     return i, (f"overlaps grain {j} at {_xy(pos[j])}: centres {d:.9g} apart, closer than "
                f"2r - epsilon = {2.0 * r - epsilon:.9g}")
-
-
-def _first_overlap(pos: np.ndarray, Lx: float, dmin: float):
-    """(i, j, distance) of the overlapping pair with the lowest (i, j), i < j; or None.
-
-    All pairs, minimum image in x; grains sorted by height so that each block
-    of rows is compared only with the grains less than ``dmin`` above it."""
-    n = len(pos)
-    order = np.argsort(pos[:, 1], kind="stable")
-    xs, ys = pos[order, 0], pos[order, 1]
-    lo2 = dmin * dmin
-    best = None
-    for a in range(0, n, _PAIR_CHUNK):
-        b = min(n, a + _PAIR_CHUNK)
-        hi = int(np.searchsorted(ys, ys[b - 1] + dmin, side="right"))
-        dx = xs[None, a:hi] - xs[a:b, None]
-        dx -= Lx * np.round(dx / Lx)
-        dy = ys[None, a:hi] - ys[a:b, None]
-        close = dx * dx + dy * dy < lo2
-        close &= np.arange(a, hi)[None, :] > np.arange(a, b)[:, None]  # each pair once, no self
-        if not close.any():
-            continue
-        rows, cols = np.nonzero(close)
-        gi, gj = order[a + rows], order[a + cols]
-        lo, hi_ = np.minimum(gi, gj), np.maximum(gi, gj)
-        k = int(np.lexsort((hi_, lo))[0])
-        cand = (int(lo[k]), int(hi_[k]), float(np.hypot(dx[rows[k], cols[k]], dy[rows[k], cols[k]])))
-        if best is None or cand[:2] < best[:2]:
-            best = cand
-    return best
