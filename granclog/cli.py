@@ -108,10 +108,10 @@ def _module(name: str):
 
 
 def _run(cfg, out: Path, until: str) -> dict:
-    from granclog.experiment import is_complete, run_experiment
+    from granclog.runner.experiment import is_complete, run_experiment
 
     if not _State.quiet and not (until == "done" and out.exists() and is_complete(out, cfg)):
-        _module("progress").compile_notice()  # a first run: say why it is slow to start
+        _module("runner.progress").compile_notice()  # a first run: say why it is slow to start
     return run_experiment(cfg, out, quiet=_State.quiet, until=until)
 
 
@@ -422,7 +422,7 @@ def sweep(config, outdir, seeds, scheduler, workers, overrides):
     SIGINT, SIGTERM and SIGHUP stop it (exit 130, 143, 129): the workers stop,
     each unfinished run keeps its last checkpoint, and the same command resumes.
     """
-    sw = _module("sweep")
+    sw = _module("runner.sweep")
     if scheduler is not None:
         scheduler = sw.check_scheduler_address(scheduler)
     cfg = _load(config, overrides)
@@ -464,8 +464,8 @@ def tradeoff(config, deltas, epsilons, avalanches, out, overrides):
         for ev in e:  # same checks as a config with these values
             cfg.with_values(**{"dynamics.delta": dv, "dynamics.epsilon": ev}).validate_physics()
     if not _State.quiet:
-        _module("progress").compile_notice()
-    _module("tradeoff").run_tradeoff(cfg, d, e, avalanches=avalanches, out=Path(out) if out else None)
+        _module("runner.progress").compile_notice()
+    _module("runner.tradeoff").run_tradeoff(cfg, d, e, avalanches=avalanches, out=Path(out) if out else None)
 
 
 # ------------------------------------------------------------------ error boundary
@@ -524,7 +524,7 @@ def run_cli(argv=None) -> int:
         _error(exc.format_message())
         return 1
     except GranclogError as exc:
-        from granclog.experiment import Interrupted
+        from granclog.runner.experiment import Interrupted
 
         if isinstance(exc, Interrupted):
             _error(str(exc))

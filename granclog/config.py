@@ -22,7 +22,7 @@ Keys beyond the core contract of the README (all optional):
 ``dynamics.check``
     verify the invariants of the resting pile after every avalanche (no
     overlap, every grain inside the bin and at rest by the rule, none hanging;
-    ``granclog.invariants``) and stop the run at the first violation, leaving
+    ``granclog.engine.invariants``) and stop the run at the first violation, leaving
     the last checkpoint as it was (default false).
 ``dynamics.check_every``
     with ``dynamics.check``: also check every pair of grains by brute force,

@@ -41,8 +41,8 @@ from dataclasses import replace
 import numba
 import numpy as np
 
-from granclog import dynamics as dyn
-from granclog import geometry as geo
+from granclog.engine import avalanche, grid
+from granclog.engine import geometry as geo
 from granclog.engine import Engine, EngineParams
 
 
@@ -228,7 +228,7 @@ def breakdown(e, n_snap=40, seed=7):
     state = e.state_dict()
     p = e.params
     pts, skip, bufs = [], [], []
-    reach_g, _ = dyn.gather_radius(e.fp, e.ip)
+    reach_g, _ = avalanche.gather_radius(e.fp, e.ip)
     for _ in range(n_snap):
         nxt = Engine.from_state(p, e.seed, e.measure, state)
         duration = nxt.avalanche().duration
@@ -240,8 +240,8 @@ def breakdown(e, n_snap=40, seed=7):
                 cut.avalanche()
             cand = cut.state_dict()["candidates"]
             m = cand.size
-            bj = np.empty((m, dyn.NBUF), dtype=np.int64)
-            bdx, by = np.empty((m, dyn.NBUF)), np.empty((m, dyn.NBUF))
+            bj = np.empty((m, grid.NBUF), dtype=np.int64)
+            bdx, by = np.empty((m, grid.NBUF)), np.empty((m, grid.NBUF))
             cnt = np.empty(m, dtype=np.int64)
             _snapshot_buffers(cand, cut.positions, cut._cells, cut.fp, cut.ip, reach_g, bj, bdx, by, cnt)
             # the gathers are timed on this snapshot's own grid
@@ -252,8 +252,8 @@ def breakdown(e, n_snap=40, seed=7):
     n = sum(len(c) for c in skip)
     if n == 0:
         raise RuntimeError("breakdown: no avalanche of this scene lasted a step")
-    t_gather = sum(_per_call_ns(_time_gathers, (pt, sk, b[3], e.fp, e.ip, reach_g, np.empty(dyn.NBUF, np.int64),
-                                                 np.empty(dyn.NBUF), np.empty(dyn.NBUF)), len(sk)) * len(sk)
+    t_gather = sum(_per_call_ns(_time_gathers, (pt, sk, b[3], e.fp, e.ip, reach_g, np.empty(grid.NBUF, np.int64),
+                                                 np.empty(grid.NBUF), np.empty(grid.NBUF)), len(sk)) * len(sk)
                    for pt, sk, b in zip(pts, skip, bufs)) / n
     P = np.concatenate(pts)
     CNT = np.concatenate([b[2] for b in bufs])

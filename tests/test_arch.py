@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from granclog.arch import arch_stats, find_arch
+from granclog.measure.arch import arch_stats, find_arch
 from granclog.engine import Engine, EngineParams, MeasureSpec
 
 r = 1 / math.sqrt(2)
@@ -130,7 +130,7 @@ def _find_arch_dense(pos, Lx, r, R, eps, edge="corner"):
     grain heights. Kept verbatim as the reference for find_arch."""
     from collections import deque
 
-    from granclog.arch import WINDOW_DIAMETERS, _min_image
+    from granclog.measure.arch import WINDOW_DIAMETERS, _min_image
 
     xc = 0.5 * Lx
     d = 2.0 * r
@@ -267,11 +267,11 @@ def test_find_arch_matches_the_dense_search_at_the_contact_threshold():
 
 
 def test_arch_module_imports_scipy_lazily():
-    """scipy is imported by find_arch, not by importing granclog.arch."""
+    """scipy is imported by find_arch, not by importing granclog.measure.arch."""
     import subprocess
     import sys
 
-    code = ("import sys, granclog.arch; "
+    code = ("import sys, granclog.measure.arch; "
             "print(any(m == 'scipy' or m.startswith('scipy.') for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

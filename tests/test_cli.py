@@ -23,7 +23,7 @@ from tests.conftest import SMALL_TOML, assert_same_run, cli_env, granclog_proc, 
 def finished_run(tmp_path_factory):
     """A finished small run (made once for this module)."""
     from granclog.config import parse_config
-    from granclog.experiment import run_experiment
+    from granclog.runner.experiment import run_experiment
 
     d = tmp_path_factory.mktemp("finished")
     out = d / "done.h5"
@@ -295,7 +295,7 @@ def test_info_folder(tmp_path, run_cli, finished_run):
 def test_progress_log_lines_and_quiet():
     import io
 
-    from granclog.progress import Progress
+    from granclog.runner.progress import Progress
 
     buf = io.StringIO()  # not a terminal: plain log lines
     with Progress("measure", 10, stream=buf, log_every=0.0) as p:

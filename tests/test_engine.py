@@ -68,7 +68,7 @@ def test_active_scheduler_equals_full_sweep(N, Lx, R, edge):
                          ids=["largest-delta", "large-eps", "small-delta-eta-above-eps"])
 def test_active_equals_sweep_at_the_extremes(delta, eps):
     """A move wakes only the grains within 2r + 2 eps + eta
-    (dynamics.wake_radius), not the whole reach 2r + delta + eps: exact at the
+    (avalanche.wake_radius), not the whole reach 2r + delta + eps: exact at the
     widest shell (largest delta), the widest contact band (largest eps), and
     where eta = 1e-12 exceeds eps."""
     def run(schedule):
@@ -119,7 +119,7 @@ def test_truncated_avalanche_is_flagged_and_resumes_exactly():
 def test_deposit_is_at_rest_and_dense():
     e = make(N=500, R=0.0)
     ref.check_invariants(e)
-    from granclog.observables import packing_fraction
+    from granclog.measure.kernels import packing_fraction
     phi = packing_fraction(e.positions, e.params.Lx, e.params.radius)
     assert 0.7 < phi < 0.9069
 

@@ -31,7 +31,7 @@ def _one_error_line(err: str, *keys: str) -> str:
 
 @pytest.fixture(scope="module")
 def done_run(tmp_path_factory) -> Path:
-    from granclog.experiment import run_experiment
+    from granclog.runner.experiment import run_experiment
 
     out = tmp_path_factory.mktemp("done") / "done.h5"
     assert run_experiment(parse_config(SMALL_TOML), out)["status"] == "done"
@@ -86,7 +86,7 @@ def test_bad_scheduler_address_is_one_line(tmp_path, run_cli, address):
 
 def test_check_scheduler_address_accepts_dask_forms():
     from granclog.errors import ConfigError
-    from granclog.sweep import check_scheduler_address
+    from granclog.runner.sweep import check_scheduler_address
 
     for ok in ("tcp://127.0.0.1:8786", "127.0.0.1:8786", "tls://node-1.cluster:8786", "tcp://[::1]:8786",
                " tcp://localhost:1 "):
@@ -230,7 +230,7 @@ def test_info_imports_scipy_only_for_an_interval(tmp_path, done_run):
     no confidence interval and so no scipy (importing scipy.stats took seconds)."""
     import shutil
 
-    from granclog.experiment import run_experiment
+    from granclog.runner.experiment import run_experiment
 
     folder = tmp_path / "folder"
     folder.mkdir()
@@ -275,7 +275,7 @@ class _Clock:
 def test_progress_rate_starts_after_the_first_update():
     """The first unit pays for the numba kernels (a 100 s compile here): it must not
     enter the rate, which would make the ETA 20 times too long."""
-    from granclog.progress import Progress
+    from granclog.runner.progress import Progress
 
     clock, buf = _Clock(), io.StringIO()
     p = Progress("measure", 1000, stream=buf, log_every=0.0, clock=clock)
@@ -296,7 +296,7 @@ def test_progress_rate_starts_after_the_first_update():
 
 
 def test_kernels_cached(tmp_path):
-    from granclog.progress import COMPILE_MESSAGE, compile_notice, kernels_cached
+    from granclog.runner.progress import COMPILE_MESSAGE, compile_notice, kernels_cached
 
     assert kernels_cached()  # the tests before compiled them (or this suite's conftest did)
     assert not kernels_cached(str(tmp_path / "missing"))
@@ -310,7 +310,7 @@ def test_first_run_says_it_compiles(tmp_path):
     """A cold numba cache (a fresh machine): one line says why the first run is slow; the
     next run loads the cache and says nothing.  (The one cold compile of the default
     suite: a pile of 20 grains, so only the deposit kernels, about 10-40 s.)"""
-    from granclog.progress import COMPILE_MESSAGE
+    from granclog.runner.progress import COMPILE_MESSAGE
 
     cfg = tmp_path / "cfg.toml"
     cfg.write_text(SMALL_TOML.replace("N = 150", "N = 20"))

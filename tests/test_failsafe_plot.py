@@ -193,7 +193,7 @@ def test_cli_plot_of_an_empty_folder_exits_2_with_one_line(tmp_path, run_cli):
 
 def _tradeoff_rows(cost_ms):
     """Rows as tradeoff.summarise makes them, with these costs (ms per avalanche)."""
-    from granclog.tradeoff import SCALARS
+    from granclog.runner.tradeoff import SCALARS
 
     rng = np.random.default_rng(0)
     rows = []
@@ -228,7 +228,7 @@ def _x_labels(fig, ax):
 def test_tradeoff_tick_labels_do_not_overlap(lo, hi):
     """From 3 % to seven decades of cost: a few plain labels, none overlapping,
     none in the scientific notation that crowded a narrow axis (4.4x10^1 ...)."""
-    from granclog.tradeoff import SCALARS
+    from granclog.runner.tradeoff import SCALARS
 
     cost = np.geomspace(lo, hi, 15)[np.random.default_rng(1).permutation(15)]
     fig = gp._tradeoff_figure(_tradeoff_rows(cost), list(SCALARS) + [("l1_phi", "L1")])
@@ -246,7 +246,7 @@ def test_tradeoff_tick_labels_do_not_overlap(lo, hi):
 
 
 def test_tradeoff_figure_is_still_written(tmp_path):
-    from granclog.tradeoff import plot_tradeoff
+    from granclog.runner.tradeoff import plot_tradeoff
 
     p = plot_tradeoff(_tradeoff_rows(np.linspace(40, 60, 15)), tmp_path / "t" / "tradeoff.png")
     assert p.exists() and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -27,7 +27,7 @@ import pytest
 from granclog import store
 from granclog.config import parse_config
 from granclog.errors import ConfigError, DiskFullError, FileFormatError
-from granclog.experiment import run_experiment
+from granclog.runner.experiment import run_experiment
 from granclog.store import Pending, bad_grain, check_state, load_run, write_checkpoint, write_text_atomic
 from tests.conftest import SMALL_TOML, assert_same_run, granclog_proc
 

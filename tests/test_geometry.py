@@ -6,9 +6,9 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from granclog import dynamics as dyn
-from granclog import geometry as geo
-from granclog import kparams as kp
+from granclog.engine import deposit, grid, layout
+from granclog.engine import geometry as geo
+from granclog.engine import kparams as kp
 from tests import reference as ref
 
 R0 = 1 / math.sqrt(2)
@@ -20,11 +20,11 @@ DELTA = 0.3
 def build(pos, R, edge, delta=DELTA, eps=EPS, Lx=LX, Ly=40.0):
     fp, ip = kp.pack(Lx, Ly, len(pos), R0, R, edge, delta, eps, 1000)
     ncx, ncy = ip[kp.NCX], ip[kp.NCY]
-    cells = dyn.new_grid(ncx, ncy)
+    cells = grid.new_grid(ncx, ncy)
     gcell = np.full(len(pos), -1, np.int64)
     coltop = np.full(ncx, -1, np.int64)
     pos = np.array(pos, dtype=float).reshape(-1, 2)
-    assert dyn.grid_build(pos, len(pos), cells, gcell, coltop, fp, ip) == dyn.OK
+    assert grid.grid_build(pos, len(pos), cells, gcell, coltop, fp, ip) == layout.OK
     return pos, cells, coltop, fp, ip
 
 
@@ -75,7 +75,7 @@ def scenes(draw):
 
 def kernel_view(x, y, placed, R, edge, delta=DELTA):
     pos, cells, coltop, fp, ip = build(placed if placed else np.zeros((0, 2)), R, edge, delta)
-    m = dyn.NBUF
+    m = grid.NBUF
     bj = np.empty(m, np.int64)
     bdx = np.empty(m)
     by = np.empty(m)
@@ -143,7 +143,7 @@ def test_fall_target_matches_brute_force(sc):
     if expect >= y - DELTA:  # within reach of one step the stencil must see it
         assert h == pytest.approx(expect, abs=1e-12)
     # drop_height scans whole columns: it must match the brute force always
-    hd = dyn.drop_height(x, y, pos, cells, coltop, fp, ip)
+    hd = deposit.drop_height(x, y, pos, cells, coltop, fp, ip)
     assert hd == pytest.approx(expect, abs=1e-12) or (hd == expect == -math.inf)
 
 
@@ -164,7 +164,7 @@ def test_a_grain_beside_at_its_own_height_does_not_stop_a_fall(dy, side):
     assert geo.fall_target(x, y, bdx, by, cnt, fp, ip) == R0       # only the floor is below
     st_, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, 0.1)
     assert st_ == geo.ST_FALL and nx == x and ny == pytest.approx(y - 0.1, abs=1e-15)
-    assert dyn.drop_height(x, y, pos, cells, coltop, fp, ip) == R0
+    assert deposit.drop_height(x, y, pos, cells, coltop, fp, ip) == R0
     scn = ref.Scene(LX, R0, 1.0, "corner", EPS)
     assert not ref.is_at_rest(scn, np.vstack([pos, [[x, y]]]), 1, 0.1, fp[kp.ETA])
     assert list(ref.hanging(np.vstack([pos, [[x, y]]]), LX, R0, 1.0, "corner", EPS, fp[kp.ETA])) == [0, 1]
@@ -219,7 +219,7 @@ def test_grain_balanced_on_top_rolls_right():
     placed = [(5.0, R0)]
     pos, cells, coltop, fp, ip = build(placed, 0.0, "corner")
     x, y = 5.0, R0 + 2 * R0
-    bj, bdx, by = np.empty(dyn.NBUF, np.int64), np.empty(dyn.NBUF), np.empty(dyn.NBUF)
+    bj, bdx, by = np.empty(grid.NBUF, np.int64), np.empty(grid.NBUF), np.empty(grid.NBUF)
     cnt = geo.gather(-1, x, y, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
     stt, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, 0.1)
     assert stt == geo.ST_ROLL and nx > x and ny < y
@@ -230,7 +230,7 @@ def test_roll_ends_exactly_at_pivot_height():
     placed = [(5.0, 3.0)]
     pos, cells, coltop, fp, ip = build(placed, 0.0, "corner")
     x, y = 5.0 + 2 * R0 * math.cos(1e-9), 3.0 + 2 * R0 * math.sin(1e-9)
-    bj, bdx, by = np.empty(dyn.NBUF, np.int64), np.empty(dyn.NBUF), np.empty(dyn.NBUF)
+    bj, bdx, by = np.empty(grid.NBUF, np.int64), np.empty(grid.NBUF), np.empty(grid.NBUF)
     cnt = geo.gather(-1, x, y, cells, fp, ip, fp[kp.REACH], bj, bdx, by)
     stt, nx, ny = geo.grain_update(x, y, bdx, by, cnt, fp, ip, 0.1)
     assert stt == geo.ST_ROLL and ny == 3.0   # exactly, however short the roll
@@ -240,7 +240,7 @@ def test_grid_insert_reports_collision():
     pos, cells, coltop, fp, ip = build([(3.0, 3.0)], 0.0, "corner")
     gcell = np.zeros(2, np.int64)
     pos2 = np.vstack([pos, [[3.0 + 1e-9, 3.0]]])
-    assert dyn.grid_insert(1, 3.0 + 1e-9, 3.0, pos2, cells, gcell, coltop, fp, ip) == dyn.ERR_COLLISION
+    assert grid.grid_insert(1, 3.0 + 1e-9, 3.0, pos2, cells, gcell, coltop, fp, ip) == layout.ERR_COLLISION
     assert np.count_nonzero(cells[:, 2] == 0) == 1 and not np.any(cells[:, 2] == 1)  # not overwritten
 
 
@@ -286,16 +286,16 @@ def test_ghost_columns_mirror_the_seam(spots, moves):
     and every other cell holds the grain whose centre lies in it."""
     fp, ip = kp.pack(LX, 40.0, 60, R0, 1.0, "corner", DELTA, EPS, 1000)
     ncx, ncy = int(ip[kp.NCX]), int(ip[kp.NCY])
-    cells = dyn.new_grid(ncx, ncy)
+    cells = grid.new_grid(ncx, ncy)
     gcell = np.full(60, -1, np.int64)
     coltop = np.full(ncx, -1, np.int64)
     pos = np.zeros((60, 2))
     for i, (x, y) in enumerate(spots):
-        dyn.grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip)   # a taken cell is refused
+        grid.grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip)   # a taken cell is refused
     for i, x, y in moves:
         if gcell[i] >= 0:
-            dyn.grid_remove(i, cells, gcell, ip)
-            if dyn.grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip) != dyn.OK:
+            grid.grid_remove(i, cells, gcell, ip)
+            if grid.grid_insert(i, x, y, pos, cells, gcell, coltop, fp, ip) != layout.OK:
                 gcell[i] = -1
     W = ncx + 4
     g = cells.reshape(ncy, W, 3)

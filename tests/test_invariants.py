@@ -2,7 +2,7 @@
 
 Two predicates, written differently, judge every stored frame:
 
-* ``granclog.invariants.check_grains``: the cell grid's neighbours, the engine's
+* ``granclog.engine.invariants.check_grains``: the cell grid's neighbours, the engine's
   own rule (``grain_update`` makes no move) and a held-from-below test;
 * ``reference.hanging``: all pairs in numpy, no rule, no grid -- a grain off the
   floor must touch a grain more than eta below, or an edge it overhangs;
@@ -19,11 +19,11 @@ import h5py
 import numpy as np
 import pytest
 
-from granclog import invariants as inv
+from granclog.engine import invariants as inv
 from granclog.config import parse_config
 from granclog.engine import Engine, EngineParams
-from granclog.experiment import run_experiment
-from granclog.kparams import eta_of
+from granclog.runner.experiment import run_experiment
+from granclog.engine.kparams import eta_of
 from granclog.store import load_run
 from tests import reference as ref
 from tests.conftest import SMALL_TOML

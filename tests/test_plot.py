@@ -240,9 +240,9 @@ def test_plot_module_is_the_only_matplotlib_user():
 
 def test_plot_paths_on_real_sweep_folder(tmp_path):
     """End to end with the real engine and store: a tiny two-R, two-seed sweep."""
-    pytest.importorskip("granclog.experiment")
+    pytest.importorskip("granclog.runner.experiment")
     from granclog.config import parse_config
-    from granclog.experiment import run_experiment
+    from granclog.runner.experiment import run_experiment
     from granclog.store import load_run
     from tests.conftest import SMALL_TOML
 

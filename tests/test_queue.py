@@ -5,7 +5,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from granclog import dynamics as dyn
+from granclog.engine import queue
 
 U64 = st.integers(min_value=0, max_value=2**64 - 1)
 
@@ -16,21 +16,21 @@ def drain(n, first, joins, collide_bits):
     one. ``collide_bits`` zeroes the low bits of every key, so that equal keys
     (ties broken by index) and crowded buckets occur."""
     mask = np.uint64(~((1 << collide_bits) - 1) & (2**64 - 1))
-    bq = dyn.new_bucket_queue(n)
-    bits = dyn.new_bucket_bits(bq.size)
+    bq = queue.new_bucket_queue(n)
+    bits = queue.new_bucket_bits(bq.size)
     bnext = np.full(n, -1, dtype=np.int64)
     keys = np.zeros(n, dtype=np.uint64)
     queued = np.zeros(n, dtype=bool)
-    shift, nb = dyn.bq_shift(len(first), bq.size)
+    shift, nb = queue.bq_shift(len(first), bq.size)
     pushed = []
     for j, k in first.items():
         k = np.uint64(k) & mask
-        dyn.bq_push(bq, bnext, keys, bits, shift, k, j)
+        queue.bq_push(bq, bnext, keys, bits, shift, k, j)
         queued[j] = True
         pushed.append((int(k), j))
     popped, p, joins = [], 0, list(joins)
     while True:
-        g, p = dyn.bq_pop(bq, bnext, keys, bits, nb, p)
+        g, p = queue.bq_pop(bq, bnext, keys, bits, nb, p)
         if g < 0:
             break
         popped.append((int(keys[g]), int(g)))
@@ -40,7 +40,7 @@ def drain(n, first, joins, collide_bits):
             k = (int(keys[g]) + off) & int(mask)
             # only a larger (key, index) may join the current step (dynamics._wake_one)
             if not queued[j] and (k, j) > (int(keys[g]), int(g)) and (k, j) not in pushed:
-                dyn.bq_push(bq, bnext, keys, bits, shift, np.uint64(k), j)
+                queue.bq_push(bq, bnext, keys, bits, shift, np.uint64(k), j)
                 queued[j] = True
                 pushed.append((k, j))
     return popped, pushed, bq, bits

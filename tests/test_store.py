@@ -183,7 +183,7 @@ def test_lock_is_taken_on_the_file_the_path_names(tmp_path, monkeypatch):
 
 def test_a_run_stops_when_another_process_took_its_deleted_lock(tmp_path, monkeypatch):
     from granclog.engine import Engine
-    from granclog.experiment import run_experiment
+    from granclog.runner.experiment import run_experiment
 
     cfg = parse_config(SMALL_TOML)
     out = tmp_path / "run.h5"
@@ -215,7 +215,7 @@ def test_importing_the_store_does_not_import_fcntl(tmp_path):
     good = tmp_path / "good.h5"
     _write(good, cfg, 3)
     code = ("import sys\n"
-            "import granclog.store, granclog.experiment\n"
+            "import granclog.store, granclog.runner.experiment\n"
             "print('fcntl imported:', 'fcntl' in sys.modules)\n"
             "sys.modules['fcntl'] = None  # as on Windows: import fcntl fails\n"
             f"d = granclog.store.load_run({str(good)!r})\n"

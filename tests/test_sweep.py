@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 from granclog.config import parse_config, tomllib
-from granclog.experiment import is_complete
+from granclog.runner.experiment import is_complete
 from granclog.store import load_run
-from granclog.sweep import (
+from granclog.runner.sweep import (
     SWEEP_FILE,
     derive_seed,
     format_R,
@@ -256,7 +256,7 @@ def test_signal_to_a_background_sweep_stops_it_resumably(tmp_path, signame, inhe
     """The sweep installs its own handlers for SIGINT, SIGTERM and SIGHUP: a SIGINT
     inherited as ignored still stops it, SIGHUP stops it like SIGTERM; it exits 128 +
     signal with the table, no traceback, and every run resumes from its checkpoint."""
-    from granclog.experiment import run_experiment
+    from granclog.runner.experiment import run_experiment
 
     cfg_path = tmp_path / "long.toml"
     cfg_path.write_text(KILL_TOML.replace(f"avalanches = {KILL_A}", "avalanches = 1000000"))
@@ -298,7 +298,7 @@ def test_signal_to_a_background_sweep_stops_it_resumably(tmp_path, signame, inhe
 
 def test_stop_handlers_are_installed_and_restored(monkeypatch):
     """The handlers replace even an inherited SIG_IGN, raise once, and are put back."""
-    from granclog.sweep import STOP_SIGNALS, _install_stop_handlers
+    from granclog.runner.sweep import STOP_SIGNALS, _install_stop_handlers
 
     names = [n for n in STOP_SIGNALS if hasattr(signal, n)]
     assert {"SIGINT", "SIGTERM", "SIGHUP"} <= set(STOP_SIGNALS)
@@ -327,7 +327,7 @@ def test_run_one_reports_a_locked_and_a_bad_file(tmp_path):
     """Without Dask: a run another process is writing is "locked", a file at its path that
     is not a run file is "bad-file", each with the line that says what to do."""
     from granclog.store import RunLock
-    from granclog.sweep import _failure_line, run_one, unfinished_message
+    from granclog.runner.sweep import _failure_line, run_one, unfinished_message
 
     runs = plan_sweep(parse_config(SWEEP_TOML), tmp_path, 1)
     runs[0].path.parent.mkdir(parents=True)
@@ -429,7 +429,7 @@ def test_summary_table_lists_every_run():
     assert "2 runs: 1 failed, 1 done" in t
     # why a run failed is reported once, on stderr as it happens, not again under the table
     assert "boom" not in t and len(lines) == 4
-    from granclog.sweep import _failure_line, unfinished_message
+    from granclog.runner.sweep import _failure_line, unfinished_message
 
     assert _failure_line(recs[1]) == ("granclog sweep: R=1.5 seed 1 (seed 9, d/R=1.5/seed=1.h5) failed: "
                                       "EngineError: boom")
@@ -441,7 +441,7 @@ def test_sweep_folder_accepts_what_a_resume_may_change(tmp_path):
     """A sweep folder may gain R values, a higher avalanche target (which extends
     its finished runs) and the invariant checks; any other key is another sweep."""
     from granclog.errors import ConfigError
-    from granclog.sweep import SWEEP_FILE, check_sweep_file, plan_sweep, sweep_toml
+    from granclog.runner.sweep import SWEEP_FILE, check_sweep_file, plan_sweep, sweep_toml
 
     cfg = parse_config(SWEEP_TOML)
     (tmp_path / SWEEP_FILE).write_text(sweep_toml(cfg, plan_sweep(cfg, tmp_path, 2), 2, tmp_path))

@@ -1,4 +1,4 @@
-"""The delta/epsilon trade-off study (granclog.tradeoff) on a tiny scene."""
+"""The delta/epsilon trade-off study (granclog.runner.tradeoff) on a tiny scene."""
 import csv
 import math
 from dataclasses import replace
@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from granclog import tradeoff as tr
+from granclog.runner import tradeoff as tr
 from granclog.config import parse_config
 from granclog.engine import Engine
 from granclog.errors import EngineError

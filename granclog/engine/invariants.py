@@ -71,11 +71,11 @@ def check_grains(pos, cells, fp, ip, bj, bdx, by):
     pos : ndarray
         (N, 2) float64 grain centres.
     cells : ndarray
-        The engine's cell grid (``dynamics.new_grid``), consistent with ``pos``.
+        The engine's cell grid (``grid.new_grid``), consistent with ``pos``.
     fp, ip : ndarray
         The packed float and int parameters (``kparams.pack``).
     bj, bdx, by : ndarray
-        Scratch neighbour buffers of ``dynamics.NBUF`` entries (int64,
+        Scratch neighbour buffers of ``grid.NBUF`` entries (int64,
         float64, float64).
 
     Returns

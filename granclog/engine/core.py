@@ -1,7 +1,7 @@
 """The engine: the model of docs/model.md behind a small Python API.
 
 ``Engine`` holds the arrays of one bin and calls the numba kernels of
-``granclog.dynamics``; it does no IO and prints nothing. Its whole future is
+the ``granclog.engine`` kernel modules; it does no IO and prints nothing. Its whole future is
 determined by ``state_dict()`` (positions, counters, candidates, histograms),
 since every random number is a function of (seed, stream, counters).
 """
@@ -14,9 +14,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import dynamics as dyn
+from . import avalanche, deposit, displacements, feet, grid, layout, queue
 from . import kparams as kp
-from .errors import ConfigError, EngineError
+from ..errors import ConfigError, EngineError
 
 RECORD_FIELDS = ("rho", "duration", "moves", "moved_grains", "foot", "truncated")
 MAX_STENCIL = 2          # the paper's 5 x 5 cell stencil
@@ -213,7 +213,7 @@ class MeasureSpec:
         Measured avalanches between two contact-angle samples (>= 1).
     arches : bool
         Record the size and span of the arch over the hole
-        (:func:`granclog.arch.arch_stats`) before each measured avalanche.
+        (:func:`granclog.measure.arch.arch_stats`) before each measured avalanche.
     """
 
     displacements: bool = False
@@ -304,22 +304,22 @@ class Engine:
         n = p.N
         ncx, ncy = int(self.ip[kp.NCX]), int(self.ip[kp.NCY])
         self._pos = np.zeros((n, 2))
-        self._cells = dyn.new_grid(ncx, ncy)
+        self._cells = grid.new_grid(ncx, ncy)
         self._gcell = np.full(n, -1, dtype=np.int64)
         self._coltop = np.full(ncx, -1, dtype=np.int64)
-        self._counters = np.zeros(dyn.NCOUNTERS, dtype=np.int64)
-        self._work = np.zeros((dyn.NWORK, n), dtype=np.int64)
-        self._work[dyn.W_STAMP] = -1
-        self._work[dyn.W_LEFT] = -1
+        self._counters = np.zeros(layout.NCOUNTERS, dtype=np.int64)
+        self._work = np.zeros((layout.NWORK, n), dtype=np.int64)
+        self._work[layout.W_STAMP] = -1
+        self._work[layout.W_LEFT] = -1
         self._qkey = np.zeros(n, dtype=np.uint64)
-        self._bq = dyn.new_bucket_queue(n)
-        self._bqbits = dyn.new_bucket_bits(self._bq.size)
+        self._bq = queue.new_bucket_queue(n)
+        self._bqbits = queue.new_bucket_bits(self._bq.size)
         self._orig = np.zeros((n, 2))
         self._moved_since = np.zeros(n, dtype=np.uint8)
-        self._mflags = np.zeros(dyn.NMFLAGS, dtype=np.int64)
-        self._hist = np.zeros((3, dyn.DISP_NB), dtype=np.int64)
+        self._mflags = np.zeros(layout.NMFLAGS, dtype=np.int64)
+        self._hist = np.zeros((3, displacements.DISP_NB), dtype=np.int64)
         self._hzero = np.zeros(3, dtype=np.int64)
-        self._rec = np.zeros(dyn.NREC, dtype=np.int64)
+        self._rec = np.zeros(layout.NREC, dtype=np.int64)
         nang = int(round(360.0 / self.measure.angle_bin_deg))
         self._angles = np.zeros(nang, dtype=np.int64)
         self._arch_size = np.zeros(0, dtype=np.int64)
@@ -353,7 +353,7 @@ class Engine:
         if self.opened:
             raise EngineError("the hole is open: the initial filling is over")
         hi = min(self.params.N, self.n_deposited + int(n))
-        st, done = dyn.deposit_many(self.n_deposited, hi, np.uint64(self.seed), self._pos,
+        st, done = deposit.deposit_many(self.n_deposited, hi, np.uint64(self.seed), self._pos,
                                     self._cells, self._gcell, self._coltop, self.fp, self.ip,
                                     self._counters)
         added = done - self.n_deposited
@@ -393,7 +393,7 @@ class Engine:
     def avalanche(self) -> AvalancheRecord:
         """Break the arch over the hole and run the avalanche to the next clog.
 
-        One foot of the arch (``dynamics.find_feet``; left or right at random
+        One foot of the arch (``feet.find_feet``; left or right at random
         when both exist) is deleted and re-deposited, then the grains move
         until none does (or ``max_steps`` time steps ran).
 
@@ -434,7 +434,7 @@ class Engine:
         return rec
 
     def _record_arch(self):
-        from .arch import arch_stats
+        from ..measure.arch import arch_stats
         p = self.params
         size, span = arch_stats(self.positions, p.Lx, p.radius, p.R, p.epsilon, p.edge)
         self._arch_size = np.append(self._arch_size, size)
@@ -458,11 +458,11 @@ class Engine:
         self._angles[:] = 0
         self._arch_size = np.zeros(0, dtype=np.int64)
         self._arch_span = np.zeros(0)
-        self._mflags[dyn.M_MOVED_SINCE] = 1
-        self._mflags[dyn.M_DISP] = int(self.measure.displacements)
+        self._mflags[layout.M_MOVED_SINCE] = 1
+        self._mflags[layout.M_DISP] = int(self.measure.displacements)
 
     def _run(self, break_arch, all_candidates) -> AvalancheRecord:
-        st = dyn.run_avalanche(self._pos, self._cells, self._gcell, self._coltop, self.fp, self.ip,
+        st = avalanche.run_avalanche(self._pos, self._cells, self._gcell, self._coltop, self.fp, self.ip,
                                np.uint64(self.seed), self._counters, self._work, self._qkey,
                                self._bq, self._bqbits, self._orig, self._moved_since,
                                self._mflags, self._hist, self._hzero, self._rec, break_arch,
@@ -471,13 +471,13 @@ class Engine:
         self._check(st)
         rec = AvalancheRecord(*(int(v) for v in self._rec[:len(RECORD_FIELDS)]))
         if rec.truncated:
-            warnings.warn(f"avalanche {int(self._counters[dyn.C_AVALANCHES]) - 1} cut at "
+            warnings.warn(f"avalanche {int(self._counters[layout.C_AVALANCHES]) - 1} cut at "
                           f"max_steps = {self.params.max_steps}", RuntimeWarning, stacklevel=3)
         return rec
 
     def _check(self, st):
-        if st != dyn.OK:
-            raise EngineError(dyn.ERROR_TEXT.get(int(st), f"kernel status {st}"))
+        if st != layout.OK:
+            raise EngineError(layout.ERROR_TEXT.get(int(st), f"kernel status {st}"))
 
     # ------------------------------------------------------------ views
     @property
@@ -508,9 +508,9 @@ class Engine:
             ``visits`` (grain updates evaluated) and ``moves`` (moves made).
         """
         c = self._counters
-        return {"step": int(c[dyn.C_STEP]), "deposits": int(c[dyn.C_DEPOSITS]),
-                "avalanches": int(c[dyn.C_AVALANCHES]), "outflow": int(c[dyn.C_OUTFLOW]),
-                "visits": int(c[dyn.C_VISITS]), "moves": int(c[dyn.C_MOVES])}
+        return {"step": int(c[layout.C_STEP]), "deposits": int(c[layout.C_DEPOSITS]),
+                "avalanches": int(c[layout.C_AVALANCHES]), "outflow": int(c[layout.C_OUTFLOW]),
+                "visits": int(c[layout.C_VISITS]), "moves": int(c[layout.C_MOVES])}
 
     def histograms(self) -> dict:
         """The measurement histograms accumulated since :meth:`begin_measurement`.
@@ -528,7 +528,7 @@ class Engine:
             contact-angle counts) and ``angles_samples`` (int64, how many
             samples that sum holds).
         """
-        return {"disp_edges": dyn.disp_edges(), "disp_s": self._hist[0].copy(),
+        return {"disp_edges": displacements.disp_edges(), "disp_s": self._hist[0].copy(),
                 "disp_x": self._hist[1].copy(), "disp_y": self._hist[2].copy(),
                 "disp_zero": self._hzero.copy(), "angles": self._angles.copy(),
                 "angles_samples": np.int64(self.angles_samples)}
@@ -543,7 +543,7 @@ class Engine:
             ``b * angle_bin_deg``. Every grain-grain contact (centre distance
             <= ``2r + epsilon``) counts both directions, phi and phi + 180.
         """
-        from .observables import contact_angle_counts
+        from ..measure.kernels import contact_angle_counts
         return contact_angle_counts(self.positions, self._cells, self.fp, self.ip,
                                     float(self.measure.angle_bin_deg))
 
@@ -561,27 +561,27 @@ class Engine:
         x_centres, h : ndarray
             Column centres and heights (0 where a column holds no grain).
         """
-        from .observables import surface_profile
+        from ..measure.kernels import surface_profile
         return surface_profile(self.positions, self.params.Lx, self.params.radius, nbins)
 
     def feet(self):
-        """The feet of the current arch, as ``dynamics.find_feet`` finds them.
+        """The feet of the current arch, as ``feet.find_feet`` finds them.
 
         Returns
         -------
         (int, int)
             Indices of the left and right foot, -1 where a side has none.
         """
-        return tuple(int(v) for v in dyn.find_feet(self._pos, self._cells, self.fp, self.ip))
+        return tuple(int(v) for v in feet.find_feet(self._pos, self._cells, self.fp, self.ip))
 
     def violation(self, brute_force: bool = False) -> str | None:
-        """The first broken invariant of the resting pile (:mod:`granclog.invariants`).
+        """The first broken invariant of the resting pile (:mod:`granclog.engine.invariants`).
 
         Parameters
         ----------
         brute_force : bool
             When the grid check passes, also run the all-pairs check
-            (:func:`granclog.invariants.brute_force`).
+            (:func:`granclog.engine.invariants.brute_force`).
 
         Returns
         -------
@@ -592,7 +592,7 @@ class Engine:
         from . import invariants as inv
 
         p = self.params
-        bj = np.empty(dyn.NBUF, dtype=np.int64)
+        bj = np.empty(grid.NBUF, dtype=np.int64)
         st, i = inv.check_grains(self._pos, self._cells, self.fp, self.ip, bj, np.empty(bj.size),
                                  np.empty(bj.size))
         if st == inv.OK and brute_force:
@@ -601,7 +601,7 @@ class Engine:
         if st == inv.OK:
             return None
         x, y = (float(v) for v in self._pos[i])
-        return (f"after avalanche {int(self._counters[dyn.C_AVALANCHES]) - 1}: grain {i} at "
+        return (f"after avalanche {int(self._counters[layout.C_AVALANCHES]) - 1}: grain {i} at "
                 f"({x!r}, {y!r}) {inv.TEXT[st]}")
 
     def grid_info(self) -> dict:
@@ -632,11 +632,11 @@ class Engine:
             angles_samples). Pass it to :meth:`from_state` with the same
             parameters, seed and measurement options.
         """
-        c = int(self._counters[dyn.C_NEXT])
+        c = int(self._counters[layout.C_NEXT])
         return {
             "positions": self._pos.copy(),
             "counters": self._counters.copy(),
-            "candidates": self._work[dyn.W_NEXT, :c].copy(),
+            "candidates": self._work[layout.W_NEXT, :c].copy(),
             "moved_since": self._moved_since.copy(),
             "disp_hist": self._hist.copy(),
             "disp_zero": self._hzero.copy(),
@@ -689,9 +689,9 @@ class Engine:
         eng._pos[:] = pos
         eng._counters[:] = state["counters"]
         cand = np.asarray(state["candidates"], dtype=np.int64)
-        eng._work[dyn.W_NEXT, :cand.size] = cand
-        eng._work[dyn.W_INNEXT, cand] = 1
-        eng._counters[dyn.C_NEXT] = cand.size
+        eng._work[layout.W_NEXT, :cand.size] = cand
+        eng._work[layout.W_INNEXT, cand] = 1
+        eng._counters[layout.C_NEXT] = cand.size
         eng._moved_since[:] = state["moved_since"]
         eng._hist[:] = state["disp_hist"]
         eng._hzero[:] = state["disp_zero"]
@@ -701,8 +701,8 @@ class Engine:
         if eng.opened:
             eng.fp[kp.HOLE_R] = params.R
         if eng.measuring:
-            eng._mflags[dyn.M_MOVED_SINCE] = 1
-            eng._mflags[dyn.M_DISP] = int(eng.measure.displacements)
-        eng._check(dyn.grid_build(eng._pos, eng.n_deposited, eng._cells, eng._gcell, eng._coltop,
+            eng._mflags[layout.M_MOVED_SINCE] = 1
+            eng._mflags[layout.M_DISP] = int(eng.measure.displacements)
+        eng._check(grid.grid_build(eng._pos, eng.n_deposited, eng._cells, eng._gcell, eng._coltop,
                                   eng.fp, eng.ip))
         return eng

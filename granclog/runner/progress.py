@@ -26,38 +26,38 @@ def kernels_cached(cache_dir: str | None = None) -> bool:
     ----------
     cache_dir : str, optional
         The cache folder; default ``numba.config.CACHE_DIR`` as set by
-        ``granclog._jit`` (``$NUMBA_CACHE_DIR/granclog-<hash of the kernel
+        ``granclog.engine._jit`` (``$NUMBA_CACHE_DIR/granclog-<hash of the kernel
         sources>``, so a changed kernel source is a new, empty folder).
 
     Returns
     -------
     bool
         True if the folder holds numba index files (``*.nbi``) of the engine's
-        kernels (``granclog/dynamics.py``) for this installation's source
+        kernels (``granclog/engine/avalanche.py``) for this installation's source
         folder; False for a missing or empty folder, where the first run
         compiles them.
     """
     if cache_dir is None:
         import numba
 
-        import granclog._jit  # noqa: F401 - sets numba.config.CACHE_DIR
+        import granclog.engine._jit  # noqa: F401 - sets numba.config.CACHE_DIR
 
         cache_dir = numba.config.CACHE_DIR
     if not cache_dir or not os.path.isdir(cache_dir):
         return False
-    import granclog
+    import granclog.engine
 
-    here = os.path.dirname(os.path.abspath(granclog.__file__))
+    here = os.path.dirname(os.path.abspath(granclog.engine.__file__))
     try:  # numba keeps the kernels of each source folder in a subfolder of its own
         from numba.core.caching import _CacheLocator
 
         folder = os.path.join(cache_dir, _CacheLocator.get_suitable_cache_subpath(
-            os.path.join(here, "dynamics.py")))
+            os.path.join(here, "avalanche.py")))
     except Exception:  # noqa: BLE001 - another numba layout: look through the whole cache
         folder = cache_dir
     for _root, _dirs, files in os.walk(folder):
-        # the avalanche kernels live in dynamics.py: their index files mean a compiled engine
-        if any(f.startswith("dynamics.") and f.endswith(".nbi") for f in files):
+        # the avalanche kernels live in avalanche.py: their index files mean a compiled engine
+        if any(f.startswith("avalanche.") and f.endswith(".nbi") for f in files):
             return True
     return False
 

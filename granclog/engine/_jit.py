@@ -22,15 +22,17 @@ from pathlib import Path
 
 import numba
 
-KERNEL_MODULES = ("_jit.py", "rng.py", "kparams.py", "geometry.py", "dynamics.py", "observables.py",
-                  "invariants.py")
+def kernel_sources() -> list[Path]:
+    """Every source file that holds numba kernels: the engine package and the
+    measurement kernels."""
+    here = Path(__file__).resolve().parent
+    return sorted(here.glob("*.py")) + [here.parent / "measure" / "kernels.py"]
 
 
 def _cache_dir() -> str:
-    here = Path(__file__).resolve().parent
     h = hashlib.sha256(numba.__version__.encode())
-    for name in KERNEL_MODULES:
-        h.update((here / name).read_bytes())
+    for path in kernel_sources():
+        h.update(path.read_bytes())
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(Path.home(), ".cache")
     return os.path.join(base, "granclog-" + h.hexdigest()[:16])
 

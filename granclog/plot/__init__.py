@@ -299,7 +299,7 @@ def _run_files(paths) -> list[tuple[Path, bool]]:
 
 def collect_runs(paths, loader=None, quiet: bool = True) -> list:
     """Load every run file in ``paths`` (files, or folders searched for ``*.h5``);
-    with ``quiet=False``, report progress on stderr (granclog.progress).
+    with ``quiet=False``, report progress on stderr (granclog.runner.progress).
 
     Parameters
     ----------
@@ -326,7 +326,7 @@ def collect_runs(paths, loader=None, quiet: bool = True) -> list:
     UserWarning
         A file found in a folder that cannot be loaded; it is skipped.
     """
-    from granclog.progress import Progress
+    from granclog.runner.progress import Progress
 
     if loader is None:
         from granclog.store import load_run as loader
@@ -488,7 +488,7 @@ def fig_snapshot(run, figdir: Path, name: str | None = None, profile: bool = Tru
         ax.plot([xc - R, xc + R], [0, 0], "o", color="#d62828", ms=3)
     if profile:
         try:
-            from granclog.observables import surface_profile
+            from granclog.measure.kernels import surface_profile
             hx, hh = surface_profile(pos, Lx, r)
             ax.step(hx, hh, where="mid", color="#2a9d8f", lw=1.0, label="surface h(x)")
         except Exception:  # noqa: BLE001 - the profile is optional decoration
@@ -1208,7 +1208,7 @@ def plot_runs(runs, figdir: Path, only=None, quiet: bool = True) -> list[Path]:
     and the new ones moved in, so that no figure of earlier data is left beside
     the new summary; nothing else in ``figdir`` is touched. When nothing could
     be drawn (or drawing fails), ``figdir`` is left as it was. With
-    ``quiet=False``, progress goes to stderr (granclog.progress).
+    ``quiet=False``, progress goes to stderr (granclog.runner.progress).
 
     Parameters
     ----------
@@ -1236,7 +1236,7 @@ def plot_runs(runs, figdir: Path, only=None, quiet: bool = True) -> list[Path]:
     import shutil
     import tempfile
 
-    from granclog.progress import Progress
+    from granclog.runner.progress import Progress
 
     figdir = Path(figdir)
     want = _check_only(only)

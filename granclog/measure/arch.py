@@ -16,7 +16,7 @@ grain, where
 A grain that touches both edges (possible for R < r) is an arch of one grain.
 ``size`` counts every grain of the chain, both bases included; ``span`` is the
 horizontal distance between the centres of its two end grains (0 for one
-grain). The arch feet that the dynamics deletes (dynamics.find_feet) need not
+grain). The arch feet that the dynamics deletes (engine.feet.find_feet) need not
 belong to the chain.
 
 The search runs on a window around the hole (grains within 12 diameters of

@@ -35,7 +35,7 @@ Order of :func:`run_sweep` (pseudocode)::
      (a Ctrl-C reaches the whole process group): the client stops them.)
 
 A run interrupted anywhere resumes from its last checkpoint the next time (that
-is :func:`granclog.experiment.run_experiment`'s job); a finished file is never
+is :func:`granclog.runner.experiment.run_experiment`'s job); a finished file is never
 rewritten.  A failed run does not stop the others, and the next sweep retries it
 (a "bad-file" run once its file is moved away, a "locked" one once the other writer is done).
 """
@@ -357,7 +357,7 @@ def run_one(run: SweepRun) -> dict:
                numba_threads=None, numba_compiled=None, host=_host())
     try:
         rec["from_stage"], rec["from_measured"] = _file_progress(run.path)
-        from granclog.experiment import run_experiment
+        from granclog.runner.experiment import run_experiment
 
         import numba
 
@@ -502,7 +502,7 @@ def _worker_setup_env(dask_worker=None):
 
 
 def dask_setup(worker=None) -> None:
-    """Preload hook of the workers of the sweep's own LocalCluster (``preload=["granclog.sweep"]``).
+    """Preload hook of the workers of the sweep's own LocalCluster (``preload=["granclog.runner.sweep"]``).
 
     One thread, and SIGINT ignored: a Ctrl-C in a terminal reaches every process
     of the group, and a worker would die with a KeyboardInterrupt traceback; the
@@ -583,7 +583,7 @@ def _client(scheduler: str | None, workers: int | None, n_todo: int, stack):
     cluster = stack.enter_context(LocalCluster(
         n_workers=W, threads_per_worker=1, processes=True, env=dict(WORKER_ENV),
         host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
-        preload=["granclog.sweep"],  # dask_setup: one thread, SIGINT ignored
+        preload=["granclog.runner.sweep"],  # dask_setup: one thread, SIGINT ignored
     ))
     return stack.enter_context(Client(cluster))
 
@@ -628,7 +628,7 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
         No Dask scheduler answered at ``scheduler`` within 30 s.
     DiskFullError
         ``sweep.toml`` could not be written.
-    granclog.experiment.Interrupted
+    granclog.runner.experiment.Interrupted
         On SIGINT, SIGTERM or SIGHUP (main thread only; handlers are installed
         for the time of the sweep, also when the signal was inherited as
         ignored): the cluster is closed, the table printed, and every
@@ -636,7 +636,7 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
     """
     from contextlib import ExitStack
 
-    from granclog.experiment import is_complete
+    from granclog.runner.experiment import is_complete
 
     if scheduler is not None:
         scheduler = check_scheduler_address(scheduler)
@@ -670,7 +670,7 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
             except KeyboardInterrupt:
                 # Ctrl-C, SIGTERM (a job's time limit), SIGHUP (a closed session): the cluster is
                 # closed; every run file keeps its last checkpoint.  Report, then exit 128 + signal.
-                from granclog.experiment import Interrupted
+                from granclog.runner.experiment import Interrupted
 
                 got.setdefault("signum", signal.SIGINT)
                 signum = got["signum"]
@@ -693,7 +693,7 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
 
 def _warm(cfg, quiet: bool) -> None:
     """warm_numba_cache, saying so when the kernels must be compiled (a cold cache)."""
-    from granclog.progress import compile_notice
+    from granclog.runner.progress import compile_notice
 
     if not quiet:
         compile_notice()
@@ -745,7 +745,7 @@ def _silence_shutdown_logs(stack) -> None:
 def _interrupted_record(run: SweepRun) -> dict:
     """The record of a run that was unfinished when the sweep was interrupted (read from its
     file after the workers stopped: it may have finished while the cluster shut down)."""
-    from granclog.experiment import is_complete
+    from granclog.runner.experiment import is_complete
 
     if is_complete(run.path, run.cfg):
         return dict(_skipped_record(run), status="done", from_stage=None, from_measured=0)

@@ -2,17 +2,17 @@
 profile, packing fraction, and the invariant checks used by the tests.
 
 The per-avalanche records and the displacement histograms are accumulated
-inside the avalanche kernel (``dynamics.run_avalanche``), since they need the
+inside the avalanche kernel (``engine.avalanche.run_avalanche``), since they need the
 positions before and after; everything here reads one configuration.
 """
 import math
 
 import numpy as np
 
-from . import geometry as geo
-from ._jit import jit_alloc
-from .dynamics import NBUF
-from .kparams import EPS, RAD
+from ..engine import geometry as geo
+from ..engine._jit import jit_alloc
+from ..engine.grid import NBUF
+from ..engine.kparams import EPS, RAD
 
 
 @jit_alloc

@@ -36,7 +36,7 @@ import numpy as np
 
 from granclog import MODEL_VERSION
 from granclog.errors import ConfigError, FileFormatError, GranclogError, ModelVersionError
-from granclog.progress import Progress
+from granclog.runner.progress import Progress
 from granclog.store import (
     STAGES,
     Pending,

@@ -1,0 +1,33 @@
+"""The layout of the engine's arrays and the kernels' status codes.
+
+Kernels report trouble by returning one of these codes; none raises, prints or
+does IO. The counters, work rows, record slots and measurement flags below are
+the only way to index the int arrays that travel between the kernels.
+"""
+
+OK = 0
+ERR_COLLISION = 1     # two centres in one grid cell: an overlap beyond epsilon
+ERR_OVERFLOW = 2      # the pile grows past Ly
+ERR_NO_FOOT = 3       # no grain to delete on either side of the hole
+ERR_DEPOSIT = 4       # a deposited grain did not come to rest / never stayed in the bin
+ERR_NAN = 5
+
+ERROR_TEXT = {
+    ERR_COLLISION: "two grain centres in one grid cell (overlap beyond epsilon)",
+    ERR_OVERFLOW: "the pile grows past the top of the bin (bin.Ly too small)",
+    ERR_NO_FOOT: "no grain rests beside the hole on either side: cannot break an arch",
+    ERR_DEPOSIT: "a deposited grain found no resting place",
+    ERR_NAN: "a grain position became NaN",
+}
+
+DEP_OK = 0
+DEP_LEFT = 1
+
+# counters
+C_STEP, C_DEPOSITS, C_AVALANCHES, C_OUTFLOW, C_NEXT, C_VISITS, C_MOVES, NCOUNTERS = range(8)
+# rows of the int work array
+W_QNEXT, W_INQ, W_NEXT, W_INNEXT, W_STAMP, W_MOVED, W_LEFT, NWORK = range(8)
+# per-avalanche record
+R_RHO, R_DURATION, R_MOVES, R_MOVED, R_FOOT, R_TRUNC, NREC = range(7)
+# measurement flags
+M_DISP, M_MOVED_SINCE, NMFLAGS = range(3)

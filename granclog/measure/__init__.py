@@ -1,0 +1,1 @@
+"""Measurements of a configuration: contact angles, the surface, the packing, the arch."""

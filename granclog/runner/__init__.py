@@ -1,0 +1,1 @@
+"""Runners: one run, a sweep of runs, the trade-off study, and their progress display."""
