@@ -20,9 +20,10 @@ from pathlib import Path
 import click
 
 from granclog import MODEL_VERSION, __version__
+from granclog.plot import FIGURES as PLOT_FIGURES   # the figures' registry: imports no matplotlib
+from granclog.plot import REGISTRY as PLOT_REGISTRY
 
 DEFAULT_OUT = "granclog_default.h5"
-PLOT_FIGURES = ("fig1", "fig2", "fig3", "fig4", "laws", "arches")   # = granclog.plot.FIGURES
 
 
 class _State:
@@ -111,7 +112,7 @@ def _run(cfg, out: Path, until: str) -> dict:
     from granclog.runner.experiment import is_complete, run_experiment
 
     if not _State.quiet and not (until == "done" and out.exists() and is_complete(out, cfg)):
-        _module("runner.progress").compile_notice()  # a first run: say why it is slow to start
+        _module("progress").compile_notice()  # a first run: say why it is slow to start
     return run_experiment(cfg, out, quiet=_State.quiet, until=until)
 
 
@@ -167,7 +168,6 @@ def burnin(path):
     from granclog.store import load_run
 
     cfg = load_run(path, arrays=False).config_obj()
-    cfg.validate_physics()
     _print_summary(_run(cfg, Path(path), "burnin"))
 
 
@@ -195,10 +195,21 @@ def _jsonable(v):
     return v
 
 
-def _batches_correlated(rho) -> bool:
-    """OutflowStats.batches_correlated without the interval (and so without scipy)."""
-    r1, limit = _module("analysis").batch_correlation([rho])
-    return bool(r1 > limit)
+def _short_batches_note(b, explain: bool = False) -> str:
+    """Why the batch-means interval of ``b`` (an ``analysis.BatchDesign``) is or
+    may be too narrow ("" when it is not), with what follows if ``explain``.
+    Needs no scipy."""
+    if not b.batches_short:
+        return ""
+    an = _module("analysis")
+    if b.batch_tau < an.MIN_BATCH_TAU:
+        note = f"batches shorter than {an.MIN_BATCH_TAU:g} tau_int, tau_int {b.tau_int:.1f} avalanches"
+        why = "the interval covers less than it says"
+    else:
+        note = f"run shorter than {an.MIN_RUN_TAU:g} tau_int, tau_int {b.tau_int:.1f} avalanches"
+        why = (f"tau_int comes out low, so the batches may be shorter than {an.MIN_BATCH_TAU:g} "
+               "tau_int and the interval cover less than it says")
+    return f"{note}: {why}; pool independent seeds" if explain else note
 
 
 def info_record(d) -> dict:
@@ -218,10 +229,10 @@ def info_record(d) -> dict:
         target), ``n_measured``, ``rho`` (None without measured avalanches;
         else ``mean``, ``max``, ``p1`` = P(rho = 1), ``truncated``, and from
         two avalanches on the 95% interval ``ci_lo``, ``ci_hi`` (``ci``,
-        ``ci_method``) and the batch-means test ``batch_r1``,
-        ``batch_r1_limit``, ``batches_correlated``, the integrated
-        autocorrelation time ``tau_int``, the effective sample size ``ess``,
-        ``batch_len`` and ``batches_short``: batches under 5 tau_int), ``burnin_records``,
+        ``ci_method``), the integrated autocorrelation time ``tau_int``, the
+        effective sample size ``ess``, the batches ``n_batches`` of
+        ``batch_len`` avalanches = ``batch_tau`` tau_int, and ``batches_short``:
+        batches under 5 tau_int or a run under 50 tau_int), ``burnin_records``,
         ``snapshots`` (count), ``snapshot_steps``, ``wall_time_s``.  NaN is
         written as null.
     """
@@ -232,9 +243,8 @@ def info_record(d) -> dict:
         if d.n_measured >= 2:
             st = _module("analysis").outflow_stats(r)
             rho.update(ci_lo=st.mean_lo, ci_hi=st.mean_hi, ci=0.95, ci_method=st.method,
-                       batch_r1=st.batch_r1, batch_r1_limit=st.batch_r1_limit,
-                       batches_correlated=st.batches_correlated, tau_int=st.tau_int,
-                       ess=st.ess, batch_len=st.batch_len, batches_short=st.batches_short)
+                       tau_int=st.tau_int, ess=st.ess, n_batches=st.n_batches,
+                       batch_len=st.batch_len, batch_tau=st.batch_tau, batches_short=st.batches_short)
         rho.update(max=int(r.max()), p1=float((r == 1).mean()),
                    truncated=int(d.observables["truncated"].sum()))
     return _jsonable({
@@ -286,9 +296,9 @@ def info(path, as_json):
                 continue
             A = d.config["protocol"]["avalanches"]
             rho = f"{d.observables['rho'].mean():.4f}" if d.n_measured else "-"
-            flag = ""
-            if d.n_measured >= 2 and _batches_correlated(d.observables["rho"]):
-                flag = "  (batch means correlated: see granclog info FILE)"
+            note = _short_batches_note(_module("analysis").batch_design([d.observables["rho"]])) \
+                if d.n_measured >= 2 else ""
+            flag = f"  ({note}: see granclog info FILE)" if note else ""
             click.echo(f"{f}: {d.stage:7s} model {d.model_version}  {d.n_measured}/{A} avalanches  "
                        f"<rho> {rho}{flag}")
         if len(versions) > 1:
@@ -324,22 +334,16 @@ def info(path, as_json):
     if d.n_measured:
         rho = d.observables["rho"]
         st = _module("analysis").outflow_stats(rho) if d.n_measured >= 2 else None
-        ci = f" [{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, batch means)" if st else ""
+        ci = f" [{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, {st.n_batches} batch means)" if st else ""
         lines.append(f"  <rho>     {rho.mean():.4f}{ci}")
+        if st and not math.isnan(st.tau_int):
+            lines.append(f"            tau_int {st.tau_int:.1f} avalanches, effective sample size "
+                         f"{st.ess:.0f}, batches of {st.batch_len:.0f} = {st.batch_tau:.1f} tau_int")
+        note = _short_batches_note(st.batches, explain=True) if st else ""
+        if note:
+            lines.append(f"            warning: {note}")
         lines.append(f"            max {rho.max()}, P(1) = {(rho == 1).mean():.3f}, "
                      f"truncated {int(d.observables['truncated'].sum())}")
-        if st and not math.isnan(st.tau_int):
-            lines.append(f"            tau_int {st.tau_int:.1f} avalanches (effective sample size "
-                         f"{st.ess:.0f}); batches of {st.batch_len:.0f} = {st.batch_len / st.tau_int:.1f} "
-                         "tau_int" + (": under 5 tau_int, the batch-means interval is too narrow; "
-                                      "pool independent seeds" if st.batches_short else ""))
-        if st and not math.isnan(st.batch_r1):
-            r1, lim = st.batch_r1, st.batch_r1_limit
-            lines.append(f"            batch means: lag-1 correlation {r1:.2f} > {lim:.2f}, so they are "
-                         "correlated and the interval is too narrow: pool independent seeds"
-                         if st.batches_correlated else
-                         f"            batch means: lag-1 correlation {r1:.2f}, not significant "
-                         f"(limit {lim:.2f})")
     lines.append(f"  burn-in   {len(d.burnin_steps)} records kept")
     steps = ", ".join(str(int(s)) for s in d.snapshot_steps[:8]) + (" ..." if len(d.snapshot_steps) > 8 else "")
     lines.append(f"  snapshots {len(d.snapshot_steps)}" + (f" at avalanches {steps}" if len(d.snapshot_steps) else ""))
@@ -384,7 +388,8 @@ def _figure_count(figs) -> str:
     return f"{n} figure{'s' if n != 1 else ''}" + (f" ({', '.join(fmts)})" if fmts else "")
 
 
-@cli.command()
+@cli.command(epilog="\b\nFigures (--only):\n"
+                    + "\n".join(f"  {s.name:<7} {s.description}" for s in PLOT_REGISTRY.values()))
 @click.argument("paths", nargs=-1, required=True, type=click.Path())
 @click.option("-o", "--out", "figdir", required=True, type=click.Path(file_okay=False), callback=_nonempty,
               help="Figure folder.")
@@ -462,9 +467,9 @@ def tradeoff(config, deltas, epsilons, avalanches, out, overrides):
     e = _float_list("--epsilon", epsilons)
     for dv in d:
         for ev in e:  # same checks as a config with these values
-            cfg.with_values(**{"dynamics.delta": dv, "dynamics.epsilon": ev}).validate_physics()
+            cfg.with_values(**{"dynamics.delta": dv, "dynamics.epsilon": ev})
     if not _State.quiet:
-        _module("runner.progress").compile_notice()
+        _module("progress").compile_notice()
     _module("runner.tradeoff").run_tradeoff(cfg, d, e, avalanches=avalanches, out=Path(out) if out else None)
 
 

@@ -14,6 +14,16 @@ class ConfigError(GranclogError):
         super().__init__(f"{key}: {message}")
 
 
+class ParamError(GranclogError):
+    """A bad engine parameter. ``param`` names it as the engine does (``"Ly"``,
+    ``"delta"``); ``granclog.config`` maps it to the config key."""
+
+    def __init__(self, param: str, message: str):
+        self.param = param
+        self.message = message
+        super().__init__(f"{param}: {message}")
+
+
 class EngineError(GranclogError):
     """The simulation cannot go on (pile past Ly, no foot to delete, ...)."""
 

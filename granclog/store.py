@@ -1,18 +1,29 @@
 """Run files: HDF5 in the H5MD 1.1 layout, atomic checkpoints, exclusive writer lock.
 
-Layout (schema :data:`SCHEMA_VERSION`)::
+Layout (schema :data:`SCHEMA_VERSION` = 2)::
 
-    /h5md                          attrs version=[1, 1]; groups creator (name, version), author (name)
+    /h5md                          attrs version=[1, 1]; groups creator (attrs name, version) and
+                                   author (attr name), fixed-length UTF-8 strings
     /parameters                    attrs toml (the resolved config), source_toml (the original text);
                                    one subgroup per section with one attribute per key, attr seed
     /particles/grains/box          attrs dimension=2, boundary=["periodic", "none"]; dataset edges=[Lx, Ly]
-    /particles/grains/position/    value [frames, N, 2] float64, step [frames] int64 (measured
-                                   avalanches done), time [frames] float64 (engine time step)
-    /observables/<name>/           value [n] int64, step [n] int64 (1-based measured avalanche index)
-                                   for name in RECORD_FIELDS: rho duration moves moved_grains foot truncated
-    /observables/burnin/<name>/    the same for the burn-in (step 0 = the opening flow)
+    /particles/grains/position/    value [frames, N, 2] float64 (the pile at the end of avalanche
+                                   `step`), step [frames] int64, time [frames] float64
+    /observables/<name>/           value [n], step [n] int64, time [n] float64: one row per measured
+                                   avalanche, for each series of granclog.records.SERIES: rho duration
+                                   moves moved_grains foot truncated redeposits (int64), arch_size
+                                   (int64) and arch_span (float64) only with measure.arches; the
+                                   series of a group share one step and one time dataset (hard links)
+    /observables/redeposited/      value [m] int64, step [m] int64, time [m] float64: one row per
+                                   grain that left in a measured avalanche (step) and was re-deposited
+                                   (it keeps its index); /observables/redeposits counts the rows
+    /observables/burnin/<name>/    the same for the burn-in avalanches (with output.keep_burnin;
+                                   no arch series)
     /granclog                      attrs schema_version, creator_version, model_version (the
                                    dynamics that made the file; absent in files of model 1)
+    /granclog/provenance           attrs granclog, python, numpy, numba, h5py, scipy: the versions
+                                   that wrote the file since avalanche since_avalanche (an attr);
+                                   subgroups 0, 1, ...: the earlier versions, oldest first
     /granclog/state                attrs stage ("init" | "burnin" | "measure" | "done")
     /granclog/state/counters       attrs: the runner's counters and the engine's counters (engine_*)
     /granclog/state/engine/<k>     every array of Engine.state_dict()
@@ -20,6 +31,32 @@ Layout (schema :data:`SCHEMA_VERSION`)::
     /granclog/state/histograms/<k> Engine.histograms() (displacement histograms, the steady-state
                                    contact-angle sum "angles" over "angles_samples" samples, ...)
                                    plus angles_initial: the deposited pile's contact-angle counts
+
+Step clock: every ``step`` of every element is the engine's global avalanche
+counter: the opening flow is avalanche 0, the burn-in avalanches are 1 .. B,
+the measured ones B + 1, B + 2, ...  A record at step s describes avalanche s
+(its arch, when measured, is the one it broke, found on the pile before it),
+a configuration at step s is the pile at the end of avalanche s, a
+re-deposit at step s happened in avalanche s: equal steps are equal moments.
+``time`` is the engine's time step counter at the end of that avalanche (the
+pseudo-dynamics time steps run since the hole opened, as float64: time in
+units of one time step), so equal steps have equal times.  Steps and times
+increase along every element (those of ``redeposited`` repeat within an
+avalanche).
+
+Record schema: :mod:`granclog.records` defines every series (name, dtype,
+required or optional, the schema that introduced it).  A file lacking a
+required series of its schema is damaged; an optional one may be missing.
+
+Older schemas are migrated on read (:attr:`RunData.migrated` says how) and
+rewritten in this schema by the next checkpoint.  Schema 1 numbered the
+measured records and frames 1, 2, ... by measured avalanche (now B + 1, ...,
+with B the burn-in avalanches), stored no record times (rebuilt exactly: an
+avalanche runs ``duration + 1 - truncated`` time steps, back from the engine's
+counter), kept the arch records in the engine state (now
+``/observables/arch_size``, ``arch_span``) and no re-deposits (``redeposits``
+is ``records.NOT_RECORDED`` = -1 for its avalanches, ``redeposited`` has no
+rows for them).
 
 Atomicity: the run file is never modified in place.  A checkpoint builds the
 new file in memory (HDF5's ``core`` driver without a backing store): an
@@ -63,6 +100,7 @@ from __future__ import annotations
 import errno
 import os
 import shutil
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -71,14 +109,21 @@ import numpy as np
 
 from granclog import MODEL_VERSION, __version__
 from granclog.errors import DiskFullError, FileFormatError, GranclogError
+from granclog.records import EVENTS, NOT_RECORDED, SERIES, required_names
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: the oldest schema that is still read (and migrated)
+OLDEST_SCHEMA = 1
 CREATOR = "granclog"
 STAGES = ("init", "burnin", "measure", "done")
-RECORD_FIELDS = ("rho", "duration", "moves", "moved_grains", "foot", "truncated")
+#: the observables group of the measured avalanches and of the burn-in
+MEASURED, BURNIN = "observables", "observables/burnin"
+#: the packages whose versions /granclog/provenance records (beside granclog and python)
+PROVENANCE_PACKAGES = ("numpy", "numba", "h5py", "scipy")
 _OBS_CHUNK = 1024
 _WRITE_CHUNK = 1 << 24  # bytes per os.write of a file image
 _DISK_FULL = frozenset(e for e in (errno.ENOSPC, getattr(errno, "EDQUOT", None)) if e is not None)
+_SERIES = {s.name: s for s in SERIES}
 
 
 class RunLockedError(GranclogError):
@@ -91,7 +136,10 @@ class RunData:
 
     ``snapshots`` (frames, N, 2) is read from ``path`` on first access when
     :func:`load_run` was asked for lazy snapshots (the frames the file held when
-    it was loaded: a later checkpoint only appends frames).
+    it was loaded: a later checkpoint only appends frames).  Every ``*_steps``
+    array is on the file's one step clock (the engine's global avalanche
+    counter, see the module docstring), every ``*_times`` array is the
+    engine's time step counter at those steps.
 
     Attributes
     ----------
@@ -117,18 +165,24 @@ class RunData:
         ``(frames, N, 2)`` stored frames (a property; the constructor takes
         ``_snapshots``, None to read them from ``path`` on first access).
     snapshot_steps : ndarray
-        ``(frames,)`` measured avalanches done at each frame.
+        ``(frames,)`` the avalanche at whose end each frame was taken.
     snapshot_times : ndarray
         ``(frames,)`` engine time step of each frame.
     observables : dict
-        ``RECORD_FIELDS`` name -> int64 array, one entry per measured avalanche.
+        Series name (:data:`granclog.records.SERIES`) -> array, one entry per
+        measured avalanche; an optional series only when the file holds it.
     observable_steps : ndarray
-        1-based measured avalanche index of each record.
-    burnin : dict
-        The burn-in records, like ``observables`` (empty without
-        ``output.keep_burnin``).
-    burnin_steps : ndarray
-        Burn-in avalanche index of each record (0: the opening flow).
+        The avalanche of each measured record.
+    observable_times : ndarray
+        The engine time step at the end of each measured avalanche.
+    events : dict
+        Event list name (:data:`granclog.records.EVENTS`) -> array of the
+        measured avalanches' events, in avalanche order:
+        ``events["redeposited"]`` holds the grains that left and were
+        re-deposited, ``observables["redeposits"]`` of them per avalanche.
+    burnin, burnin_steps, burnin_times, burnin_events
+        The same for the burn-in records (empty without
+        ``output.keep_burnin``); step 0 is the opening flow.
     histograms : dict
         ``/granclog/state/histograms``: :meth:`granclog.engine.Engine.histograms`
         plus ``angles_initial``; empty when loaded with ``arrays=False``.
@@ -138,10 +192,18 @@ class RunData:
         :meth:`granclog.engine.Engine.state_dict` as stored; empty when
         loaded with ``arrays=False``.
     schema_version : int
-        Layout version of the file (:data:`SCHEMA_VERSION`).
+        Layout version of the file as stored (:data:`SCHEMA_VERSION`, or an
+        older one that was migrated on read).
     model_version : int
         Model version of the dynamics that made the file (1 for files that
         do not record it).
+    provenance : dict
+        ``/granclog/provenance``: the versions of granclog, Python and
+        :data:`PROVENANCE_PACKAGES` that wrote the file, and
+        ``since_avalanche``; empty for files of schema 1.
+    migrated : str
+        Empty for a file of this schema; else one sentence saying what was
+        migrated on read (the next checkpoint writes the file in this schema).
     """
 
     path: Path
@@ -153,16 +215,22 @@ class RunData:
     moved_since: np.ndarray  # (N,) bool
     _snapshots: np.ndarray | None = field(repr=False)  # (frames, N, 2); None: not read yet
     snapshot_steps: np.ndarray  # (frames,)
-    observables: dict  # name -> int64 array, measured avalanches only
-    burnin: dict  # name -> int64 array
+    observables: dict  # name -> array, measured avalanches only
+    burnin: dict  # name -> array
     histograms: dict  # name -> array
     snapshot_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     observable_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    observable_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    events: dict = field(default_factory=dict)
     burnin_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    burnin_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    burnin_events: dict = field(default_factory=dict)
     source_toml: str = ""
     engine_state: dict = field(default_factory=dict, repr=False)
     schema_version: int = SCHEMA_VERSION
     model_version: int = MODEL_VERSION
+    provenance: dict = field(default_factory=dict)
+    migrated: str = ""
 
     def config_obj(self):
         """The stored config as a :class:`granclog.config.Config`.
@@ -209,28 +277,162 @@ class RunData:
 
 
 @dataclass
+class _Columns:
+    """The rows of one observables group, as arrays: what is read or appended.
+
+    ``values`` maps series names to one value per row; ``events`` maps each
+    event list to ``(values, steps, times)``, one entry per event.
+    """
+
+    steps: np.ndarray
+    times: np.ndarray
+    values: dict
+    events: dict
+
+
+class _Rows:
+    """The records of one observables group buffered since the last checkpoint."""
+
+    def __init__(self):
+        self.steps: list[int] = []
+        self.times: list[float] = []
+        self.values: dict[str, list] = {}
+        self.events: dict[str, list] = {e.name: [] for e in EVENTS}
+
+    def add(self, values: Mapping, events: Mapping, step: int, time: float) -> None:
+        lists = {e.name for e in EVENTS}
+        if not lists <= set(events):
+            raise ValueError(f"the record of avalanche {step} lacks the event lists "
+                             f"{sorted(lists - set(events))}")
+        evs = {e.name: np.array(events[e.name], dtype=e.dtype).ravel() for e in EVENTS}
+        row = dict(values, **{e.count: evs[e.name].size for e in EVENTS})
+        # the counts of the event lists are derived, never given
+        unknown = sorted((set(values) - set(_SERIES)) | {e.count for e in EVENTS if e.count in values}
+                         | (set(events) - lists))
+        missing = [n for n in required_names(SCHEMA_VERSION) if n in _SERIES and n not in row]
+        if unknown or missing:
+            raise ValueError(f"the record of avalanche {step}: unknown series {unknown}, "
+                             f"missing required series {missing}")
+        if self.steps and set(row) != set(self.values):
+            raise ValueError(f"the record of avalanche {step} holds the series {sorted(row)}, the "
+                             f"ones before it {sorted(self.values)}: an optional series is written "
+                             "for every avalanche of a run or for none")
+        for name, v in row.items():
+            self.values.setdefault(name, []).append(v)
+        for name, ev in evs.items():
+            self.events[name].append(ev)
+        self.steps.append(int(step))
+        self.times.append(float(time))
+
+    def columns(self) -> _Columns:
+        steps, times = np.array(self.steps, np.int64), np.array(self.times, np.float64)
+        events = {}
+        for e in EVENTS:
+            counts = np.array(self.values.get(e.count, ()), np.int64)
+            vals = (np.concatenate(self.events[e.name]) if self.events[e.name]
+                    else np.zeros(0, e.dtype))
+            events[e.name] = (vals, np.repeat(steps, counts), np.repeat(times, counts))
+        values = {n: np.array(v, dtype=_SERIES[n].dtype) for n, v in self.values.items()}
+        return _Columns(steps, times, values, events)
+
+    def __len__(self) -> int:
+        return len(self.steps)
+
+
+@dataclass
 class Pending:
-    """Records produced since the last checkpoint (kept in memory)."""
+    """Records and snapshots produced since the last checkpoint (kept in memory).
 
-    measured: dict = field(default_factory=lambda: {k: [] for k in RECORD_FIELDS})
-    measured_steps: list = field(default_factory=list)
-    burnin: dict = field(default_factory=lambda: {k: [] for k in RECORD_FIELDS})
-    burnin_steps: list = field(default_factory=list)
-    snapshots: list = field(default_factory=list)  # (step, time, positions copy)
+    Attributes
+    ----------
+    measured, burnin : _Rows
+        The records of the measured and of the burn-in avalanches.
+    snapshots : list
+        ``(step, time, positions copy)`` of each buffered frame.
+    """
 
-    def add(self, rec, step: int, *, burnin: bool) -> None:
-        target, steps = (self.burnin, self.burnin_steps) if burnin else (self.measured, self.measured_steps)
-        for k in RECORD_FIELDS:
-            target[k].append(int(getattr(rec, k)))
-        steps.append(int(step))
+    measured: _Rows = field(default_factory=_Rows)
+    burnin: _Rows = field(default_factory=_Rows)
+    snapshots: list = field(default_factory=list)
+
+    def add(self, values: Mapping, *, step: int, time: float, burnin: bool,
+            events: Mapping) -> None:
+        """Buffer the record of one avalanche.
+
+        Parameters
+        ----------
+        values : mapping
+            Series name -> value: every required series of
+            :data:`granclog.records.SERIES` but the counts of the event
+            lists (derived from ``events``), and the optional series measured
+            (for every avalanche of the run, or for none).
+        step : int
+            The avalanche's index on the global clock (0: the opening flow).
+        time : float
+            The engine's time step counter at its end.
+        burnin : bool
+            A burn-in record (``/observables/burnin``), else a measured one.
+        events : mapping
+            Event list name (:data:`granclog.records.EVENTS`) -> the
+            avalanche's events (``"redeposited"``: the grains that left).
+
+        Raises
+        ------
+        ValueError
+            An unknown or missing series, or other optional series than the
+            records buffered before.
+        """
+        (self.burnin if burnin else self.measured).add(values, events, step, time)
 
     def add_snapshot(self, step: int, time: float, positions: np.ndarray) -> None:
+        """Buffer a frame: the pile at the end of avalanche ``step``, at engine time ``time``."""
         self.snapshots.append((int(step), float(time), np.array(positions, dtype=np.float64, copy=True)))
 
     def __len__(self) -> int:
-        return len(self.measured_steps) + len(self.burnin_steps) + len(self.snapshots)
+        return len(self.measured) + len(self.burnin) + len(self.snapshots)
 
 
+def provenance() -> dict[str, str]:
+    """The versions of the software that writes run files in this process.
+
+    Returns
+    -------
+    dict of str to str
+        ``granclog``, ``python`` and each of :data:`PROVENANCE_PACKAGES`
+        (from the installed distributions' metadata, without importing them;
+        ``"not installed"`` for a missing one).
+    """
+    import platform
+    from importlib import metadata
+
+    out = {"granclog": __version__, "python": platform.python_version()}
+    for dist in PROVENANCE_PACKAGES:
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def provenance_changes(data: RunData) -> str:
+    """How the installed versions differ from those that last wrote ``data``.
+
+    Parameters
+    ----------
+    data : RunData
+        A loaded run file.
+
+    Returns
+    -------
+    str
+        E.g. ``"numpy 2.4.6 -> 2.5.0, python 3.11.7 -> 3.12.1"``; empty when
+        nothing differs or the file records no versions (schema 1).
+    """
+    if not data.provenance:
+        return ""
+    now = provenance()
+    return ", ".join(f"{k} {data.provenance.get(k, 'unrecorded')} -> {v}" for k, v in now.items()
+                     if str(data.provenance.get(k)) != v)
 # ------------------------------------------------------------------ locking
 
 
@@ -539,6 +741,34 @@ def _series(g, name, dtype):
     return g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(_OBS_CHUNK,))
 
 
+def _fixed(text: str) -> np.ndarray:
+    """``text`` as a fixed-length UTF-8 string, as H5MD asks of its string attributes."""
+    import h5py
+
+    raw = str(text).encode("utf-8")
+    return np.array(raw, dtype=h5py.string_dtype("utf-8", max(len(raw), 1)))
+
+
+def _text(value) -> str:
+    """An HDF5 string attribute as str (fixed-length ones read as bytes)."""
+    if isinstance(value, np.ndarray) and value.shape == ():
+        value = value[()]
+    return value.decode("utf-8") if isinstance(value, bytes) else str(value)
+
+
+def default_author() -> str:
+    """The author of a new run file when none is given.
+
+    Returns
+    -------
+    str
+        The environment variable ``GRANCLOG_AUTHOR``, else the login name
+        (``USER``, ``LOGNAME``), else ``"unknown"``.
+    """
+    env = os.environ
+    return env.get("GRANCLOG_AUTHOR") or env.get("USER") or env.get("LOGNAME") or "unknown"
+
+
 def _write_parameters(f, cfg) -> None:
     """/parameters from ``cfg`` (replacing any there: a resume may change the
     keys of config.RESUME_EXEMPT, and the file then says what it was run for)."""
@@ -555,17 +785,41 @@ def _write_parameters(f, cfg) -> None:
             sg.attrs[k] = np.asarray(v) if isinstance(v, list) else v
 
 
-def _create_layout(f, cfg, N: int) -> None:
+def _element(g, name: str, dtype, shared=None):
+    """The empty H5MD element ``g/name``: ``value`` of ``dtype``, and ``step`` and
+    ``time`` of its own, or hard links to those of the element ``shared``."""
+    el = g.create_group(name)
+    _series(el, "value", dtype)
+    if shared is None:
+        _series(el, "step", np.int64)
+        _series(el, "time", np.float64)
+    else:
+        el["step"], el["time"] = shared["step"], shared["time"]
+    return el
+
+
+def _create_observables(g) -> None:
+    """The empty elements of every required series (sharing the clock of the first)
+    and of every event list, in the observables group ``g``."""
+    first = None
+    for s in SERIES:
+        if s.required:
+            el = _element(g, s.name, s.dtype, first)
+            first = el if first is None else first
+    for e in EVENTS:
+        _element(g, e.name, e.dtype)
+
+
+def _create_layout(f, cfg, N: int, *, author: str | None, creator_version: str = __version__) -> None:
     import h5py
 
     f.attrs["file_type"] = "granclog run"
     h = f.create_group("h5md")
     h.attrs["version"] = np.array([1, 1], dtype=np.int32)
     cr = h.create_group("creator")
-    cr.attrs["name"] = CREATOR
-    cr.attrs["version"] = __version__
-    au = h.create_group("author")
-    au.attrs["name"] = os.environ.get("USER") or os.environ.get("LOGNAME") or "unknown"
+    cr.attrs["name"] = _fixed(CREATOR)
+    cr.attrs["version"] = _fixed(creator_version)
+    h.create_group("author").attrs["name"] = _fixed(author or default_author())
 
     _write_parameters(f, cfg)
 
@@ -579,18 +833,33 @@ def _create_layout(f, cfg, N: int) -> None:
     _series(pos, "step", np.int64)
     _series(pos, "time", np.float64)
 
-    obs = f.create_group("observables")
-    bur = obs.create_group("burnin")
-    for name in RECORD_FIELDS:
-        for g in (obs, bur):
-            sg = g.create_group(name)
-            _series(sg, "value", np.int64)
-            _series(sg, "step", np.int64)
+    _create_observables(f.create_group(MEASURED))
+    _create_observables(f.create_group(BURNIN))
 
     gg = f.create_group("granclog")
     gg.attrs["schema_version"] = SCHEMA_VERSION
-    gg.attrs["creator_version"] = __version__
+    gg.attrs["creator_version"] = creator_version
     gg.attrs["model_version"] = MODEL_VERSION
+
+
+def _write_provenance(gg, since_avalanche: int) -> None:
+    """This process's :func:`provenance` in ``gg/provenance``; other versions found
+    there move to the next numbered subgroup (``since_avalanche``: the
+    avalanches the file's engine had run when this writer took over)."""
+    now = provenance()
+    pv = gg.require_group("provenance")
+    before = _read_attrs(pv)
+    if {k: v for k, v in before.items() if k != "since_avalanche"} == now:
+        return
+    if before:
+        earlier = pv.create_group(str(len(pv)))
+        for k, v in before.items():
+            earlier.attrs[k] = v
+    for k in list(pv.attrs):
+        del pv.attrs[k]
+    for k, v in now.items():
+        pv.attrs[k] = v
+    pv.attrs["since_avalanche"] = int(since_avalanche)
 
 
 def _append(ds, values) -> None:
@@ -600,6 +869,63 @@ def _append(ds, values) -> None:
     n = ds.shape[0]
     ds.resize(n + len(values), axis=0)
     ds[n:] = values
+
+
+def _write_rows(g, cols: _Columns) -> None:
+    """Append the records ``cols`` to the observables group ``g``.
+
+    Raises
+    ------
+    ValueError
+        The records lack a series the group holds, or bring an optional one
+        it lacks while it already holds records.
+    """
+    if not len(cols.steps):
+        return
+    first = g[SERIES[0].name]
+    held = first["step"].shape[0]
+    for s in SERIES:
+        value = cols.values.get(s.name)
+        if value is None:
+            if s.name in g:
+                raise ValueError(f"{g.name}: the new records lack the series {s.name!r}")
+            continue
+        if s.name not in g:
+            if held:
+                raise ValueError(f"{g.name}: cannot begin the series {s.name!r} after {held} records")
+            _element(g, s.name, s.dtype, first)
+        _append(g[s.name]["value"], value)
+    _append(first["step"], cols.steps)
+    _append(first["time"], cols.times)
+    for e in EVENTS:
+        el = g[e.name]
+        for key, value in zip(("value", "step", "time"), cols.events[e.name]):
+            _append(el[key], value)
+
+
+def _write_migrated(old, f, cfg, path: Path) -> None:
+    """Write ``old``, a run file of an older schema, into the empty file ``f`` in this
+    schema (the state is written afterwards, as for every checkpoint)."""
+    schema = _schema(old, path)
+    counters = _read_attrs(old["granclog/state/counters"])
+    _create_layout(f, cfg, int(cfg.grains.N), author=_text(old["h5md/author"].attrs["name"]),
+                   creator_version=_text(old["h5md/creator"].attrs["version"]))
+    for k, v in old["granclog"].attrs.items():
+        if k != "schema_version":
+            f["granclog"].attrs[k] = v
+    pos = f["particles/grains/position"]
+    steps, times = _frame_clock(old, schema, counters)
+    _append(pos["value"], old["particles/grains/position/value"][: len(steps)])
+    _append(pos["step"], steps)
+    _append(pos["time"], times)
+    for group, cols in _read_groups(old, path, schema, counters).items():
+        _write_rows(f[group], cols)
+
+
+def _engine_avalanches(f) -> int:
+    """The avalanches the engine of the run file ``f`` had run (0 without counters)."""
+    cg = f.get("granclog/state/counters")
+    return int(cg.attrs.get("engine_avalanches", 0)) if cg is not None else 0
 
 
 def write_checkpoint(
@@ -614,6 +940,7 @@ def write_checkpoint(
     histograms: dict,
     pending: Pending,
     lock: RunLock | None = None,
+    author: str | None = None,
 ) -> None:
     """Commit ``pending`` and the current state to ``path`` atomically.
 
@@ -621,6 +948,8 @@ def write_checkpoint(
     verified before ``OUT.tmp`` is touched).  On success ``pending`` is
     emptied; on any failure ``path`` is left as it was and ``pending`` is kept.
     A full disk or quota raises :class:`DiskFullError` (nothing is left behind).
+    A file of an older schema is rewritten in this one (see the module
+    docstring).
 
     Parameters
     ----------
@@ -644,6 +973,9 @@ def write_checkpoint(
         Records and snapshots since the last checkpoint; appended.
     lock : RunLock, optional
         Verified (:meth:`RunLock.verify`) once the new file image is built.
+    author : str, optional
+        ``/h5md/author@name`` of a new file (default :func:`default_author`);
+        the author of an existing file is kept.
 
     Raises
     ------
@@ -652,8 +984,11 @@ def write_checkpoint(
         writing.
     RunLockedError
         ``lock`` was lost to another process; nothing is written.
+    FileFormatError
+        The file at ``path`` is of a schema this granclog cannot read.
     ValueError
-        An unknown ``stage``.
+        An unknown ``stage``, or records whose series do not match those
+        the file holds.
     OSError
         Any other failure to read the old file or write the new one.
     """
@@ -662,7 +997,7 @@ def write_checkpoint(
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     image = _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved_since,
-                              histograms, pending)
+                              histograms, pending, author)
     if lock is not None:
         lock.verify()
     keeps = (f"{path.name} holds its last checkpoint" if path.exists()
@@ -676,7 +1011,7 @@ def write_checkpoint(
 
 
 def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved_since, histograms,
-                      pending) -> bytes:
+                      pending, author) -> bytes:
     """The new run file as bytes, built in memory (HDF5 never writes to the disk)."""
     import h5py
 
@@ -688,34 +1023,35 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved
         f = h5py.File(f"{path}.image", "w", driver="core", backing_store=False,
                       block_size=1 << 20, libver=("v108", "v110"))
         try:
-            if old is not None:
-                # object-level copy (not a byte copy): the new file is compact, so
-                # repeated checkpoints never accumulate freed space
-                for k, v in old.attrs.items():
-                    f.attrs[k] = v
-                for name in old:
-                    if name != "parameters":
-                        old.copy(old[name], f, name=name)
+            if old is None:
+                _create_layout(f, cfg, N, author=author)
+                since = 0
+            else:
+                since = _engine_avalanches(old)
+                if _schema(old, path) == SCHEMA_VERSION:
+                    # object-level copy (not a byte copy): the new file is compact, so repeated
+                    # checkpoints never accumulate freed space; hard links within a copied
+                    # group (the shared step and time of /observables) stay hard links
+                    for k, v in old.attrs.items():
+                        f.attrs[k] = v
+                    for name in old:
+                        if name != "parameters":
+                            old.copy(old[name], f, name=name)
+                    _write_parameters(f, cfg)
+                else:
+                    _write_migrated(old, f, cfg, path)
                 old.close()
                 old = None
-                _write_parameters(f, cfg)
-            else:
-                _create_layout(f, cfg, N)
+            _write_provenance(f["granclog"], since)
             pos = f["particles/grains/position"]
             if pending.snapshots:
                 steps, times, frames = zip(*pending.snapshots)
                 _append(pos["value"], np.stack(frames))
                 _append(pos["step"], np.array(steps, np.int64))
                 _append(pos["time"], np.array(times, np.float64))
-            for group, recs, steps in (
-                ("observables", pending.measured, pending.measured_steps),
-                ("observables/burnin", pending.burnin, pending.burnin_steps),
-            ):
-                if not steps:
-                    continue
-                for name in RECORD_FIELDS:
-                    _append(f[f"{group}/{name}/value"], np.array(recs[name], np.int64))
-                    _append(f[f"{group}/{name}/step"], np.array(steps, np.int64))
+            for group, rows in ((MEASURED, pending.measured), (BURNIN, pending.burnin)):
+                if len(rows):
+                    _write_rows(f[group], rows.columns())
             _write_state(f["granclog"], stage, counters, engine_state, positions, moved_since, histograms)
             f.flush()
             return f.id.get_file_image()
@@ -858,19 +1194,25 @@ def load_run(path: str | Path, *, arrays: bool = True, lazy_snapshots: bool | No
         raise FileFormatError(f"{path}: damaged granclog run file: {type(exc).__name__}: {exc}") from None
 
 
+def _schema(f, path: Path) -> int:
+    """The schema version of the granclog run file ``f``, if this granclog reads it."""
+    schema = int(f["granclog"].attrs.get("schema_version", -1))
+    if not OLDEST_SCHEMA <= schema <= SCHEMA_VERSION:
+        newer = " (written by a newer granclog)" if schema > SCHEMA_VERSION else ""
+        raise FileFormatError(f"{path}: granclog schema version {schema}{newer}, this granclog reads "
+                              f"versions {OLDEST_SCHEMA} to {SCHEMA_VERSION}")
+    return schema
+
+
 def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
     creator = f.get("h5md/creator")
     name = creator.attrs.get("name") if creator is not None else None
-    if isinstance(name, bytes):
-        name = name.decode()
+    if name is not None:
+        name = _text(name)
     if name != CREATOR or "granclog" not in f:
         who = f" (written by {name!r})" if name else ""
         raise FileFormatError(f"{path}: an HDF5 file that is not a granclog run file{who}")
-    schema = int(f["granclog"].attrs.get("schema_version", -1))
-    if schema != SCHEMA_VERSION:
-        raise FileFormatError(
-            f"{path}: granclog schema version {schema}, this granclog reads version {SCHEMA_VERSION}"
-        )
+    schema = _schema(f, path)
     if "granclog/state" not in f:
         raise FileFormatError(f"{path}: incomplete granclog run file: no /granclog/state")
     par = f["parameters"]
@@ -880,37 +1222,27 @@ def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
 
     config = parse_toml_text(toml_text, f"{path}:/parameters")
     st = f["granclog/state"]
-    stage = st.attrs["stage"]
-    if isinstance(stage, bytes):
-        stage = stage.decode()
+    stage = _text(st.attrs["stage"])
     if stage not in STAGES:
         raise FileFormatError(f"{path}: unknown stage {stage!r}")
     counters = _read_attrs(st["counters"])
-
-    def series(group):
-        vals = {n: f[f"{group}/{n}/value"][()] for n in RECORD_FIELDS}
-        steps = f[f"{group}/{RECORD_FIELDS[0]}/step"][()]
-        lens = {len(v) for v in vals.values()} | {len(f[f"{group}/{n}/step"]) for n in RECORD_FIELDS}
-        if len(lens) != 1:
-            raise FileFormatError(f"{path}: damaged run file: /{group} series of unequal lengths")
-        return vals, steps
-
-    obs, obs_steps = series("observables")
-    bur, bur_steps = series("observables/burnin")
-    n_meas = len(obs_steps)
+    groups = _read_groups(f, path, schema, counters)
+    meas, bur = groups[MEASURED], groups[BURNIN]
+    n_meas = len(meas.steps)
     if "measured" in counters and int(counters["measured"]) != n_meas:
         raise FileFormatError(
             f"{path}: damaged run file: counters say {counters['measured']} measured avalanches, "
             f"/observables holds {n_meas}"
         )
-    pos = f["particles/grains/position"]
-    snap_steps = pos["step"][()]
-    snaps = None if lazy_snapshots else pos["value"][: len(snap_steps)]
+    snap_steps, snap_times = _frame_clock(f, schema, counters)
+    snaps = None if lazy_snapshots else f["particles/grains/position/value"][: len(snap_steps)]
     if arrays:
-        engine_state = {k: v[()] for k, v in st["engine"].items()}
+        engine_state = {k: v[()] for k, v in st["engine"].items()
+                        if schema > 1 or k not in _V1_ARCH}
         hist = {k: v[()] for k, v in st["histograms"].items()}
     else:
         engine_state, hist = {}, {}
+    prov = f.get("granclog/provenance")
     return RunData(
         path=path,
         config=config,
@@ -921,17 +1253,132 @@ def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
         moved_since=st["moved_since"][()],
         _snapshots=snaps,
         snapshot_steps=snap_steps,
-        snapshot_times=pos["time"][()],
-        observables=obs,
-        observable_steps=obs_steps,
-        burnin=bur,
-        burnin_steps=bur_steps,
+        snapshot_times=snap_times,
+        observables=meas.values,
+        observable_steps=meas.steps,
+        observable_times=meas.times,
+        events={k: v[0] for k, v in meas.events.items()},
+        burnin=bur.values,
+        burnin_steps=bur.steps,
+        burnin_times=bur.times,
+        burnin_events={k: v[0] for k, v in bur.events.items()},
         histograms=hist,
         source_toml=source,
         engine_state=engine_state,
         schema_version=schema,
         model_version=int(f["granclog"].attrs.get("model_version", 1)),
+        provenance=_read_attrs(prov) if prov is not None else {},
+        migrated=_migration_note(path, schema, counters, "arch_size" in meas.values),
     )
+
+
+def _read_groups(f, path: Path, schema: int, counters: dict) -> dict[str, _Columns]:
+    """The records of the measured and of the burn-in avalanches, in this schema."""
+    if schema == 1:
+        return _read_groups_v1(f, path, counters)
+    return {group: _read_columns(f[group], path, schema) for group in (MEASURED, BURNIN)}
+
+
+def _read_columns(g, path: Path, schema: int) -> _Columns:
+    """The records of the observables group ``g`` of a file of ``schema`` >= 2."""
+    for name in required_names(schema):
+        if name not in g:
+            raise FileFormatError(f"{path}: damaged run file: {g.name}/{name} is missing")
+    first = g[SERIES[0].name]
+    steps, times = first["step"][()], first["time"][()]
+    values = {}
+    for s in SERIES:
+        if s.name in g:
+            el = g[s.name]
+            values[s.name] = el["value"][()]
+            if not len(values[s.name]) == len(el["step"]) == len(el["time"]) == len(steps):
+                raise FileFormatError(f"{path}: damaged run file: {g.name} series of unequal lengths "
+                                      f"({s.name})")
+    events = {}
+    for e in EVENTS:
+        if e.name not in g:
+            continue
+        cols = tuple(g[e.name][k][()] for k in ("value", "step", "time"))
+        counts = values[e.count]
+        if len({len(c) for c in cols}) != 1 or len(cols[0]) != int(counts[counts >= 0].sum()):
+            raise FileFormatError(f"{path}: damaged run file: {g.name}/{e.name} does not hold the "
+                                  f"rows that {g.name}/{e.count} counts")
+        events[e.name] = cols
+    return _Columns(steps, times, values, events)
+
+
+#: where schema 1 kept the arch records: the engine state
+_V1_ARCH = ("arch_size", "arch_span")
+
+
+def _read_groups_v1(f, path: Path, counters: dict) -> dict[str, _Columns]:
+    """The records of a schema-1 file, migrated (see the module docstring)."""
+    burnin_avalanches = int(counters.get("burnin_avalanches", 0))
+    out = {}
+    for group, offset in ((MEASURED, burnin_avalanches), (BURNIN, 0)):
+        g = f[group]
+        values = {}
+        for name in required_names(1):
+            if name not in g:
+                raise FileFormatError(f"{path}: damaged run file: {g.name}/{name} is missing")
+            values[name] = g[name]["value"][()]
+        steps = g[SERIES[0].name]["step"][()] + offset
+        if {len(v) for v in values.values()} | {len(g[n]["step"]) for n in values} != {len(steps)}:
+            raise FileFormatError(f"{path}: damaged run file: {g.name} series of unequal lengths")
+        values["redeposits"] = np.full(len(steps), NOT_RECORDED, np.int64)
+        events = {e.name: (np.zeros(0, e.dtype), np.zeros(0, np.int64), np.zeros(0)) for e in EVENTS}
+        out[group] = _Columns(steps, np.zeros(len(steps)), values, events)
+    eng, meas = f["granclog/state/engine"], out[MEASURED]
+    arch = [eng[k][()] if k in eng else np.zeros(0) for k in _V1_ARCH]
+    if any(len(a) for a in arch):
+        if {len(a) for a in arch} != {len(meas.steps)}:
+            raise FileFormatError(f"{path}: damaged run file: {len(arch[0])} arch sizes and "
+                                  f"{len(arch[1])} spans in /granclog/state/engine for "
+                                  f"{len(meas.steps)} measured avalanches")
+        for s, a in zip(_V1_ARCH, arch):
+            meas.values[s] = a.astype(_SERIES[s].dtype)
+    _rebuild_times(out, counters, path)
+    return out
+
+
+def _rebuild_times(groups: dict[str, _Columns], counters: dict, path: Path) -> None:
+    """Fill the record times of a schema-1 file: back from the engine's time step
+    counter, avalanche ``s`` ran ``duration + 1 - truncated`` time steps."""
+    cols = [groups[BURNIN], groups[MEASURED]]
+    steps = np.concatenate([c.steps for c in cols])
+    if not len(steps):
+        return
+    last = int(counters["engine_avalanches"]) - 1
+    if not np.array_equal(steps, np.arange(last - len(steps) + 1, last + 1)):
+        raise FileFormatError(f"{path}: damaged run file: the records of avalanches "
+                              f"{int(steps[0])} .. {int(steps[-1])} do not run without gaps to the "
+                              f"engine's last avalanche {last}")
+    ran = np.concatenate([c.values["duration"] + 1 - c.values["truncated"] for c in cols])
+    after = ran[::-1].cumsum()[::-1] - ran  # time steps run after each avalanche
+    times = (int(counters["engine_step"]) - after).astype(np.float64)
+    n = len(cols[0].steps)
+    cols[0].times, cols[1].times = times[:n], times[n:]
+
+
+def _frame_clock(f, schema: int, counters: dict) -> tuple[np.ndarray, np.ndarray]:
+    """``step`` and ``time`` of the stored frames, in this schema."""
+    pos = f["particles/grains/position"]
+    steps = pos["step"][()]
+    if schema == 1:  # measured avalanches done
+        steps = steps + int(counters.get("burnin_avalanches", 0))
+    return steps, pos["time"][()]
+
+
+def _migration_note(path: Path, schema: int, counters: dict, arch: bool) -> str:
+    """What reading a file of ``schema`` changed, in one sentence ("" for this schema)."""
+    if schema == SCHEMA_VERSION:
+        return ""
+    b = int(counters.get("burnin_avalanches", 0))
+    moved = ", its arch records moved from the state to /observables" if arch else ""
+    return (f"{path}: a run file of schema {schema}, read as schema {SCHEMA_VERSION}: steps on the "
+            f"global avalanche clock (measured avalanche k is step {b} + k), record times rebuilt"
+            f"{moved}; its avalanches' re-deposits were not recorded (redeposits = {NOT_RECORDED}); "
+            f"the next checkpoint writes it in schema {SCHEMA_VERSION}")
 
 
 def _read_snapshots(path: Path, frames: int) -> np.ndarray:

@@ -105,6 +105,8 @@ def assert_same_run(a, b) -> None:
     assert set(a.observables) == set(b.observables)
     for k in a.observables:
         np.testing.assert_array_equal(a.observables[k], b.observables[k], err_msg=k)
+    assert set(a.burnin) == set(b.burnin)
+    for k in a.burnin:
         np.testing.assert_array_equal(a.burnin[k], b.burnin[k], err_msg=f"burnin {k}")
     np.testing.assert_array_equal(a.observable_steps, b.observable_steps)
     np.testing.assert_array_equal(a.positions, b.positions)

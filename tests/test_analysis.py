@@ -1,4 +1,5 @@
-"""Tests of granclog.analysis on synthetic samples with a known law."""
+"""Tests of granclog.analysis on synthetic samples with a known law (intervals of
+correlated series: tests/test_intervals.py)."""
 
 import math
 
@@ -7,6 +8,7 @@ import pytest
 from scipy import special, stats
 
 from granclog import analysis as an
+from granclog.analysis.tails import _verdict
 
 
 # ---------------------------------------------------------------- generators
@@ -174,8 +176,8 @@ def test_fit_tail_cannot_tell_on_tiny_sample():
     k = discrete_power_law(2.5, 60, 3)
     f = an.fit_tail(k, discrete=True, xmin=1)
     assert f.verdict in {"cannot tell", "power law favoured"}
-    assert an._verdict(1.0, 0.5) == "cannot tell"
-    assert an._verdict(-2.0, 0.01) == "exponential favoured"
+    assert _verdict(1.0, 0.5) == "cannot tell"
+    assert _verdict(-2.0, 0.01) == "exponential favoured"
 
 
 def test_fit_tail_rejects_non_integers():
@@ -281,121 +283,6 @@ def test_extrapolate_finite_size():
         an.extrapolate_finite_size(L, s, errs, power=0.5)
 
 
-# ---------------------------------------------------------------- bootstrap
-
-def test_bootstrap_ci_coverage_iid():
-    inside = 0
-    for seed in range(40):
-        x = np.random.default_rng(100 + seed).exponential(3.0, 300)
-        est, lo, hi = an.bootstrap_ci(x, np.mean, n_boot=500, ci=0.9, seed=seed)
-        assert lo < est < hi
-        inside += lo <= 3.0 <= hi
-    assert inside >= 30   # nominal 36/40
-
-
-def test_bootstrap_ci_statistic_without_axis():
-    x = np.random.default_rng(0).normal(5, 1, 400)
-    est, lo, hi = an.bootstrap_ci(x, lambda a: float(np.median(a)), n_boot=300)
-    assert lo < 5 < hi
-
-
-def test_block_bootstrap_widens_for_correlated_series():
-    phi, n = 0.8, 4000
-    rng = np.random.default_rng(12)
-    e = rng.normal(0, 1, n)
-    x = np.empty(n)
-    x[0] = e[0]
-    for i in range(1, n):
-        x[i] = phi * x[i - 1] + e[i]
-    _, lo1, hi1 = an.bootstrap_ci(x, np.mean, n_boot=500)
-    _, lo2, hi2 = an.bootstrap_ci(x, np.mean, n_boot=500, block=100)
-    ratio = (hi2 - lo2) / (hi1 - lo1)
-    # long-run / iid standard deviation of the mean of an AR(1): sqrt((1+phi)/(1-phi)) = 3
-    assert 2.2 < ratio < 3.8
-    _, lo3, hi3 = an.bootstrap_ci(x, np.mean, n_boot=300, block="auto")
-    assert hi3 > lo3
-    with pytest.raises(ValueError):
-        an.bootstrap_ci(x, np.mean, block=0)
-
-
-def test_outflow_stats():
-    k = geometric(0.6, 5000, 21)
-    s = an.outflow_stats(k)
-    assert s.mean_lo < 2.5 < s.mean_hi          # mean of geometric = 1/(1-q)
-    assert abs(s.p1 - 0.4) < 4 * s.p1_err
-    assert s.method == "batch means" and s.run_means == (pytest.approx(k.mean()),)
-    s2 = an.outflow_stats([k[:2500], k[2500:]])
-    assert s2.mean == pytest.approx(k.mean()) and len(s2.run_means) == 2
-
-
-def _ar1(n, phi, rng):
-    from scipy.signal import lfilter
-    return lfilter([1.0], [1.0, -phi], rng.normal(size=n))
-
-
-def test_batch_means_cover_a_correlated_series():
-    """AR(1) with correlation time ~100 samples: the batch-means interval keeps
-    its 95% coverage; the n**(1/3)-block bootstrap (blocks of 22) does not."""
-    rng = np.random.default_rng(5)
-    hit_bm = hit_bb = 0
-    trials = 150
-    for _ in range(trials):
-        x = _ar1(10_000, 0.98, rng)
-        m, lo, hi, se, method = an.runs_mean_ci([x])
-        hit_bm += lo < 0.0 < hi
-        _, blo, bhi = an.bootstrap_ci(x, np.mean, n_boot=200, block="auto")
-        hit_bb += blo < 0.0 < bhi
-    assert hit_bm / trials > 0.88
-    assert hit_bb / trials < 0.8
-
-
-def test_batch_correlation_flags_a_level_that_outlives_the_batches():
-    """Independent batch means (iid, or AR(1) with a correlation time of ~50
-    samples against batches of 500) are rarely flagged; a slow level (AR(1)
-    with a time of 2000 samples, batches of 1000) mostly is, and there the
-    batch-means interval undercovers, which is what the flag warns of."""
-    rng = np.random.default_rng(8)
-    trials = 100
-    for make in (lambda: rng.normal(size=10_000), lambda: _ar1(10_000, 0.98, rng)):
-        flags = 0
-        for _ in range(trials):
-            r1, limit = an.batch_correlation([make()])
-            flags += r1 > limit
-        assert flags / trials < 0.08
-    flags = covered = 0
-    for _ in range(trials):
-        x = 3.0 * rng.normal(size=20_000) + 0.1 * _ar1(20_000, 0.9995, rng)
-        s = an.outflow_stats(x)
-        flags += s.batches_correlated
-        covered += s.mean_lo < 0.0 < s.mean_hi
-    assert flags / trials > 0.7
-    assert covered / trials < 0.8
-    # pooled over runs; NaN when no run has three batches
-    r1, limit = an.batch_correlation([rng.normal(size=1000) for _ in range(4)])
-    assert -0.5 < r1 < limit < 0.4
-    assert np.isnan(an.batch_correlation([np.ones(2)])[0])
-
-
-def test_between_runs_interval_sees_a_quenched_offset():
-    """Five runs, each iid around its own mean (offsets of sd 0.1, invisible
-    inside a run): the interval comes from the scatter of the run means and
-    covers the grand mean about 95% of the time; batch means alone would not."""
-    rng = np.random.default_rng(6)
-    hit = hit_batches_only = 0
-    trials = 200
-    for _ in range(trials):
-        runs = [rng.normal(rng.normal(0, 0.1), 1.0, 4000) for _ in range(5)]
-        m, lo, hi, se, method = an.runs_mean_ci(runs)
-        assert method == "between runs"
-        hit += lo < 0.0 < hi
-        _, blo, bhi, _, _ = an.runs_mean_ci([np.concatenate(runs)])
-        hit_batches_only += blo < 0.0 < bhi
-    assert 0.88 < hit / trials
-    assert hit_batches_only / trials < 0.8
-    with pytest.raises(ValueError):
-        an.runs_mean_ci([np.array([1.0])])
-
-
 # ---------------------------------------------------------------- contact angles
 
 def _peaked_counts(bin_deg, sigma_deg, heights, n=2_000_000, background=0.2, seed=0):
@@ -486,43 +373,3 @@ def test_property_rebin_keeps_total(counts, offset):
     c = np.array(counts)
     r = an.rebin(c, 3, offset=offset)
     assert r.sum() == c.sum() and r.size == 24
-
-
-def test_bootstrap_long_series_is_batched():
-    x = np.random.default_rng(0).exponential(1.0, 300_000)
-    est, lo, hi = an.bootstrap_ci(x, np.mean, n_boot=100)
-    assert lo < est < hi and abs(est - 1) < 0.01
-    assert hi - lo < 0.02
-
-
-@pytest.mark.parametrize("phi", [0.0, 0.5, 0.9, 0.98])
-def test_integrated_autocorr_time_of_ar1(phi):
-    """AR(1): tau_int = (1 + phi) / (1 - phi) (1, 3, 19, 99); 2e5 samples, several runs pooled."""
-    from granclog.analysis import integrated_autocorr_time
-
-    rng = np.random.default_rng(5)
-    runs = []
-    for _ in range(4):
-        e = rng.standard_normal(50_000)
-        x = np.empty_like(e)
-        x[0] = e[0] / math.sqrt(1 - phi * phi)
-        for t in range(1, x.size):
-            x[t] = phi * x[t - 1] + e[t]
-        runs.append(x)
-    true = (1 + phi) / (1 - phi)
-    assert integrated_autocorr_time(runs) == pytest.approx(true, rel=0.12)
-    assert integrated_autocorr_time(runs[0]) == pytest.approx(true, rel=0.3)
-    assert math.isnan(integrated_autocorr_time(np.ones(100)))
-
-
-def test_outflow_stats_reports_tau_and_short_batches():
-    from granclog.analysis import outflow_stats
-
-    rng = np.random.default_rng(2)
-    slow = np.repeat(rng.integers(1, 10, 40), 250)      # levels kept for 250 avalanches
-    st = outflow_stats(slow)
-    assert st.batch_len == 500 and st.tau_int > 100 and st.batches_short
-    assert st.ess == pytest.approx(slow.size / st.tau_int)
-    fast = rng.integers(1, 10, 10_000)
-    st = outflow_stats(fast)
-    assert st.tau_int == pytest.approx(1.0, abs=0.2) and not st.batches_short

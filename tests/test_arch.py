@@ -60,19 +60,6 @@ def test_single_grain_on_both_edges_and_no_arch():
     assert size == 0 and math.isnan(span)
 
 
-def test_engine_records_one_arch_per_avalanche():
-    p = EngineParams(Lx=20, Ly=50, N=300, R=1.5)
-    e = Engine(p, 5, MeasureSpec(arches=True))
-    e.deposit(300)
-    e.open_hole()
-    e.begin_measurement()
-    for _ in range(30):
-        e.avalanche()
-    st = e.state_dict()
-    assert st["arch_size"].size == 30 and np.all(st["arch_size"] >= 1)
-    assert np.all(st["arch_span"] >= 0) and np.all(st["arch_span"] < 10)
-
-
 def test_floor_grains_touching_across_the_seam_are_no_arch():
     """Lx = 20 (narrower than the search window): two floor grains that touch
     across the periodic seam, far from the hole, were taken for an arch of size

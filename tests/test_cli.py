@@ -181,11 +181,12 @@ def test_info(run_cli, finished_run):
     assert "measured  40/40 avalanches" in out
     assert f"<rho>     {rho:.4f} [" in out
     st = outflow_stats(d.observables["rho"])
-    assert f"[{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, batch means)" in out
-    # the independence of the batch means is tested and reported either way
-    assert f"batch means: lag-1 correlation {st.batch_r1:.2f}" in out
-    assert ("the interval is too narrow" in out) == st.batches_correlated
-    assert "snapshots 4 at avalanches 10, 20, 30, 40" in out
+    assert f"[{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, {st.n_batches} batch means)" in out
+    # beside the interval: tau_int, the effective sample size, the batches in tau_int
+    assert (f"tau_int {st.tau_int:.1f} avalanches, effective sample size {st.ess:.0f}, "
+            f"batches of {st.batch_len:.0f} = {st.batch_tau:.1f} tau_int") in out
+    assert ("warning: " in out) == ("pool independent seeds" in out) == st.batches_short
+    assert "snapshots 4 at avalanches 15, 25, 35, 45" in out   # one clock: 5 burn-in avalanches first
     assert "N=150" in out and "R=1.0" in out
 
 
@@ -233,7 +234,8 @@ def test_stage_commands_equal_one_run(tmp_path, run_cli, finished_run):
 def test_run_records_are_sane(finished_run):
     d = load_run(finished_run)
     assert d.stage == "done" and d.n_measured == 40
-    np.testing.assert_array_equal(d.observable_steps, np.arange(1, 41))
+    B = d.burnin["rho"].size - 1   # one clock: the opening flow is avalanche 0, then the burn-in
+    np.testing.assert_array_equal(d.observable_steps, np.arange(B + 1, B + 41))
     assert (d.observables["rho"] >= 1).all()
     assert set(np.unique(d.observables["foot"])) <= {0, 1}
     assert d.burnin["foot"][0] == -1  # the opening flow
@@ -280,14 +282,17 @@ def test_info_folder(tmp_path, run_cli, finished_run):
     assert len(lines) == 2
     assert f"seed=1.h5: done    model {MODEL_VERSION}  40/40 avalanches" in lines[0]
     assert "seed=2.h5: unreadable" in lines[1]
-    assert ("batch means correlated" in lines[0]) == outflow_stats(
-        load_run(finished_run).observables["rho"]).batches_correlated
-    # a run whose outflow keeps a slow level (first half 1, second half 9) is flagged
+    assert ("tau_int" in lines[0]) == outflow_stats(
+        load_run(finished_run).observables["rho"]).batches_short
+    # a run whose outflow keeps a slow level (first half 1, second half 9) is flagged:
+    # tau_int comes out 4.6, and two batches of 20 are 4.4 tau_int
     with h5py.File(tmp_path / "R=1.0" / "seed=1.h5", "r+") as f:
         v = f["observables/rho/value"]
         v[...] = np.where(np.arange(v.shape[0]) < v.shape[0] // 2, 1, 9)
     code, out, err = run_cli(["info", tmp_path])
-    assert f"seed=1.h5: done    model {MODEL_VERSION}  40/40 avalanches  <rho> 5.0000  (batch means correlated" in out
+    assert (f"seed=1.h5: done    model {MODEL_VERSION}  40/40 avalanches  <rho> 5.0000  "
+            "(batches shorter than 5 tau_int, tau_int ") in out
+    assert out.splitlines()[0].endswith(" avalanches: see granclog info FILE)")
     code, _, err = run_cli(["info", tmp_path / "R=1.0" / "nothing"])
     assert code == 2 and "no such file" in err
 
@@ -295,7 +300,7 @@ def test_info_folder(tmp_path, run_cli, finished_run):
 def test_progress_log_lines_and_quiet():
     import io
 
-    from granclog.runner.progress import Progress
+    from granclog.progress import Progress
 
     buf = io.StringIO()  # not a terminal: plain log lines
     with Progress("measure", 10, stream=buf, log_every=0.0) as p:

@@ -26,13 +26,13 @@ def test_default_toml_equals_dataclass_defaults():
     # the built-in scene and the defaults of an empty config must be one and the same
     assert parse_config(default_config_text()) == Config()
     assert parse_config("") == Config()
-    cfg = load_config(None, physics=False)
+    cfg = load_config(None)
     assert (cfg.grains.N, cfg.bin.Lx, cfg.hole.R, cfg.protocol.avalanches) == (2000, 50.0, 1.5, 3000)
     assert cfg.grains.radius == 1 / math.sqrt(2) or abs(cfg.grains.radius - 1 / math.sqrt(2)) < 1e-15
 
 
 def test_default_scene_passes_engine_checks():
-    load_config(None)  # physics=True: EngineParams.validate()
+    load_config(None).engine_params().validate()
 
 
 def test_round_trip_and_flat():
@@ -126,9 +126,7 @@ def test_bad_configs(text, overrides, key):
 
 
 def load_config_text(text, overrides):
-    cfg = parse_config(text, overrides)
-    cfg.validate_physics()
-    return cfg
+    return parse_config(text, overrides)
 
 
 def test_not_toml_and_missing_file(tmp_path):

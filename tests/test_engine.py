@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from granclog.engine import Engine, EngineParams, MeasureSpec
-from granclog.errors import ConfigError, EngineError
+from granclog.errors import EngineError, ParamError
 from tests import reference as ref
 
 
@@ -64,13 +64,13 @@ def test_active_scheduler_equals_full_sweep(N, Lx, R, edge):
     assert a.counters["visits"] < s.counters["visits"]
 
 
-@pytest.mark.parametrize("delta,eps", [("max", 1e-6), (0.1, 1e-3), (0.02, 1e-15)],
-                         ids=["largest-delta", "large-eps", "small-delta-eta-above-eps"])
+@pytest.mark.parametrize("delta,eps", [("max", 1e-6), (0.1, 1e-3), (0.02, 1e-12)],
+                         ids=["largest-delta", "large-eps", "small-delta-smallest-eps"])
 def test_active_equals_sweep_at_the_extremes(delta, eps):
     """A move wakes only the grains within 2r + 2 eps + eta
     (avalanche.wake_radius), not the whole reach 2r + delta + eps: exact at the
     widest shell (largest delta), the widest contact band (largest eps), and
-    where eta = 1e-12 exceeds eps."""
+    at the smallest eps, where eta = eps = 1e-12."""
     def run(schedule):
         p = EngineParams(Lx=20.0, Ly=60.0, N=300, R=1.5, epsilon=eps, schedule=schedule)
         p = replace(p, delta=p.max_delta() if delta == "max" else delta)
@@ -119,7 +119,7 @@ def test_truncated_avalanche_is_flagged_and_resumes_exactly():
 def test_deposit_is_at_rest_and_dense():
     e = make(N=500, R=0.0)
     ref.check_invariants(e)
-    from granclog.measure.kernels import packing_fraction
+    from granclog.measure.configuration import packing_fraction
     phi = packing_fraction(e.positions, e.params.Lx, e.params.radius)
     assert 0.7 < phi < 0.9069
 
@@ -145,11 +145,11 @@ def test_feet_are_nearest_floor_grains_beside_the_hole():
 
 
 def test_rejects_bad_parameters():
-    with pytest.raises(ConfigError, match="dynamics.delta"):
-        EngineParams(delta=0.6).validate()
-    with pytest.raises(ConfigError, match="hole.R"):
-        EngineParams(R=25.0).validate()
-    with pytest.raises(ConfigError, match="bin.Ly"):
-        EngineParams(N=100000, Ly=200).validate()
+    # the engine names its own parameters, never a config key
+    for params, name in ((EngineParams(delta=0.6), "delta"), (EngineParams(R=25.0), "R"),
+                         (EngineParams(N=100000, Ly=200), "Ly")):
+        with pytest.raises(ParamError) as e:
+            params.validate()
+        assert e.value.param == name and "." not in str(e.value).split(":")[0]
     with pytest.raises(EngineError):
         Engine(EngineParams(N=10, Lx=20, Ly=40), 1).avalanche()

@@ -1,8 +1,8 @@
 """The numerics at the edges of the allowed ranges (issue 6).
 
 For every case: no overlap beyond epsilon and no NaN (``reference.check_invariants``,
-brute force over all pairs), termination, and a clear ``ConfigError`` naming
-the key where a value is refused. Hand-placed configurations go through
+brute force over all pairs), termination, and a clear ``ParamError`` naming
+the parameter where a value is refused. Hand-placed configurations go through
 ``Engine.from_state`` with a state dict built from an empty engine's
 ``state_dict()``; ``open_hole()`` then relaxes them with every grain a
 candidate.
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from granclog.engine import Engine, EngineParams, MeasureSpec
-from granclog.errors import ConfigError, EngineError
+from granclog.errors import EngineError, ParamError
 from tests import reference as ref
 
 R0 = 1 / math.sqrt(2)
@@ -63,9 +63,9 @@ def placed(pos, seed=3, **kw):
 
 
 def refused(key, **kw):
-    with pytest.raises(ConfigError) as ei:
+    with pytest.raises(ParamError) as ei:
         small(**kw).validate()
-    assert ei.value.key == key, ei.value
+    assert ei.value.param == key, ei.value
     return ei.value
 
 
@@ -86,9 +86,9 @@ def test_largest_delta_allowed_and_just_above_refused():
     assert 0 < dmax < 2 * p.grid()[2]
     e = filled(replace(p, delta=dmax))
     run_avalanches(e, 20, at_rest_every=10)
-    err = refused("dynamics.delta", delta=dmax * (1 + 1e-6))
+    err = refused("delta", delta=dmax * (1 + 1e-6))
     assert "stencil" in str(err)
-    assert str(err).startswith("dynamics.delta")
+    assert str(err).startswith("delta")
 
 
 def test_largest_delta_same_deposit_as_small_delta():
@@ -110,9 +110,10 @@ def test_epsilon_extremes(eps):
 
 
 def test_epsilon_out_of_range_refused():
-    refused("dynamics.epsilon", epsilon=0.0)
-    refused("dynamics.epsilon", epsilon=0.1 * R0 * (1 + 1e-9))
-    refused("dynamics.epsilon", epsilon=float("nan"))
+    refused("epsilon", epsilon=0.0)
+    refused("epsilon", epsilon=0.99e-12)     # below the floor of eta: a blocked grain could hang
+    refused("epsilon", epsilon=0.1 * R0 * (1 + 1e-9))
+    refused("epsilon", epsilon=float("nan"))
 
 
 # ----------------------------------------------------------------- R
@@ -191,9 +192,9 @@ def test_huge_hole_is_cut_at_max_steps_not_hung(frac):
 
 
 def test_R_out_of_range_refused():
-    refused("hole.R", R=-1e-12)
-    refused("hole.R", R=6.0)            # R < Lx/2 required
-    refused("hole.R", R=float("inf"))
+    refused("R", R=-1e-12)
+    refused("R", R=6.0)            # R < Lx/2 required
+    refused("R", R=float("inf"))
 
 
 # ----------------------------------------------------------------- small and wide systems
@@ -216,8 +217,8 @@ def min_Lx(p):
         try:
             replace(p, Lx=mid).validate()
             hi = mid
-        except ConfigError as exc:
-            assert exc.key in ("bin.Lx", "hole.R", "bin.Ly"), exc
+        except ParamError as exc:
+            assert exc.param in ("Lx", "R", "Ly"), exc
             lo = mid
         if hi - lo < 1e-12:
             break
@@ -229,9 +230,9 @@ def test_smallest_Lx(R):
     p = small(N=3, Ly=40.0, R=R)
     L = min_Lx(p)
     assert 2 < L < 8
-    with pytest.raises(ConfigError) as ei:
+    with pytest.raises(ParamError) as ei:
         replace(p, Lx=L * (1 - 1e-9)).validate()
-    assert ei.value.key == "bin.Lx"
+    assert ei.value.param == "Lx"
     e = filled(replace(p, Lx=L))
     recs = run_avalanches(e, 20, at_rest_every=5)
     assert all(r.rho == 1 for r in recs[1:])          # R < r: only the deleted foot leaves
@@ -245,8 +246,8 @@ def min_Ly(p):
         try:
             replace(p, Ly=mid).validate()
             hi = mid
-        except ConfigError as exc:
-            assert exc.key == "bin.Ly", exc
+        except ParamError as exc:
+            assert exc.param == "Ly", exc
             lo = mid
     return hi
 
@@ -255,7 +256,7 @@ def deposits(p):
     try:
         return Engine(p, 5, MEAS).deposit(p.N) == p.N
     except EngineError as exc:
-        assert "bin.Ly" in str(exc), exc         # a clear error naming the key
+        assert "Ly" in str(exc), exc         # a clear error naming the parameter
         return False
 
 
@@ -265,9 +266,9 @@ def test_pile_nearly_filling_Ly():
     top = float(np.max(ref_pos[:, 1])) + R0
     Ly = min_Ly(p)
     assert top < Ly < 1.25 * top          # the a-priori bound is conservative, but not by much
-    with pytest.raises(ConfigError) as ei:
+    with pytest.raises(ParamError) as ei:
         replace(p, Ly=Ly * (1 - 1e-6)).validate()
-    assert ei.value.key == "bin.Ly" and "too low" in str(ei.value)
+    assert ei.value.param == "Ly" and "too low" in str(ei.value)
     # the lowest Ly the deposit gets through (a grain's first contact must lie in the bin,
     # even if it then rolls lower): bisection between the accepted bound and 40
     lo, hi = Ly, 40.0
@@ -287,12 +288,12 @@ def test_pile_nearly_filling_Ly():
         try:
             run_avalanches(e, 100, at_rest_every=50)
         except EngineError as exc:        # a re-deposit lands above Ly: a clear error
-            assert "bin.Ly" in str(exc)
+            assert "Ly" in str(exc)
         assert float(np.max(e.positions[:, 1])) + R0 <= snug.Ly
 
 
 def test_too_many_grains_for_Ly_refused():
-    refused("bin.Ly", N=400, Ly=20.0)
+    refused("Ly", N=400, Ly=20.0)
 
 
 # ----------------------------------------------------------------- exact positions

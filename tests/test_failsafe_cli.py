@@ -208,11 +208,11 @@ def test_info_json_for_a_file_and_a_folder(tmp_path, run_cli, done_run):
     assert rec["path"] == str(done_run) and rec["stage"] == "done" and rec["n_measured"] == 40
     assert rec["config"] == d.config and rec["counters"]["measured"] == 40
     assert rec["model_version"] == d.model_version and rec["model_current"] is True
-    assert rec["snapshots"] == 4 and rec["snapshot_steps"] == [10, 20, 30, 40]
+    assert rec["snapshots"] == 4 and rec["snapshot_steps"] == [15, 25, 35, 45]   # 5 burn-in avalanches
     rho = rec["rho"]
     assert rho["mean"] == pytest.approx(float(np.mean(d.observables["rho"])))
     assert rho["ci_lo"] < rho["mean"] < rho["ci_hi"] and rho["ci"] == 0.95
-    assert isinstance(rho["batches_correlated"], bool)
+    assert isinstance(rho["batches_short"], bool) and rho["tau_int"] > 0
 
     (tmp_path / "R=1.0").mkdir()
     shutil.copy2(done_run, tmp_path / "R=1.0" / "seed=0.h5")
@@ -275,7 +275,7 @@ class _Clock:
 def test_progress_rate_starts_after_the_first_update():
     """The first unit pays for the numba kernels (a 100 s compile here): it must not
     enter the rate, which would make the ETA 20 times too long."""
-    from granclog.runner.progress import Progress
+    from granclog.progress import Progress
 
     clock, buf = _Clock(), io.StringIO()
     p = Progress("measure", 1000, stream=buf, log_every=0.0, clock=clock)
@@ -296,7 +296,7 @@ def test_progress_rate_starts_after_the_first_update():
 
 
 def test_kernels_cached(tmp_path):
-    from granclog.runner.progress import COMPILE_MESSAGE, compile_notice, kernels_cached
+    from granclog.progress import COMPILE_MESSAGE, compile_notice, kernels_cached
 
     assert kernels_cached()  # the tests before compiled them (or this suite's conftest did)
     assert not kernels_cached(str(tmp_path / "missing"))
@@ -310,7 +310,7 @@ def test_first_run_says_it_compiles(tmp_path):
     """A cold numba cache (a fresh machine): one line says why the first run is slow; the
     next run loads the cache and says nothing.  (The one cold compile of the default
     suite: a pile of 20 grains, so only the deposit kernels, about 10-40 s.)"""
-    from granclog.runner.progress import COMPILE_MESSAGE
+    from granclog.progress import COMPILE_MESSAGE
 
     cfg = tmp_path / "cfg.toml"
     cfg.write_text(SMALL_TOML.replace("N = 150", "N = 20"))

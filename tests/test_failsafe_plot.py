@@ -4,7 +4,6 @@ tradeoff figure, the hole-width line of the arch figure."""
 
 import io
 import json
-import math
 import re
 import sys
 from pathlib import Path
@@ -13,7 +12,11 @@ import numpy as np
 import pytest
 
 from granclog import plot as gp
+from granclog.analysis.summary import arches
 from granclog.errors import FileFormatError
+from granclog.plot import laws as laws_module
+from granclog.plot.arches import arches_figure
+from granclog.plot.tradeoff import tradeoff_figure
 from tests.conftest import snapshot_dir
 from tests.test_plot import fake_run
 
@@ -121,7 +124,7 @@ def test_failed_drawing_leaves_the_folder_as_it_was(tmp_path, monkeypatch):
     def broken(*a, **k):
         raise RuntimeError("a fit went wrong")
 
-    monkeypatch.setattr(gp, "fig_laws", broken)
+    monkeypatch.setattr(laws_module, "laws_figure", broken)
     with pytest.raises(RuntimeError, match="a fit went wrong"):
         gp.plot_paths([sweep], figdir, loader=loader)
     assert snapshot_dir(figdir) == before
@@ -231,7 +234,7 @@ def test_tradeoff_tick_labels_do_not_overlap(lo, hi):
     from granclog.runner.tradeoff import SCALARS
 
     cost = np.geomspace(lo, hi, 15)[np.random.default_rng(1).permutation(15)]
-    fig = gp._tradeoff_figure(_tradeoff_rows(cost), list(SCALARS) + [("l1_phi", "L1")])
+    fig = tradeoff_figure(_tradeoff_rows(cost), list(SCALARS) + [("l1_phi", "L1")])
     fig.canvas.draw()
     for ax in fig.axes:
         assert ax.get_xscale() == "log"
@@ -279,7 +282,7 @@ def test_hole_width_line_is_inside_the_span_panel(case):
         "one_R": ((1.25,), lambda R: 2 * R + 0.5, None),
         "two_radii": ((0.75, 1.25, 2.0), lambda R: 2 * R - 0.5, lambda R: 0.7 if R < 1 else 0.6),
     }[case]
-    fig, _ = gp._arches_figure(gp._arch_data(_arch_groups(Rs, span, radius)))
+    fig = arches_figure(arches(_arch_groups(Rs, span, radius)))
     fig.canvas.draw()
     ax = fig.axes[2]
     (line,) = [ln for ln in ax.get_lines() if ln.get_label() == "hole width 2R"]

@@ -18,8 +18,6 @@ import math
 import os
 import shutil
 import subprocess
-from collections import namedtuple
-
 import h5py
 import numpy as np
 import pytest
@@ -27,6 +25,7 @@ import pytest
 from granclog import store
 from granclog.config import parse_config
 from granclog.errors import ConfigError, DiskFullError, FileFormatError
+from granclog.records import RECORD_FIELDS
 from granclog.runner.experiment import run_experiment
 from granclog.store import Pending, bad_grain, check_state, load_run, write_checkpoint, write_text_atomic
 from tests.conftest import SMALL_TOML, assert_same_run, granclog_proc
@@ -77,9 +76,9 @@ class _FailingWrites:
 def _checkpoint(path, cfg, n, start=0, pending=None):
     N = cfg.grains.N
     pending = Pending() if pending is None else pending
-    rec = namedtuple("Rec", store.RECORD_FIELDS)
     for i in range(start, start + n):
-        pending.add(rec(i + 1, 2 * i, 3 * i, i, i % 2, 0), i + 1, burnin=False)
+        pending.add(dict(zip(RECORD_FIELDS, (i + 1, 2 * i, 3 * i, i, i % 2, 0))), step=i + 1,
+                    time=float(i), burnin=False, events={"redeposited": [i % 150]})
         pending.add_snapshot(i + 1, float(i), np.full((N, 2), float(i)))
     write_checkpoint(path, cfg, stage="measure", counters={"measured": start + n, "elapsed_s": 0.0},
                      engine_state={}, positions=np.zeros((N, 2)), moved_since=np.zeros(N, bool),

@@ -32,7 +32,7 @@ R0 = 1 / math.sqrt(2)
 
 
 def pile(**kw):
-    p = EngineParams(**{**dict(Lx=20.0, Ly=60.0, N=300, R=1.5), **kw})
+    p = EngineParams(**{**dict(Lx=20.0, Ly=60.0, N=300, R=1.5, radius=R0), **kw})
     e = Engine(p, seed=3)
     e.deposit(p.N)
     e.open_hole()
@@ -70,7 +70,10 @@ def test_violation_names_each_broken_invariant():
     squeezed[a] += (dist[b] - (2 * R0 - 1e-3)) * d[b] / dist[b]
     squeezed[a, 0] %= 20.0
     st, i = inv.brute_force(squeezed, 20.0, R0, 1.5, "corner", 1e-6, eta_of(1e-6))
-    assert st == inv.OVERLAP and i in (a, b)
+    da = squeezed - squeezed[a]
+    da[:, 0] -= 20.0 * np.round(da[:, 0] / 20.0)
+    near = np.hypot(da[:, 0], da[:, 1]) < 2 * R0 - 1e-6     # a and every grain it now overlaps
+    assert st == inv.OVERLAP and near[b] and (i == a or near[i])
     assert inv.brute_force(pos, 20.0, R0, 1.5, "corner", 1e-6, eta_of(1e-6)) == (inv.OK, -1)
     outside = pos.copy()
     outside[7] = (25.0, 50.0)                   # beyond Lx, in an empty cell

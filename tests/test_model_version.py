@@ -5,6 +5,7 @@ add its hash here) in a commit of its own; any other change, a refactor or a
 speed-up, must leave the hash of the current version as it is, bit for bit.
 """
 import hashlib
+import math
 
 import numpy as np
 import pytest
@@ -24,7 +25,8 @@ TRAJECTORY_SHA256 = {
 def trajectory_digest(edge="corner", schedule="active"):
     """Deposit 400 grains, open a hole of R = 2 and run 80 avalanches; hash the
     final positions (their bytes) and every avalanche record."""
-    p = EngineParams(Lx=20.0, Ly=80.0, N=400, R=2.0, edge=edge, schedule=schedule)
+    p = EngineParams(Lx=20.0, Ly=80.0, N=400, radius=1.0 / math.sqrt(2.0), R=2.0, edge=edge,
+                     schedule=schedule)
     e = Engine(p, seed=7)
     e.deposit(p.N)
     h = hashlib.sha256()

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from granclog import plot as gp
+from granclog.analysis.summary import summarize
 
 R0 = 1 / math.sqrt(2)
 
@@ -112,10 +113,9 @@ def test_fig_snapshot_before_measurement_does_not_shade(tmp_path):
 
 def test_fig_angles_and_summary(tmp_path):
     g = gp.group_runs([fake_run()])[0]
-    summary = {}
-    out = gp.fig_angles(g, tmp_path, summary)
+    out = gp.fig_angles(g, tmp_path)
     assert _nonempty(out)
-    s = summary["angles"][g.tag]
+    s = summarize([g], ["angles"])["angles"][g.tag]
     assert set(s) == {"1deg", "5deg"}
     init = {pk["nominal_deg"]: pk for pk in s["1deg"]["initial"]["peaks"]}
     steady = {pk["nominal_deg"]: pk for pk in s["1deg"]["steady"]["peaks"]}
@@ -134,13 +134,13 @@ def test_fig_angles_skipped_without_data(tmp_path):
 def test_fig_displacements_family_and_extrapolation(tmp_path):
     runs = [fake_run(N=N, Lx=L, R=0.7, outflow=False, angles=False)
             for N, L in ((300, 20), (625, 40), (2500, 80), (10000, 160))]
-    summary = {}
-    out = gp.fig_displacements(gp.group_runs(runs), tmp_path, summary)
+    groups = gp.group_runs(runs)
+    out = gp.fig_displacements(groups, tmp_path)
     names = {p.name for p in out}
     assert {"fig3_displacements_R0.7.png", "fig3_displacements_R0.7.pdf",
             "fig3_components_R0.7.png"} <= names
     assert _nonempty(out)
-    d = summary["displacements"]
+    d = summarize(groups, ["displacements"])["displacements"]
     for (N, L) in ((300, 20), (625, 40), (2500, 80), (10000, 160)):
         e = d[f"N{N}_Lx{L:g}_R0.7"]
         true = -(0.97 - 1.2 * L ** -0.5)
@@ -159,14 +159,14 @@ def test_fig_outflow_and_laws(tmp_path):
             for R in (0.75, 1.0, 1.25, 1.5, 2.0) for s in (1, 2)]
     groups = gp.group_runs(runs)
     assert len(groups) == 5 and all(len(g.runs) == 2 for g in groups)
-    summary, fits = {}, {}
-    out = gp.fig_outflow(groups, tmp_path, summary, fits)
+    out = gp.fig_outflow(groups, tmp_path)
     assert {p.name for p in out} == {"fig4_outflow_N1000_Lx50.png", "fig4_outflow_N1000_Lx50.pdf"}
+    summary = summarize(groups, ["outflow", "laws"])
     o = summary["outflow"]
     assert o["N1000_Lx50_R2"]["avalanches"] == 4000
     # synthetic geometric tails: the test must not favour the power law
     assert all(v["tail"]["verdict"] != "power law favoured" for v in o.values() if "tail" in v)
-    out2 = gp.fig_laws(groups, tmp_path, summary, fits)
+    out2 = gp.fig_laws(groups, tmp_path)
     assert {p.name for p in out2} == {"laws_outflow_N1000_Lx50.png", "laws_outflow_N1000_Lx50.pdf"}
     law = summary["laws"]["N1000_Lx50"]
     q = np.minimum(0.95, 0.25 * np.array([0.75, 1.0, 1.25, 1.5, 2.0]))
@@ -228,14 +228,17 @@ def test_plot_paths_skips_damaged_file_in_folder(tmp_path):
         gp.plot_paths([d / "b.h5"], tmp_path / "f", loader=loader)
 
 
-def test_plot_module_is_the_only_matplotlib_user():
-    import re
-
+def test_plot_drawing_modules_are_the_only_matplotlib_users():
+    """Only the drawing modules of granclog.plot import matplotlib: not its
+    registry (__init__), not its driver, nothing outside it."""
     import granclog
     root = Path(granclog.__file__).parent
     pat = re.compile(r"^\s*(import matplotlib|from matplotlib)", re.M)
-    users = sorted(p.name for p in root.rglob("*.py") if pat.search(p.read_text()))
-    assert users == ["plot.py"]
+    users = sorted(str(p.relative_to(root)) for p in root.rglob("*.py") if pat.search(p.read_text()))
+    assert users and all(u.startswith("plot/") for u in users), users
+    assert "plot/__init__.py" not in users and "plot/driver.py" not in users
+    modules = {f"plot/{s.module}.py" for s in gp.REGISTRY.values()} | {"plot/tradeoff.py", "plot/_style.py"}
+    assert set(users) <= modules
 
 
 def test_plot_paths_on_real_sweep_folder(tmp_path):
@@ -276,8 +279,9 @@ def test_fig_arches(tmp_path):
         run.observables["arch_size"] = size
         run.observables["arch_span"] = size * 1.2 + rng.normal(0, 0.1, 500)
         runs.append(run)
-    summary = {}
-    out = gp.fig_arches(gp.group_runs(runs), tmp_path, summary)
+    groups = gp.group_runs(runs)
+    out = gp.fig_arches(groups, tmp_path)
+    summary = summarize(groups, ["arches"])
     assert _nonempty(out)
     assert {p.name for p in out} == {"arches_stats_N200_Lx20.png", "arches_stats_N200_Lx20.pdf"}
     m = [summary["arches"][f"N200_Lx20_R{R:g}"]["mean_grains"] for R in (0.75, 1.25, 2.0)]

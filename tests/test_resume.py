@@ -296,3 +296,110 @@ def test_engine_error_keeps_what_was_measured(tmp_path, reference, monkeypatch):
     monkeypatch.setattr(Engine, "avalanche", real)
     assert run_experiment(cfg, out)["status"] == "done"
     assert_same_run(load_run(out), reference["small"])
+
+
+# ------------------------------------------------------------------ arch records, older schemas
+
+
+@pytest.fixture(scope="module")
+def arch_reference(tmp_path_factory):
+    """An uninterrupted in-process run of ARCH_TOML (the arch records on)."""
+    from tests.test_store import ARCH_TOML
+
+    out = tmp_path_factory.mktemp("arch") / "ref.h5"
+    assert run_experiment(parse_config(ARCH_TOML), out)["status"] == "done"
+    return load_run(out)
+
+
+def _assert_same_series(a, b, skip_before=0):
+    """Records, events, steps, times, snapshots, state and histograms agree (the
+    re-deposits from measured record ``skip_before`` on, and none of the burn-in's, when
+    ``skip_before``).  The burn-in has no arch series: conftest.assert_same_run assumes
+    the burn-in holds the series of the measurement."""
+    assert a.stage == b.stage
+    for k in b.observables:
+        lo = skip_before if k == "redeposits" else 0
+        np.testing.assert_array_equal(a.observables[k][lo:], b.observables[k][lo:], err_msg=k)
+    for k in b.burnin:
+        if not (skip_before and k == "redeposits"):
+            np.testing.assert_array_equal(a.burnin[k], b.burnin[k], err_msg=f"burnin {k}")
+    assert set(a.observables) == set(b.observables)
+    n_old = int(b.observables["redeposits"][:skip_before].sum())
+    np.testing.assert_array_equal(a.events["redeposited"], b.events["redeposited"][n_old:])
+    if not skip_before:
+        np.testing.assert_array_equal(a.burnin_events["redeposited"], b.burnin_events["redeposited"])
+    for attr in ("observable_steps", "observable_times", "burnin_steps", "burnin_times",
+                 "snapshot_steps", "snapshot_times"):
+        np.testing.assert_array_equal(getattr(a, attr), getattr(b, attr), err_msg=attr)
+    np.testing.assert_array_equal(a.snapshots, b.snapshots)
+    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_array_equal(a.moved_since, b.moved_since)
+    assert set(a.histograms) == set(b.histograms)
+    for k in a.histograms:
+        np.testing.assert_array_equal(a.histograms[k], b.histograms[k], err_msg=k)
+    assert ({k: v for k, v in a.counters.items() if k != "elapsed_s"}
+            == {k: v for k, v in b.counters.items() if k != "elapsed_s"})
+
+
+def test_arch_records_resume_exactly(tmp_path, arch_reference):
+    """Stopped and resumed in pieces = uninterrupted, the arch series and re-deposits included."""
+    from tests.test_store import ARCH_TOML
+
+    cfg = parse_config(ARCH_TOML)
+    out = tmp_path / "pieces.h5"
+    sizes = iter([1, 3, 7, 2, 9, 4] * 10)
+    while run_experiment(cfg, out, stop_after=next(sizes))["status"] != "done":
+        pass
+    d = load_run(out)
+    assert d.observables["arch_size"].size == 40 and (d.observables["arch_size"] >= 1).all()
+    assert "arch_size" not in d.burnin
+    _assert_same_series(d, arch_reference)
+
+
+def test_schema1_file_resumes_exactly_and_is_rewritten(tmp_path, arch_reference, capsys):
+    """A week-long run of schema 1 goes on: migrated at the first checkpoint, exact."""
+    import h5py
+
+    from tests.test_store import ARCH_TOML, write_schema1
+
+    cfg = parse_config(ARCH_TOML)
+    now = tmp_path / "now.h5"
+    assert run_experiment(cfg, now, stop_after=23)["status"] == "stopped"  # 17 measured
+    old = write_schema1(now, tmp_path / "old.h5")
+    capsys.readouterr()
+    assert run_experiment(cfg, old, stop_after=1)["status"] == "stopped"
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"warning: {old}: a run file of schema 1")
+    d = load_run(old)
+    assert d.schema_version == 2 and d.migrated == "" and d.n_measured == 18
+    with h5py.File(old, "r") as f:
+        assert "arch_size" not in f["granclog/state/engine"]
+        assert f["h5md/creator"].attrs["name"] == b"granclog"
+        assert f["granclog/provenance"].attrs["since_avalanche"] == 23
+    assert run_experiment(cfg, old)["status"] == "done"
+    assert capsys.readouterr().err == ""  # no more migration
+    d = load_run(old)
+    np.testing.assert_array_equal(d.observables["redeposits"][:17], -1)
+    np.testing.assert_array_equal(d.burnin["redeposits"], -1)
+    _assert_same_series(d, arch_reference, skip_before=17)
+    assert is_complete(old, cfg)
+
+
+def test_other_versions_are_said_and_the_run_goes_on(tmp_path, reference, capsys):
+    import h5py
+
+    cfg = parse_config(SMALL_TOML)
+    out = tmp_path / "v.h5"
+    assert run_experiment(cfg, out, stop_after=12)["status"] == "stopped"
+    with h5py.File(out, "r+") as f:
+        f["granclog/provenance"].attrs["numpy"] = "1.0.0"
+    capsys.readouterr()
+    assert run_experiment(cfg, out)["status"] == "done"
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"warning: {out}: last written with other versions "
+                                               f"(numpy 1.0.0 -> {np.__version__})")
+    assert_same_run(load_run(out), reference["small"])
+    with h5py.File(out, "r") as f:
+        pv = f["granclog/provenance"]
+        assert pv.attrs["numpy"] == np.__version__ and pv.attrs["since_avalanche"] == 12
+        assert pv["0"].attrs["numpy"] == "1.0.0" and pv["0"].attrs["since_avalanche"] == 0

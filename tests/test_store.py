@@ -1,8 +1,9 @@
-"""Run-file layout, atomic checkpoints, lock and bad-file detection (granclog.store)."""
+"""Run-file layout, atomic checkpoints, lock, bad-file detection and older schemas (granclog.store)."""
 
 from __future__ import annotations
 
 import os
+import shutil
 
 import h5py
 import numpy as np
@@ -10,8 +11,8 @@ import pytest
 
 from granclog.config import parse_config
 from granclog.errors import FileFormatError
+from granclog.records import NOT_RECORDED, RECORD_FIELDS
 from granclog.store import (
-    RECORD_FIELDS,
     SCHEMA_VERSION,
     Pending,
     RunLock,
@@ -23,18 +24,25 @@ from granclog.store import (
 
 from tests.conftest import SMALL_TOML
 
+#: SMALL_TOML with the arch records on
+ARCH_TOML = SMALL_TOML.replace("[measure]\n", "[measure]\narches = true\n")
 
-class Rec:
-    def __init__(self, i):
-        self.rho, self.duration, self.moves, self.moved_grains, self.foot, self.truncated = (
-            i + 1, 2 * i, 3 * i, i, i % 2, 0)
+
+def record(i):
+    """A made-up record of every required series but the counts."""
+    return dict(rho=i + 1, duration=2 * i, moves=3 * i, moved_grains=i, foot=i % 2, truncated=0)
+
+
+def left(i):
+    """Made-up re-deposited grains of record ``i``: i % 3 + 1 of them."""
+    return {"redeposited": np.arange(i % 3 + 1) + i}
 
 
 def _write(path, cfg, n_meas, stage="measure", pending=None, start=0):
     N = cfg.grains.N
     pending = Pending() if pending is None else pending
     for i in range(start, start + n_meas):
-        pending.add(Rec(i), i + 1, burnin=False)
+        pending.add(record(i), step=i + 1, time=10.0 * i, burnin=False, events=left(i))
     pos = np.random.default_rng(0).uniform(1, 10, size=(N, 2))
     write_checkpoint(path, cfg, stage=stage, counters={"measured": start + n_meas, "elapsed_s": 1.5},
                      engine_state={"positions": pos, "scalars": np.arange(3)}, positions=pos,
@@ -47,14 +55,14 @@ def test_layout_is_h5md(tmp_path):
     cfg = parse_config(SMALL_TOML)
     out = tmp_path / "run.h5"
     p = Pending()
-    p.add(Rec(0), 0, burnin=True)
+    p.add(record(0), step=0, time=3.0, burnin=True, events=left(0))
     p.add_snapshot(0, 12.0, np.zeros((cfg.grains.N, 2)))
     _write(out, cfg, 5, pending=p)
     with h5py.File(out, "r") as f:
         assert list(f["h5md"].attrs["version"]) == [1, 1]
-        assert f["h5md/creator"].attrs["name"] == "granclog"
+        assert f["h5md/creator"].attrs["name"] == b"granclog"
         assert "name" in f["h5md/author"].attrs
-        assert f["granclog"].attrs["schema_version"] == SCHEMA_VERSION
+        assert f["granclog"].attrs["schema_version"] == SCHEMA_VERSION == 2
         box = f["particles/grains/box"]
         assert box.attrs["dimension"] == 2
         assert [b.decode() if isinstance(b, bytes) else b for b in box.attrs["boundary"]] == ["periodic", "none"]
@@ -63,11 +71,23 @@ def test_layout_is_h5md(tmp_path):
         assert pos["value"].shape == (1, cfg.grains.N, 2) and pos["value"].dtype == np.float64
         assert pos["value"].maxshape == (None, cfg.grains.N, 2)
         assert pos["step"].shape == pos["time"].shape == (1,)
-        for name in RECORD_FIELDS:
+        for name in RECORD_FIELDS + ("redeposits",):
             assert f[f"observables/{name}/value"].shape == (5,)
             assert f[f"observables/{name}/value"].maxshape == (None,)
             assert f[f"observables/burnin/{name}/value"].shape == (1,)
+            # one step and one time dataset per group, hard-linked into every series
+            assert f[f"observables/{name}/step"].id == f["observables/rho/step"].id
+            assert f[f"observables/{name}/time"].id == f["observables/rho/time"].id
+        assert f["observables/rho/step"].id != f["observables/burnin/rho/step"].id
+        assert "arch_size" not in f["observables"]  # optional: only when measured
         np.testing.assert_array_equal(f["observables/rho/step"][()], [1, 2, 3, 4, 5])
+        np.testing.assert_array_equal(f["observables/rho/time"][()], [0, 10, 20, 30, 40])
+        np.testing.assert_array_equal(f["observables/redeposits/value"][()], [1, 2, 3, 1, 2])
+        np.testing.assert_array_equal(f["observables/redeposited/value"][()],
+                                      [0, 1, 2, 2, 3, 4, 3, 4, 5])
+        np.testing.assert_array_equal(f["observables/redeposited/step"][()],
+                                      [1, 2, 2, 3, 3, 3, 4, 5, 5])
+        np.testing.assert_array_equal(f["observables/burnin/redeposited/value"][()], [0])
         assert parse_config(f["parameters"].attrs["toml"]) == cfg
         assert f["parameters"].attrs["source_toml"] == SMALL_TOML
         assert f["parameters/grains"].attrs["N"] == cfg.grains.N
@@ -81,6 +101,10 @@ def test_checkpoints_append_without_duplicates(tmp_path):
     d = load_run(out)
     np.testing.assert_array_equal(d.observables["rho"], np.arange(1, 8))
     np.testing.assert_array_equal(d.observable_steps, np.arange(1, 8))
+    np.testing.assert_array_equal(d.observable_times, 10.0 * np.arange(7))
+    np.testing.assert_array_equal(d.events["redeposited"],
+                                  np.concatenate([left(i)["redeposited"] for i in range(7)]))
+    assert d.schema_version == SCHEMA_VERSION and d.migrated == ""
     assert d.counters["measured"] == 7 and d.stage == "measure"
     assert d.histograms["angles_initial"].sum() == 360
     assert d.config_obj() == cfg
@@ -281,3 +305,169 @@ def test_top_level_load_run_is_the_store_one_and_import_stays_light():
     code = "import sys, granclog; assert 'h5py' not in sys.modules; granclog.load_run; print('ok')"
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
+
+
+# ------------------------------------------------------------------ schemas
+
+
+def write_schema1(src, dst):
+    """Rewrite ``src`` (a run file of this schema, made by ``run_experiment``) as the
+    granclog of schema 1 (0.1.0, commit 3cc24fd) wrote the same run.
+
+    Schema 1 had measured records and frames numbered 1, 2, ... by measured
+    avalanche, one step dataset per series and no time, the arch records in the
+    engine state (empty arrays without ``measure.arches``), no re-deposits, no
+    provenance, and variable-length strings in ``/h5md``.  Checked against files
+    made by that code: the same objects, dtypes, shapes, attributes and values
+    (but the wall time).
+    """
+    shutil.copyfile(src, dst)
+    with h5py.File(dst, "r+") as f:
+        b = int(f["granclog/state/counters"].attrs["burnin_avalanches"])
+        f["granclog"].attrs["schema_version"] = 1
+        del f["granclog/provenance"]
+        for where, key in (("h5md/creator", "name"), ("h5md/creator", "version"), ("h5md/author", "name")):
+            f[where].attrs[key] = f[where].attrs[key].decode()
+        eng = f["granclog/state/engine"]
+        for key, dtype in (("arch_size", np.int64), ("arch_span", np.float64)):
+            el = f.get(f"observables/{key}")
+            eng.create_dataset(key, data=el["value"][()] if el is not None else np.zeros(0, dtype))
+        for group, offset in (("observables", b), ("observables/burnin", 0)):
+            g = f[group]
+            steps = g["rho/step"][()] - offset
+            values = {n: g[n]["value"][()] for n in RECORD_FIELDS}
+            for name in [n for n in g if n != "burnin"]:
+                del g[name]
+            for name, value in values.items():
+                el = g.create_group(name)
+                for key, data in (("value", value), ("step", steps)):
+                    el.create_dataset(key, data=data, maxshape=(None,), chunks=(1024,))
+        step = f["particles/grains/position/step"]
+        step[...] = step[()] - b
+    return dst
+
+
+@pytest.fixture(scope="module")
+def arch_run(tmp_path_factory):
+    """ARCH_TOML stopped in the measurement (this schema) and the same file in schema 1."""
+    from granclog.runner.experiment import run_experiment
+
+    d = tmp_path_factory.mktemp("arch")
+    now = d / "now.h5"
+    assert run_experiment(parse_config(ARCH_TOML), now, stop_after=20)["status"] == "stopped"
+    return {"now": now, "old": write_schema1(now, d / "old.h5")}
+
+
+def test_schema1_file_is_migrated_on_read(arch_run):
+    now, old = load_run(arch_run["now"]), load_run(arch_run["old"])
+    assert old.schema_version == 1 and now.schema_version == SCHEMA_VERSION
+    assert now.migrated == "" and old.provenance == {} and now.provenance
+    b = old.counters["burnin_avalanches"]
+    assert str(arch_run["old"]) in old.migrated and "schema 1" in old.migrated
+    assert f"measured avalanche k is step {b} + k" in old.migrated and "arch records" in old.migrated
+    assert "\n" not in old.migrated
+    assert now.n_measured == old.n_measured == 14  # opening + 5 burn-in + 14
+    for name in now.observables:
+        if name != "redeposits":
+            np.testing.assert_array_equal(old.observables[name], now.observables[name], err_msg=name)
+    for name in now.burnin:
+        if name != "redeposits":
+            np.testing.assert_array_equal(old.burnin[name], now.burnin[name], err_msg=name)
+    assert set(old.observables) == set(now.observables)  # arch_size, arch_span from the state
+    # the steps on the global clock and the times rebuilt from the durations: exactly
+    for attr in ("observable_steps", "observable_times", "burnin_steps", "burnin_times",
+                 "snapshot_steps", "snapshot_times"):
+        np.testing.assert_array_equal(getattr(old, attr), getattr(now, attr), err_msg=attr)
+    np.testing.assert_array_equal(old.observable_steps, b + np.arange(1, 15))
+    assert (old.observables["redeposits"] == NOT_RECORDED).all() and old.events["redeposited"].size == 0
+    assert (old.burnin["redeposits"] == NOT_RECORDED).all()
+    assert set(old.engine_state) == set(now.engine_state)  # the arch records left the state
+    for k in now.engine_state:
+        np.testing.assert_array_equal(old.engine_state[k], now.engine_state[k], err_msg=k)
+    cheap = load_run(arch_run["old"], arrays=False)  # the arch records need no engine state
+    np.testing.assert_array_equal(cheap.observables["arch_size"], now.observables["arch_size"])
+
+
+def test_schema1_file_without_arches_or_burnin(tmp_path):
+    """measure.arches off (empty arch arrays in the state) and no burn-in records kept."""
+    from granclog.runner.experiment import run_experiment
+
+    cfg = parse_config(SMALL_TOML, ["output.keep_burnin=false"])
+    now = tmp_path / "now.h5"
+    run_experiment(cfg, now, stop_after=15)
+    old = load_run(write_schema1(now, tmp_path / "old.h5"))
+    ref = load_run(now)
+    assert "arch_size" not in old.observables and "arch records" not in old.migrated
+    assert len(old.burnin_steps) == 0
+    np.testing.assert_array_equal(old.observable_times, ref.observable_times)
+    np.testing.assert_array_equal(old.observable_steps, ref.observable_steps)
+
+
+def test_damaged_schema1_files(tmp_path, arch_run):
+    path = shutil.copyfile(arch_run["old"], tmp_path / "a.h5")
+    with h5py.File(path, "r+") as f:
+        del f["observables/moves"]
+    with pytest.raises(FileFormatError, match="damaged run file: /observables/moves is missing"):
+        load_run(path)
+    path = shutil.copyfile(arch_run["old"], tmp_path / "b.h5")
+    with h5py.File(path, "r+") as f:
+        size = f["granclog/state/engine/arch_size"][()]
+        del f["granclog/state/engine/arch_size"]
+        f["granclog/state/engine/arch_size"] = size[:-1]
+    with pytest.raises(FileFormatError, match="13 arch sizes and 14 spans .* for 14 measured"):
+        load_run(path)
+    path = shutil.copyfile(arch_run["old"], tmp_path / "c.h5")
+    with h5py.File(path, "r+") as f:
+        f["granclog/state/counters"].attrs["engine_avalanches"] = 25
+    with pytest.raises(FileFormatError, match="do not run without gaps to the engine's last avalanche 24"):
+        load_run(path)
+
+
+def test_optional_series_may_be_missing_required_ones_may_not(tmp_path, arch_run):
+    path = shutil.copyfile(arch_run["now"], tmp_path / "a.h5")
+    with h5py.File(path, "r+") as f:
+        del f["observables/arch_span"]
+    d = load_run(path)
+    assert "arch_span" not in d.observables and "arch_size" in d.observables
+    for name in ("redeposits", "duration", "redeposited"):
+        path = shutil.copyfile(arch_run["now"], tmp_path / f"{name}.h5")
+        with h5py.File(path, "r+") as f:
+            del f[f"observables/burnin/{name}"]
+        with pytest.raises(FileFormatError, match=f"damaged run file: /observables/burnin/{name} is missing"):
+            load_run(path)
+
+
+def test_mismatched_elements_are_damaged(tmp_path, arch_run):
+    path = shutil.copyfile(arch_run["now"], tmp_path / "a.h5")
+    with h5py.File(path, "r+") as f:
+        f["observables/arch_size/value"].resize(13, axis=0)
+    with pytest.raises(FileFormatError, match="/observables series of unequal lengths \\(arch_size\\)"):
+        load_run(path)
+    path = shutil.copyfile(arch_run["now"], tmp_path / "b.h5")
+    with h5py.File(path, "r+") as f:
+        f["observables/redeposits/value"][0] += 1
+    with pytest.raises(FileFormatError, match="redeposited does not hold the rows that /observables/redeposits"):
+        load_run(path)
+
+
+@pytest.mark.parametrize("schema,match", [(3, "schema version 3 \\(written by a newer granclog\\)"),
+                                          (0, "schema version 0, this granclog reads versions 1 to 2")])
+def test_unknown_schemas_are_refused(tmp_path, arch_run, schema, match):
+    path = shutil.copyfile(arch_run["now"], tmp_path / "a.h5")
+    with h5py.File(path, "r+") as f:
+        f["granclog"].attrs["schema_version"] = schema
+    with pytest.raises(FileFormatError, match=match):
+        load_run(path)
+
+
+def test_an_optional_series_begins_with_the_run_or_never(tmp_path):
+    cfg = parse_config(SMALL_TOML)
+    out = tmp_path / "run.h5"
+    _write(out, cfg, 2)
+    p = Pending()
+    p.add({**record(2), "arch_size": 3, "arch_span": 2.5}, step=3, time=1.0, burnin=False, events=left(2))
+    with pytest.raises(ValueError, match="cannot begin the series 'arch_size' after 2 records"):
+        write_checkpoint(out, cfg, stage="measure", counters={"measured": 3, "elapsed_s": 0.0},
+                         engine_state={}, positions=np.zeros((cfg.grains.N, 2)),
+                         moved_since=np.zeros(cfg.grains.N, bool), histograms={}, pending=p)
+    assert load_run(out).n_measured == 2 and len(p) == 1

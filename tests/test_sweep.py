@@ -197,7 +197,8 @@ def test_killed_sweep_resumes_without_redoing_runs(tmp_path):
             assert (rec["from_stage"], rec["from_measured"]) == s[:2]
         assert is_complete(r.path, r.cfg)
         d = load_run(r.path)
-        np.testing.assert_array_equal(d.observable_steps, np.arange(1, KILL_A + 1))  # no duplicates
+        B = d.burnin["rho"].size - 1   # the global avalanche clock: measured ones follow the burn-in
+        np.testing.assert_array_equal(d.observable_steps, np.arange(B + 1, B + KILL_A + 1))  # no duplicates
     assert any(rec["status"] == "resumed" and rec["from_measured"] > 0 for rec in recs)
     assert not list(out.rglob("*.tmp*"))
 

@@ -39,6 +39,14 @@ def _cache_dir() -> str:
 
 numba.config.CACHE_DIR = _cache_dir()
 
+if numba.config.DISABLE_JIT:
+    # pure Python (NUMBA_DISABLE_JIT=1, to step through or cover the kernels): the
+    # counter-based hash wraps its uint64 arithmetic on purpose, as compiled code does
+    import warnings
+
+    warnings.filterwarnings("ignore", r"overflow encountered in scalar", RuntimeWarning,
+                            r"granclog\.engine\.rng")
+
 jit = numba.njit(cache=True, fastmath=False, nogil=True, _nrt=False)
 jit_alloc = numba.njit(cache=True, fastmath=False, nogil=True)
 jit_inline = numba.njit(cache=True, fastmath=False, nogil=True, _nrt=False, inline="always")

@@ -30,8 +30,8 @@ from ._jit import jit, jit_alloc
 from .deposit import redeposit
 from .displacements import accumulate_displacements
 from .feet import find_feet
-from .grid import NBUF, grid_insert, grid_remove
-from .kparams import CELL, DELTA, EPS, ETA, K, LX, MAX_STEPS, N, RAD, REACH
+from .grid import NBUF, grid_insert, grid_remove, stencil_reach
+from .kparams import DELTA, EPS, ETA, LX, MAX_STEPS, N, RAD, REACH
 from .queue import bq_pop, bq_push, bq_shift, less
 from .rng import STREAM_FOOT, STREAM_ORDER, mix, stream_base, uniform
 from .layout import (C_AVALANCHES, C_MOVES, C_NEXT, C_OUTFLOW, C_STEP, C_VISITS, ERR_NO_FOOT, M_DISP,
@@ -64,11 +64,11 @@ def gather_radius(fp, ip):
     fused with waking. With a radius of wake radius + delta (at least the
     reach) the mover's own neighbour buffer holds every grain to wake around
     its old *and* new position, so waking needs no grid scan. Grains beyond
-    reach never change a move (see kparams.reach_of), so a wider buffer
+    reach never change a move (see params.reach_of), so a wider buffer
     leaves every result unchanged. Where the stencil cannot cover that
     radius: the reach, not fused."""
     reach_g = max(fp[REACH], (wake_radius(fp) + fp[DELTA]) * (1.0 + 1e-9))
-    if reach_g <= ip[K] * fp[CELL] * (1.0 - 1e-12):
+    if reach_g <= stencil_reach(fp, ip):
         return reach_g, True
     return fp[REACH], False
 

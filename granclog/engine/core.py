@@ -1,249 +1,21 @@
 """The engine: the model of docs/model.md behind a small Python API.
 
-``Engine`` holds the arrays of one bin and calls the numba kernels of
-the ``granclog.engine`` kernel modules; it does no IO and prints nothing. Its whole future is
+``Engine`` holds the arrays of one bin and calls the numba kernels of the
+``granclog.engine`` modules; it does no IO and prints nothing. Its whole future is
 determined by ``state_dict()`` (positions, counters, candidates, histograms),
 since every random number is a function of (seed, stream, counters).
 """
 from __future__ import annotations
 
-import math
 import warnings
-from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
 from . import avalanche, deposit, displacements, feet, grid, layout, queue
 from . import kparams as kp
-from ..errors import ConfigError, EngineError
-
-RECORD_FIELDS = ("rho", "duration", "moves", "moved_grains", "foot", "truncated")
-MAX_STENCIL = 2          # the paper's 5 x 5 cell stencil
-MAX_CELLS = 50_000_000   # grid memory bound (int32 cells: 200 MB)
-
-
-class AvalancheRecord(NamedTuple):
-    """What one avalanche (or the opening flow) did, as plain ints.
-
-    The fields are those of ``RECORD_FIELDS``, in that order.
-
-    Attributes
-    ----------
-    rho : int
-        Outflow: grains that left through the hole, the deleted foot
-        included (a re-deposited grain that falls straight through again
-        counts once more).
-    duration : int
-        Time steps in which at least one grain moved.
-    moves : int
-        Grain moves made.
-    moved_grains : int
-        Distinct grains that moved, left or were deleted.
-    foot : int
-        The deleted foot: 0 left, 1 right, -1 none (the opening flow).
-    truncated : int
-        1 if the avalanche was cut at ``max_steps`` time steps, else 0.
-    """
-
-    rho: int
-    duration: int
-    moves: int
-    moved_grains: int
-    foot: int
-    truncated: int
-
-
-def _finite(key, v):
-    if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-        raise ConfigError(key, f"must be a finite number, got {v!r}")
-
-
-@dataclass(frozen=True)
-class EngineParams:
-    """The scene and the dynamics of one engine (immutable; one hole size).
-
-    Attributes
-    ----------
-    Lx : float
-        Width of the bin, periodic in x (config ``bin.Lx``).
-    Ly : float
-        Height of the bin; a pile that grows past it is an error (``bin.Ly``).
-    N : int
-        Number of grains (``grains.N``).
-    radius : float
-        Grain radius r (``grains.radius``), default ``1/sqrt(2)``.
-    R : float
-        Half-width of the hole, centred at ``Lx/2`` (``hole.R``); one float.
-    edge : {"corner", "line"}
-        Model of the hole's edges (``hole.edge``).
-    delta : float
-        Length of one move (``dynamics.delta``).
-    epsilon : float
-        Contact tolerance (``dynamics.epsilon``).
-    max_steps : int
-        Time steps after which an avalanche is cut (``dynamics.max_steps``).
-    schedule : {"active", "sweep"}
-        Scheduler: visit only woken grains, or every grain in every step
-        (``dynamics.schedule``); both give the same trajectory.
-
-    Notes
-    -----
-    Nothing is checked on construction; call :meth:`validate` (the
-    :class:`Engine` does).
-    """
-
-    Lx: float = 50.0
-    Ly: float = 200.0
-    N: int = 2000
-    radius: float = 1.0 / math.sqrt(2.0)
-    R: float = 1.5
-    edge: str = "corner"
-    delta: float = 0.1
-    epsilon: float = 1e-6
-    max_steps: int = 1_000_000
-    schedule: str = "active"
-
-    def grid(self):
-        """The cell grid of these parameters (no validation).
-
-        Returns
-        -------
-        ncx, ncy : int
-            Number of cell columns and rows.
-        cell : float
-            Side of the square cells.
-        k : int
-            Half-width of the neighbour stencil, ``ceil(reach / cell)``.
-        """
-        ncx, ncy, cell = kp.grid_shape(self.Lx, self.Ly, self.radius, self.epsilon)
-        k = kp.stencil_of(kp.reach_of(self.radius, self.delta, self.epsilon), cell)
-        return ncx, ncy, cell, k
-
-    def max_delta(self) -> float:
-        """Largest ``delta`` whose reach ``2r + delta + eps`` the 5 x 5 stencil covers.
-
-        Returns
-        -------
-        float
-            The bound on ``delta`` for this grid (it depends on ``Lx``,
-            ``radius`` and ``epsilon``, not on ``delta``).
-        """
-        _, _, cell, _ = self.grid()
-        return MAX_STENCIL * cell / (1 + 1e-9) - 2 * self.radius - self.epsilon
-
-    def validate(self) -> "EngineParams":
-        """Check that the engine can run these parameters.
-
-        Returns
-        -------
-        EngineParams
-            ``self``, unchanged.
-
-        Raises
-        ------
-        ConfigError
-            Keyed by the config key to blame: a value that is not a finite
-            number (``bin.Lx``, ``bin.Ly``, ``grains.radius``, ``hole.R``,
-            ``dynamics.delta``, ``dynamics.epsilon``) or not an integer >= 1
-            (``grains.N``, ``dynamics.max_steps``); ``radius <= 0``;
-            ``epsilon`` outside ``(0, 0.1 r]``; ``delta <= 0``; an unknown
-            ``edge`` or ``schedule``; ``Lx`` or ``Ly <= 0``; a cell grid of
-            more than ``MAX_CELLS`` cells (``grains.radius``); a ``delta``
-            too large for the 5 x 5 stencil (see :meth:`max_delta`); a bin
-            too narrow for the stencil (``bin.Lx``); ``R`` outside
-            ``[0, Lx/2)``; a bin too low for a loose pile of N grains
-            (packing fraction 0.80, ``bin.Ly``).
-        """
-        for key, v in (("bin.Lx", self.Lx), ("bin.Ly", self.Ly), ("grains.radius", self.radius),
-                       ("hole.R", self.R), ("dynamics.delta", self.delta),
-                       ("dynamics.epsilon", self.epsilon)):
-            _finite(key, v)
-        for key, v in (("grains.N", self.N), ("dynamics.max_steps", self.max_steps)):
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
-                raise ConfigError(key, f"must be an integer >= 1, got {v!r}")
-        r = self.radius
-        if r <= 0:
-            raise ConfigError("grains.radius", "must be > 0")
-        if not 0 < self.epsilon <= 0.1 * r:
-            raise ConfigError("dynamics.epsilon", f"must be in (0, 0.1 r] = (0, {0.1 * r:.4g}]")
-        if self.delta <= 0:
-            raise ConfigError("dynamics.delta", "must be > 0")
-        if self.edge not in ("corner", "line"):
-            raise ConfigError("hole.edge", f"must be 'corner' or 'line', got {self.edge!r}")
-        if self.schedule not in ("active", "sweep"):
-            raise ConfigError("dynamics.schedule", f"must be 'active' or 'sweep', got {self.schedule!r}")
-        if self.Lx <= 0 or self.Ly <= 0:
-            raise ConfigError("bin.Lx" if self.Lx <= 0 else "bin.Ly", "must be > 0")
-        ncx, ncy, cell, k = self.grid()
-        if ncx * ncy > MAX_CELLS:
-            raise ConfigError("grains.radius", f"too small for the cell grid: {ncx} x {ncy} cells "
-                              f"exceed {MAX_CELLS}")
-        if k > MAX_STENCIL:
-            raise ConfigError("dynamics.delta", f"{self.delta} too large for the 5 x 5 neighbour "
-                              f"stencil: must be < {self.max_delta():.6g}")
-        if ncx < 2 * k + 1 or self.Lx <= 2 * kp.reach_of(r, self.delta, self.epsilon):
-            raise ConfigError("bin.Lx", f"{self.Lx} too narrow for the neighbour stencil "
-                              f"(need > {2 * kp.reach_of(r, self.delta, self.epsilon):.4g})")
-        if not 0 <= self.R < self.Lx / 2:
-            raise ConfigError("hole.R", f"must satisfy 0 <= R < Lx/2 = {self.Lx / 2:g}, got {self.R}")
-        # a loose pile: densest packing 0.9069, random deposits ~0.8; refuse what cannot fit
-        height = self.N * math.pi * r * r / (0.80 * self.Lx) + 2 * r
-        if height > self.Ly:
-            raise ConfigError("bin.Ly", f"{self.Ly} too low for N = {self.N} grains "
-                              f"(the pile needs about {height:.4g})")
-        return self
-
-
-@dataclass(frozen=True)
-class MeasureSpec:
-    """What the engine measures once :meth:`Engine.begin_measurement` was called.
-
-    Attributes
-    ----------
-    displacements : bool
-        Accumulate the histograms of the displacements ``|Delta s|``,
-        ``|Delta x|``, ``|Delta y|`` of the grains in each avalanche.
-    contact_angles : bool
-        Add the contact-angle counts of the pile to the steady-state sum
-        every ``contact_angles_every`` measured avalanches.
-    angle_bin_deg : float
-        Width of the contact-angle bins in degrees, in (0, 90], dividing 360.
-    contact_angles_every : int
-        Measured avalanches between two contact-angle samples (>= 1).
-    arches : bool
-        Record the size and span of the arch over the hole
-        (:func:`granclog.measure.arch.arch_stats`) before each measured avalanche.
-    """
-
-    displacements: bool = False
-    contact_angles: bool = True
-    angle_bin_deg: float = 1.0
-    contact_angles_every: int = 100
-    arches: bool = False
-
-    def validate(self) -> "MeasureSpec":
-        """Check the measurement options.
-
-        Returns
-        -------
-        MeasureSpec
-            ``self``, unchanged.
-
-        Raises
-        ------
-        ConfigError
-            ``measure.angle_bin_deg`` not finite, outside (0, 90] or not
-            dividing 360; ``measure.contact_angles_every`` below 1.
-        """
-        b = self.angle_bin_deg
-        _finite("measure.angle_bin_deg", b)
-        if not 0 < b <= 90 or abs(360.0 / b - round(360.0 / b)) > 1e-9:
-            raise ConfigError("measure.angle_bin_deg", f"must divide 360 and be in (0, 90], got {b}")
-        if self.contact_angles_every < 1:
-            raise ConfigError("measure.contact_angles_every", "must be >= 1")
-        return self
-
+from ..errors import EngineError, ParamError
+from ..records import RECORD_FIELDS, AvalancheRecord
+from .params import EngineParams, MeasureSpec
 
 
 class Engine:
@@ -278,12 +50,17 @@ class Engine:
     angles_samples : int
         Contact-angle samples in the steady-state sum since
         :meth:`begin_measurement`.
+    last_arch : (int, float) or None
+        With ``measure.arches``: the size and span of the arch that the last
+        measured avalanche broke (:func:`granclog.measure.arch.arch_stats`
+        of the pile before it); None before the first measured avalanche
+        (of this object: also after :meth:`from_state`) and without arches.
 
     Raises
     ------
-    ConfigError
+    ParamError
         Bad parameters (:meth:`EngineParams.validate`), measurement options
-        (:meth:`MeasureSpec.validate`) or ``seed`` (key ``"seed"``).
+        (:meth:`MeasureSpec.validate`) or ``seed``.
 
     Notes
     -----
@@ -296,7 +73,7 @@ class Engine:
         self.params = params.validate()
         self.measure = (measure or MeasureSpec()).validate()
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or not 0 <= seed < 2**63:
-            raise ConfigError("seed", f"must be an integer in [0, 2^63), got {seed!r}")
+            raise ParamError("seed", f"must be an integer in [0, 2^63), got {seed!r}")
         self.seed = int(seed)
         p = params
         self.fp, self.ip = kp.pack(p.Lx, p.Ly, p.N, p.radius, 0.0, p.edge, p.delta, p.epsilon,
@@ -322,8 +99,7 @@ class Engine:
         self._rec = np.zeros(layout.NREC, dtype=np.int64)
         nang = int(round(360.0 / self.measure.angle_bin_deg))
         self._angles = np.zeros(nang, dtype=np.int64)
-        self._arch_size = np.zeros(0, dtype=np.int64)
-        self._arch_span = np.zeros(0)
+        self.last_arch = None
         self.n_deposited = 0
         self.opened = False
         self.measuring = False
@@ -414,8 +190,8 @@ class Engine:
 
         Notes
         -----
-        While measuring, the arch is recorded before the break (with
-        ``measure.arches``), ``measured`` is incremented and, with
+        While measuring, the arch is recorded before the break in
+        :attr:`last_arch` (with ``measure.arches``), ``measured`` is incremented and, with
         ``measure.contact_angles``, every ``contact_angles_every``-th
         measured avalanche adds :meth:`contact_angle_counts` to the
         steady-state sum.
@@ -437,14 +213,13 @@ class Engine:
         from ..measure.arch import arch_stats
         p = self.params
         size, span = arch_stats(self.positions, p.Lx, p.radius, p.R, p.epsilon, p.edge)
-        self._arch_size = np.append(self._arch_size, size)
-        self._arch_span = np.append(self._arch_span, span)
+        self.last_arch = (int(size), float(span))
 
     def begin_measurement(self):
         """Start (or restart) the measurement.
 
         Zeroes the moved-since flags, the displacement histograms and their
-        zero counts, the steady-state contact-angle sum, the arch records and
+        zero counts, the steady-state contact-angle sum, :attr:`last_arch` and
         the ``measured`` and ``angles_samples`` counts; from now on the
         moved-since flags are kept and, with ``measure.displacements``, the
         displacements are accumulated.
@@ -456,8 +231,7 @@ class Engine:
         self._hist[:] = 0
         self._hzero[:] = 0
         self._angles[:] = 0
-        self._arch_size = np.zeros(0, dtype=np.int64)
-        self._arch_span = np.zeros(0)
+        self.last_arch = None
         self._mflags[layout.M_MOVED_SINCE] = 1
         self._mflags[layout.M_DISP] = int(self.measure.displacements)
 
@@ -561,7 +335,7 @@ class Engine:
         x_centres, h : ndarray
             Column centres and heights (0 where a column holds no grain).
         """
-        from ..measure.kernels import surface_profile
+        from ..measure.configuration import surface_profile
         return surface_profile(self.positions, self.params.Lx, self.params.radius, nbins)
 
     def feet(self):
@@ -627,9 +401,8 @@ class Engine:
         dict of str to ndarray
             Copies: ``positions`` (all N), ``counters``, ``candidates`` (the
             grains of the next step), ``moved_since``, ``disp_hist``,
-            ``disp_zero``, ``angles``, ``arch_size``, ``arch_span`` and
-            ``scalars`` (n_deposited, opened, measuring, measured,
-            angles_samples). Pass it to :meth:`from_state` with the same
+            ``disp_zero``, ``angles`` and ``scalars`` (n_deposited, opened,
+            measuring, measured, angles_samples). Pass it to :meth:`from_state` with the same
             parameters, seed and measurement options.
         """
         c = int(self._counters[layout.C_NEXT])
@@ -641,8 +414,6 @@ class Engine:
             "disp_hist": self._hist.copy(),
             "disp_zero": self._hzero.copy(),
             "angles": self._angles.copy(),
-            "arch_size": self._arch_size.copy(),
-            "arch_span": self._arch_span.copy(),
             "scalars": np.array([self.n_deposited, int(self.opened), int(self.measuring),
                                  self.measured, self.angles_samples], dtype=np.int64),
         }
@@ -661,8 +432,8 @@ class Engine:
         measure : MeasureSpec or None
             Its measurement options (None: the default).
         state : dict
-            :meth:`state_dict` of that engine (``arch_size`` and
-            ``arch_span`` may be missing).
+            :meth:`state_dict` of that engine (other keys, such as the
+            ``arch_size`` and ``arch_span`` of older states, are ignored).
 
         Returns
         -------
@@ -670,7 +441,7 @@ class Engine:
 
         Raises
         ------
-        ConfigError
+        ParamError
             Bad ``params``, ``measure`` or ``seed``, as for :class:`Engine`.
         EngineError
             ``state`` holds another number of grains than ``params.N``, or
@@ -696,8 +467,6 @@ class Engine:
         eng._hist[:] = state["disp_hist"]
         eng._hzero[:] = state["disp_zero"]
         eng._angles[:] = state["angles"]
-        eng._arch_size = np.asarray(state.get("arch_size", np.zeros(0)), dtype=np.int64)
-        eng._arch_span = np.asarray(state.get("arch_span", np.zeros(0)), dtype=np.float64)
         if eng.opened:
             eng.fp[kp.HOLE_R] = params.R
         if eng.measuring:
@@ -706,3 +475,23 @@ class Engine:
         eng._check(grid.grid_build(eng._pos, eng.n_deposited, eng._cells, eng._gcell, eng._coltop,
                                   eng.fp, eng.ip))
         return eng
+
+    def left_grains(self) -> np.ndarray:
+        """The grains that left in the last avalanche (or the opening flow) and were re-deposited.
+
+        Returns
+        -------
+        ndarray of int64
+            Their indices, sorted, each once (a grain keeps its index when it
+            is re-deposited; the deleted foot is one of them).  Empty before
+            this object ran an avalanche (also after :meth:`from_state`).
+
+        Notes
+        -----
+        Read from the kernel's work rows, no kernel call: a grain ``g`` among
+        the avalanche's touched grains ``W_MOVED[:rec[R_MOVED]]`` left in it
+        when ``W_LEFT[g]`` holds the avalanche's index.
+        """
+        av = int(self._counters[layout.C_AVALANCHES]) - 1
+        touched = self._work[layout.W_MOVED, :int(self._rec[layout.R_MOVED])]
+        return np.sort(touched[self._work[layout.W_LEFT, touched] == av])

@@ -6,8 +6,8 @@ import numpy as np
 
 from . import geometry as geo
 from ._jit import jit, jit_alloc
-from .grid import NBUF, grid_insert
-from .kparams import CELL, EPS, ETA, K, LX, LY, NCX, RAD
+from .grid import NBUF, grid_insert, stencil_reach
+from .kparams import CELL, EPS, ETA, LX, LY, NCX, RAD
 from .rng import STREAM_DEPOSIT, uniform
 from .layout import C_DEPOSITS, C_OUTFLOW, DEP_LEFT, DEP_OK, ERR_DEPOSIT, ERR_OVERFLOW, OK
 
@@ -16,16 +16,9 @@ MAX_REDEPOSITS = 1000000
 
 
 @jit
-def deposit_reach(fp, ip):
-    """Largest reach the stencil covers: grains m cells apart are more than
-    (m-1) cells apart, so k cells cover k * cell."""
-    return ip[K] * fp[CELL] * (1.0 - 1e-12)
-
-
-@jit
 def deposit_step(fp, ip):
     """Longest roll chunk in deposition that the stencil still covers."""
-    return deposit_reach(fp, ip) / (1.0 + 1e-9) - 2.0 * fp[RAD] - fp[EPS]
+    return stencil_reach(fp, ip) / (1.0 + 1e-9) - 2.0 * fp[RAD] - fp[EPS]
 
 
 @jit
@@ -91,7 +84,7 @@ def deposit_grain(g, x0, pos, cells, gcell, coltop, fp, ip, bj, bdx, by):
     Returns (status, left): left is 1 when it fell through the hole (it is
     then not in the grid), 0 when it came to rest and was inserted.
     """
-    reach = deposit_reach(fp, ip)
+    reach = stencil_reach(fp, ip)
     step = deposit_step(fp, ip)
     x = x0
     y = drop_height(x, np.inf, pos, cells, coltop, fp, ip)

@@ -167,7 +167,7 @@ def brute_force(pos, Lx, r, R, edge, eps, eta):
     eps : float
         Contact tolerance epsilon.
     eta : float
-        Shortest move (``kparams.eta_of(eps)``).
+        Shortest move (``params.eta_of(eps)``).
 
     Returns
     -------

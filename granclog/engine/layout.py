@@ -14,7 +14,7 @@ ERR_NAN = 5
 
 ERROR_TEXT = {
     ERR_COLLISION: "two grain centres in one grid cell (overlap beyond epsilon)",
-    ERR_OVERFLOW: "the pile grows past the top of the bin (bin.Ly too small)",
+    ERR_OVERFLOW: "the pile grows past the top of the bin (Ly too small)",
     ERR_NO_FOOT: "no grain rests beside the hole on either side: cannot break an arch",
     ERR_DEPOSIT: "a deposited grain found no resting place",
     ERR_NAN: "a grain position became NaN",

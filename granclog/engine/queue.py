@@ -12,10 +12,20 @@ current one, so it lands in the current bucket or a later one, and the
 order stays exact. Buckets are emptied as they are passed, so the queue is
 empty at the end of every step.
 """
+import numba
 import numpy as np
-from numba.cpython.unsafe.numbers import trailing_zeros
 
 from ._jit import jit
+
+if numba.config.DISABLE_JIT:
+    def trailing_zeros(m):
+        """Index of the lowest set bit of m > 0: the pure-Python twin of numba's
+        intrinsic, so that the kernels run (and can be stepped through) with
+        ``NUMBA_DISABLE_JIT=1``."""
+        m = int(m)
+        return (m & -m).bit_length() - 1
+else:
+    from numba.cpython.unsafe.numbers import trailing_zeros
 
 U1 = np.uint64(1)
 U6 = np.uint64(6)

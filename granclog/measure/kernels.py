@@ -1,5 +1,6 @@
-"""Observables computed from a configuration: contact angles, surface
-profile, packing fraction, and the invariant checks used by the tests.
+"""The measurement kernels (numba): the contact angles of a configuration.
+The numpy measurements (surface profile, packing fraction) are in
+:mod:`granclog.measure.configuration`.
 
 The per-avalanche records and the displacement histograms are accumulated
 inside the avalanche kernel (``engine.avalanche.run_avalanche``), since they need the
@@ -49,33 +50,3 @@ def contact_angle_counts(pos, cells, fp, ip, bin_deg):
                     b = 0
                 counts[b] += 1
     return counts
-
-
-def surface_profile(pos, Lx, radius, nbins=None):
-    """h(x): the top of the highest grain over each of nbins columns of the bin
-    (default: columns one grain diameter wide). Returns (x_centres, h)."""
-    if nbins is None:
-        nbins = max(1, int(Lx / (2 * radius)))
-    edges = np.linspace(0.0, Lx, nbins + 1)
-    h = np.zeros(nbins)
-    idx = np.minimum((pos[:, 0] / Lx * nbins).astype(int), nbins - 1)
-    np.maximum.at(h, idx, pos[:, 1] + radius)
-    return 0.5 * (edges[1:] + edges[:-1]), h
-
-
-def packing_fraction(pos, Lx, radius, window=None):
-    """Area fraction of discs whose centres lie in a horizontal band.
-
-    The band (y0, y1) defaults to the bulk: from 2r above the floor to 4r
-    below the lowest point of the surface, so that the surface roughness and
-    the floor layer do not bias it. Discs are counted whole by centre.
-    """
-    if window is None:
-        _, h = surface_profile(pos, Lx, radius)
-        y0, y1 = 2 * radius, h.min() - 4 * radius
-    else:
-        y0, y1 = window
-    if y1 <= y0:
-        return float("nan")
-    inside = (pos[:, 1] >= y0) & (pos[:, 1] < y1)
-    return float(inside.sum() * math.pi * radius**2 / (Lx * (y1 - y0)))

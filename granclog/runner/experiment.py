@@ -22,12 +22,17 @@ file still holds the previous checkpoint).
 A file found at the output path is judged before anything runs: it must be a
 readable run file (:func:`granclog.store.load_run`) of this model version and
 config whose stored pile is valid (:func:`granclog.store.check_state`); any
-problem is a one-line FileFormatError naming the file (exit 2).
+problem is a one-line FileFormatError naming the file (exit 2).  Resuming a
+file of an older schema (it is rewritten in the current one at the next
+checkpoint), or one last written with other versions of granclog, Python or
+the numerical packages (``granclog.store.provenance``), is said in one line on
+stderr (``warning: ...``), and the run goes on.
 """
 
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -36,13 +41,14 @@ import numpy as np
 
 from granclog import MODEL_VERSION
 from granclog.errors import ConfigError, FileFormatError, GranclogError, ModelVersionError
-from granclog.runner.progress import Progress
+from granclog.progress import Progress
 from granclog.store import (
     STAGES,
     Pending,
     RunLock,
     check_state,
     load_run,
+    provenance_changes,
     remove_stale_tmp,
     require_model_version,
     write_checkpoint,
@@ -65,6 +71,11 @@ def _bad_run_file(exc: FileFormatError) -> FileFormatError:
     if isinstance(exc, ModelVersionError):  # says what to do already
         return exc
     return FileFormatError(f"{exc}; {_MOVE_AWAY}")
+
+
+def _warn(message: str) -> None:
+    """A warning: one line on stderr (also when quiet, which silences progress only)."""
+    print(f"warning: {message}", file=sys.stderr, flush=True)
 
 
 class Interrupted(GranclogError):
@@ -146,9 +157,9 @@ def is_complete(path, cfg) -> bool:
         version, its config equals ``cfg`` (but for the keys of
         ``config.RESUME_EXEMPT``), it holds exactly
         ``cfg.protocol.avalanches`` measured avalanches and its last
-        snapshot is at that step.  False otherwise, also for a missing or
-        unreadable file or a stored config that does not parse (nothing is
-        raised for those).
+        snapshot is the pile after its last avalanche.  False otherwise, also
+        for a missing or unreadable file or a stored config that does not
+        parse (nothing is raised for those).
     """
     from granclog.errors import FileFormatError
 
@@ -164,7 +175,7 @@ def is_complete(path, cfg) -> bool:
         data.n_measured == A
         and int(data.counters.get("measured", -1)) == A
         and len(data.snapshot_steps) > 0
-        and int(data.snapshot_steps[-1]) == A
+        and int(data.snapshot_steps[-1]) == int(data.counters.get("engine_avalanches", 0)) - 1
     )
 
 
@@ -272,9 +283,9 @@ class Runner:
             checkpoint(stage="burnin")                           # end of stage
             if until == "init": return
             # stage "burnin"
-            if hole closed: rec = engine.open_hole(); keep rec as burn-in record 0
+            if hole closed: rec = engine.open_hole(); keep(rec) as a burn-in record
             while burnin avalanches < burnin_avalanches or burnin outflow < burnin_outflow:
-                rec = engine.avalanche(); keep rec as burn-in record k; after_avalanche()
+                rec = engine.avalanche(); keep(rec) as a burn-in record; after_avalanche()
                 # (an EngineError in any avalanche: restore the engine state from just
                 #  before it, checkpoint what was measured, re-raise;
                 #  dynamics.check: engine.violation() after every avalanche, and a
@@ -284,11 +295,16 @@ class Runner:
             if until == "burnin": return
             # stage "measure"
             while measured < avalanches:
-                rec = engine.avalanche(); measured += 1; buffer rec with step = measured
-                if measured % snapshot_every == 0: buffer snapshot(step=measured)
+                rec = engine.avalanche(); measured += 1; keep(rec)
+                if measured % snapshot_every == 0: buffer a snapshot (the pile, at that step)
                 (the engine samples P(phi) every contact_angles_every measured avalanches)
                 after_avalanche()
             buffer the final snapshot (unless just taken); checkpoint(stage="done")
+
+            keep(rec) (burn-in records only with output.keep_burnin):
+                buffer rec, engine.left_grains() (the re-deposited grains) and, while
+                measuring with measure.arches, engine.last_arch, at step = the engine's
+                avalanche index (0: the opening flow) and time = its time step counter
 
             after_avalanche():
                 if stop_after avalanches ran in this call: checkpoint; return "stopped"
@@ -392,6 +408,12 @@ class Runner:
                     f"({type(exc).__name__}: {exc})")) from None
             self.stage = data.stage
             self.counters = {k: v for k, v in data.counters.items() if not k.startswith("engine_")}
+            if data.migrated:
+                _warn(data.migrated)
+            changed = provenance_changes(data)
+            if changed:
+                _warn(f"{self.out}: last written with other versions ({changed}); going on with "
+                      "the same model version")
             if self.stage == "done" and self.counters["measured"] < self.cfg.protocol.avalanches:
                 self.stage = "measure"   # extend: the engine state is exactly where it stopped
         self._elapsed0 = float(self.counters["elapsed_s"])
@@ -428,6 +450,7 @@ class Runner:
             self.out, self.cfg, stage=self.stage, counters=counters,
             engine_state=eng.state_dict(), positions=eng.positions,
             moved_since=eng.moved_since, histograms=hist, pending=self.pending, lock=self._lock,
+            author=self.cfg.output.author or None,
         )
         self._last_ckpt = time.monotonic()
 
@@ -504,14 +527,14 @@ class Runner:
                 c["hole_open"] = 1
                 c["burnin_outflow"] += int(rec.rho)
                 if keep:
-                    self.pending.add(rec, 0, burnin=True)
+                    self._keep(rec, burnin=True)
                 self._after_work()
             while c["burnin_avalanches"] < p.burnin_avalanches or c["burnin_outflow"] < p.burnin_outflow:
                 rec = self._guarded(eng.avalanche)
                 c["burnin_avalanches"] += 1
                 c["burnin_outflow"] += int(rec.rho)
                 if keep:
-                    self.pending.add(rec, c["burnin_avalanches"], burnin=True)
+                    self._keep(rec, burnin=True)
                 n = c["burnin_avalanches"]
                 if p.burnin_outflow > 0:
                     bar.update(min(c["burnin_outflow"], p.burnin_outflow) - bar.n,
@@ -531,7 +554,7 @@ class Runner:
                 c["measured"] += 1
                 c["measured_outflow"] += int(rec.rho)
                 k = c["measured"]
-                self.pending.add(rec, k, burnin=False)
+                self._keep(rec, burnin=False)
                 if every and k % every == 0:
                     self._snapshot()
                 bar.update(1, rho=c["measured_outflow"] / k)
@@ -579,8 +602,19 @@ class Runner:
                 f"dynamics.check: {bad}; stopped, {self.out} keeps its last checkpoint "
                 "(what ran since then was not saved); please report this with the file and the config")
 
+    def _keep(self, rec, *, burnin: bool) -> None:
+        """Buffer the record of the avalanche that just ran, with its re-deposited grains and,
+        when measured, its arch, at the engine's avalanche index and time step counter."""
+        eng = self.engine
+        values = rec._asdict()
+        if eng.last_arch is not None:
+            values["arch_size"], values["arch_span"] = eng.last_arch
+        ec = eng.counters
+        self.pending.add(values, step=ec["avalanches"] - 1, time=ec["step"], burnin=burnin,
+                         events={"redeposited": eng.left_grains()})
+
     def _snapshot(self) -> None:
-        c = self.counters
-        self.pending.add_snapshot(c["measured"], self.engine.counters["step"], self.engine.positions)
+        c, ec = self.counters, self.engine.counters
+        self.pending.add_snapshot(ec["avalanches"] - 1, ec["step"], self.engine.positions)
         c["snapshots"] += 1
         c["last_snapshot"] = c["measured"]

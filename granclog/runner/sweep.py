@@ -693,7 +693,7 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
 
 def _warm(cfg, quiet: bool) -> None:
     """warm_numba_cache, saying so when the kernels must be compiled (a cold cache)."""
-    from granclog.runner.progress import compile_notice
+    from granclog.progress import compile_notice
 
     if not quiet:
         compile_notice()

@@ -48,7 +48,7 @@ import numpy as np
 from .. import analysis as an
 from ..engine import Engine, EngineParams, MeasureSpec
 from ..errors import ConfigError, EngineError
-from ..measure.kernels import packing_fraction
+from ..measure.configuration import packing_fraction
 
 Z95 = 1.959963984540054
 N_BOOT = 1000
@@ -452,7 +452,7 @@ def load_raw(path) -> dict:
 
 def plot_tradeoff(rows: list[dict], path: Path) -> Path:
     """Cost (CPU s per avalanche) against the error of each observable (vs delta -> 0)."""
-    from ..plot import fig_tradeoff   # plot.py is the only module that imports matplotlib
+    from ..plot.tradeoff import fig_tradeoff   # granclog.plot is the only package that imports matplotlib
     return fig_tradeoff(rows, path, list(SCALARS) + [("l1_phi", "L1 of P(phi) to finest")])
 
 

@@ -33,8 +33,8 @@ def kernels_cached(cache_dir: str | None = None) -> bool:
     -------
     bool
         True if the folder holds numba index files (``*.nbi``) of the engine's
-        kernels (``granclog/engine/avalanche.py``) for this installation's source
-        folder; False for a missing or empty folder, where the first run
+        kernels (the modules of ``granclog/engine/``) for this installation's
+        source folder; False for a missing or empty folder, where the first run
         compiles them.
     """
     if cache_dir is None:
@@ -55,9 +55,10 @@ def kernels_cached(cache_dir: str | None = None) -> bool:
             os.path.join(here, "avalanche.py")))
     except Exception:  # noqa: BLE001 - another numba layout: look through the whole cache
         folder = cache_dir
+    kernels = {name[:-3] for name in os.listdir(here) if name.endswith(".py")}
     for _root, _dirs, files in os.walk(folder):
-        # the avalanche kernels live in avalanche.py: their index files mean a compiled engine
-        if any(f.startswith("avalanche.") and f.endswith(".nbi") for f in files):
+        # index files of the engine's kernel modules mean a compiled engine
+        if any(f.endswith(".nbi") and f.split(".")[0] in kernels for f in files):
             return True
     return False
 

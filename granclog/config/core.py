@@ -1,0 +1,307 @@
+"""Run configuration: TOML -> frozen dataclasses, with defaults and validation.
+
+Every error is a :class:`granclog.errors.ConfigError` whose ``key`` is the
+dotted name of the offending key (``"hole.R"``, ``"dynamics.delta"``, ...).
+The keys, their types, defaults and docs are :data:`granclog.config.schema.SCHEMA`
+(``granclog config --keys`` lists them); the physical limits are the engine's
+own (:mod:`granclog.engine.params`), reported under the key that feeds the
+parameter.
+
+The defaults of every key are the values of the built-in default scene
+(``granclog/configs/default.toml``, the paper's Fig. 1), so an empty config is
+the default scene.  ``hole.R`` may be a list of floats: such a config describes
+a sweep (see :meth:`Config.expand`); a single run needs one value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+from granclog.engine.params import EngineParams, MeasureSpec
+from granclog.errors import ConfigError, ParamError
+
+from .schema import KEYS, PARAM_KEYS, RESUME_EXEMPT, SCHEMA, SECTIONS, coerce, type_name
+
+BinConfig, GrainsConfig, HoleConfig, DynamicsConfig, ProtocolConfig, MeasureConfig, OutputConfig = (
+    SECTIONS[s] for s in ("bin", "grains", "hole", "dynamics", "protocol", "measure", "output"))
+
+
+@dataclass(frozen=True)
+class Config:
+    """A complete, validated run configuration (immutable).
+
+    Attributes
+    ----------
+    seed : int
+        Root seed of the run, in ``[0, 2**63)``.
+    bin, grains, hole, dynamics, protocol, measure, output
+        One frozen dataclass per TOML section (:data:`SECTIONS`), one field
+        per key; ``hole.R`` is a float, or a tuple of floats for a sweep.
+    source_toml : str
+        The TOML text the config was read from (before ``--set``); not
+        compared.
+
+    Notes
+    -----
+    :func:`load_config` and :func:`parse_config` build and validate configs;
+    the constructor itself checks nothing.
+    """
+
+    seed: int = 1
+    bin: BinConfig = field(default_factory=BinConfig)
+    grains: GrainsConfig = field(default_factory=GrainsConfig)
+    hole: HoleConfig = field(default_factory=HoleConfig)
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
+    measure: MeasureConfig = field(default_factory=MeasureConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+    #: the TOML text this config was read from (before ``--set``), for provenance
+    source_toml: str = field(default="", compare=False, repr=False)
+
+    # ---------------------------------------------------------------- views
+    @property
+    def is_sweep(self) -> bool:
+        """True when ``hole.R`` is a list of values (a sweep)."""
+        return isinstance(self.hole.R, tuple)
+
+    @property
+    def R_values(self) -> tuple[float, ...]:
+        """The hole sizes: ``hole.R`` as a tuple of floats (one value for a single run)."""
+        return self.hole.R if isinstance(self.hole.R, tuple) else (self.hole.R,)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as a nested plain dict.
+
+        Returns
+        -------
+        dict
+            ``{"seed": int, section: {key: value}}`` for every section and
+            key; ``hole.R`` is a float or a list.  ``source_toml`` is left out.
+        """
+        out: dict[str, Any] = {"seed": self.seed}
+        for name in SECTIONS:
+            sec = getattr(self, name)
+            d = {}
+            for f in fields(sec):
+                v = getattr(sec, f.name)
+                d[f.name] = list(v) if isinstance(v, tuple) else v
+            out[name] = d
+        return out
+
+    def flat(self) -> dict[str, Any]:
+        """The config as a flat dict of dotted keys.
+
+        Returns
+        -------
+        dict
+            ``{"seed": int, "section.key": value}``, in the order of
+            :meth:`to_dict`.
+        """
+        d = self.to_dict()
+        out: dict[str, Any] = {"seed": d.pop("seed")}
+        for sec, vals in d.items():
+            for k, v in vals.items():
+                out[f"{sec}.{k}"] = v
+        return out
+
+    def to_toml(self) -> str:
+        """The full config as TOML text.
+
+        Returns
+        -------
+        str
+            Every key, written by :func:`dump_toml` (``tomli-w``), so that
+            ``parse_config(cfg.to_toml()) == cfg``.
+        """
+        from .files import dump_toml
+
+        return dump_toml(self.to_dict())
+
+    def with_values(self, **dotted: Any) -> "Config":
+        """A copy with some dotted keys replaced, validated.
+
+        Parameters
+        ----------
+        **dotted
+            New values by dotted key (``cfg.with_values(**{"hole.R": 1.0})``,
+            ``cfg.with_values(seed=2)``).
+
+        Returns
+        -------
+        Config
+            With the same ``source_toml``.
+
+        Raises
+        ------
+        ConfigError
+            An unknown key or an invalid value (no engine checks).
+        """
+        data = self.to_dict()
+        for key, value in dotted.items():
+            _set_dotted(data, key, value)
+        return build(data, self.source_toml)
+
+    def replace_seed(self, seed: int) -> "Config":
+        """A copy with another ``seed`` (:meth:`with_values`; ConfigError if out of range)."""
+        return self.with_values(seed=seed)
+
+    def expand(self) -> list["Config"]:
+        """One config per value of every list-valued key (``hole.R``).
+
+        Returns
+        -------
+        list of Config
+            For a sweep, one copy per value of ``hole.R`` in the listed order,
+            each with that single float; otherwise ``[self]``.
+        """
+        if not self.is_sweep:
+            return [self]
+        return [replace(self, hole=replace(self.hole, R=float(R))) for R in self.hole.R]
+
+    def _single_R(self) -> float:
+        if self.is_sweep:
+            raise ConfigError(
+                "hole.R",
+                f"a list of {len(self.hole.R)} values makes a sweep; run it with "
+                "`granclog sweep`, or pick one value with --set hole.R=...",
+            )
+        return float(self.hole.R)
+
+    def engine_params(self) -> EngineParams:
+        """The engine's :class:`~granclog.engine.EngineParams` of this config (not validated).
+
+        Raises
+        ------
+        ConfigError
+            Keyed ``hole.R`` when it is a list (a sweep).
+        """
+        return EngineParams(**self._params(EngineParams), R=self._single_R())
+
+    def measure_spec(self) -> MeasureSpec:
+        """The engine's :class:`~granclog.engine.MeasureSpec` (section ``measure``; not validated)."""
+        return MeasureSpec(**self._params(MeasureSpec))
+
+    def _params(self, cls) -> dict[str, Any]:
+        names = {f.name for f in fields(cls)} - {"R"}
+        return {k.param: getattr(getattr(self, k.section), k.name) for k in SCHEMA
+                if k.param in names}
+
+    def blocked_R(self) -> tuple[float, ...]:
+        """The hole sizes of this config through which no grain can pass.
+
+        In the ``corner`` edge model a grain passes between the edges only if
+        ``|x - xc| <= R - r``, so none passes when ``R < r``; in the ``line``
+        model any ``R > 0`` lets grains leave, so only ``R = 0`` blocks the hole.
+        At such a size every avalanche has ``rho = 1`` (only the deleted foot
+        leaves).
+
+        Returns
+        -------
+        tuple of float
+            The blocking values of ``hole.R`` (empty for a hole that lets grains pass).
+        """
+        r = self.grains.radius
+        if self.hole.edge == "line":
+            return tuple(R for R in self.R_values if R <= 0)
+        return tuple(R for R in self.R_values if R < r)
+
+    def hole_warning(self) -> str | None:
+        """One line saying that no grain can pass the hole, or None.
+
+        Returns
+        -------
+        str or None
+            E.g. ``"hole.R = 0.5 < grains.radius = 0.707: no grain can pass the
+            hole; every avalanche has rho = 1"`` (one line for all the blocking
+            values of a sweep), None when every hole size lets grains pass.
+        """
+        bad = self.blocked_R()
+        if not bad:
+            return None
+        vals = ", ".join(f"{R:g}" for R in bad)
+        what = "avalanche has" if len(bad) == len(self.R_values) else "avalanche there has"
+        if self.hole.edge == "line":
+            why = f"hole.R = {vals} with hole.edge = 'line'"
+        else:
+            why = f"hole.R = {vals} < grains.radius = {self.grains.radius:.3g}"
+        return f"{why}: no grain can pass the hole; every {what} rho = 1"
+
+    def diff(self, other: "Config", exempt=RESUME_EXEMPT) -> list[str]:
+        """Dotted keys whose values differ between ``self`` and ``other``.
+
+        Parameters
+        ----------
+        other : Config
+            The config to compare with.
+        exempt : collection of str
+            Keys to ignore; default :data:`RESUME_EXEMPT`, the keys a resume
+            may change.
+
+        Returns
+        -------
+        list of str
+            In the order of :meth:`flat`; empty when the configs agree.
+        """
+        a, b = self.flat(), other.flat()
+        return [k for k in a if k not in exempt and a[k] != b.get(k)]
+
+
+def unknown_key_message(key: str) -> str:
+    """"unknown key", with the closest known key as a hint."""
+    import difflib
+
+    close = difflib.get_close_matches(key, list(KEYS), n=1)
+    hint = f" (did you mean {close[0]}?)" if close else ""
+    return "unknown key" + hint
+
+
+def _set_dotted(data: dict, key: str, value: Any) -> None:
+    if key not in KEYS:
+        raise ConfigError(key, unknown_key_message(key))
+    parts = key.split(".")
+    d = data
+    for p in parts[:-1]:
+        sub = d.setdefault(p, {})
+        if not isinstance(sub, dict):
+            raise ConfigError(p, "must be a table")
+        d = sub
+    d[parts[-1]] = value
+
+
+def build(data: dict, source: str) -> Config:
+    """A validated Config from a nested dict of TOML values (``source``: its text).
+
+    Raises
+    ------
+    ConfigError
+        An unknown key or section, a value of the wrong type or out of range,
+        or a scene the engine refuses (:meth:`EngineParams.validate`,
+        :meth:`MeasureSpec.validate`), named by its key.
+    """
+    if not isinstance(data, dict):  # pragma: no cover
+        raise ConfigError("config", "must be a table")
+    kwargs: dict[str, Any] = {}
+    for top, value in data.items():
+        if top in KEYS:  # the top-level key: seed
+            kwargs[top] = coerce(KEYS[top], value)
+            continue
+        if top not in SECTIONS:
+            raise ConfigError(top, "unknown key or section")
+        if not isinstance(value, dict):
+            raise ConfigError(top, f"must be a table [{top}], got {type_name(value)}")
+        sec_kwargs = {}
+        for k, v in value.items():
+            key = f"{top}.{k}"
+            if key not in KEYS:
+                raise ConfigError(key, unknown_key_message(key))
+            sec_kwargs[k] = coerce(KEYS[key], v)
+        kwargs[top] = SECTIONS[top](**sec_kwargs)
+    cfg = Config(**kwargs, source_toml=source)
+    try:  # the engine's own checks, for every hole size, under the key that feeds the parameter
+        for c in cfg.expand():
+            c.engine_params().validate()
+        cfg.measure_spec().validate()
+    except ParamError as exc:
+        raise ConfigError(PARAM_KEYS[exc.param], exc.message) from None
+    return cfg

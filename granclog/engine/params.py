@@ -1,0 +1,292 @@
+"""The engine's parameters and every physical limit on them, in one place.
+
+Numba-free: the config module imports it to check a config before any kernel
+is compiled. Errors name the parameter (a field of :class:`EngineParams` or
+:class:`MeasureSpec`), never a config key; ``granclog.config`` maps the one to
+the other (:data:`granclog.config.PARAM_KEYS`).
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+from ..errors import ParamError
+
+#: Half-width k of the paper's 5 x 5 cell stencil: the largest the kernels serve.
+MAX_STENCIL = 2
+#: Largest cell grid (float64 rows of three: 1.2 GB at this bound).
+MAX_CELLS = 50_000_000
+#: Packing fraction assumed for "the pile fits in Ly": densest packing 0.9069,
+#: random deposits ~0.8; a bin too low for a pile this loose is refused.
+PACKING_BOUND = 0.80
+#: Largest contact tolerance, as a fraction of the grain radius.
+MAX_EPSILON_FRACTION = 0.1
+#: Smallest contact tolerance: the floor of eta (:func:`eta_of`). Below it the
+#: shortest move made would exceed the tolerance, and a grain blocked by a fall
+#: shorter than eta could rest in a gap wider than epsilon, touching nothing
+#: (measured: hanging grains at epsilon = 1e-13 and 3e-14, docs/model.md).
+MIN_EPSILON = 1e-12
+#: Relative margin on a distance that must stay covered by the stencil (rounding).
+STENCIL_MARGIN = 1e-9
+#: Relative tolerance of "the angle bin divides 360".
+ANGLE_BIN_TOLERANCE = 1e-9
+EDGES = ("corner", "line")
+SCHEDULES = ("active", "sweep")
+
+
+def eta_of(epsilon: float) -> float:
+    """The shortest move made: moves shorter than ``eta(epsilon)`` are not made
+    (the grain counts as blocked). Never above epsilon for an allowed epsilon."""
+    return max(1e-3 * epsilon, MIN_EPSILON)
+
+
+def grid_shape(Lx: float, Ly: float, radius: float, epsilon: float):
+    """Cell side strictly below (2r - eps)/sqrt(2): at most one centre per cell.
+
+    Returns
+    -------
+    ncx, ncy : int
+        Cell columns ``floor(Lx sqrt2 / (2r - eps)) + 1`` and rows
+        ``floor(Ly / cell) + 1``.
+    cell : float
+        The side ``Lx / ncx``.
+    """
+    ncx = int(math.floor(Lx * math.sqrt(2.0) / (2.0 * radius - epsilon))) + 1
+    cell = Lx / ncx
+    ncy = int(math.floor(Ly / cell)) + 1
+    return ncx, ncy, cell
+
+
+def reach_of(radius: float, delta: float, epsilon: float) -> float:
+    """Distance within which another grain can influence a grain's move.
+
+    A fall or roll moves the centre by at most ``delta`` (a chord is shorter
+    than its arc), and contacts count within ``epsilon``: any grain farther
+    than ``2r + delta + epsilon`` can neither support nor stop the grain.
+    A relative margin covers rounding.
+    """
+    return (2.0 * radius + delta + epsilon) * (1.0 + STENCIL_MARGIN)
+
+
+def stencil_of(reach: float, cell: float) -> int:
+    """Half-width k of the (2k+1)^2 cell stencil: grains m cells apart are more
+    than (m-1)*cell apart, so k = ceil(reach / cell) covers the reach."""
+    return int(math.ceil(reach / cell))
+
+
+def _finite(name, v):
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+        raise ParamError(name, f"must be a finite number, got {v!r}")
+
+
+def _count(n: float) -> str:
+    return f"{n:,.0f}" if n < 1e9 else f"{n:.2g}"
+
+
+@dataclass(frozen=True)
+class EngineParams:
+    """The scene and the dynamics of one engine (immutable; one hole size).
+
+    The defaults are those of the built-in default scene (the paper's Fig. 1).
+
+    Attributes
+    ----------
+    Lx : float
+        Width of the bin, periodic in x.
+    Ly : float
+        Height of the bin; a pile that grows past it is an error.
+    N : int
+        Number of grains.
+    radius : float
+        Grain radius r, default ``sqrt(1/2)`` (0.7071067811865476).
+    R : float
+        Half-width of the hole, centred at ``Lx/2``; one float.
+    edge : {"corner", "line"}
+        Model of the hole's edges.
+    delta : float
+        Length of one move.
+    epsilon : float
+        Contact tolerance.
+    max_steps : int
+        Time steps after which an avalanche is cut.
+    schedule : {"active", "sweep"}
+        Scheduler: visit only woken grains, or every grain in every step;
+        both give the same trajectory.
+
+    Notes
+    -----
+    Nothing is checked on construction; call :meth:`validate` (the
+    :class:`~granclog.engine.Engine` does).
+    """
+
+    Lx: float = 50.0
+    Ly: float = 120.0
+    N: int = 2000
+    radius: float = math.sqrt(0.5)
+    R: float = 1.5
+    edge: str = "corner"
+    delta: float = 0.1
+    epsilon: float = 1e-6
+    max_steps: int = 1_000_000
+    schedule: str = "active"
+
+    def grid(self):
+        """The cell grid of these parameters (no validation).
+
+        Returns
+        -------
+        ncx, ncy : int
+            Number of cell columns and rows.
+        cell : float
+            Side of the square cells.
+        k : int
+            Half-width of the neighbour stencil, ``ceil(reach / cell)``.
+        """
+        ncx, ncy, cell = grid_shape(self.Lx, self.Ly, self.radius, self.epsilon)
+        k = stencil_of(reach_of(self.radius, self.delta, self.epsilon), cell)
+        return ncx, ncy, cell, k
+
+    def max_delta(self) -> float:
+        """Largest ``delta`` whose reach ``2r + delta + eps`` the 5 x 5 stencil covers.
+
+        Returns
+        -------
+        float
+            The bound on ``delta`` for this grid (it depends on ``Lx``,
+            ``radius`` and ``epsilon``, not on ``delta``).
+        """
+        _, _, cell, _ = self.grid()
+        return MAX_STENCIL * cell / (1 + STENCIL_MARGIN) - 2 * self.radius - self.epsilon
+
+    def validate(self) -> "EngineParams":
+        """Check that the engine can run these parameters.
+
+        Returns
+        -------
+        EngineParams
+            ``self``, unchanged.
+
+        Raises
+        ------
+        ParamError
+            Naming the parameter to blame: a value that is not a finite number
+            or not an integer >= 1 (``N``, ``max_steps``); ``radius <= 0``;
+            ``epsilon`` outside ``[MIN_EPSILON, 0.1 r]``; ``delta <= 0``; an unknown
+            ``edge`` or ``schedule``; ``Lx`` or ``Ly <= 0``; a cell grid of
+            more than :data:`MAX_CELLS` cells (blamed on whichever of
+            ``radius``, ``Lx``, ``Ly`` grew it most against the defaults); a
+            ``delta`` too large for the 5 x 5 stencil (see
+            :meth:`max_delta`); a bin too narrow for the stencil (``Lx``);
+            ``R`` outside ``[0, Lx/2)``; a bin too low for a loose pile of N
+            grains (packing fraction :data:`PACKING_BOUND`, ``Ly``).
+        """
+        for name in ("Lx", "Ly", "radius", "R", "delta", "epsilon"):
+            _finite(name, getattr(self, name))
+        for name in ("N", "max_steps"):
+            v = getattr(self, name)
+            if not isinstance(v, numbers.Integral) or isinstance(v, bool) or v < 1:
+                raise ParamError(name, f"must be an integer >= 1, got {v!r}")
+        r, eps = self.radius, self.epsilon
+        if r <= 0:
+            raise ParamError("radius", f"must be > 0, got {r}")
+        if not MIN_EPSILON <= eps <= MAX_EPSILON_FRACTION * r:
+            raise ParamError("epsilon", f"must be in [{MIN_EPSILON:g}, {MAX_EPSILON_FRACTION:g} r] = "
+                             f"[{MIN_EPSILON:g}, {MAX_EPSILON_FRACTION * r:.4g}], got {eps:g}")
+        if self.delta <= 0:
+            raise ParamError("delta", f"must be > 0, got {self.delta}")
+        if self.edge not in EDGES:
+            raise ParamError("edge", f"must be one of {', '.join(map(repr, EDGES))}, got {self.edge!r}")
+        if self.schedule not in SCHEDULES:
+            raise ParamError("schedule", f"must be one of {', '.join(map(repr, SCHEDULES))}, "
+                             f"got {self.schedule!r}")
+        for name in ("Lx", "Ly"):
+            if getattr(self, name) <= 0:
+                raise ParamError(name, f"must be > 0, got {getattr(self, name)}")
+        self._check_grid_size()
+        ncx, ncy, cell, k = self.grid()
+        if k > MAX_STENCIL:
+            raise ParamError("delta", f"{self.delta:g} is too large for the 5 x 5 neighbour stencil: "
+                             f"must be < {self.max_delta():.6g}")
+        reach = reach_of(r, self.delta, eps)
+        if ncx < 2 * k + 1 or self.Lx <= 2 * reach:
+            raise ParamError("Lx", f"{self.Lx:g} is too narrow for the neighbour stencil "
+                             f"(need > {2 * reach:.4g})")
+        if not 0 <= self.R < self.Lx / 2:
+            raise ParamError("R", f"must satisfy 0 <= R < Lx/2 = {self.Lx / 2:g}, got {self.R:g}")
+        height = self.N * math.pi * r * r / (PACKING_BOUND * self.Lx) + 2 * r
+        if height > self.Ly:
+            raise ParamError("Ly", f"{self.Ly:g} is too low for N = {self.N} grains "
+                             f"(the pile needs about {height:.4g})")
+        return self
+
+    def _check_grid_size(self) -> None:
+        """Refuse a grid of more than MAX_CELLS cells, sized in floats first so
+        that a huge bin (Ly = 1e308) costs no huge integers."""
+        d = 2 * self.radius - self.epsilon
+        approx = 2.0 * (self.Lx / d) * (self.Ly / d)   # ncx * ncy within a few per cent
+        if approx <= 2 * MAX_CELLS:
+            ncx, ncy, _, _ = self.grid()
+            if ncx * ncy <= MAX_CELLS:
+                return
+            approx = float(ncx * ncy)
+        d0 = EngineParams()
+        growth = {"radius": 2 * math.log(d0.radius / self.radius),
+                  "Lx": math.log(self.Lx / d0.Lx), "Ly": math.log(self.Ly / d0.Ly)}
+        name = max(growth, key=growth.get)
+        why = {"radius": f"radius {self.radius:g} is too small for the cell grid",
+               "Lx": f"a bin {self.Lx:g} wide is too wide for the cell grid at radius {self.radius:g}",
+               "Ly": f"a bin {self.Ly:g} high is too high for the cell grid at radius {self.radius:g}"}
+        raise ParamError(name, f"{why[name]}: about {_count(approx)} cells exceed {MAX_CELLS:,}")
+
+
+@dataclass(frozen=True)
+class MeasureSpec:
+    """What the engine measures once :meth:`Engine.begin_measurement` was called.
+
+    Attributes
+    ----------
+    displacements : bool
+        Accumulate the histograms of the displacements ``|Delta s|``,
+        ``|Delta x|``, ``|Delta y|`` of the grains in each avalanche.
+    contact_angles : bool
+        Add the contact-angle counts of the pile to the steady-state sum
+        every ``contact_angles_every`` measured avalanches.
+    angle_bin_deg : float
+        Width of the contact-angle bins in degrees, in (0, 90], dividing 360.
+    contact_angles_every : int
+        Measured avalanches between two contact-angle samples (>= 1).
+    arches : bool
+        Record the size and span of the arch over the hole
+        (:func:`granclog.measure.arch.arch_stats`) before each measured avalanche.
+    """
+
+    displacements: bool = False
+    contact_angles: bool = True
+    angle_bin_deg: float = 1.0
+    contact_angles_every: int = 100
+    arches: bool = False
+
+    def validate(self) -> "MeasureSpec":
+        """Check the measurement options.
+
+        Returns
+        -------
+        MeasureSpec
+            ``self``, unchanged.
+
+        Raises
+        ------
+        ParamError
+            ``angle_bin_deg`` not finite, outside (0, 90] or not dividing
+            360; ``contact_angles_every`` below 1.
+        """
+        b = self.angle_bin_deg
+        _finite("angle_bin_deg", b)
+        if not 0 < b <= 90:
+            raise ParamError("angle_bin_deg", f"must be in (0, 90], got {b:g}")
+        if abs(360.0 / b - round(360.0 / b)) > ANGLE_BIN_TOLERANCE * (360.0 / b):
+            raise ParamError("angle_bin_deg", f"must divide 360 into whole bins, got {b:g}")
+        if self.contact_angles_every < 1:
+            raise ParamError("contact_angles_every", f"must be >= 1, got {self.contact_angles_every}")
+        return self

@@ -1,0 +1,169 @@
+"""Drawing the figures of :data:`granclog.plot.FIGURES` into a figure folder.
+
+:func:`plot_paths` reads run files and checks them; :func:`plot_runs` groups
+the runs, has each figure module of the registry draw from one
+:class:`granclog.analysis.summary.Summary` (every number computed once), and
+replaces the files it owns in the folder only once everything is drawn.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import warnings
+from pathlib import Path
+
+from granclog import MODEL_VERSION
+from granclog.analysis.groups import collect_runs, group_runs
+from granclog.analysis.summary import Summary
+
+from . import figure_specs, owned_files
+
+
+def _draw(steps, stage: Path, quiet: bool) -> list[Path]:
+    """Run the drawing steps into ``stage``, with a progress report."""
+    from granclog.progress import Progress
+
+    drawn: list[Path] = []
+    with Progress("drawing figures", len(steps), unit="step", quiet=quiet) as bar:
+        for step in steps:
+            drawn += step(stage)
+            bar.update(1)
+    return drawn
+
+
+def plot_runs(runs, figdir: Path, only=None, quiet: bool = True) -> list[Path]:
+    """Draw every figure the runs allow into ``figdir`` (or only those named in
+    ``only``, a subset of :data:`granclog.plot.FIGURES`); return the files written.
+
+    The figures are drawn into a hidden folder inside ``figdir`` first. When
+    something was drawn, the files of ``figdir`` that this function owns
+    (:func:`granclog.plot.owned_files`: the figures it names and
+    ``summary.json``) are deleted and the new ones moved in, so that no figure
+    of earlier data is left beside the new summary; nothing else in
+    ``figdir`` is touched. When nothing could be drawn (or drawing fails),
+    ``figdir`` is left as it was. With ``quiet=False``, progress goes to
+    stderr (granclog.progress).
+
+    Parameters
+    ----------
+    runs : list
+        Loaded runs (:class:`granclog.store.RunData`); grouped by
+        :func:`granclog.analysis.groups.group_runs`.
+    figdir : Path
+        The figure folder (created; removed again if it was new and stays empty).
+    only : iterable of str, optional
+        Names of :data:`granclog.plot.FIGURES` to draw; default all.
+    quiet : bool
+        No progress report.
+
+    Returns
+    -------
+    list of Path
+        The files written, in drawing order (figure by figure of the
+        registry), ``summary.json`` last: the sections of
+        :func:`granclog.analysis.summary.summarize` of the figures drawn.
+        Empty when nothing could be drawn.
+
+    Raises
+    ------
+    ValueError
+        An unknown name in ``only``.
+    """
+    figdir = Path(figdir)
+    specs = figure_specs(only)
+    numbers = Summary(group_runs(runs))
+    steps = [s for spec in specs for s in spec.load().steps(numbers)]
+    existed = figdir.exists()
+    stage = None
+    try:
+        figdir.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".granclog-plot-", dir=figdir))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            drawn = _draw(steps, stage, quiet)
+            if not drawn:
+                return []
+            summary = numbers.as_dict([s.summary for s in specs if s.summary])
+        (stage / "summary.json").write_text(json.dumps(summary, indent=1))
+        drawn.append(stage / "summary.json")
+        for p in owned_files(figdir):
+            p.unlink()
+        return [p.replace(figdir / p.name) for p in dict.fromkeys(drawn)]   # each file once
+    finally:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+        if not existed and figdir.is_dir() and next(figdir.iterdir(), None) is None:
+            figdir.rmdir()
+
+
+def _check_versions(runs, paths) -> None:
+    """Refuse runs of more than one model version (:class:`granclog.errors.ModelVersionError`)."""
+    versions: dict[int, int] = {}
+    for r in runs:
+        v = getattr(r, "model_version", MODEL_VERSION)
+        versions[v] = versions.get(v, 0) + 1
+    if len(versions) > 1:
+        from granclog.errors import ModelVersionError
+        from granclog.store import describe_versions
+
+        raise ModelVersionError(
+            f"{', '.join(map(str, paths))}: runs of model versions {describe_versions(versions)} "
+            "are not comparable; plot each version's files separately")
+
+
+def plot_paths(paths, figdir: Path, loader=None, only=None, quiet: bool = True) -> list[Path]:
+    """Draw every figure the data in ``paths`` allow (``only``: just these of
+    :data:`granclog.plot.FIGURES`); return the files written.
+
+    Each path is a run file or a folder searched recursively for ``*.h5`` run
+    files (e.g. a sweep folder ``DIR/R=1.25/seed=3.h5``); a folder without any
+    is a :class:`granclog.errors.FileFormatError`. Runs that differ only in the
+    seed are combined. ``loader`` (default :func:`granclog.store.load_run`)
+    reads one file. The figures it owns in ``figdir`` are replaced (see
+    :func:`plot_runs`), after the data have been read and checked. With
+    ``quiet=False``, progress (loading files, drawing figures) goes to stderr:
+    tqdm bars on a terminal, a log line every ~10 s otherwise.
+
+    Parameters
+    ----------
+    paths : iterable of str or Path
+        Run files and folders.
+    figdir : Path
+        The figure folder.
+    loader : callable, optional
+        Reads one run file.
+    only : iterable of str, optional
+        Names of :data:`granclog.plot.FIGURES` to draw; default all.
+    quiet : bool
+        No progress report.
+
+    Returns
+    -------
+    list of Path
+        As :func:`plot_runs`; empty when no run was loaded.
+
+    Raises
+    ------
+    ValueError
+        An unknown name in ``only`` (before anything is read).
+    FileFormatError
+        A folder without run files, or a run file named directly that
+        cannot be read (unreadable files inside a folder are skipped with a
+        warning, see :func:`granclog.analysis.groups.collect_runs`).
+    ModelVersionError
+        The runs were made by more than one model version.
+    """
+    figure_specs(only)
+    paths = list(paths)
+    for p in map(Path, paths):
+        if p.is_dir() and next(p.rglob("*.h5"), None) is None:
+            from granclog.errors import FileFormatError
+
+            raise FileFormatError(f"{p}: a folder without run files (*.h5)")
+    runs = collect_runs(paths, loader, quiet=quiet)
+    if not runs:
+        return []
+    _check_versions(runs, paths)
+    return plot_runs(runs, Path(figdir), only, quiet=quiet)

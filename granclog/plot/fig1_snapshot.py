@@ -1,0 +1,108 @@
+"""Fig. 1: the discs to scale, the hole marked, never-disturbed grains shaded, h(x)."""
+
+from __future__ import annotations
+
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+from matplotlib.collections import EllipseCollection
+from matplotlib.patches import Patch
+
+from granclog.analysis.summary import Snapshot, snapshot
+
+from ._style import new_fig, params_suffix, save
+
+_STILL, _MOVED, _HOLE = "#264653", "#e9c46a", "#d62828"
+
+
+def steps(numbers) -> list:
+    """One drawing step (a callable of the figure folder) per group of
+    ``numbers`` (:class:`granclog.analysis.summary.Summary`): its first run."""
+    return [partial(fig_snapshot, g.first, name=f"fig1_snapshot{params_suffix([g])}")
+            for g in numbers.groups]
+
+
+def fig_snapshot(run, figdir: Path, name: str | None = None, profile: bool = True) -> list[Path]:
+    """Fig. 1: the discs to scale, the hole marked, never-disturbed grains shaded.
+
+    Parameters
+    ----------
+    run : RunData
+        The run drawn (its current positions).
+    figdir : Path
+        Folder of the figure (created).
+    name : str, optional
+        File stem; default ``fig1_snapshot_N<n>_Lx<Lx>_R<R>``.
+    profile : bool
+        Also draw the surface profile h(x).
+
+    Returns
+    -------
+    list of Path
+        The PNG and PDF written; empty when the run holds no positions.
+
+    Notes
+    -----
+    Grains are shaded by ``moved_since`` only once the run has measured
+    avalanches (stage ``"measure"`` or ``"done"``).
+    """
+    s = snapshot(run, profile)
+    if s is None:
+        return []
+    name = name or f"fig1_snapshot_N{len(s.positions)}_Lx{s.Lx:g}_R{s.R:g}"
+    return save(_figure(s), figdir, name)
+
+
+def _periodic_discs(s: Snapshot):
+    """Centres of the discs drawn and the grain of each: every grain, and the
+    periodic images of those cut by the x boundaries."""
+    pos, r, Lx = s.positions, s.radius, s.Lx
+    lo, hi = pos[:, 0] < r, pos[:, 0] > Lx - r
+    xy = np.concatenate([pos, pos[lo] + (Lx, 0.0), pos[hi] - (Lx, 0.0)])
+    return xy, np.concatenate([np.arange(len(pos)), np.flatnonzero(lo), np.flatnonzero(hi)])
+
+
+def _floor_and_hole(ax, s: Snapshot):
+    xc, R = s.Lx / 2, s.R
+    ax.plot([0, xc - R], [0, 0], color="k", lw=2, solid_capstyle="butt")
+    ax.plot([xc + R, s.Lx], [0, 0], color="k", lw=2, solid_capstyle="butt")
+    if s.edge == "line":
+        ax.plot([xc - R, xc + R], [0, 0], color=_HOLE, lw=3, ls=":", label=f"hole (2R = {2 * R:g}, line)")
+    else:
+        ax.plot([xc - R, xc + R], [0, 0], color=_HOLE, lw=3, solid_capstyle="butt",
+                label=f"hole (2R = {2 * R:g})")
+        ax.plot([xc - R, xc + R], [0, 0], "o", color=_HOLE, ms=3)
+
+
+def _figure(s: Snapshot):
+    pos, r, Lx = s.positions, s.radius, s.Lx
+    ymax = float(pos[:, 1].max() + r) + 2 * r
+    w = float(np.clip(Lx / 8.0, 6.0, 14.0))      # keep discs a few pixels wide in wide bins
+    h = min(max(w * ymax / Lx * 0.92 + 0.8, 3.0), 14.0)
+    fig = new_fig(w, h)
+    ax = fig.add_subplot()
+    xy, grain = _periodic_discs(s)
+    colors = np.where(s.moved[grain], _MOVED, _STILL) if s.measured else np.full(len(grain), _MOVED)
+    d = np.full(len(grain), 2 * r)
+    ax.add_collection(EllipseCollection(d, d, np.zeros(len(grain)), units="xy", offsets=xy,
+                                        offset_transform=ax.transData, facecolors=colors,
+                                        edgecolors="k", linewidths=0.25))
+    _floor_and_hole(ax, s)
+    if s.profile is not None:
+        ax.step(*s.profile, where="mid", color="#2a9d8f", lw=1.0, label="surface h(x)")
+    handles, _ = ax.get_legend_handles_labels()
+    if s.measured:
+        handles = [Patch(fc=_STILL, ec="k", lw=0.3, label=f"never moved ({s.n_still})"),
+                   Patch(fc=_MOVED, ec="k", lw=0.3, label="moved since measuring")] + handles
+    # below the x axis, so that it never hides grains
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.5 / h - 0.02), ncol=2,
+              fontsize=7, frameon=False)
+    ax.set_xlim(0, Lx)
+    ax.set_ylim(-1.0, ymax)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_title(f"N = {len(pos)}, $L_x$ = {Lx:g}, R = {s.R:g}, r = {r:.4g}; "
+                 f"{s.n_avalanches} avalanches measured ({s.stage})", fontsize=8)
+    return fig

@@ -1,0 +1,115 @@
+"""The allowed imports between granclog's layers, read from the source (lazy imports included).
+
+- the engine imports nothing of the runner, the store, plot, the CLI or config;
+  its kernel modules import nothing outside the engine (and the errors);
+- measure never imports the runner, store, plot or CLI;
+- analysis never imports the engine, the numba measurements, numba or matplotlib
+  (the numpy ones, measure.configuration, it may);
+- config imports only the engine's parameters (numba-free) and the errors;
+- plot is the only importer of matplotlib.
+"""
+import ast
+from pathlib import Path
+
+import pytest
+
+PKG = Path(__file__).resolve().parent.parent / "granclog"
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(PKG.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imports_of(path: Path) -> set[str]:
+    """Every module an import statement of the file names, anywhere in it, resolved."""
+    mod = _module_name(path)
+    package = mod if path.name == "__init__.py" else mod.rpartition(".")[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[:len(base) - (node.level - 1)]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module
+            out.add(target)
+            # "from granclog import analysis": a module imported by name
+            out.update(f"{target}.{a.name}" for a in node.names)
+    return out
+
+
+MODULES = {_module_name(p): imports_of(p) for p in sorted(PKG.rglob("*.py"))}
+
+
+def _under(name: str, prefix: str) -> bool:
+    return name == prefix or name.startswith(prefix + ".")
+
+
+def _offenders(layer: str, forbidden, allow=()):
+    bad = []
+    for mod, imps in MODULES.items():
+        if not _under(mod, layer):
+            continue
+        for imp in imps:
+            if any(_under(imp, f) for f in forbidden) and not any(_under(imp, a) for a in allow):
+                bad.append(f"{mod} imports {imp}")
+    return sorted(bad)
+
+
+def test_the_layers_are_found():
+    for layer in ("granclog.engine.avalanche", "granclog.engine.params", "granclog.measure.kernels",
+                  "granclog.runner.experiment", "granclog.analysis", "granclog.plot",
+                  "granclog.config.schema", "granclog.store", "granclog.cli"):
+        assert layer in MODULES
+    # the parser sees relative and lazy imports: the engine core uses the kernels and,
+    # lazily inside a method, the measurement kernels
+    assert "granclog.engine.avalanche" in MODULES["granclog.engine.core"]
+    assert "granclog.measure.kernels" in MODULES["granclog.engine.core"]
+
+
+def test_engine_imports_no_runner_store_plot_cli_or_config():
+    assert _offenders("granclog.engine", ["granclog.runner", "granclog.store", "granclog.plot",
+                                          "granclog.cli", "granclog.config", "granclog.analysis",
+                                          "matplotlib", "h5py", "click"]) == []
+
+
+def test_kernel_modules_import_only_the_engine():
+    kernels = [m for m in MODULES if _under(m, "granclog.engine") and m not in
+               ("granclog.engine", "granclog.engine.core")]
+    bad = []
+    for mod in kernels:
+        for imp in MODULES[mod]:
+            if _under(imp, "granclog") and not (_under(imp, "granclog.engine") or imp == "granclog.errors"
+                                                or imp.startswith("granclog.errors.")):
+                bad.append(f"{mod} imports {imp}")
+    assert bad == []
+
+
+def test_measure_imports_no_runner_store_plot_or_cli():
+    assert _offenders("granclog.measure", ["granclog.runner", "granclog.store", "granclog.plot",
+                                           "granclog.cli", "granclog.engine.core"]) == []
+
+
+def test_analysis_never_imports_the_engine():
+    assert _offenders("granclog.analysis", ["granclog.engine", "granclog.measure", "granclog.runner",
+                                            "granclog.plot", "granclog.cli", "numba", "matplotlib"],
+                      allow=["granclog.measure.configuration"]) == []
+
+
+def test_config_imports_only_the_engine_parameters():
+    assert _offenders("granclog.config", ["granclog.engine", "granclog.measure", "granclog.runner",
+                                          "granclog.store", "granclog.plot", "granclog.cli", "numba"],
+                      allow=["granclog.engine.params"]) == []
+
+
+@pytest.mark.parametrize("library", ["matplotlib"])
+def test_only_plot_imports_matplotlib(library):
+    bad = [f"{m} imports {i}" for m, imps in MODULES.items() if not _under(m, "granclog.plot")
+           for i in imps if _under(i, library)]
+    assert bad == []
