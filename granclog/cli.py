@@ -22,6 +22,7 @@ import click
 from granclog import MODEL_VERSION, __version__
 from granclog.plot import FIGURES as PLOT_FIGURES   # the figures' registry: imports no matplotlib
 from granclog.plot import REGISTRY as PLOT_REGISTRY
+from granclog.plot import REPLAY_COLORS
 
 DEFAULT_OUT = "granclog_default.h5"
 
@@ -356,15 +357,21 @@ def info(path, as_json):
 
 @cli.command("config")
 @click.argument("config", required=False)
+@click.option("--keys", is_flag=True, help="List every config key with its type, default and meaning instead.")
 @_set_option
 @_common
-def config_cmd(config, overrides):
+def config_cmd(config, keys, overrides):
     """Print the resolved config CONFIG as TOML (every key, after --set).
 
     CONFIG is a TOML file or the name of a shipped config; without it, the
     built-in default scene.  The config gets the checks `granclog run` makes
     (a list of hole sizes, a sweep, is printed as it is).
     """
+    if keys:
+        from granclog.config import describe_keys
+
+        click.echo(describe_keys())
+        return
     click.echo(_load(config, overrides).to_toml(), nl=False)
 
 
@@ -437,7 +444,8 @@ def sweep(config, outdir, seeds, scheduler, workers, overrides):
         raise click.ClickException(msg)
 
 
-def _float_list(option: str, text: str) -> list[float]:
+def _float_list(option: str, text: str, *, zero: bool = False) -> list[float]:
+    """A comma-separated list of positive finite numbers (``zero``: 0 allowed too)."""
     import math
 
     from granclog.errors import ConfigError
@@ -446,8 +454,9 @@ def _float_list(option: str, text: str) -> list[float]:
         vals = [float(x) for x in text.replace(" ", "").strip("[]").split(",") if x]
     except ValueError:
         raise ConfigError(option, f"expected a comma-separated list of numbers, got {text!r}") from None
-    if not vals or not all(math.isfinite(v) and v > 0 for v in vals):
-        raise ConfigError(option, f"expected positive finite numbers, got {text!r}")
+    if not vals or not all(math.isfinite(v) and (v > 0 or zero and v == 0) for v in vals):
+        what = "non-negative" if zero else "positive"
+        raise ConfigError(option, f"expected {what} finite numbers, got {text!r}")
     return vals
 
 
@@ -455,22 +464,136 @@ def _float_list(option: str, text: str) -> list[float]:
 @click.argument("config", type=click.Path())
 @click.option("--delta", "deltas", required=True, metavar="LIST", help="Comma-separated delta values.")
 @click.option("--epsilon", "epsilons", required=True, metavar="LIST", help="Comma-separated epsilon values.")
-@click.option("--avalanches", default=None, type=click.IntRange(min=1), help="Avalanches per point.")
-@click.option("-o", "--out", type=click.Path(dir_okay=False), default=None, callback=_nonempty,
-              help="CSV file.")
+@click.option("--eta", "etas", default=None, metavar="LIST",
+              help="Comma-separated eta values (0: derived from epsilon); default the config's.")
+@click.option("-o", "--out", "outdir", type=click.Path(file_okay=False), default=None, callback=_nonempty,
+              help="Study folder (default: CONFIG's name with _tradeoff).")
+@click.option("--seeds", default=4, show_default=True, type=click.IntRange(min=1),
+              help="Seeds per setting (4 or more recommended).")
+@click.option("--avalanches", default=None, type=click.IntRange(min=1),
+              help="Measured avalanches per run (protocol.avalanches).")
+@click.option("--tolerance", default=None, metavar="NAME=TOL,...",
+              help="Name the cheapest setting within these deviations from the limit, e.g. rho=0.02,p1=0.01 "
+                   "(relative for rho, duration, moves, peak60, peak120, background; absolute otherwise).")
+@click.option("--cost-avalanches", default=50, show_default=True, type=click.IntRange(min=1),
+              help="Avalanches per timed segment.")
+@click.option("--cost-rounds", default=5, show_default=True, type=click.IntRange(min=1),
+              help="Alternating rounds of timed segments.")
+@click.option("--scheduler", default=None, metavar="ADDRESS", help="Existing Dask scheduler (tcp://host:port).")
+@click.option("--workers", default=None, type=click.IntRange(min=1), help="Local cluster workers.")
 @_set_option
 @_common
-def tradeoff(config, deltas, epsilons, avalanches, out, overrides):
-    """Measure the speed/accuracy trade-off over delta and epsilon."""
-    cfg = _load(config, overrides)
+def tradeoff(config, deltas, epsilons, etas, outdir, seeds, avalanches, tolerance, cost_avalanches,
+             cost_rounds, scheduler, workers, overrides):
+    """Measure what each setting of delta, epsilon (and eta) costs and changes.
+
+    Every (setting, seed) is a run file in the study folder, run on Dask like
+    `granclog sweep` (the same command resumes a stopped study); then the
+    settings are timed against CONFIG's own, alternating, and a table, a CSV
+    and a figure give each observable's deviation from the limit delta,
+    epsilon -> 0 (docs/tradeoff.md).
+    """
     d = _float_list("--delta", deltas)
     e = _float_list("--epsilon", epsilons)
-    for dv in d:
-        for ev in e:  # same checks as a config with these values
-            cfg.with_values(**{"dynamics.delta": dv, "dynamics.epsilon": ev})
+    h = _float_list("--eta", etas, zero=True) if etas is not None else None
+    sw = _module("runner.sweep")
+    if scheduler is not None:
+        scheduler = sw.check_scheduler_address(scheduler)
+    cfg = _load(config, overrides)
+    if avalanches is not None:
+        cfg = cfg.with_values(**{"protocol.avalanches": avalanches})
+    if seeds < 4:
+        _warn(f"--seeds {seeds}: intervals over fewer than 4 seeds are wide (4 or more are recommended)")
+    res = _module("runner.tradeoff").run_tradeoff(
+        cfg, Path(outdir) if outdir else Path(f"{Path(config).stem}_tradeoff"), d, e, etas=h, seeds=seeds,
+        tolerance=tolerance, cost_avalanches=cost_avalanches, cost_rounds=cost_rounds, scheduler=scheduler,
+        workers=workers, quiet=_State.quiet)
+    if res.unfinished:
+        raise click.ClickException(res.unfinished)
+
+
+def _frames_every(text: str) -> int:
+    """``every=S`` as the integer S >= 1 (ConfigError keyed ``--frames`` otherwise)."""
+    from granclog.errors import ConfigError
+
+    key, _, value = text.replace(" ", "").partition("=")
+    if key != "every" or not value.isdigit() or int(value) < 1:
+        raise ConfigError("--frames", f"expected every=S with an integer S >= 1, got {text!r}")
+    return int(value)
+
+
+def _region(text: str) -> tuple[float, float, float, float]:
+    """``x0,x1,y0,y1`` as four finite floats with x0 < x1 and y0 < y1 (ConfigError keyed ``--region``)."""
+    from granclog.errors import ConfigError
+
+    try:
+        box = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        box = ()
+    if len(box) != 4 or not all(map(math.isfinite, box)) or not (box[0] < box[1] and box[2] < box[3]):
+        raise ConfigError("--region", f"expected x0,x1,y0,y1 with x0 < x1 and y0 < y1, got {text!r}")
+    return box
+
+
+def _png_frames(rep, png: str) -> list[tuple[int, str]]:
+    """The frames ``--png`` draws, with their file name suffixes."""
+    if png == "ends":
+        return [(0, "before"), (rep.avalanches[-1].last, "clog")]
+    from granclog.errors import ConfigError
+
+    hit = [i for i, t in enumerate(rep.frame_steps) if str(t) == png.strip()]
+    if not hit:
+        raise ConfigError("--png", f"{png!r} is not the time step of a frame; the frames run from "
+                          f"{rep.frame_steps[0]} to {rep.frame_steps[-1]}"
+                          + (f", every {rep.every} time steps" if rep.every > 1 else ""))
+    return [(hit[0], f"t{png.strip()}")]
+
+
+@cli.command()
+@click.argument("path", type=click.Path(dir_okay=False))
+@click.option("--avalanche", "first", required=True, type=int, metavar="K",
+              help="The first avalanche to replay (the run file's step clock).")
+@click.option("--count", default=1, show_default=True, type=int, metavar="M", help="Avalanches to replay.")
+@click.option("-o", "--out", type=click.Path(dir_okay=False), callback=_nonempty,
+              help="Output stem: OUT.h5 and the movie OUT.mp4 (OUT.gif without ffmpeg); "
+                   "default PATH's name with _replay<K>.")
+@click.option("--frames", default="every=1", show_default=True, metavar="every=S",
+              help="Keep every S-th time step as a frame (and the end of each avalanche).")
+@click.option("--region", default=None, metavar="x0,x1,y0,y1", help="Draw only this part of the bin.")
+@click.option("--color", type=click.Choice(tuple(REPLAY_COLORS)), default="displacement",
+              show_default=True, help="Colour the grains by displacement since the avalanche "
+                                      "began, or by speed in the step.")
+@click.option("--png", is_flag=False, flag_value="ends", default=None, metavar="[STEP]",
+              help="PNGs instead of the movie: the frame before the arch breaks and the one where "
+                   "it clogs again (OUT_before.png, OUT_clog.png), or the frame at time step STEP.")
+@_common
+def replay(path, first, count, out, frames, region, color, png):
+    """Recompute avalanches K .. K+M-1 of the run file PATH from its last snapshot before K,
+    check them against the file's records bit for bit, and write them time step by time step.
+
+    A mismatch with the file is an error (exit 1) and writes nothing.
+    """
+    every = _frames_every(frames)
+    box = _region(region) if region is not None else None
+    stem = Path(out) if out else Path(path).with_name(f"{Path(path).stem}_replay{first}")
+    if stem.suffix in (".h5", ".gif", ".mp4"):
+        stem = stem.with_suffix("")
     if not _State.quiet:
         _module("progress").compile_notice()
-    _module("runner.tradeoff").run_tradeoff(cfg, d, e, avalanches=avalanches, out=Path(out) if out else None)
+    rp = _module("runner.replay")
+    rep = rp.replay(path, first, count, every=every, quiet=_State.quiet)
+    pngs = _png_frames(rep, png) if png is not None else None
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    written = [rp.write_replay(rep, Path(f"{stem}.h5"))]
+    if pngs is None:
+        written.append(_module("plot.movie").write_movie(rep, stem, color=color, region=box,
+                                                         quiet=_State.quiet))
+    else:
+        step = _module("plot.replay_step")
+        written += [step.fig_replay_step(rep, frame, Path(f"{stem}_{name}.png"), color=color,
+                                         region=box) for frame, name in pngs]
+    for f in written:
+        click.echo(str(f))
 
 
 # ------------------------------------------------------------------ error boundary

@@ -31,6 +31,13 @@ Layout (schema :data:`SCHEMA_VERSION` = 2)::
     /granclog/state/histograms/<k> Engine.histograms() (displacement histograms, the steady-state
                                    contact-angle sum "angles" over "angles_samples" samples, ...)
                                    plus angles_initial: the deposited pile's contact-angle counts
+    /granclog/replay/              optional (absent in files written before replay): the engine
+                                   state of the frames a replay can start from, one row per frame
+                                   that has it: step [k] int64 (the frame's position/step),
+                                   counters [k, C] int64 (Engine.state_dict()["counters"]), opened
+                                   [k] int8 (the hole was open), n_candidates [k] int64 and
+                                   candidates [m] int64 (the grains of the next time step, the
+                                   frames' lists concatenated)
 
 Step clock: every ``step`` of every element is the engine's global avalanche
 counter: the opening flow is avalanche 0, the burn-in avalanches are 1 .. B,
@@ -75,6 +82,19 @@ is removed and :class:`granclog.errors.DiskFullError` names the file and the
 space needed (the image size plus a small margin), ``OUT`` is untouched.
 Before writing, the free space (``shutil.disk_usage``) is compared with that,
 and a checkpoint that cannot fit is refused at once.
+
+Replay state: with the positions of a frame, the counters, the candidates of
+the next time step and the opened flag are everything the next avalanche
+depends on (the measurement accumulators never change a trajectory), so
+:mod:`granclog.runner.replay` recomputes any avalanche after a frame that has
+them.  A frame costs ``16 N`` bytes of positions (32 000 for N = 2000); its
+replay state ``8 + 8 C + 1 + 8 = 73`` bytes (C = 7 engine counters) plus 8 per
+candidate (none after an avalanche that came to rest; every grain still moving
+after one cut at ``max_steps``), stored in chunks of 16 frames; the group costs
+about 10 kB once (HDF5 metadata and the first chunks).  Files written before the replay state
+existed have no ``/granclog/replay``: they stay readable, and their frames
+cannot start a replay (:attr:`RunData.snapshot_states` is empty); a resume
+stores the state with every later frame.
 
 Reading: :func:`load_run` reads a file (snapshots optionally on first access);
 it judges the layout, not the physics, so that any file can be inspected.
@@ -121,6 +141,7 @@ MEASURED, BURNIN = "observables", "observables/burnin"
 #: the packages whose versions /granclog/provenance records (beside granclog and python)
 PROVENANCE_PACKAGES = ("numpy", "numba", "h5py", "scipy")
 _OBS_CHUNK = 1024
+_REPLAY_CHUNK = 16  # rows of the /granclog/replay chunks: frames are few, a chunk is stored whole
 _WRITE_CHUNK = 1 << 24  # bytes per os.write of a file image
 _DISK_FULL = frozenset(e for e in (errno.ENOSPC, getattr(errno, "EDQUOT", None)) if e is not None)
 _SERIES = {s.name: s for s in SERIES}
@@ -168,6 +189,9 @@ class RunData:
         ``(frames,)`` the avalanche at whose end each frame was taken.
     snapshot_times : ndarray
         ``(frames,)`` engine time step of each frame.
+    snapshot_states : SnapshotStates
+        The replay state stored with the frames (``/granclog/replay``; empty
+        for files written before replay).
     observables : dict
         Series name (:data:`granclog.records.SERIES`) -> array, one entry per
         measured avalanche; an optional series only when the file holds it.
@@ -219,6 +243,7 @@ class RunData:
     burnin: dict  # name -> array
     histograms: dict  # name -> array
     snapshot_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    snapshot_states: "SnapshotStates" = field(default_factory=lambda: SnapshotStates.empty())
     observable_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     observable_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     events: dict = field(default_factory=dict)
@@ -274,6 +299,69 @@ class RunData:
     @snapshots.setter
     def snapshots(self, value) -> None:
         self._snapshots = value
+
+
+@dataclass
+class SnapshotStates:
+    """The engine state stored with the frames that can start a replay (``/granclog/replay``).
+
+    Attributes
+    ----------
+    steps : ndarray
+        ``(k,)`` int64: the steps of the frames that have the state, increasing
+        (a subset of :attr:`RunData.snapshot_steps`).
+    counters : ndarray
+        ``(k, C)`` int64: ``Engine.state_dict()["counters"]`` at each of them.
+    opened : ndarray
+        ``(k,)`` bool: the hole was open.
+    n_candidates : ndarray
+        ``(k,)`` int64: how many candidates of the next time step each has.
+    candidates : ndarray
+        ``(n_candidates.sum(),)`` int64: those candidates, frame after frame.
+    """
+
+    steps: np.ndarray
+    counters: np.ndarray
+    opened: np.ndarray
+    n_candidates: np.ndarray
+    candidates: np.ndarray
+
+    @classmethod
+    def empty(cls) -> "SnapshotStates":
+        """No frame with a replay state (a file written before replay)."""
+        z = np.zeros(0, np.int64)
+        return cls(z, np.zeros((0, 0), np.int64), np.zeros(0, bool), z, z)
+
+    def __len__(self) -> int:
+        return len(self.steps)
+
+    def at(self, step: int) -> dict:
+        """The stored state of the frame at ``step``.
+
+        Parameters
+        ----------
+        step : int
+            One of :attr:`steps`.
+
+        Returns
+        -------
+        dict
+            ``counters`` (int64 array), ``candidates`` (int64 array) and
+            ``opened`` (bool).
+
+        Raises
+        ------
+        KeyError
+            No frame at ``step`` has a replay state.
+        """
+        hit = np.flatnonzero(self.steps == step)
+        if not hit.size:
+            raise KeyError(step)
+        k = int(hit[0])
+        lo = int(self.n_candidates[:k].sum())
+        return {"counters": self.counters[k].copy(),
+                "candidates": self.candidates[lo:lo + int(self.n_candidates[k])].copy(),
+                "opened": bool(self.opened[k])}
 
 
 @dataclass
@@ -348,7 +436,8 @@ class Pending:
     measured, burnin : _Rows
         The records of the measured and of the burn-in avalanches.
     snapshots : list
-        ``(step, time, positions copy)`` of each buffered frame.
+        ``(step, time, positions copy, replay state or None)`` of each
+        buffered frame.
     """
 
     measured: _Rows = field(default_factory=_Rows)
@@ -384,9 +473,30 @@ class Pending:
         """
         (self.burnin if burnin else self.measured).add(values, events, step, time)
 
-    def add_snapshot(self, step: int, time: float, positions: np.ndarray) -> None:
-        """Buffer a frame: the pile at the end of avalanche ``step``, at engine time ``time``."""
-        self.snapshots.append((int(step), float(time), np.array(positions, dtype=np.float64, copy=True)))
+    def add_snapshot(self, step: int, time: float, positions: np.ndarray,
+                     replay: Mapping | None = None) -> None:
+        """Buffer a frame: the pile at the end of avalanche ``step``, at engine time ``time``.
+
+        Parameters
+        ----------
+        step : int
+            The avalanche at whose end the frame is taken.
+        time : float
+            The engine's time step counter then.
+        positions : ndarray
+            ``(N, 2)`` the pile (copied).
+        replay : mapping, optional
+            The replay state of the frame (``/granclog/replay``): ``counters``
+            and ``candidates`` (``Engine.state_dict()["counters"]`` and
+            ``["candidates"]``) and ``opened`` (``Engine.opened``); without it
+            the frame cannot start a replay.
+        """
+        state = None
+        if replay is not None:
+            state = (np.array(replay["counters"], dtype=np.int64).ravel(),
+                     np.array(replay["candidates"], dtype=np.int64).ravel(), bool(replay["opened"]))
+        self.snapshots.append((int(step), float(time), np.array(positions, dtype=np.float64, copy=True),
+                               state))
 
     def __len__(self) -> int:
         return len(self.measured) + len(self.burnin) + len(self.snapshots)
@@ -737,8 +847,8 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def _series(g, name, dtype):
-    return g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(_OBS_CHUNK,))
+def _series(g, name, dtype, chunk: int = _OBS_CHUNK):
+    return g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(chunk,))
 
 
 def _fixed(text: str) -> np.ndarray:
@@ -810,10 +920,12 @@ def _create_observables(g) -> None:
         _element(g, e.name, e.dtype)
 
 
-def _create_layout(f, cfg, N: int, *, author: str | None, creator_version: str = __version__) -> None:
+def _write_header(f, cfg, file_type: str, *, author: str | None, creator_version: str):
+    """``file_type``, /h5md, /parameters and /particles/grains/box of a new granclog file;
+    returns the group /particles/grains."""
     import h5py
 
-    f.attrs["file_type"] = "granclog run"
+    f.attrs["file_type"] = file_type
     h = f.create_group("h5md")
     h.attrs["version"] = np.array([1, 1], dtype=np.int32)
     cr = h.create_group("creator")
@@ -828,6 +940,11 @@ def _create_layout(f, cfg, N: int, *, author: str | None, creator_version: str =
     box.attrs["dimension"] = np.int32(2)
     box.attrs["boundary"] = np.array([b"periodic", b"none"], dtype=h5py.string_dtype("ascii", 8))
     box.create_dataset("edges", data=np.array([cfg.bin.Lx, cfg.bin.Ly], dtype=np.float64))
+    return grains
+
+
+def _create_layout(f, cfg, N: int, *, author: str | None, creator_version: str = __version__) -> None:
+    grains = _write_header(f, cfg, "granclog run", author=author, creator_version=creator_version)
     pos = grains.create_group("position")
     pos.create_dataset("value", shape=(0, N, 2), maxshape=(None, N, 2), dtype=np.float64, chunks=(1, N, 2))
     _series(pos, "step", np.int64)
@@ -995,19 +1112,74 @@ def write_checkpoint(
     if stage not in STAGES:  # pragma: no cover
         raise ValueError(stage)
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
     image = _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved_since,
                               histograms, pending, author)
     if lock is not None:
         lock.verify()
-    keeps = (f"{path.name} holds its last checkpoint" if path.exists()
-             else "nothing was written")
+    _commit_image(path, image, "the checkpoint", f"{path.name} holds its last checkpoint")
+    pending.__init__()
+
+
+def _commit_image(path: Path, image: bytes, what: str, keeps_old: str) -> None:
+    """Write the file image to ``path`` atomically (through ``path.tmp``), refusing at once
+    when the free space is short (:class:`DiskFullError`; ``keeps_old`` says what stays
+    when ``path`` exists)."""
+    tmp = path.with_name(path.name + ".tmp")
+    keeps = keeps_old if path.exists() else "nothing was written"
     _unlink(tmp)  # a left-over .tmp is garbage; its space counts as free
     free, need = _free_bytes(path.parent if str(path.parent) else Path(".")), _space_needed(len(image))
     if free is not None and free < need:
-        raise _disk_full(path, need, "the checkpoint", keeps)
-    _write_bytes_atomic(path, image, tmp, what="the checkpoint", keeps=keeps)
-    pending.__init__()
+        raise _disk_full(path, need, what, keeps)
+    _write_bytes_atomic(path, image, tmp, what=what, keeps=keeps)
+
+
+def _memory_file(path: Path):
+    """A new HDF5 file in memory (core driver, no backing store), file format version 2
+    (libver >= 1.8) as H5MD recommends; its image is ``f.id.get_file_image()``."""
+    import h5py
+
+    return h5py.File(f"{path}.image", "w", driver="core", backing_store=False,
+                     block_size=1 << 20, libver=("v108", "v110"))
+
+
+def write_h5md_file(path: str | Path, cfg, fill, *, file_type: str, author: str | None = None) -> None:
+    """Write a new granclog H5MD file (not a run file) atomically, as checkpoints are written.
+
+    The file gets the attribute ``file_type``, ``/h5md`` (creator and author as
+    in a run file), ``/parameters`` and ``/particles/grains/box`` of ``cfg``;
+    ``fill(f)`` adds the rest.  It is built in memory, then written to
+    ``path.tmp``, fsynced and renamed onto ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (replaced if it exists; its folder must exist).
+    cfg : granclog.config.Config
+        The config of the run the file comes from.
+    fill : callable
+        ``fill(f)`` with the open in-memory ``h5py.File``.
+    file_type : str
+        The root attribute ``file_type`` (run files have ``"granclog run"``).
+    author : str, optional
+        ``/h5md/author@name`` (default :func:`default_author`).
+
+    Raises
+    ------
+    DiskFullError
+        Not enough free space; ``path`` is left as it was.
+    OSError
+        Any other failure to write.
+    """
+    path = Path(path)
+    f = _memory_file(path)
+    try:
+        _write_header(f, cfg, file_type, author=author, creator_version=__version__)
+        fill(f)
+        f.flush()
+        image = f.id.get_file_image()
+    finally:
+        f.close()
+    _commit_image(path, image, "the file", f"{path.name} is unchanged")
 
 
 def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved_since, histograms,
@@ -1018,10 +1190,7 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved
     N = int(cfg.grains.N)
     old = h5py.File(path, "r") if path.exists() else None
     try:
-        # in memory (core driver, no backing store); HDF5 file format version 2
-        # (libver >= 1.8), as H5MD recommends
-        f = h5py.File(f"{path}.image", "w", driver="core", backing_store=False,
-                      block_size=1 << 20, libver=("v108", "v110"))
+        f = _memory_file(path)
         try:
             if old is None:
                 _create_layout(f, cfg, N, author=author)
@@ -1045,10 +1214,11 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved
             _write_provenance(f["granclog"], since)
             pos = f["particles/grains/position"]
             if pending.snapshots:
-                steps, times, frames = zip(*pending.snapshots)
+                steps, times, frames, states = zip(*pending.snapshots)
                 _append(pos["value"], np.stack(frames))
                 _append(pos["step"], np.array(steps, np.int64))
                 _append(pos["time"], np.array(times, np.float64))
+                _write_replay_states(f["granclog"], steps, states)
             for group, rows in ((MEASURED, pending.measured), (BURNIN, pending.burnin)):
                 if len(rows):
                     _write_rows(f[group], rows.columns())
@@ -1060,6 +1230,28 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved
     finally:
         if old is not None:
             old.close()
+
+
+def _write_replay_states(gg, steps, states) -> None:
+    """Append the replay state of the buffered frames that have one to ``gg/replay``
+    (created with the first; see the module docstring)."""
+    rows = [(step, st) for step, st in zip(steps, states) if st is not None]
+    if not rows:
+        return
+    n_counters = len(rows[0][1][0])
+    g = gg.get("replay")
+    if g is None:
+        g = gg.create_group("replay")
+        for name, dtype in (("step", np.int64), ("opened", np.int8), ("n_candidates", np.int64),
+                            ("candidates", np.int64)):
+            _series(g, name, dtype, _REPLAY_CHUNK)
+        g.create_dataset("counters", shape=(0, n_counters), maxshape=(None, n_counters),
+                         dtype=np.int64, chunks=(_REPLAY_CHUNK, n_counters))
+    _append(g["step"], np.array([step for step, _ in rows], np.int64))
+    _append(g["counters"], np.stack([st[0] for _, st in rows]))
+    _append(g["opened"], np.array([st[2] for _, st in rows], np.int8))
+    _append(g["n_candidates"], np.array([len(st[1]) for _, st in rows], np.int64))
+    _append(g["candidates"], np.concatenate([st[1] for _, st in rows]))
 
 
 def _put(g, name: str, value) -> None:
@@ -1236,6 +1428,7 @@ def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
         )
     snap_steps, snap_times = _frame_clock(f, schema, counters)
     snaps = None if lazy_snapshots else f["particles/grains/position/value"][: len(snap_steps)]
+    states = _read_replay_states(f, path, snap_steps)
     if arrays:
         engine_state = {k: v[()] for k, v in st["engine"].items()
                         if schema > 1 or k not in _V1_ARCH}
@@ -1254,6 +1447,7 @@ def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
         _snapshots=snaps,
         snapshot_steps=snap_steps,
         snapshot_times=snap_times,
+        snapshot_states=states,
         observables=meas.values,
         observable_steps=meas.steps,
         observable_times=meas.times,
@@ -1367,6 +1561,63 @@ def _frame_clock(f, schema: int, counters: dict) -> tuple[np.ndarray, np.ndarray
     if schema == 1:  # measured avalanches done
         steps = steps + int(counters.get("burnin_avalanches", 0))
     return steps, pos["time"][()]
+
+
+def _read_replay_states(f, path: Path, snap_steps: np.ndarray) -> SnapshotStates:
+    """``/granclog/replay`` (empty when the file has none), checked against the frames."""
+    g = f.get("granclog/replay")
+    if g is None:
+        return SnapshotStates.empty()
+    st = SnapshotStates(steps=g["step"][()], counters=g["counters"][()],
+                        opened=g["opened"][()].astype(bool), n_candidates=g["n_candidates"][()],
+                        candidates=g["candidates"][()])
+    k = len(st.steps)
+    if (st.counters.ndim != 2 or not len(st.counters) == len(st.opened) == len(st.n_candidates) == k
+            or (st.n_candidates < 0).any() or int(st.n_candidates.sum()) != len(st.candidates)):
+        raise FileFormatError(f"{path}: damaged run file: the datasets of /granclog/replay do not "
+                              "hold one row per frame")
+    if not np.isin(st.steps, snap_steps).all() or (np.diff(st.steps) <= 0).any():
+        raise FileFormatError(f"{path}: damaged run file: /granclog/replay/step names frames that "
+                              "/particles/grains/position does not hold")
+    return st
+
+
+def read_snapshot(path: str | Path, step: int) -> np.ndarray:
+    """The stored frame at ``step`` of a run file: the pile at the end of avalanche ``step``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run file.
+    step : int
+        A step of :attr:`RunData.snapshot_steps`.
+
+    Returns
+    -------
+    ndarray
+        ``(N, 2)`` float64 positions.
+
+    Raises
+    ------
+    FileFormatError
+        The file cannot be read, or holds no frame at ``step``.
+    """
+    import h5py
+
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            counters = _read_attrs(f["granclog/state/counters"])
+            steps, _ = _frame_clock(f, _schema(f, path), counters)
+            hit = np.flatnonzero(steps == step)
+            if not hit.size:
+                raise FileFormatError(f"{path}: holds no snapshot of avalanche {step}")
+            return f["particles/grains/position/value"][int(hit[0])]
+    except FileFormatError:
+        raise
+    except Exception as exc:
+        raise FileFormatError(f"{path}: cannot read the snapshot of avalanche {step}: "
+                              f"{type(exc).__name__}: {exc}") from None
 
 
 def _migration_note(path: Path, schema: int, counters: dict, arch: bool) -> str:

@@ -44,6 +44,7 @@ import numpy as np
 from granclog.engine import avalanche, grid
 from granclog.engine import geometry as geo
 from granclog.engine import Engine, EngineParams
+from granclog.runner import protocol
 
 
 def steady_engine(N, Lx, Ly, R, schedule="active", seed=1, burnin=50, delta=0.1):
@@ -52,9 +53,8 @@ def steady_engine(N, Lx, Ly, R, schedule="active", seed=1, burnin=50, delta=0.1)
     t = time.process_time()
     e.deposit(N)
     dep = time.process_time() - t
-    e.open_hole()
-    for _ in range(burnin):
-        e.avalanche()
+    for _ in protocol.burn_in(e, burnin):
+        pass
     return e, N / dep if dep > 0 else float("inf")
 
 
@@ -121,7 +121,8 @@ def measure_against(e, other, n_av, rounds=3):
     the per-round ratios of ns per move and of avalanches per second (this / other)."""
     state = e.state_dict()
     p = e.params
-    po = other.EngineParams(**{f: getattr(p, f) for f in p.__dataclass_fields__})
+    po = other.EngineParams(**{f: getattr(p, f) for f in p.__dataclass_fields__
+                               if f in other.EngineParams.__dataclass_fields__})   # an older tree may lack eta
     mo = other.MeasureSpec(**{f: getattr(e.measure, f) for f in e.measure.__dataclass_fields__})
     this, theirs = [], []
     other.Engine.from_state(po, e.seed, mo, state).avalanche()   # compile or load its kernels

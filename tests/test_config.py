@@ -291,3 +291,49 @@ def test_hole_warning_of_a_sweep_is_one_line():
     assert cfg.blocked_R() == (0.25, 0.5)
     w = cfg.hole_warning()
     assert w.count("\n") == 0 and "0.25, 0.5 <" in w and "1.5" not in w
+
+
+def test_one_schema_makes_the_dataclasses_the_default_scene_and_the_key_list():
+    from granclog.config import SCHEMA, PARAM_KEYS, describe_keys
+    from granclog.engine import EngineParams, MeasureSpec
+
+    data = tomllib.loads(default_config_text())
+    in_default = {"seed"} | {f"{s}.{k}" for s, t in data.items() if isinstance(t, dict) for k in t}
+    assert in_default == {k.dotted for k in SCHEMA}          # the built-in scene writes every key
+    assert Config().flat() == {k.dotted: k.default for k in SCHEMA}
+    listing = describe_keys().splitlines()
+    assert [ln.split()[0] for ln in listing] == [k.dotted for k in SCHEMA]
+    assert all(k.doc for k in SCHEMA)
+    # every engine parameter is fed by exactly one key, with the engine's own default
+    fed = {k.param for k in SCHEMA if k.param}
+    assert fed == set(EngineParams.__dataclass_fields__) | set(MeasureSpec.__dataclass_fields__)
+    assert PARAM_KEYS["Ly"] == "bin.Ly" and Config().bin.Ly == EngineParams().Ly
+
+
+def test_engine_limits_are_reported_under_the_config_key():
+    # the engine names its parameter; the config names the key that feeds it
+    with pytest.raises(ConfigError) as e:
+        parse_config("[dynamics]\ndelta = 0.6\n")
+    assert e.value.key == "dynamics.delta" and "stencil" in e.value.message
+    with pytest.raises(ConfigError) as e:
+        parse_config("[dynamics]\nepsilon = 1e-13\n")
+    assert e.value.key == "dynamics.epsilon"
+
+
+def test_eta_key_default_and_limits():
+    # the default, 0, derives eta from epsilon exactly as before the key existed
+    cfg = Config()
+    assert cfg.dynamics.eta == 0.0 and "dynamics.eta" in cfg.flat()
+    assert cfg.engine_params().shortest_move() == max(1e-3 * cfg.dynamics.epsilon, 1e-12)
+    given_eta = parse_config("[dynamics]\nepsilon = 1e-6\neta = 1e-7\n")
+    assert given_eta.engine_params().shortest_move() == 1e-7
+    assert parse_config(given_eta.to_toml()) == given_eta
+    # a stored config written before the key existed reads as the derived default
+    assert parse_config("[dynamics]\ndelta = 0.1\n").dynamics.eta == 0.0
+    for bad in ("1e-5", "1e-13", "-1e-7"):     # above epsilon, below 1e-12, negative
+        with pytest.raises(ConfigError) as e:
+            parse_config(f"[dynamics]\nepsilon = 1e-6\neta = {bad}\n")
+        assert e.value.key == "dynamics.eta" and "epsilon" in e.value.message
+    with pytest.raises(ConfigError) as e:      # eta = epsilon is allowed, then epsilon falls below it
+        parse_config("[dynamics]\neta = 1e-6\n", ["dynamics.epsilon=1e-8"])
+    assert e.value.key == "dynamics.eta"

@@ -116,6 +116,30 @@ def test_epsilon_out_of_range_refused():
     refused("epsilon", epsilon=float("nan"))
 
 
+# ----------------------------------------------------------------- eta
+
+def test_eta_key():
+    """eta given as it is: eta = epsilon runs with every invariant, the derived value
+    given explicitly makes the default trajectory, and out-of-range values are refused."""
+    e = filled(small(epsilon=1e-4, eta=1e-4, R=1.5))
+    assert e.grid_info()["eta"] == 1e-4
+    recs = run_avalanches(e, 20, at_rest_every=10)
+    assert sum(r.rho for r in recs[1:]) > 20
+    derived, explicit = filled(small(R=1.5)), filled(small(R=1.5, eta=1e-9))
+    assert derived.grid_info()["eta"] == explicit.grid_info()["eta"] == 1e-9
+    assert run_avalanches(derived, 10) == run_avalanches(explicit, 10)
+    assert np.array_equal(derived.positions, explicit.positions)
+    assert "epsilon" in str(refused("eta", eta=2e-6))       # above epsilon: a blocked grain could hang
+    refused("eta", eta=0.99e-12)
+    refused("eta", eta=-1e-7)
+    refused("eta", eta=float("nan"))
+    # the wake radius 2r + 2 eps + eta must stay inside the 5 x 5 stencil
+    narrow = dict(Lx=3.9, Ly=60.0, N=4, R=0.5, delta=0.01, epsilon=0.07)
+    small(**narrow).validate()
+    assert "wake" in str(refused("eta", **narrow, eta=0.07))
+    assert "wake" in str(refused("epsilon", **dict(narrow, Lx=3.85)))
+
+
 # ----------------------------------------------------------------- R
 
 def test_R_zero_deletes_a_floor_grain_only():

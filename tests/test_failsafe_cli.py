@@ -86,7 +86,7 @@ def test_bad_scheduler_address_is_one_line(tmp_path, run_cli, address):
 
 def test_check_scheduler_address_accepts_dask_forms():
     from granclog.errors import ConfigError
-    from granclog.runner.sweep import check_scheduler_address
+    from granclog.runner._dask import check_scheduler_address
 
     for ok in ("tcp://127.0.0.1:8786", "127.0.0.1:8786", "tls://node-1.cluster:8786", "tcp://[::1]:8786",
                " tcp://localhost:1 "):

@@ -194,20 +194,18 @@ def test_cli_plot_of_an_empty_folder_exits_2_with_one_line(tmp_path, run_cli):
 
 # ---------------------------------------------------------------- 4. tradeoff ticks
 
-def _tradeoff_rows(cost_ms):
-    """Rows as tradeoff.summarise makes them, with these costs (ms per avalanche)."""
-    from granclog.runner.tradeoff import SCALARS
+def _tradeoff_rows(cost):
+    """Rows as tradeoff.summarise makes them, with these costs (over the default's)."""
+    from granclog.runner.tradeoff import OBSERVABLES
 
     rng = np.random.default_rng(0)
     rows = []
     settings = [(e, dl) for e in (1e-8, 1e-6, 1e-4) for dl in (0.4, 0.2, 0.1, 0.05, 0.025)]
-    for (eps, delta), c in zip(settings, cost_ms):
-        r = {"epsilon": eps, "delta": delta, "cpu_per_aval": c * 1e-3,
-             "l1_phi": rng.uniform(0.05, 0.1), "l1_noise": 0.11}
-        r["l1_phi_lo"], r["l1_phi_hi"] = r["l1_phi"] - 0.01, r["l1_phi"] + 0.01
-        for s, _ in SCALARS:
-            v = rng.normal(1, 0.1)
-            r.update({s: v, f"{s}_lo": v - 0.05, f"{s}_hi": v + 0.05, f"{s}_extrap": 1.0})
+    for (eps, delta), c in zip(settings, cost):
+        r = {"epsilon": eps, "delta": delta, "eta": 0.0, "cost_ratio": c, "reference": (eps, delta) == (1e-8, 0.025)}
+        for o in OBSERVABLES:
+            v = rng.normal(0, 0.1)
+            r.update({f"{o.name}_dev": v, f"{o.name}_dev_lo": v - 0.05, f"{o.name}_dev_hi": v + 0.05})
         rows.append(r)
     return rows
 
@@ -231,10 +229,10 @@ def _x_labels(fig, ax):
 def test_tradeoff_tick_labels_do_not_overlap(lo, hi):
     """From 3 % to seven decades of cost: a few plain labels, none overlapping,
     none in the scientific notation that crowded a narrow axis (4.4x10^1 ...)."""
-    from granclog.runner.tradeoff import SCALARS
+    from granclog.runner.tradeoff import OBSERVABLES
 
     cost = np.geomspace(lo, hi, 15)[np.random.default_rng(1).permutation(15)]
-    fig = tradeoff_figure(_tradeoff_rows(cost), list(SCALARS) + [("l1_phi", "L1")])
+    fig = tradeoff_figure(_tradeoff_rows(cost), OBSERVABLES, {"rho": 0.02})
     fig.canvas.draw()
     for ax in fig.axes:
         assert ax.get_xscale() == "log"
@@ -249,10 +247,11 @@ def test_tradeoff_tick_labels_do_not_overlap(lo, hi):
 
 
 def test_tradeoff_figure_is_still_written(tmp_path):
-    from granclog.runner.tradeoff import plot_tradeoff
+    from granclog.runner.tradeoff import OBSERVABLES
 
-    p = plot_tradeoff(_tradeoff_rows(np.linspace(40, 60, 15)), tmp_path / "t" / "tradeoff.png")
-    assert p.exists() and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    png, pdf = gp.fig_tradeoff(_tradeoff_rows(np.linspace(0.4, 0.6, 15)), OBSERVABLES, {}, tmp_path / "t")
+    assert png == tmp_path / "t" / "tradeoff.png" and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert pdf.suffix == ".pdf" and pdf.exists()
 
 
 # ---------------------------------------------------------------- 5. hole width line

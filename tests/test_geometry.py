@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from granclog.engine import deposit, grid, layout
@@ -133,18 +133,40 @@ def test_edge_holds_only_a_grain_that_overhangs_it(ex, y, held):
     assert rk == geo.KIND_NONE and right is None
 
 
+def contact_height_tol(x, placed):
+    """How far two roundings of a contact height y_j + sqrt(4r^2 - dx^2) may differ.
+
+    The argument of the root carries the rounding of 4r^2 and of dx^2, whose dx
+    is a difference of coordinates up to Lx (rounding 2 |dx| ulp(Lx)), and the
+    root amplifies it by 1/(2 sqrt(.)): up to sqrt of it, about 1e-7, for a
+    grain that grazes the falling one (|dx| within rounding of 2r). Elsewhere
+    1e-12.
+    """
+    ds = 8 * np.spacing(4 * R0 * R0) + 8 * R0 * np.spacing(LX)
+    tol = 1e-12
+    for xj, _ in placed:
+        dx = (xj - x + LX / 2) % LX - LX / 2
+        s = max(4 * R0 * R0 - dx * dx, 0.0)
+        if s < 1e-6:
+            tol = max(tol, 1e-12 + ds / (math.sqrt(s + ds) + math.sqrt(s)))
+    return tol
+
+
 @SETTINGS
 @given(scenes())
+# found by hypothesis 6.80: a grain 2e-9 below whose |dx| is 2r to rounding
+@example((1.0000000000000002, 1.0, [(2.414213562373095, 0.999999998)], 0.0, "corner"))
 def test_fall_target_matches_brute_force(sc):
     x, y, placed, R, edge = sc
     pos, cells, coltop, fp, ip, bj, bdx, by, cnt = kernel_view(x, y, placed, R, edge)
     h = geo.fall_target(x, y, bdx, by, cnt, fp, ip)
     expect = ref.fall_target(ref.Scene(LX, R0, R, edge, EPS), x, y, pos)
+    tol = contact_height_tol(x, placed)
     if expect >= y - DELTA:  # within reach of one step the stencil must see it
-        assert h == pytest.approx(expect, abs=1e-12)
+        assert h == pytest.approx(expect, abs=tol)
     # drop_height scans whole columns: it must match the brute force always
     hd = deposit.drop_height(x, y, pos, cells, coltop, fp, ip)
-    assert hd == pytest.approx(expect, abs=1e-12) or (hd == expect == -math.inf)
+    assert hd == pytest.approx(expect, abs=tol) or (hd == expect == -math.inf)
 
 
 @pytest.mark.parametrize("dy", [0.0, -8.9e-16, -5e-10, 1e-15])

@@ -237,7 +237,8 @@ def test_plot_drawing_modules_are_the_only_matplotlib_users():
     users = sorted(str(p.relative_to(root)) for p in root.rglob("*.py") if pat.search(p.read_text()))
     assert users and all(u.startswith("plot/") for u in users), users
     assert "plot/__init__.py" not in users and "plot/driver.py" not in users
-    modules = {f"plot/{s.module}.py" for s in gp.REGISTRY.values()} | {"plot/tradeoff.py", "plot/_style.py"}
+    modules = {f"plot/{s.module}.py" for s in gp.REGISTRY.values()} | {
+        "plot/tradeoff.py", "plot/_style.py", "plot/movie.py", "plot/replay_step.py"}   # outside the registry
     assert set(users) <= modules
 
 

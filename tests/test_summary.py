@@ -55,6 +55,12 @@ def test_laws_read_the_tail_fits_of_the_outflow_computed_once(monkeypatch):
     law, out = d["laws"]["N600_Lx30"], d["outflow"]
     assert law["sigma"] == [out[t]["tail"]["alpha"] for t in out if "tail" in out[t]]
     assert law["mean_rho"] == pytest.approx([out[t]["mean"] for t in sorted(out, key=lambda t: out[t]["R"])])
+    # every interval comes with its autocorrelation time, sample size and batch length
+    n = len(law["mean_rho"])
+    for k in ("tau_int", "ess", "batch_len", "batch_tau", "batches_short"):
+        assert len(law[k]) == n, k
+    assert all(isinstance(b, bool) for b in law["batches_short"])
+    assert law["batch_tau"] == pytest.approx([b / t for b, t in zip(law["batch_len"], law["tau_int"])])
 
 
 def test_summary_computes_without_matplotlib_or_numba():

@@ -1,179 +1,232 @@
-"""The delta/epsilon trade-off study (granclog.runner.tradeoff) on a tiny scene."""
+"""The trade-off study (granclog tradeoff, granclog.runner.tradeoff) on a small scene,
+and its statistics, selection and timing on made-up numbers."""
+import contextlib
 import csv
+import io
 import math
-from dataclasses import replace
+import shutil
 
 import numpy as np
 import pytest
+from scipy.stats import t as student_t
 
+from granclog.analysis.groups import RunGroup
+from granclog.config import parse_config, tomllib
+from granclog.errors import ConfigError
 from granclog.runner import tradeoff as tr
-from granclog.config import parse_config
-from granclog.engine import Engine
-from granclog.errors import EngineError
-from tests.conftest import SMALL_TOML
+from granclog.runner.experiment import is_complete, run_experiment
+from granclog.runner.sweep import derive_seed
+from granclog.store import load_run
+from tests.conftest import SMALL_TOML, assert_same_run
 
-TEXT_COLUMNS = {"tail_verdict"}
-BOOL_COLUMNS = {c for c in tr.COLUMNS if c.endswith(("_vs_finest", "_vs_extrap"))} | {"l1_ok", "agrees"}
+A = 12                       # measured avalanches per run
+STUDY = dict(deltas=[0.2, 0.1], epsilons=[1e-6], seeds=2, cost_avalanches=3, cost_rounds=2, workers=1,
+             quiet=True)
+COST_COLUMNS = {"cost_ratio", "cost_ratio_lo", "cost_ratio_hi", "cpu_ms_per_aval", "segment_moves_per_aval"}
+
+
+def _cfg():
+    return parse_config(SMALL_TOML, [f"protocol.avalanches={A}"])
+
+
+def _study(outdir, **kw):
+    table = io.StringIO()
+    res = tr.run_tradeoff(_cfg(), outdir, **{**STUDY, **kw}, out=table)
+    return res, table.getvalue()
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    cfg = parse_config(SMALL_TOML)
-    out = tmp_path_factory.mktemp("tradeoff") / "t.csv"
-    rows = tr.run_tradeoff(cfg, [0.2, 0.1], [1e-6], avalanches=30, out=out, burnin=5, workers=1,
-                           quiet=True)
-    return cfg, rows, out
+def whole(tmp_path_factory):
+    """A study run uninterrupted, through the command line."""
+    from granclog.cli import run_cli
+
+    root = tmp_path_factory.mktemp("tradeoff")
+    cfg = root / "small.toml"
+    cfg.write_text(SMALL_TOML)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        code = run_cli([str(a) for a in ["tradeoff", cfg, "--delta", "0.2,0.1", "--epsilon", "1e-6",
+                                         "--seeds", 2, "--avalanches", A, "--cost-avalanches", 3,
+                                         "--cost-rounds", 2, "--workers", 1, "--tolerance", "rho=0.5,p1=0.3",
+                                         "-o", root / "study", "-q"]])
+    assert code == 0, out.getvalue()
+    return root / "study", out.getvalue()
 
 
-def test_tiny_tradeoff_table_and_csv(tiny, capsys):
-    cfg, rows, out = tiny
-    assert len(rows) == 2
-    assert {r["delta"] for r in rows} == {0.2, 0.1}
-    with open(out, newline="") as fh:
-        table = list(csv.DictReader(fh))
-    assert len(table) == 2 and list(table[0].keys()) == tr.COLUMNS
-    for row in table:
-        for k, v in row.items():
-            if k in TEXT_COLUMNS:
-                assert v
-            elif k in BOOL_COLUMNS:
-                assert v in ("True", "False"), (k, v)
-            else:
-                assert math.isfinite(float(v)), (k, v)
-    for r in rows:
-        assert r["avalanches"] == 30 and r["burnin"] == 5 and r["batches"] >= 2
-        assert r["s_per_aval_lo"] <= r["s_per_aval"] <= r["s_per_aval_hi"]
-        assert r["mean_rho_lo"] <= r["mean_rho"] <= r["mean_rho_hi"]
-        assert r["mean_rho"] >= 1 and 0 <= r["p1"] <= 1
-        assert 0.5 < r["phi"] < 0.91
-        assert 0 < r["median_ds"] < 20 and r["ds_nonzero"] > 0
-        assert r["moves_per_aval"] > 0 and r["ns_per_move"] > 0
-        assert r["tail_n"] > 0 and r["alpha"] > 1
-    finest = min(rows, key=lambda r: r["delta"])
-    assert finest["l1_phi"] == 0.0 and finest["mean_rho_vs_finest"] is True
-    coarse = max(rows, key=lambda r: r["delta"])
-    assert 0 <= coarse["l1_phi"] <= 2
-    # two deltas: the delta -> 0 line goes through both points
-    for stem, _ in tr.SCALARS:
-        a, b = sorted(rows, key=lambda r: r["delta"])
-        k = (b[stem] - a[stem]) / (b["delta"] - a["delta"])
-        assert coarse[f"{stem}_extrap"] == pytest.approx(a[stem] - k * a["delta"], rel=1e-9, abs=1e-12)
-    assert out.with_suffix(".png").stat().st_size > 10_000
+def test_study_writes_one_run_file_per_setting_and_seed(whole):
+    outdir, text = whole
+    cfg = _cfg()
+    plan = tr.plan_study(cfg, tr.settings_of(cfg, [0.2, 0.1], [1e-6]), 2, outdir)
+    assert [r.path.relative_to(outdir).as_posix() for r in plan] == [
+        "delta=0.2_eps=1e-06/seed=0.h5", "delta=0.2_eps=1e-06/seed=1.h5",
+        "delta=0.1_eps=1e-06/seed=0.h5", "delta=0.1_eps=1e-06/seed=1.h5"]
+    for r in plan:
+        assert is_complete(r.path, r.cfg)            # an ordinary, finished run file
+        d = load_run(r.path, arrays=False)
+        assert d.config["dynamics"]["delta"] == float(r.setting.split("_")[0][6:])
+        assert d.config["seed"] == derive_seed(7, r.index)      # the same seeds in every setting
+        assert d.burnin["rho"].size >= 1 + 5                     # the opening flow and the full burn-in
+    stored = tomllib.loads((outdir / tr.STUDY_FILE).read_text())
+    assert stored["seeds"] == 2 and stored["reference"] == "delta=0.1_eps=1e-06"
+    assert [s["label"] for s in stored["settings"]] == ["delta=0.2_eps=1e-06", "delta=0.1_eps=1e-06"]
+    assert stored["config"]["grains"]["N"] == 150
+    with open(outdir / tr.CSV_FILE, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    obs = tr.observables_of(cfg)
+    assert list(rows[0]) == tr.columns(obs) and len(rows) == 2
+    assert {o.name for o in obs} == {o.name for o in tr.OBSERVABLES}   # SMALL measures everything
+    for f in ("tradeoff.png", "tradeoff.pdf"):
+        assert (outdir / f).stat().st_size > 10_000
+    assert "deviation from the limit" in text and "within tolerance rho=0.5, p1=0.3:" in text
+    assert text.count("delta=0.2_eps=1e-06") >= 2
 
 
-def test_tiny_tradeoff_reproducible_from_the_same_deposit(tiny):
-    cfg, rows, _ = tiny
-    again = tr.run_tradeoff(cfg, [0.1], [1e-6], avalanches=30, burnin=5, workers=1, quiet=True)
-    ref = next(r for r in rows if r["delta"] == 0.1)
-    for k in ("mean_rho", "p1", "phi", "median_ds", "moves_per_aval"):
-        assert again[0][k] == ref[k], k
+def test_killed_study_resumes_and_gives_the_same_table(whole, tmp_path):
+    outdir, text = whole
+    part = tmp_path / "part"
+    cfg = _cfg()
+    plan = tr.plan_study(cfg, tr.settings_of(cfg, [0.2, 0.1], [1e-6]), 2, part)
+    # "killed": one run stopped in its measurement, one finished, two never started
+    assert run_experiment(plan[0].cfg, plan[0].path, stop_after=8)["status"] == "stopped"
+    assert load_run(plan[0].path, arrays=False).stage == "measure"
+    run_experiment(plan[3].cfg, plan[3].path)
+    shutil.copy(outdir / tr.COST_FILE, part / tr.COST_FILE)   # the timing of the first study
+    res, table = _study(part, tolerance="rho=0.5,p1=0.3")
+    assert [r["status"] for r in res.records] == ["resumed", "done", "done", "skipped"]
+    assert res.records[0]["from_measured"] > 0
+    for r in plan:
+        assert_same_run(load_run(r.path), load_run(outdir / r.path.relative_to(part)))
+    tail = text[text.index("values (mean"):text.index(str(outdir / tr.CSV_FILE))]
+    assert tail in table                                     # the very same table
+    # a rerun checks the files, touches none, reuses the timing and prints it again
+    before = {r.path: r.path.stat().st_mtime_ns for r in plan}
+    again, table2 = _study(part, tolerance="rho=0.5,p1=0.3")
+    assert [r["status"] for r in again.records] == ["skipped"] * 4
+    assert {r.path: r.path.stat().st_mtime_ns for r in plan} == before
+    assert tail in table2
+    assert again.rows == res.rows
 
 
-def test_run_setting_starts_from_the_given_deposit():
-    cfg = parse_config(SMALL_TOML)
-    p = cfg.engine_params()
-    m = replace(cfg.measure_spec(), displacements=True)
-    dep = Engine(p, cfg.seed, m)
-    dep.deposit(p.N)
-    st = dep.state_dict()
-    a = tr.run_setting(replace(p, delta=0.1), cfg.seed, m, st, 3, 0, 10)
-    b = tr.run_setting(replace(p, delta=0.1), cfg.seed, m, st, 3, 0, 10)
-    assert np.array_equal(a["rho"], b["rho"])
-    assert a["batch_ds"].sum() == b["batch_ds"].sum() > 0
-    assert a["batch_sizes"].sum() == 10
-    with pytest.raises(EngineError, match="hole"):
-        e = Engine.from_state(p, cfg.seed, m, st)
-        e.open_hole()
-        tr.run_setting(p, cfg.seed, m, e.state_dict(), 1, 0, 2)
+def test_intervals_come_from_the_seeds(whole):
+    outdir, _ = whole
+    res, _ = _study(outdir)
+    for row in res.rows:
+        per = [RunGroup([load_run(outdir / row["label"] / f"seed={k}.h5", arrays=False)], ()).rho()
+               for k in range(2)]
+        means = [float(np.mean(x)) for x in per]
+        m, h = np.mean(means), math.tan(0.475 * math.pi) * np.std(means, ddof=1) / math.sqrt(2)  # t(0.975, 1)
+        assert (row["rho"], row["rho_lo"], row["rho_hi"]) == pytest.approx((m, m - h, m + h), rel=1e-9)
+        assert row["seeds"] == 2 and row["avalanches"] == A
+    ref = next(r for r in res.rows if r["reference"])
+    assert ref["label"] == "delta=0.1_eps=1e-06" and ref["cost_ratio"] == 1.0
+    assert all(ref[f"{o.name}_dev{s}"] == 0 for o in res.observables for s in ("", "_lo", "_hi")
+               if math.isfinite(ref[o.name]))
+    coarse = next(r for r in res.rows if not r["reference"])
+    assert 0 < coarse["cost_ratio_lo"] <= coarse["cost_ratio"] <= coarse["cost_ratio_hi"]
 
 
-def test_check_compatible_refuses_an_overlap():
-    cfg = parse_config(SMALL_TOML)
-    p = cfg.engine_params()
-    dep = Engine(p, cfg.seed)
-    dep.deposit(p.N)
-    st = dep.state_dict()
-    tr.check_compatible(st, replace(p, epsilon=1e-12))
-    bad = dict(st, positions=st["positions"].copy())
-    bad["positions"][1] = bad["positions"][0] + [2 * p.radius - 1e-4, 0.0]
-    bad["positions"][1, 0] %= p.Lx
-    with pytest.raises(EngineError, match="2r - epsilon"):
-        tr.check_compatible(bad, replace(p, epsilon=1e-6))
-    with pytest.raises(EngineError, match="grains"):
-        tr.check_compatible(st, replace(p, N=p.N + 1))
+def test_seed_interval_and_paired_deviation_by_hand():
+    v = [1.0, 2.0, 4.0, 3.5]
+    m, lo, hi = tr.seed_interval(v)
+    h = student_t.ppf(0.975, 3) * np.std(v, ddof=1) / 2
+    assert (m, lo, hi) == pytest.approx((2.625, 2.625 - h, 2.625 + h), rel=1e-12)
+    assert tr.seed_interval([1.0, float("nan")])[0] == 1.0 and math.isnan(tr.seed_interval([1.0])[1])
+    obs = [o for o in tr.OBSERVABLES if o.name in ("rho", "p1")]
+    mine = {"rho": {0: 2.2, 1: 2.4, 2: 2.0}, "p1": {0: 0.5, 1: 0.45, 2: 0.52}}
+    ref = {"rho": {0: 2.0, 1: 2.0, 2: 2.0, 3: 9.0}, "p1": {0: 0.55, 1: 0.5, 2: 0.5, 3: 0.0}}
+    row = tr.setting_row(mine, ref, obs)
+    d = np.array([0.2, 0.4, 0.0])                    # paired: seed 3 has no partner
+    hd = student_t.ppf(0.975, 2) * d.std(ddof=1) / math.sqrt(3)
+    scale = np.mean([2.0, 2.0, 2.0, 9.0])            # relative to the reference's mean
+    assert (row["rho_dev"], row["rho_dev_lo"], row["rho_dev_hi"]) == pytest.approx(
+        ((d.mean()) / scale, (d.mean() - hd) / scale, (d.mean() + hd) / scale), rel=1e-12)
+    dp = np.array([-0.05, -0.05, 0.02])              # p1: absolute
+    assert row["p1_dev"] == pytest.approx(dp.mean(), rel=1e-12)
+    assert row["rho"] == pytest.approx(2.2)
 
 
-def test_hist_median_against_numpy():
-    rng = np.random.default_rng(0)
-    x = 10 ** rng.uniform(-6, 1, 20000)
-    edges = np.geomspace(1e-7, 100, 91)
-    c, _ = np.histogram(x, edges)
-    m = tr.hist_median(edges, c)
-    assert abs(math.log10(m) - math.log10(np.median(x))) < 0.01
-    assert tr.hist_median(edges, np.zeros(90)) != tr.hist_median(edges, np.zeros(90))  # nan
-    lin = np.array([0.0, 1.0, 2.0])
-    assert tr.hist_median(lin, [1, 1]) == pytest.approx(1.0)
-
-
-def _row(delta, eps, v, se):
-    r = {"delta": delta, "epsilon": eps, "l1_ok": True}
-    for stem, _ in tr.SCALARS:
-        r[stem], r[f"{stem}_lo"], r[f"{stem}_hi"] = v, v - tr.Z95 * se, v + tr.Z95 * se
+def _row(label, cost, reference=False, **devs):
+    r = {"label": label, "cost_ratio": cost, "reference": reference}
+    for o in tr.OBSERVABLES:
+        lo, hi = devs.get(o.name, (0.0, 0.0))
+        r[f"{o.name}_dev"], r[f"{o.name}_dev_lo"], r[f"{o.name}_dev_hi"] = (lo + hi) / 2, lo, hi
     return r
 
 
-def test_compare_and_choice_on_synthetic_rows():
-    # y = 1 + 0.02 delta exactly, errors 1e-3: the limit is 1 (error 1.2e-3 from the
-    # three finest points); 0.4 and 0.2 are 8e-3 and 4e-3 off, beyond 1.96 x 1.6e-3
-    rows = [_row(d, 1e-6, 1 + 0.02 * d, 1e-3) for d in (0.4, 0.2, 0.1, 0.05, 0.025)]
-    for r, cost in zip(rows, (1, 2, 4, 8, 16)):
-        r["cpu_per_aval"] = cost
-    tr._compare(rows, fi=4)
-    for r in rows:
-        assert r["mean_rho_extrap"] == pytest.approx(1.0)
-        assert r["mean_rho_extrap_err"] == pytest.approx(math.sqrt(1.5e-6))
-        assert r["mean_rho_vs_extrap"] == (0.02 * r["delta"] <= tr.Z95 * math.hypot(1e-3, r["mean_rho_extrap_err"]))
-    assert [r["agrees"] for r in rows] == [False, False, True, True, True]
-    assert tr.choose_default(rows)["delta"] == 0.1
-    # large errors: everything agrees, the cheapest wins
-    rows = [_row(d, 1e-6, 1 + 2 * d, 1.0) for d in (0.4, 0.2, 0.1)]
-    for r, cost in zip(rows, (1, 2, 4)):
-        r["cpu_per_aval"] = cost
-    tr._compare(rows, fi=2)
-    assert tr.choose_default(rows)["delta"] == 0.4
-    rows[0]["l1_ok"] = False
-    tr._compare(rows, fi=2)
-    assert tr.choose_default(rows)["delta"] == 0.2
+def test_tolerance_picks_the_cheapest_within_or_none():
+    rows = [_row("fine", 1.0, True),
+            _row("mid", 0.5, rho=(-0.01, 0.015), p1=(-0.004, 0.008)),
+            _row("coarse", 0.2, rho=(0.01, 0.05), p1=(-0.002, 0.002)),
+            _row("noisy", 0.3, rho=(-0.019, 0.019), p1=(-0.02, 0.02))]
+    tol = tr.parse_tolerance("rho=0.02, p1=0.01", tr.OBSERVABLES)
+    assert tol == {"rho": 0.02, "p1": 0.01}
+    assert [tr.within(r, tol) for r in rows] == [True, True, False, False]
+    assert tr.cheapest(rows, tol)["label"] == "mid"
+    assert tr.cheapest(rows, {"p1": 0.03})["label"] == "coarse"
+    assert tr.cheapest(rows[1:], {"rho": 0.005}) is None
+    assert "none" in tr.choice_line(rows[1:], {"rho": 0.005})
+    assert "the reference itself" in tr.choice_line(rows, {"rho": 0.005})
+    rows[1]["rho_dev_hi"] = float("nan")              # an interval not measured is not within
+    assert tr.cheapest(rows, tol)["label"] == "fine"
+    no_angles = tr.observables_of(parse_config(SMALL_TOML, ["measure.contact_angles=false"]))
+    for text, what in (("rho", "NAME=VALUE"), ("rhoo=0.1", "unknown"), ("rho=-1", "positive"),
+                       ("rho=x", "positive"), ("peak60=0.1", "measure.contact_angles")):
+        with pytest.raises(ConfigError) as e:
+            tr.parse_tolerance(text, no_angles)
+        assert e.value.key == "--tolerance" and what in e.value.message
 
 
-def test_cli_tradeoff(tmp_path):
-    from click.testing import CliRunner
+def test_cost_ratio_is_timed_alternating_with_a_fake_timer():
+    cost = {"a": 2.0, "b": 1.0, "c": 4.0}               # seconds per avalanche on an idle machine
+    clock, calls = [0.0], []
 
-    from granclog.cli import cli
+    def prepare(label):
+        def go():
+            rnd = len(calls) // 3
+            calls.append(label)
+            clock[0] += 10 * cost[label] * (1 + 0.5 * rnd)    # the machine slows down round by round
+            return 10, 100
+        return go
 
-    cfg = tmp_path / "small.toml"
-    cfg.write_text(SMALL_TOML)
-    out = tmp_path / "sub" / "to.csv"
-    res = CliRunner().invoke(cli, ["tradeoff", str(cfg), "--delta", "0.2", "--epsilon", "1e-6",
-                                   "--avalanches", "12", "-o", str(out),
-                                   "--set", "protocol.burnin_avalanches=3"])
-    assert res.exit_code == 0, res.output
-    assert "mean" in res.output or "<rho>" in res.output
-    with open(out, newline="") as fh:
-        table = list(csv.DictReader(fh))
-    assert len(table) == 1 and int(table[0]["avalanches"]) == 12 and int(table[0]["burnin"]) == 3
-    assert out.with_suffix(".png").exists()
-    bad = CliRunner().invoke(cli, ["tradeoff", str(cfg), "--delta", "5.0", "--epsilon", "1e-6"])
-    assert bad.exit_code != 0
-    assert "dynamics.delta" in str(bad.exception) + bad.output
+    c = tr.alternate(prepare, ["a", "b", "c"], "b", 4, timer=lambda: clock[0])
+    assert calls == ["a", "b", "c", "c", "b", "a", "a", "b", "c", "c", "b", "a"]
+    assert c.ratio("b") == (1.0, 1.0, 1.0)
+    med, lo, hi = c.ratio("c")
+    assert med == pytest.approx(4.0) and lo <= med <= hi
+    assert c.ratio("a")[0] == pytest.approx(2.0)       # the drift cancels within a round
+    assert c.moves == {"a": 10.0, "b": 10.0, "c": 10.0}
+    assert c.ms_per_avalanche("b") == pytest.approx(1e3 * np.median([1.0, 1.5, 2.0, 2.5]))
+    with pytest.raises(ValueError):
+        tr.alternate(prepare, ["a"], "b", 1)
 
 
-def test_replicate_sets_the_between_run_noise():
-    cfg = parse_config(SMALL_TOML)
-    rows = tr.run_tradeoff(cfg, [0.2, 0.1], [1e-6], avalanches=20, burnin=3, workers=1,
-                           quiet=True, replicate=True)
-    assert len(rows) == 2                      # the replicate is not a row of its own
-    noise = {r["l1_noise"] for r in rows}
-    assert len(noise) == 1 and 0 < noise.pop() < 2
-    for r in rows:
-        assert r["l1_ok"] == (r["l1_phi_lo"] <= r["l1_noise"])
+def test_settings_labels_reference_and_checks():
+    cfg = _cfg()
+    s = tr.settings_of(cfg, [0.1, 0.05, 0.1], [1e-6, 1e-8], [0.0, 1e-9])
+    assert len(s) == 8                                          # repeats dropped
+    assert s[0].label == "delta=0.1_eps=1e-06" and s[1].label == "delta=0.1_eps=1e-06_eta=1e-09"
+    assert tr.reference_of(s) == tr.Setting(0.05, 1e-8, 0.0)     # eta used 1e-11 < 1e-9
+    assert tr.Setting.of(cfg) == tr.Setting(0.1, 1e-6, 0.0)
+    with pytest.raises(ConfigError) as e:
+        tr.settings_of(cfg, [0.1], [1e-6], [1e-5])               # eta above epsilon
+    assert e.value.key == "dynamics.eta"
+    with pytest.raises(ConfigError) as e:
+        tr.plan_study(parse_config(SMALL_TOML, ["hole.R=[1.0, 1.5]"]), s, 2, "x")
+    assert e.value.key == "hole.R"
+
+
+def test_a_folder_of_another_study_is_refused(whole, tmp_path):
+    outdir, _ = whole
+    tr.check_study_file(parse_config(SMALL_TOML, ["protocol.avalanches=99", "dynamics.delta=0.3"]), outdir)
+    with pytest.raises(ConfigError) as e:
+        tr.check_study_file(parse_config(SMALL_TOML, ["grains.N=151"]), outdir)
+    assert e.value.key == "grains.N" and tr.STUDY_FILE in e.value.message
+
+
+def test_cli_refuses_bad_settings_before_writing(tmp_path, run_cli, small_config):
+    for args, key in ((["--epsilon", "1e-6", "--eta", "2e-6"], "dynamics.eta"),
+                      (["--epsilon", "1e-6", "--eta", "-1"], "--eta"),
+                      (["--epsilon", "1e-6", "--tolerance", "bogus=1"], "--tolerance")):
+        code, _, err = run_cli(["tradeoff", small_config, "--delta", "0.1", *args, "-o", tmp_path / "s"])
+        assert code == 2 and key in err and "Traceback" not in err
+        assert not (tmp_path / "s").exists()

@@ -171,8 +171,10 @@ class RunGroup:
 
 
 _PHYSICS_KEYS = {"bin": None, "grains": None, "hole": None,
-                 "dynamics": ("delta", "epsilon"),
+                 "dynamics": ("delta", "epsilon", "eta"),
                  "protocol": ("burnin_avalanches", "burnin_outflow")}
+#: the value of a physics key that older run files lack (dynamics.eta = 0: derived from epsilon)
+_ABSENT = {("dynamics", "eta"): 0.0}
 
 
 def _physics_key(run):
@@ -183,7 +185,8 @@ def _physics_key(run):
         d = run.config.get(sect)
         if not isinstance(d, dict):
             continue
-        keep[sect] = dict(d) if names is None else {k: d[k] for k in names if k in d}
+        keep[sect] = dict(d) if names is None else {
+            k: d.get(k, _ABSENT.get((sect, k))) for k in names if k in d or (sect, k) in _ABSENT}
     return _freeze(keep)
 
 

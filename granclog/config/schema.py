@@ -77,6 +77,8 @@ SCHEMA: tuple[Key, ...] = (
     _engine_key("hole.edge", "str", "edge", "model of the hole's edges", choices=EDGES),
     _engine_key("dynamics.delta", "float", "delta", "length of one move"),
     _engine_key("dynamics.epsilon", "float", "epsilon", "contact tolerance"),
+    _engine_key("dynamics.eta", "float", "eta",
+                "shortest move made; 0: derived from epsilon, max(1e-3 epsilon, 1e-12); else in [1e-12, epsilon]"),
     _engine_key("dynamics.schedule", "str", "schedule",
                 "scheduler: woken grains only, or the full random sweep (the reference)", choices=SCHEDULES),
     _engine_key("dynamics.max_steps", "int", "max_steps", "time steps after which an avalanche is cut"),

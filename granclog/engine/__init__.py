@@ -6,11 +6,11 @@ config costs no compilation.
 """
 from .params import EngineParams, MeasureSpec
 
-__all__ = ["RECORD_FIELDS", "AvalancheRecord", "Engine", "EngineParams", "MeasureSpec"]
+__all__ = ["RECORD_FIELDS", "AvalancheRecord", "Engine", "EngineParams", "MeasureSpec", "Trace"]
 
 
 def __getattr__(name):
-    if name in ("Engine", "AvalancheRecord", "RECORD_FIELDS"):
+    if name in ("Engine", "AvalancheRecord", "RECORD_FIELDS", "Trace"):
         from . import core
 
         return getattr(core, name)

@@ -18,6 +18,16 @@ One avalanche (``run_avalanche``)::
         if no grain moved in this step: the avalanche is over
     accumulate the per-avalanche observables
 
+With ``tracing``, every move, exit and re-deposit (the deleted foot's too)
+is appended to the trace buffers as (time step index within the avalanche:
+0 for the arch break, 1, 2, ... for the time steps; grain; kind
+``TR_MOVE``/``TR_LEAVE``/``TR_REDEPOSIT``; x, y): the new centre of a move or
+re-deposit, the last centre in the bin of an exit (NaN for a re-deposited
+grain that fell straight through the hole again). A full buffer stops the
+avalanche with ``ERR_TRACE_FULL``, leaving the arrays mid-avalanche: the
+caller restores them and reruns it with a larger buffer. Without tracing the
+kernel does exactly what it does untraced.
+
 The *sweep* scheduler visits every grain in every step (candidates = all);
 the *active* scheduler visits only woken grains. A stationary grain stays so
 until a grain within ``wake_radius`` of it moves, so both produce the same
@@ -34,9 +44,10 @@ from .grid import NBUF, grid_insert, grid_remove, stencil_reach
 from .kparams import DELTA, EPS, ETA, LX, MAX_STEPS, N, RAD, REACH
 from .queue import bq_pop, bq_push, bq_shift, less
 from .rng import STREAM_FOOT, STREAM_ORDER, mix, stream_base, uniform
-from .layout import (C_AVALANCHES, C_MOVES, C_NEXT, C_OUTFLOW, C_STEP, C_VISITS, ERR_NO_FOOT, M_DISP,
-                    M_MOVED_SINCE, NREC, OK, R_FOOT, R_MOVED, R_MOVES, R_DURATION, R_RHO, R_TRUNC,
-                    W_INNEXT, W_INQ, W_LEFT, W_MOVED, W_NEXT, W_QNEXT, W_STAMP)
+from .layout import (C_AVALANCHES, C_MOVES, C_NEXT, C_OUTFLOW, C_STEP, C_VISITS, ERR_NO_FOOT,
+                    ERR_TRACE_FULL, M_DISP, M_MOVED_SINCE, NREC, OK, R_FOOT, R_MOVED, R_MOVES,
+                    R_DURATION, R_RHO, R_TRUNC, TR_GRAIN, TR_KIND, TR_LEAVE, TR_MOVE, TR_REDEPOSIT,
+                    TR_STEP, W_INNEXT, W_INQ, W_LEFT, W_MOVED, W_NEXT, W_QNEXT, W_STAMP)
 
 
 @jit
@@ -112,27 +123,56 @@ def _first_touch(g, av, pos, orig, work, rec):
 
 
 @jit
+def _trace(step, g, kind, x, y, trace, txy, tn):
+    """Append (step, g, kind, x, y) to the trace; False when the buffer is full."""
+    k = tn[0]
+    if k >= trace.shape[0]:
+        return False
+    trace[k, TR_STEP] = step
+    trace[k, TR_GRAIN] = g
+    trace[k, TR_KIND] = kind
+    txy[k, 0] = x
+    txy[k, 1] = y
+    tn[0] = k + 1
+    return True
+
+
+@jit
 def _leave_and_redeposit(g, av, seed, pos, cells, gcell, coltop, fp, ip, counters, work, rec,
-                         moved_since, mflags, bj, bdx, by):
-    """Grain g leaves (already out of the grid): count it, deposit it again."""
+                         moved_since, mflags, bj, bdx, by, tracing, tstep, trace, txy, tn):
+    """Grain g leaves (already out of the grid): count it, deposit it again; with
+    ``tracing``, trace the exit (and each fall straight through) and the re-deposit
+    as of time step index ``tstep``."""
     rec[R_RHO] += 1
     counters[C_OUTFLOW] += 1
     work[W_LEFT, g] = av
     if mflags[M_MOVED_SINCE]:
         moved_since[g] = 1
+    if tracing and not _trace(tstep, g, TR_LEAVE, pos[g, 0], pos[g, 1], trace, txy, tn):
+        return ERR_TRACE_FULL
     st, extra = redeposit(g, seed, pos, cells, gcell, coltop, fp, ip, counters, bj, bdx, by)
     rec[R_RHO] += extra
+    if tracing and st == OK:
+        for _ in range(extra):
+            if not _trace(tstep, g, TR_LEAVE, np.nan, np.nan, trace, txy, tn):
+                return ERR_TRACE_FULL
+        if not _trace(tstep, g, TR_REDEPOSIT, pos[g, 0], pos[g, 1], trace, txy, tn):
+            return ERR_TRACE_FULL
     return st
 
 
 @jit_alloc
 def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey, bq, bits, orig,
-                  moved_since, mflags, hist, hzero, rec, break_arch, all_candidates, active):
+                  moved_since, mflags, hist, hzero, rec, break_arch, all_candidates, active,
+                  tracing, trace, txy, tn):
     """One avalanche, from the arch break (or the hole opening) to rest.
 
     Fills rec (rho, duration, moves, moved_grains, foot, truncated) and
     returns a status code. ``all_candidates`` makes every grain a candidate of
     the first step (the opening of the hole). ``active`` picks the scheduler.
+    With ``tracing``, the trace (module docstring) fills ``trace`` (int64,
+    (capacity, NTRACE)) and ``txy`` (float64, (capacity, 2)) from row 0, and
+    ``tn[0]`` counts its rows.
     """
     n = ip[N]
     av = counters[C_AVALANCHES]
@@ -140,6 +180,8 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
     for q in range(NREC):
         rec[q] = 0
     rec[R_FOOT] = -1
+    if tracing:
+        tn[0] = 0
     bj = np.empty(NBUF, dtype=np.int64)
     bdx = np.empty(bj.size)
     by = np.empty(bj.size)
@@ -172,7 +214,8 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
         _wake(ox, oy, foot, False, np.uint64(0), np.uint64(0), bq, bits, shift, cells, fp, ip, work,
               qkey, counters, bj, bdx, by)
         st = _leave_and_redeposit(foot, av, seed, pos, cells, gcell, coltop, fp, ip, counters,
-                                  work, rec, moved_since, mflags, bj, bdx, by)
+                                  work, rec, moved_since, mflags, bj, bdx, by, tracing, 0, trace,
+                                  txy, tn)
         if st != OK:
             return st
         _add_next(foot, work, counters)
@@ -241,7 +284,8 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
                     _wake(x, y, g, True, base, kg, bq, bits, shift, cells, fp, ip, work, qkey,
                           counters, bj, bdx, by)
                 st2 = _leave_and_redeposit(g, av, seed, pos, cells, gcell, coltop, fp, ip,
-                                           counters, work, rec, moved_since, mflags, bj, bdx, by)
+                                           counters, work, rec, moved_since, mflags, bj, bdx, by,
+                                           tracing, steps, trace, txy, tn)
                 if st2 != OK:
                     return st2
                 if active:
@@ -251,6 +295,8 @@ def run_avalanche(pos, cells, gcell, coltop, fp, ip, seed, counters, work, qkey,
                 st2 = grid_insert(g, nx, ny, pos, cells, gcell, coltop, fp, ip)
                 if st2 != OK:
                     return st2
+                if tracing and not _trace(steps, g, TR_MOVE, nx, ny, trace, txy, tn):
+                    return ERR_TRACE_FULL
                 if active:
                     if fused:
                         r2 = reach_w * reach_w

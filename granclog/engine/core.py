@@ -18,6 +18,88 @@ from ..records import RECORD_FIELDS, AvalancheRecord
 from .params import EngineParams, MeasureSpec
 
 
+class Trace:
+    """The moves of one avalanche, in the order the kernel made them.
+
+    Pass one to :meth:`Engine.avalanche`, which fills it: entry ``k`` is
+    ``(step[k], grain[k], kind[k], xy[k])``, where ``step`` is the time step
+    index within the avalanche (0: the arch break, when the foot is deleted and
+    re-deposited; 1, 2, ...: the time steps), ``kind`` one of :attr:`MOVE`
+    (``xy`` the new centre), :attr:`LEAVE` (the grain left the bin: ``xy`` its
+    last centre in it, NaN when it fell straight through the hole while being
+    re-deposited) or :attr:`REDEPOSIT` (``xy`` where it came to rest; it
+    follows the grain's exits at once).  The grain's state after the
+    avalanche is therefore its last MOVE or REDEPOSIT.
+
+    Parameters
+    ----------
+    capacity : int, optional
+        Entries of the first buffer (default 4096).  A buffer that fills
+        up is replaced by one twice as large and the avalanche is rerun from
+        the engine's state before it (the same avalanche: the model is
+        deterministic); :attr:`reruns` counts how often that happened.
+
+    Attributes
+    ----------
+    MOVE, LEAVE, REDEPOSIT : int
+        The kinds of entry.
+    capacity : int
+        Entries the buffer holds.
+    reruns : int
+        Reruns of the last traced avalanche on a full buffer.
+
+    Raises
+    ------
+    ValueError
+        ``capacity < 1``.
+    """
+
+    MOVE, LEAVE, REDEPOSIT = layout.TR_MOVE, layout.TR_LEAVE, layout.TR_REDEPOSIT
+
+    def __init__(self, capacity: int = 4096):
+        if int(capacity) < 1:
+            raise ValueError(f"a trace needs a capacity of at least 1, got {capacity}")
+        self.reruns = 0
+        self._alloc(int(capacity))
+
+    def _alloc(self, capacity: int) -> None:
+        self._int = np.zeros((capacity, layout.NTRACE), dtype=np.int64)
+        self._xy = np.zeros((capacity, 2))
+        self._n = np.zeros(1, dtype=np.int64)
+
+    @property
+    def capacity(self) -> int:
+        """Entries the buffer holds."""
+        return len(self._int)
+
+    def __len__(self) -> int:
+        return int(self._n[0])
+
+    @property
+    def step(self) -> np.ndarray:
+        """``(n,)`` int64: the time step index within the avalanche of each entry."""
+        return self._int[:len(self), layout.TR_STEP]
+
+    @property
+    def grain(self) -> np.ndarray:
+        """``(n,)`` int64: the grain of each entry."""
+        return self._int[:len(self), layout.TR_GRAIN]
+
+    @property
+    def kind(self) -> np.ndarray:
+        """``(n,)`` int64: :attr:`MOVE`, :attr:`LEAVE` or :attr:`REDEPOSIT`."""
+        return self._int[:len(self), layout.TR_KIND]
+
+    @property
+    def xy(self) -> np.ndarray:
+        """``(n, 2)`` float64: the centre of each entry (see the class docstring)."""
+        return self._xy[:len(self)]
+
+
+#: the trace buffers of an untraced avalanche
+_NO_TRACE = (np.zeros((0, layout.NTRACE), dtype=np.int64), np.zeros((0, 2)), np.zeros(1, dtype=np.int64))
+
+
 class Engine:
     """One bin of grains and its dynamics.
 
@@ -77,7 +159,7 @@ class Engine:
         self.seed = int(seed)
         p = params
         self.fp, self.ip = kp.pack(p.Lx, p.Ly, p.N, p.radius, 0.0, p.edge, p.delta, p.epsilon,
-                                   p.max_steps)
+                                   p.max_steps, eta=p.eta)
         n = p.N
         ncx, ncy = int(self.ip[kp.NCX]), int(self.ip[kp.NCY])
         self._pos = np.zeros((n, 2))
@@ -166,12 +248,18 @@ class Engine:
         self.fp[kp.HOLE_R] = self.params.R
         return self._run(break_arch=False, all_candidates=True)
 
-    def avalanche(self) -> AvalancheRecord:
+    def avalanche(self, trace: Trace | None = None) -> AvalancheRecord:
         """Break the arch over the hole and run the avalanche to the next clog.
 
         One foot of the arch (``feet.find_feet``; left or right at random
         when both exist) is deleted and re-deposited, then the grains move
         until none does (or ``max_steps`` time steps ran).
+
+        Parameters
+        ----------
+        trace : Trace, optional
+            Filled with every move, exit and re-deposit of the avalanche (its
+            earlier content is replaced).  Tracing changes nothing else.
 
         Returns
         -------
@@ -200,7 +288,7 @@ class Engine:
             raise EngineError("open the hole first")
         if self.measuring and self.measure.arches:
             self._record_arch()
-        rec = self._run(break_arch=True, all_candidates=False)
+        rec = self._run(break_arch=True, all_candidates=False, trace=trace)
         if self.measuring:
             self.measured += 1
             m = self.measure
@@ -235,13 +323,31 @@ class Engine:
         self._mflags[layout.M_MOVED_SINCE] = 1
         self._mflags[layout.M_DISP] = int(self.measure.displacements)
 
-    def _run(self, break_arch, all_candidates) -> AvalancheRecord:
-        st = avalanche.run_avalanche(self._pos, self._cells, self._gcell, self._coltop, self.fp, self.ip,
-                               np.uint64(self.seed), self._counters, self._work, self._qkey,
-                               self._bq, self._bqbits, self._orig, self._moved_since,
-                               self._mflags, self._hist, self._hzero, self._rec, break_arch,
-                               all_candidates,
-                               self.params.schedule == "active")
+    def _kernel_arrays(self) -> tuple:
+        """Every array the avalanche kernel writes."""
+        return (self._pos, self._cells, self._gcell, self._coltop, self._counters, self._work,
+                self._qkey, self._bq, self._bqbits, self._orig, self._moved_since, self._hist,
+                self._hzero, self._rec)
+
+    def _run(self, break_arch, all_candidates, trace: Trace | None = None) -> AvalancheRecord:
+        saved = None if trace is None else [a.copy() for a in self._kernel_arrays()]
+        if trace is not None:
+            trace.reruns = 0
+        while True:
+            buffers = _NO_TRACE if trace is None else (trace._int, trace._xy, trace._n)
+            st = avalanche.run_avalanche(self._pos, self._cells, self._gcell, self._coltop, self.fp,
+                                         self.ip, np.uint64(self.seed), self._counters, self._work,
+                                         self._qkey, self._bq, self._bqbits, self._orig,
+                                         self._moved_since, self._mflags, self._hist, self._hzero,
+                                         self._rec, break_arch, all_candidates,
+                                         self.params.schedule == "active", trace is not None,
+                                         *buffers)
+            if st != layout.ERR_TRACE_FULL:
+                break
+            for a, copy in zip(self._kernel_arrays(), saved):   # rerun from the state before it
+                a[...] = copy
+            trace._alloc(2 * trace.capacity)
+            trace.reruns += 1
         self._check(st)
         rec = AvalancheRecord(*(int(v) for v in self._rec[:len(RECORD_FIELDS)]))
         if rec.truncated:

@@ -15,13 +15,36 @@ N, NCX, NCY, K, EDGE, MAX_STEPS, NIP = range(7)
 EDGE_CORNER = 0
 EDGE_LINE = 1
 
-def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps):
+def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0):
+    """The float and int parameter arrays of a scene.
+
+    Parameters
+    ----------
+    Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps
+        As in :class:`~granclog.engine.EngineParams` (``R``: the hole half-width
+        in effect, 0 while the hole is closed).
+    eta : float
+        ``EngineParams.eta``: 0 derives the shortest move from epsilon
+        (:func:`~granclog.engine.params.eta_of`).
+
+    Returns
+    -------
+    fp : ndarray of float64
+        Indexed by ``LX`` .. ``REACH``.
+    ip : ndarray of int64
+        Indexed by ``N`` .. ``MAX_STEPS``.
+
+    Raises
+    ------
+    ValueError
+        A stencil other than 5 x 5 (``EngineParams.validate`` refuses those first).
+    """
     ncx, ncy, cell = grid_shape(Lx, Ly, radius, epsilon)
     reach = reach_of(radius, delta, epsilon)
     fp = np.zeros(NFP)
     fp[LX], fp[LY], fp[RAD], fp[HOLE_R] = Lx, Ly, radius, R
     fp[XC] = 0.5 * Lx
-    fp[DELTA], fp[EPS], fp[ETA] = delta, epsilon, eta_of(epsilon)
+    fp[DELTA], fp[EPS], fp[ETA] = delta, epsilon, eta_of(epsilon, eta)
     fp[CELL], fp[REACH] = cell, reach
     ip = np.zeros(NIP, dtype=np.int64)
     ip[N], ip[NCX], ip[NCY] = n_grains, ncx, ncy

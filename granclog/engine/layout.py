@@ -11,6 +11,7 @@ ERR_OVERFLOW = 2      # the pile grows past Ly
 ERR_NO_FOOT = 3       # no grain to delete on either side of the hole
 ERR_DEPOSIT = 4       # a deposited grain did not come to rest / never stayed in the bin
 ERR_NAN = 5
+ERR_TRACE_FULL = 6    # a traced avalanche filled its trace buffer: rerun it with a larger one
 
 ERROR_TEXT = {
     ERR_COLLISION: "two grain centres in one grid cell (overlap beyond epsilon)",
@@ -18,6 +19,7 @@ ERROR_TEXT = {
     ERR_NO_FOOT: "no grain rests beside the hole on either side: cannot break an arch",
     ERR_DEPOSIT: "a deposited grain found no resting place",
     ERR_NAN: "a grain position became NaN",
+    ERR_TRACE_FULL: "the trace buffer of a traced avalanche is full",
 }
 
 DEP_OK = 0
@@ -31,3 +33,6 @@ W_QNEXT, W_INQ, W_NEXT, W_INNEXT, W_STAMP, W_MOVED, W_LEFT, NWORK = range(8)
 R_RHO, R_DURATION, R_MOVES, R_MOVED, R_FOOT, R_TRUNC, NREC = range(7)
 # measurement flags
 M_DISP, M_MOVED_SINCE, NMFLAGS = range(3)
+# the trace of an avalanche: columns of its int rows, and the kinds of entry
+TR_STEP, TR_GRAIN, TR_KIND, NTRACE = range(4)
+TR_MOVE, TR_LEAVE, TR_REDEPOSIT = range(3)

@@ -35,10 +35,36 @@ EDGES = ("corner", "line")
 SCHEDULES = ("active", "sweep")
 
 
-def eta_of(epsilon: float) -> float:
-    """The shortest move made: moves shorter than ``eta(epsilon)`` are not made
-    (the grain counts as blocked). Never above epsilon for an allowed epsilon."""
-    return max(1e-3 * epsilon, MIN_EPSILON)
+#: ``EngineParams.eta`` of a scene whose eta is derived from epsilon (:func:`eta_of`).
+ETA_DERIVED = 0.0
+
+
+def eta_of(epsilon: float, eta: float = ETA_DERIVED) -> float:
+    """The shortest move made: moves shorter than it are not made (the grain
+    counts as blocked).
+
+    Parameters
+    ----------
+    epsilon : float
+        The contact tolerance.
+    eta : float
+        The scene's ``EngineParams.eta``: :data:`ETA_DERIVED` (0) derives it
+        from epsilon, any other value is taken as it is.
+
+    Returns
+    -------
+    float
+        ``eta`` if it is not 0, else ``max(1e-3 epsilon, MIN_EPSILON)``, which
+        is never above epsilon for an allowed epsilon.
+    """
+    return float(eta) if eta != ETA_DERIVED else max(1e-3 * epsilon, MIN_EPSILON)
+
+
+def wake_of(radius: float, epsilon: float, eta: float) -> float:
+    """Distance within which a move can set a stationary grain moving:
+    ``2r + 2 epsilon + eta`` (docs/model.md, the active scheduler), with the
+    relative margin of the reach."""
+    return (2.0 * radius + 2.0 * epsilon + eta) * (1.0 + STENCIL_MARGIN)
 
 
 def grid_shape(Lx: float, Ly: float, radius: float, epsilon: float):
@@ -108,6 +134,11 @@ class EngineParams:
         Length of one move.
     epsilon : float
         Contact tolerance.
+    eta : float
+        Shortest move made: a move shorter than eta is not made, and a support
+        must lie more than eta below the centre. 0 (:data:`ETA_DERIVED`, the
+        default) derives it from epsilon, ``max(1e-3 epsilon, 1e-12)``
+        (:func:`eta_of`); any other value must lie in ``[MIN_EPSILON, epsilon]``.
     max_steps : int
         Time steps after which an avalanche is cut.
     schedule : {"active", "sweep"}
@@ -128,6 +159,7 @@ class EngineParams:
     edge: str = "corner"
     delta: float = 0.1
     epsilon: float = 1e-6
+    eta: float = ETA_DERIVED
     max_steps: int = 1_000_000
     schedule: str = "active"
 
@@ -146,6 +178,10 @@ class EngineParams:
         ncx, ncy, cell = grid_shape(self.Lx, self.Ly, self.radius, self.epsilon)
         k = stencil_of(reach_of(self.radius, self.delta, self.epsilon), cell)
         return ncx, ncy, cell, k
+
+    def shortest_move(self) -> float:
+        """The eta the engine uses: :attr:`eta`, or the one derived from epsilon (:func:`eta_of`)."""
+        return eta_of(self.epsilon, self.eta)
 
     def max_delta(self) -> float:
         """Largest ``delta`` whose reach ``2r + delta + eps`` the 5 x 5 stencil covers.
@@ -172,16 +208,21 @@ class EngineParams:
         ParamError
             Naming the parameter to blame: a value that is not a finite number
             or not an integer >= 1 (``N``, ``max_steps``); ``radius <= 0``;
-            ``epsilon`` outside ``[MIN_EPSILON, 0.1 r]``; ``delta <= 0``; an unknown
+            ``epsilon`` outside ``[MIN_EPSILON, 0.1 r]``; an ``eta`` other than
+            0 outside ``[MIN_EPSILON, epsilon]`` (a grain blocked by a fall
+            shorter than eta could rest in a gap wider than epsilon and hang);
+            ``delta <= 0``; an unknown
             ``edge`` or ``schedule``; ``Lx`` or ``Ly <= 0``; a cell grid of
             more than :data:`MAX_CELLS` cells (blamed on whichever of
             ``radius``, ``Lx``, ``Ly`` grew it most against the defaults); a
             ``delta`` too large for the 5 x 5 stencil (see
             :meth:`max_delta`); a bin too narrow for the stencil (``Lx``);
             ``R`` outside ``[0, Lx/2)``; a bin too low for a loose pile of N
-            grains (packing fraction :data:`PACKING_BOUND`, ``Ly``).
+            grains (packing fraction :data:`PACKING_BOUND`, ``Ly``); a wake
+            radius ``2r + 2 epsilon + eta`` beyond the stencil (``eta`` when it
+            is given, else ``epsilon``).
         """
-        for name in ("Lx", "Ly", "radius", "R", "delta", "epsilon"):
+        for name in ("Lx", "Ly", "radius", "R", "delta", "epsilon", "eta"):
             _finite(name, getattr(self, name))
         for name in ("N", "max_steps"):
             v = getattr(self, name)
@@ -193,6 +234,9 @@ class EngineParams:
         if not MIN_EPSILON <= eps <= MAX_EPSILON_FRACTION * r:
             raise ParamError("epsilon", f"must be in [{MIN_EPSILON:g}, {MAX_EPSILON_FRACTION:g} r] = "
                              f"[{MIN_EPSILON:g}, {MAX_EPSILON_FRACTION * r:.4g}], got {eps:g}")
+        if self.eta != ETA_DERIVED and not MIN_EPSILON <= self.eta <= eps:
+            raise ParamError("eta", f"must be 0 (derived from epsilon) or in [{MIN_EPSILON:g}, epsilon] = "
+                             f"[{MIN_EPSILON:g}, {eps:g}], got {self.eta:g}")
         if self.delta <= 0:
             raise ParamError("delta", f"must be > 0, got {self.delta}")
         if self.edge not in EDGES:
@@ -212,6 +256,11 @@ class EngineParams:
         if ncx < 2 * k + 1 or self.Lx <= 2 * reach:
             raise ParamError("Lx", f"{self.Lx:g} is too narrow for the neighbour stencil "
                              f"(need > {2 * reach:.4g})")
+        wake = wake_of(r, eps, self.shortest_move())
+        if wake > MAX_STENCIL * cell:
+            raise ParamError("eta" if self.eta != ETA_DERIVED else "epsilon",
+                             f"the wake radius 2r + 2 epsilon + eta = {wake:.6g} exceeds the 5 x 5 "
+                             f"neighbour stencil ({MAX_STENCIL * cell:.6g}) of a bin {self.Lx:g} wide")
         if not 0 <= self.R < self.Lx / 2:
             raise ParamError("R", f"must satisfy 0 <= R < Lx/2 = {self.Lx / 2:g}, got {self.R:g}")
         height = self.N * math.pi * r * r / (PACKING_BOUND * self.Lx) + 2 * r

@@ -46,6 +46,12 @@ the files of the folder that it owns (names of this scheme and
 moves the new ones in. Progress (loading files, drawing figures) goes to stderr
 unless ``quiet``.
 
+Replays are drawn apart from the registry (they come from
+:func:`granclog.runner.replay.replay`, not from run files):
+:mod:`granclog.plot.replay_step` draws one replayed time step (``granclog
+replay --png``), :mod:`granclog.plot.movie` the movie; :data:`REPLAY_COLORS`
+lists their colourings for the command line.
+
 Adding a figure: a module here with ``steps(numbers)`` (the drawing steps, each
 a callable of the folder that returns the files written, from a
 :class:`granclog.analysis.summary.Summary`), its numbers in
@@ -59,7 +65,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["FigureSpec", "REGISTRY", "FIGURES", "FIGURE_FILES", "figure_specs", "owned_files",
+__all__ = ["FigureSpec", "REGISTRY", "FIGURES", "FIGURE_FILES", "REPLAY_COLORS", "figure_specs",
+           "owned_files",
            "plot_paths", "plot_runs", "fig_tradeoff", "collect_runs", "group_runs", "fig_snapshot",
            "fig_angles", "fig_displacements", "fig_outflow", "fig_laws", "fig_arches"]
 
@@ -129,6 +136,10 @@ FIGURES = tuple(REGISTRY)
 #: The file stems of each figure (``<figure>_<what>``); a file name adds the
 #: parameters and ``.png`` / ``.pdf``.
 FIGURE_FILES = {s.name: s.stems for s in REGISTRY.values()}
+
+#: The colourings of a replayed step (``granclog replay --color``): name -> colour bar label.
+REPLAY_COLORS = {"displacement": "displacement since the avalanche began",
+                 "speed": "speed (length per time step)"}
 
 _NUM = r"-?\d+(?:\.\d+)?(?:e[+-]\d+)?"          # a number as "{:g}" writes it
 _PARAM = {"N": r"_N\d+", "Lx": rf"_Lx{_NUM}", "R": rf"_R{_NUM}"}

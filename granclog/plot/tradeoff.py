@@ -1,5 +1,5 @@
-"""The speed/accuracy figure of ``granclog tradeoff``: cost against the error
-of each observable relative to its delta -> 0 limit."""
+"""The figure of ``granclog tradeoff``: each observable's deviation from the limit
+against the cost of the setting (CPU time per avalanche over the default's)."""
 
 from __future__ import annotations
 
@@ -8,89 +8,80 @@ from pathlib import Path
 
 import numpy as np
 
-from ._style import new_fig, readable_log_xticks
-
-_MARKERS = "osd^v<>"
+from ._style import new_fig, readable_log_xticks, save, style
 
 
-def fig_tradeoff(rows: list[dict], path: Path, panels) -> Path:
-    """Cost (CPU time per avalanche, drawn in ms) against the error of each observable, relative to
-    its delta -> 0 limit, for a `granclog tradeoff` study (rows of tradeoff.summarise).
-    ``panels`` lists (column stem, label) pairs. Written as PNG to ``path``.
+def fig_tradeoff(rows: list[dict], observables, tolerance: dict, figdir: Path, name: str = "tradeoff") -> list[Path]:
+    """Draw :func:`tradeoff_figure` and write it as ``figdir/name.png`` and ``.pdf``.
 
     Parameters
     ----------
     rows : list of dict
-        One row per (delta, epsilon) point, from ``tradeoff.summarise``.
-    path : Path
-        The PNG file (its folder is created).
-    panels : sequence of (str, str)
-        Column stem and label of each panel (up to six).
+        One per setting, from ``granclog.runner.tradeoff.summarise``.
+    observables : sequence of Observable
+        One panel each.
+    tolerance : dict
+        ``--tolerance`` by observable name (a band on its panel); may be empty.
+    figdir : Path
+        The folder (created).
+    name : str
+        The file stem.
 
     Returns
     -------
-    Path
-        ``path``.
+    list of Path
+        The PNG and the PDF.
     """
-    fig = tradeoff_figure(rows, panels)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    return path
+    return save(tradeoff_figure(rows, observables, tolerance), Path(figdir), name)
 
 
-def _series(pts, stem):
-    """(cost in ms, error, lower, upper) of the points of one epsilon; the error
-    is the L1 distance itself for ``l1_phi``, else the value less its delta -> 0 limit."""
-    x = np.array([r["cpu_per_aval"] * 1e3 for r in pts])
-    if stem == "l1_phi":
-        ref = np.zeros(len(pts))
-        y, lo, hi = ([r[k] for r in pts] for k in ("l1_phi", "l1_phi_lo", "l1_phi_hi"))
-    else:
-        ref = np.array([r[f"{stem}_extrap"] for r in pts])
-        y, lo, hi = ([r[k] for r in pts] for k in (stem, f"{stem}_lo", f"{stem}_hi"))
-    return x, np.array(y) - ref, np.array(lo) - ref, np.array(hi) - ref
+def _series(rows):
+    """The rows grouped by (epsilon, eta): one line through the deltas of each."""
+    keys = sorted({(r["epsilon"], r["eta"]) for r in rows})
+    return [(k, sorted((r for r in rows if (r["epsilon"], r["eta"]) == k), key=lambda r: r["delta"]))
+            for k in keys]
 
 
-def _panel(ax, rows, stem, label, eps_vals):
-    for ie, eps in enumerate(eps_vals):
-        pts = sorted((r for r in rows if r["epsilon"] == eps), key=lambda r: r["delta"])
-        x, y, lo, hi = _series(pts, stem)
-        ok = np.isfinite(x) & (x > 0) & np.isfinite(y) & np.isfinite(lo) & np.isfinite(hi)
+def _panel(ax, rows, obs, tol):
+    scale = 100.0 if obs.relative else 1.0
+    for i, ((eps, eta), pts) in enumerate(_series(rows)):
+        x = np.array([r["cost_ratio"] for r in pts])
+        y, lo, hi = (np.array([r[f"{obs.name}_dev{s}"] for r in pts]) * scale for s in ("", "_lo", "_hi"))
+        ok = np.isfinite(x) & (x > 0) & np.isfinite(y)
         if not ok.any():
             continue
-        pts = [r for r, k in zip(pts, ok) if k]
-        x, y, lo, hi = x[ok], y[ok], lo[ok], hi[ok]
-        ax.errorbar(x, y, yerr=[np.maximum(y - lo, 0), np.maximum(hi - y, 0)],
-                    marker=_MARKERS[ie % len(_MARKERS)], ls="-", capsize=3, label=f"eps={eps:g}")
-        for xi, yi, r in zip(x, y, pts):
-            ax.annotate(f"{r['delta']:g}", (xi, yi), fontsize=7, xytext=(3, 3), textcoords="offset points")
-    if stem == "l1_phi":
-        noise = [r["l1_noise"] for r in rows if math.isfinite(r["l1_noise"])]
-        if noise:
-            ax.axhline(float(np.median(noise)), color="k", ls=":", lw=1, label="noise level")
-        ax.set_ylabel("L1 distance")
-    else:
-        ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_ylabel(f"{label} - (delta->0 limit)")
+        colour, marker = style(i)
+        err = np.where(np.isfinite(lo) & np.isfinite(hi), [y - lo, hi - y], 0.0)
+        label = f"eps={eps:g}" + (f", eta={eta:g}" if eta else "")
+        ax.errorbar(x[ok], y[ok], yerr=err[:, ok], color=colour, marker=marker, ls="-", capsize=3, label=label)
+        for r, xi, yi in zip(pts, x, y):
+            if math.isfinite(xi) and xi > 0 and math.isfinite(yi):
+                ax.annotate(f"{r['delta']:g}" + (" (ref)" if r["reference"] else ""), (xi, yi), fontsize=7,
+                            xytext=(3, 3), textcoords="offset points")
+    ax.axhline(0.0, color="k", lw=0.8)
+    if obs.name in tol:
+        ax.axhspan(-tol[obs.name] * scale, tol[obs.name] * scale, color="0.85", zorder=0, label="tolerance")
+    ax.set_title(obs.label, fontsize=10)
+    ax.set_ylabel("deviation from the limit" + (" (%)" if obs.relative else ""))
+    ax.set_xlabel("cost / default's")
 
 
-def tradeoff_figure(rows: list[dict], panels):
-    """The figure of :func:`fig_tradeoff` (2 x 3 panels), not yet written."""
-    fig = new_fig(13, 7.5, layout=None)
-    axes = fig.subplots(2, 3)
-    eps_vals = sorted({r["epsilon"] for r in rows})
-    for ax, (stem, label) in zip(axes.ravel(), panels):
-        _panel(ax, rows, stem, label, eps_vals)
-        if any(c is not None and c.get_label().startswith("eps=") for c in ax.containers):
+def tradeoff_figure(rows: list[dict], observables, tolerance: dict):
+    """The figure of :func:`fig_tradeoff`, not yet written: one panel per observable, four
+    to a row, the settings of one (epsilon, eta) joined in order of delta (labels: delta),
+    bars the 95% intervals of the deviations, the tolerance a grey band."""
+    n = max(1, len(observables))
+    ncols = min(4, n)
+    nrows = math.ceil(n / ncols)
+    fig = new_fig(3.6 * ncols, 3.1 * nrows + 0.5)
+    for i, obs in enumerate(observables):
+        ax = fig.add_subplot(nrows, ncols, i + 1)
+        _panel(ax, rows, obs, tolerance)
+        if ax.has_data():
             ax.set_xscale("log")
             readable_log_xticks(ax)
-        else:
-            ax.text(0.5, 0.5, "no reference (needs 2 deltas)", ha="center",
-                    transform=ax.transAxes, fontsize=8)
-        ax.set_xlabel("cost: CPU ms per avalanche")
-        ax.set_title(label, fontsize=10)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
-    fig.suptitle("granclog: cost against error (labels: delta; bars: 95% CI)")
-    fig.tight_layout()
+    fig.suptitle("granclog tradeoff: deviation from the limit (delta, epsilon -> 0) against cost "
+                 "(labels: delta; bars: 95% over the seeds)", fontsize=10)
     return fig

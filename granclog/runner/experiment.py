@@ -42,6 +42,7 @@ import numpy as np
 from granclog import MODEL_VERSION
 from granclog.errors import ConfigError, FileFormatError, GranclogError, ModelVersionError
 from granclog.progress import Progress
+from granclog.runner import protocol
 from granclog.store import (
     STAGES,
     Pending,
@@ -522,24 +523,21 @@ class Runner:
             bar = Progress("burn-in", p.burnin_avalanches, unit="aval",
                            initial=c["burnin_avalanches"], quiet=self.quiet)
         with bar:
-            if not c["hole_open"]:
-                rec = self._guarded(eng.open_hole)
-                c["hole_open"] = 1
-                c["burnin_outflow"] += int(rec.rho)
-                if keep:
-                    self._keep(rec, burnin=True)
-                self._after_work()
-            while c["burnin_avalanches"] < p.burnin_avalanches or c["burnin_outflow"] < p.burnin_outflow:
-                rec = self._guarded(eng.avalanche)
-                c["burnin_avalanches"] += 1
+            for rec in protocol.burn_in(eng, p.burnin_avalanches, p.burnin_outflow,
+                                        done_avalanches=c["burnin_avalanches"],
+                                        done_outflow=c["burnin_outflow"], step=self._guarded):
+                if rec.foot == -1:  # the opening flow
+                    c["hole_open"] = 1
+                else:
+                    c["burnin_avalanches"] += 1
                 c["burnin_outflow"] += int(rec.rho)
                 if keep:
                     self._keep(rec, burnin=True)
                 n = c["burnin_avalanches"]
-                if p.burnin_outflow > 0:
+                if rec.foot != -1 and p.burnin_outflow > 0:
                     bar.update(min(c["burnin_outflow"], p.burnin_outflow) - bar.n,
                                rho=(c["burnin_outflow"]) / max(n, 1))
-                else:
+                elif rec.foot != -1:
                     bar.update(1, rho=(c["burnin_outflow"]) / max(n, 1))
                 self._after_work()
 
@@ -549,8 +547,7 @@ class Runner:
         m = self.cfg.measure
         every = m.snapshot_every
         with Progress("measure", A, unit="aval", initial=c["measured"], quiet=self.quiet) as bar:
-            while c["measured"] < A:
-                rec = self._guarded(eng.avalanche)
+            for rec in protocol.measure(eng, A, done=c["measured"], step=self._guarded):
                 c["measured"] += 1
                 c["measured_outflow"] += int(rec.rho)
                 k = c["measured"]
@@ -614,7 +611,12 @@ class Runner:
                          events={"redeposited": eng.left_grains()})
 
     def _snapshot(self) -> None:
-        c, ec = self.counters, self.engine.counters
-        self.pending.add_snapshot(ec["avalanches"] - 1, ec["step"], self.engine.positions)
+        """Buffer the pile with its replay state (the engine's counters, the candidates of
+        the next time step, the opened flag: what the next avalanche depends on)."""
+        c, eng = self.counters, self.engine
+        ec, state = eng.counters, eng.state_dict()
+        replay = {"counters": state["counters"], "candidates": state["candidates"],
+                  "opened": eng.opened}
+        self.pending.add_snapshot(ec["avalanches"] - 1, ec["step"], eng.positions, replay=replay)
         c["snapshots"] += 1
         c["last_snapshot"] = c["measured"]

@@ -43,7 +43,6 @@ rewritten.  A failed run does not stop the others, and the next sweep retries it
 from __future__ import annotations
 
 import os
-import re
 import signal
 import sys
 import threading
@@ -57,21 +56,15 @@ from typing import Any
 from granclog.config import RESUME_EXEMPT
 from granclog.errors import ConfigError
 
+from ._dask import WORKER_ENV, check_scheduler_address, client as _client
+
 __all__ = [
-    "SweepRun", "derive_seed", "format_R", "plan_sweep", "run_sweep", "run_one",
-    "SWEEP_FILE", "WORKER_ENV", "warm_numba_cache", "check_scheduler_address",
+    "SweepRun", "derive_seed", "format_R", "plan_sweep", "run_sweep", "run_runs", "run_one",
+    "SWEEP_FILE", "warm_numba_cache",
     "unfinished_message", "STOP_SIGNALS", "UNFINISHED",
 ]
 
 SWEEP_FILE = "sweep.toml"
-
-#: environment of every worker: one thread for numba and the BLAS/OpenMP pools
-WORKER_ENV = {
-    "NUMBA_NUM_THREADS": "1",
-    "OMP_NUM_THREADS": "1",
-    "MKL_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-}
 
 #: keys that may differ between a sweep folder's sweep.toml and a rerun: the list of R
 #: values (a sweep may be extended; each run file still checks its own config) and the
@@ -166,6 +159,9 @@ class SweepRun:
         The run's config: a single ``hole.R`` and this seed.
     path : Path
         Its run file, ``DIR/R=<R>/seed=<index>.h5``.
+    setting : str
+        What the run's folder stands for when it is not the hole size (a
+        trade-off study's ``"delta=0.1_eps=1e-06"``); empty in a sweep.
     """
 
     R: float
@@ -173,15 +169,25 @@ class SweepRun:
     seed: int
     cfg: Any  # granclog.config.Config with a single R and the derived seed
     path: Path
+    setting: str = ""
+
+    @property
+    def where(self) -> str:
+        """``"R=<R>"``, or the setting when there is one: the run's folder."""
+        return self.setting or f"R={format_R(self.R)}"
 
     @property
     def name(self) -> str:
-        """``"R=<R>/seed=<index>"``, the run's place in the sweep folder."""
-        return f"R={format_R(self.R)}/seed={self.index}"
+        """``"R=<R>/seed=<index>"`` (or ``"<setting>/seed=<index>"``), the run's place in its folder."""
+        return f"{self.where}/seed={self.index}"
 
     def params(self) -> dict:
-        """``R``, ``index``, ``seed`` and ``path`` (as str), the start of a run record."""
-        return {"R": self.R, "index": self.index, "seed": self.seed, "path": str(self.path)}
+        """``R``, ``index``, ``seed``, ``path`` (as str) and, in a study of settings,
+        ``setting``: the start of a run record."""
+        out = {"R": self.R, "index": self.index, "seed": self.seed, "path": str(self.path)}
+        if self.setting:
+            out["setting"] = self.setting
+        return out
 
 
 def plan_sweep(cfg, outdir, seeds: int = 1) -> list[SweepRun]:
@@ -255,35 +261,45 @@ def sweep_toml(cfg, runs: list[SweepRun], seeds: int, outdir: Path) -> str:
             + dump_toml(data))
 
 
-def check_sweep_file(cfg, outdir: Path) -> None:
+def check_sweep_file(cfg, outdir: Path, *, name: str = SWEEP_FILE, exempt=_SWEEP_EXEMPT,
+                     what: str = "sweep") -> None:
     """Refuse a sweep folder made by a different sweep (ConfigError naming the key).
 
-    All keys but those of ``_SWEEP_EXEMPT`` must match; ``--seeds`` may change
-    too (seed k's seed depends only on the root seed and k).
+    All keys but those of ``exempt`` must match; ``--seeds`` may change
+    too (seed k's seed depends only on the root seed and k).  A key the stored
+    config lacks (written before the key existed) counts as its default.
 
     Parameters
     ----------
     cfg : granclog.config.Config
         The sweep's config.
     outdir : Path
-        The sweep folder; a folder without ``sweep.toml`` passes.
+        The sweep folder; a folder without its ``name`` file passes.
+    name : str
+        The folder's description file (``sweep.toml``; a trade-off study's
+        ``tradeoff.toml``), holding the full config as ``[config]``.
+    exempt : collection of str
+        The keys that may differ (default: ``hole.R`` and what a resume may change).
+    what : str
+        What the folder holds, for the messages.
 
     Raises
     ------
     ConfigError
-        Keyed by the path of ``sweep.toml`` when it cannot be read, is not
+        Keyed by the path of the file when it cannot be read, is not
         TOML or holds no ``[config]``; else keyed by the first key whose
         value differs.
     """
     from granclog.config import tomllib
+    from granclog.config.schema import KEYS
 
-    p = Path(outdir) / SWEEP_FILE
+    p = Path(outdir) / name
     if not p.exists():
         return
     try:
         stored = tomllib.loads(p.read_text())["config"]
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError) as exc:
-        raise ConfigError(str(p), f"not a granclog sweep file ({exc}); use a new -o DIR") from None
+        raise ConfigError(str(p), f"not a granclog {what} file ({exc}); use a new -o DIR") from None
     flat_stored = {"seed": stored.get("seed")}
     for sec, vals in stored.items():
         if isinstance(vals, dict):
@@ -291,12 +307,13 @@ def check_sweep_file(cfg, outdir: Path) -> None:
                 flat_stored[f"{sec}.{k}"] = v
     mine = cfg.flat()
     for key in list(mine) + [k for k in flat_stored if k not in mine]:
-        if key in _SWEEP_EXEMPT:
+        if key in exempt:
             continue
-        a, b = mine.get(key), flat_stored.get(key)
+        a = mine.get(key)
+        b = flat_stored.get(key, KEYS[key].default if key in KEYS else None)
         if a != b:
             raise ConfigError(key, f"{a!r} differs from {b!r} in {p}: that folder holds another "
-                              "sweep; rerun with the same config, or use a new -o DIR")
+                              f"{what}; rerun with the same config, or use a new -o DIR")
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -488,106 +505,6 @@ def warm_numba_cache(cfg) -> float:
 # --------------------------------------------------------------------------- the sweep
 
 
-def _worker_setup_env(dask_worker=None):
-    """One thread per worker (the worker plugin runs this on every worker of a scheduler)."""
-    for k, v in WORKER_ENV.items():
-        os.environ[k] = v
-    if "numba" in sys.modules:  # already imported: its thread pool size is fixed; shrink it
-        try:
-            import numba
-
-            numba.set_num_threads(1)
-        except Exception:  # noqa: BLE001 - granclog's kernels are serial anyway
-            pass
-
-
-def dask_setup(worker=None) -> None:
-    """Preload hook of the workers of the sweep's own LocalCluster (``preload=["granclog.runner.sweep"]``).
-
-    One thread, and SIGINT ignored: a Ctrl-C in a terminal reaches every process
-    of the group, and a worker would die with a KeyboardInterrupt traceback; the
-    sweep's client stops the workers itself.  (Workers of an external scheduler
-    are left alone: their signals are their owner's.)
-    """
-    _worker_setup_env(worker)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _single_thread_plugin():
-    from distributed.diagnostics.plugin import WorkerPlugin
-
-    class GranclogSingleThread(WorkerPlugin):
-        name = "granclog-single-thread"
-
-        def setup(self, worker):
-            _worker_setup_env(worker)
-
-    return GranclogSingleThread()
-
-
-_ADDRESS = re.compile(r"(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):(?P<port>[0-9]+)")
-
-
-def check_scheduler_address(address: str) -> str:
-    """Check the form of a Dask scheduler address (``tcp://host:port``).
-
-    Parameters
-    ----------
-    address : str
-        ``[scheme://]host:port`` with scheme tcp, tls, ws, wss or ucx (default tcp).
-
-    Returns
-    -------
-    str
-        ``address`` itself.
-
-    Raises
-    ------
-    ConfigError
-        Keyed ``--scheduler``, for anything else (before any work is done).
-    """
-    m = _ADDRESS.fullmatch(address.strip()) if isinstance(address, str) else None
-    ok = (m is not None and (m["scheme"] or "tcp") in ("tcp", "tls", "ws", "wss", "ucx")
-          and 0 < int(m["port"]) < 65536)
-    if not ok:
-        raise ConfigError("--scheduler", f"{address!r} is not a Dask scheduler address; expected "
-                          "tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786)")
-    return address.strip()
-
-
-def _client(scheduler: str | None, workers: int | None, n_todo: int, stack):
-    """A dask Client: to ``scheduler``, or to a new LocalCluster (closed by ``stack``)."""
-    import logging
-
-    from distributed import Client, LocalCluster
-
-    from granclog.errors import GranclogError
-
-    if scheduler:
-        if workers:
-            print("granclog sweep: --workers is ignored with --scheduler (the scheduler's workers run "
-                  "the sweep)", file=sys.stderr)
-        try:
-            client = stack.enter_context(Client(scheduler, timeout="30s"))
-        except ValueError as exc:  # an address dask cannot parse
-            raise ConfigError("--scheduler", f"{scheduler!r}: {exc}") from None
-        except (OSError, TimeoutError) as exc:
-            raise GranclogError(f"--scheduler {scheduler}: no Dask scheduler answered there within "
-                                f"30 s ({exc})") from None
-        # workers started by hand or by a job queue may lack NUMBA_NUM_THREADS=1; a worker
-        # plugin reaches the present workers and every worker that joins later
-        client.register_plugin(_single_thread_plugin())
-        return client
-    W = workers or max(1, min(n_todo, os.cpu_count() or 1))
-    cluster = stack.enter_context(LocalCluster(
-        n_workers=W, threads_per_worker=1, processes=True, env=dict(WORKER_ENV),
-        host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
-        preload=["granclog.runner.sweep"],  # dask_setup: one thread, SIGINT ignored
-    ))
-    return stack.enter_context(Client(cluster))
-
-
 def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
               workers: int | None = None, quiet: bool = False, out=None) -> list[dict]:
     """Run every (R, seed) of ``cfg`` into ``outdir``; return one record per run.
@@ -634,10 +551,6 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
         ignored): the cluster is closed, the table printed, and every
         unfinished run keeps its last checkpoint.
     """
-    from contextlib import ExitStack
-
-    from granclog.runner.experiment import is_complete
-
     if scheduler is not None:
         scheduler = check_scheduler_address(scheduler)
     outdir = Path(outdir)
@@ -645,6 +558,42 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
     check_sweep_file(cfg, outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     _write_atomic(outdir / SWEEP_FILE, sweep_toml(cfg, runs, seeds, outdir))
+    return run_runs(runs, cfg, scheduler=scheduler, workers=workers, quiet=quiet, out=out)
+
+
+def run_runs(runs: list[SweepRun], cfg, *, scheduler: str | None = None, workers: int | None = None,
+             quiet: bool = False, out=None, what: str = "sweep") -> list[dict]:
+    """Run (or resume, or skip when finished) every run file of ``runs`` on Dask.
+
+    The machinery of :func:`run_sweep`, for any list of runs (a sweep's, a
+    trade-off study's): each finished file is checked and skipped, the others
+    run on the cluster with :func:`run_one`, failures are contained to their
+    run, and the summary table is printed.
+
+    Parameters
+    ----------
+    runs : list of SweepRun
+        The runs, each with its own config and file (their names must differ).
+    cfg : granclog.config.Config
+        A config of the same kernels, to warm the numba cache (its first hole size).
+    scheduler, workers, quiet, out
+        As in :func:`run_sweep` (``scheduler`` already checked).
+    what : str
+        What runs, for the progress bar, the log lines and the messages.
+
+    Returns
+    -------
+    list of dict
+        One record per run, in the order of ``runs`` (:func:`run_one`).
+
+    Raises
+    ------
+    granclog.runner.experiment.Interrupted
+        On SIGINT, SIGTERM or SIGHUP, as in :func:`run_sweep`.
+    """
+    from contextlib import ExitStack
+
+    from granclog.runner.experiment import is_complete
 
     records: dict[int, dict] = {}
     todo = []
@@ -659,11 +608,11 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
         old = _install_stop_handlers(got)
         try:
             try:
-                _warm(cfg, quiet)
+                _warm(cfg, quiet, what)
                 with ExitStack() as logs, ExitStack() as stack:
                     try:
-                        client = _client(scheduler, workers, len(todo), stack)
-                        _execute(client, runs, todo, records, quiet)
+                        client = _client(scheduler, workers, len(todo), stack, what=what)
+                        _execute(client, runs, todo, records, quiet, what)
                     except KeyboardInterrupt:
                         _silence_shutdown_logs(logs)  # while `stack` closes the cluster
                         raise
@@ -679,7 +628,7 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
                         records[i] = _interrupted_record(runs[i])
                 print_summary([records[i] for i in range(len(runs))], out=out)
                 n = sum(r["status"] == "interrupted" for r in records.values())
-                raise Interrupted(signum, f"sweep interrupted by {signal.Signals(signum).name}: {n} "
+                raise Interrupted(signum, f"{what} interrupted by {signal.Signals(signum).name}: {n} "
                                   "unfinished run(s) keep their last checkpoint; run the same command "
                                   "again to resume") from None
         finally:
@@ -691,7 +640,7 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
     return result
 
 
-def _warm(cfg, quiet: bool) -> None:
+def _warm(cfg, quiet: bool, what: str = "sweep") -> None:
     """warm_numba_cache, saying so when the kernels must be compiled (a cold cache)."""
     from granclog.progress import compile_notice
 
@@ -701,7 +650,7 @@ def _warm(cfg, quiet: bool) -> None:
         warm_numba_cache(cfg)
     except Exception as exc:  # noqa: BLE001 - the workers then compile for themselves
         if not quiet:
-            print(f"granclog sweep: warming the numba cache failed ({exc}); going on", file=sys.stderr)
+            print(f"granclog {what}: warming the numba cache failed ({exc}); going on", file=sys.stderr)
 
 
 def _install_stop_handlers(got: dict) -> dict:
@@ -756,7 +705,7 @@ def _interrupted_record(run: SweepRun) -> dict:
                 numba_compiled=None, host=None)
 
 
-def _execute(client, runs, todo, records, quiet) -> None:
+def _execute(client, runs, todo, records, quiet, what: str = "sweep") -> None:
     from distributed import as_completed
     from tqdm import tqdm
 
@@ -771,7 +720,7 @@ def _execute(client, runs, todo, records, quiet) -> None:
     failed = 0
     # a bar on a terminal; one log line per finished run otherwise (batch jobs, pipes)
     tty = getattr(sys.stderr, "isatty", lambda: False)()
-    bar = tqdm(total=len(runs), initial=n_done, desc="sweep", unit="run", file=sys.stderr,
+    bar = tqdm(total=len(runs), initial=n_done, desc=what, unit="run", file=sys.stderr,
                disable=quiet or not tty, dynamic_ncols=True, mininterval=0.5)
     try:
         for f in as_completed(futures):
@@ -784,9 +733,9 @@ def _execute(client, runs, todo, records, quiet) -> None:
             n_done += 1
             if rec["status"] in UNFINISHED:
                 failed += 1
-                tqdm.write(_failure_line(rec), file=sys.stderr)  # the one report, even when quiet
+                tqdm.write(_failure_line(rec, what), file=sys.stderr)  # the one report, even when quiet
             elif not quiet and not tty:
-                print(f"granclog sweep: {n_done}/{len(runs)} runs; {runs[i].name} {rec['status']} "
+                print(f"granclog {what}: {n_done}/{len(runs)} runs; {runs[i].name} {rec['status']} "
                       f"in {rec['wall_s']:.1f} s", file=sys.stderr, flush=True)
             bar.set_postfix_str(f"last {runs[i].name} {rec['status']}" +
                                 (f", {failed} not finished" if failed else ""), refresh=False)
@@ -796,9 +745,10 @@ def _execute(client, runs, todo, records, quiet) -> None:
         bar.close()
 
 
-def _failure_line(rec: dict) -> str:
+def _failure_line(rec: dict, what: str = "sweep") -> str:
     """The one line that reports a run that did not finish (printed as it happens)."""
-    who = f"granclog sweep: R={format_R(rec['R'])} seed {rec['index']}"
+    where = rec.get("setting") or f"R={format_R(rec['R'])}"
+    who = f"granclog {what}: {where} seed {rec['index']}"
     if rec["status"] == "locked":
         return f"{who}: {rec['error']}; run the same command again when that process is done"
     if rec["status"] == "bad-file":
@@ -842,11 +792,15 @@ def format_summary(records: list[dict]) -> str:
     Why a run did not finish is reported once, on stderr, as it happens
     (:func:`_failure_line`), not again here.
     """
-    head = f"{'R':>8} {'seed':>4} {'status':>11} {'avalanches':>13} {'<rho>':>8} {'wall s':>8}  file"
+    # the first column: the hole size, or the setting of a study of settings
+    first = [r.get("setting") or format_R(r["R"]) for r in records]
+    title = "setting" if any(r.get("setting") for r in records) else "R"
+    w = max([8, len(title)] + [len(f) for f in first])
+    head = f"{title:>{w}} {'seed':>4} {'status':>11} {'avalanches':>13} {'<rho>':>8} {'wall s':>8}  file"
     lines = [head]
-    for r in records:
+    for f, r in zip(first, records):
         rho = f"{r['rho_mean']:.4f}" if r["rho_mean"] == r["rho_mean"] else "-"
-        lines.append(f"{format_R(r['R']):>8} {r['index']:>4} {r['status']:>11} "
+        lines.append(f"{f:>{w}} {r['index']:>4} {r['status']:>11} "
                      f"{str(r['measured']) + '/' + str(r['avalanches']):>13} {rho:>8} "
                      f"{r['wall_s']:>8.1f}  {r['path']}")
     counts = {s: sum(r["status"] == s for r in records) for s in _STATUS_ORDER}

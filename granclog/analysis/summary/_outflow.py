@@ -182,13 +182,18 @@ class LawsFamily:
 
     def summary(self) -> dict:
         """The summary.json entry: the means with their intervals, the batches
-        of the batch-means intervals (``tau_int`` of rho and the batch length
-        in units of it, ``batch_tau``), P(1), the tail exponents and the fits."""
+        of the batch-means intervals (``tau_int`` of rho in avalanches, the
+        effective sample size ``ess``, the batch length ``batch_len`` and in units
+        of tau_int ``batch_tau``, and ``batches_short``: batches under 5 tau_int
+        or a run under 50 tau_int, so that the interval covers less than it says),
+        P(1), the tail exponents and the fits."""
         s = self.stats
         entry = {"R_over_r": self.R_over_r.tolist(), "mean_rho": [x.mean for x in s],
                  "ci_lo": [x.mean_lo for x in s], "ci_hi": [x.mean_hi for x in s],
                  "ci_method": [x.method for x in s], "run_means": [list(x.run_means) for x in s],
-                 "tau_int": [x.tau_int for x in s], "batch_tau": [x.batch_tau for x in s],
+                 "tau_int": [x.tau_int for x in s], "ess": [x.ess for x in s],
+                 "batch_len": [x.batch_len for x in s], "batch_tau": [x.batch_tau for x in s],
+                 "batches_short": [bool(x.batches_short) for x in s],
                  "P1": [x.p1 for x in s], "P1_err": [x.p1_err for x in s],
                  "sigma_R_over_r": self.sigma_R_over_r, "sigma": self.sigma, "sigma_err": self.sigma_err}
         ef = self.exp_fit

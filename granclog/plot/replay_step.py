@@ -1,0 +1,174 @@
+"""One replayed time step as a figure: discs to scale, coloured by displacement or speed.
+
+A :class:`FrameDrawer` draws the frames of a :class:`granclog.runner.frames.Replay`
+on one Agg figure, one after the other (:mod:`granclog.plot.movie` animates
+them); :func:`fig_replay_step` writes one frame as a PNG.  Every frame shows
+the floor and the hole, the grains (with their periodic images at the x
+boundaries) coloured by their displacement since the frame's avalanche began
+(``color="displacement"``) or by their speed over the time steps since the
+frame before (``color="speed"``, in units of length per time step, at most
+``delta``), with a colour bar; the grains that left in the avalanche so far
+and were re-deposited in grey; the foot deleted at the break (outlined where
+it was); the arch over the hole before the first break and at the end of
+every avalanche (:func:`granclog.measure.arch.find_arch`, a line through the
+centres of its grains); and a title with the avalanche, the time step within
+it and on the engine's counter, and ``rho`` so far.  Not a figure of the
+registry (:data:`granclog.plot.REGISTRY` draws from run files): ``granclog
+replay --png`` draws it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.cm import ScalarMappable
+from matplotlib.collections import EllipseCollection
+from matplotlib.colors import Normalize
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch
+
+from . import REPLAY_COLORS
+from ._style import new_fig
+from .fig1_snapshot import _floor_and_hole, _periodic_discs
+
+__all__ = ["FrameDrawer", "fig_replay_step"]
+
+_OUT, _FOOT, _ARCH = "#bdbdbd", "#d62828", "#f77f00"
+
+
+@dataclass
+class _Scene:
+    """What fig1_snapshot's floor and disc helpers read of a pile."""
+
+    positions: np.ndarray
+    radius: float
+    Lx: float
+    R: float
+    edge: str
+
+
+class FrameDrawer:
+    """Draws the frames of a replay on one figure, one at a time.
+
+    Parameters
+    ----------
+    rep : granclog.runner.frames.Replay
+        The replay.
+    color : {"displacement", "speed"}
+        What the colour of a grain shows (:data:`granclog.plot.REPLAY_COLORS`).
+    region : tuple of float, optional
+        ``(x0, x1, y0, y1)`` to zoom in on; default the whole bin width, from
+        just below the floor to above the highest grain of any frame.
+    width : float
+        Figure width in inches.
+
+    Attributes
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure (Agg canvas).
+
+    Raises
+    ------
+    ValueError
+        An unknown ``color``.
+    """
+
+    def __init__(self, rep, *, color: str = "displacement", region=None, width: float = 6.0):
+        if color not in REPLAY_COLORS:
+            raise ValueError(f"color must be one of {', '.join(REPLAY_COLORS)}, got {color!r}")
+        self.rep, self.color = rep, color
+        cfg = rep.cfg
+        self.r, Lx = float(cfg.grains.radius), float(cfg.bin.Lx)
+        self.scene = _Scene(rep.frames[0], self.r, Lx, float(cfg.hole.R), cfg.hole.edge)
+        if region is None:
+            region = (0.0, Lx, -1.0, float(rep.frames[:, :, 1].max()) + 3.0 * self.r)
+        x0, x1, y0, y1 = region
+        self.cmap = colormaps["viridis"].with_extremes(bad=_OUT)
+        self.norm = Normalize(0.0, self._vmax())
+        self.fig = new_fig(width, min(max(width * (y1 - y0) / (x1 - x0) * 0.85 + 1.3, 3.0), 12.0))
+        ax = self.ax = self.fig.add_subplot()
+        _floor_and_hole(ax, self.scene)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        self.fig.colorbar(ScalarMappable(self.norm, self.cmap), ax=ax, label=REPLAY_COLORS[color],
+                          shrink=0.8, extend="max" if color == "displacement" else "neither")
+        handles, _ = ax.get_legend_handles_labels()
+        handles += [Patch(fc=_OUT, ec="k", lw=0.3, label="left, re-deposited"),
+                    Line2D([], [], color=_FOOT, ls="--", label="broken foot"),
+                    Line2D([], [], color=_ARCH, marker="o", ms=3, label="arch")]
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4,
+                  fontsize=7, frameon=False)
+        self.title = ax.set_title("", fontsize=8)
+        self._artists: list = []
+
+    def _vmax(self) -> float:
+        """The top of the colour scale: the largest displacement of the replay, or delta."""
+        if self.color == "speed":
+            return float(self.rep.cfg.dynamics.delta)
+        top = max((np.nanmax(d, initial=0.0) for d in map(self.rep.displacement,
+                                                         range(len(self.rep.frames)))), default=0.0)
+        return top if top > 0 else 2.0 * self.r
+
+    def draw(self, frame: int) -> None:
+        """Draw frame ``frame`` (replacing the one drawn before)."""
+        for a in self._artists:
+            a.remove()
+        rep, ax = self.rep, self.ax
+        aval = rep.avalanche_of(frame)
+        values = rep.displacement(frame) if self.color == "displacement" else rep.speed(frame)
+        self.scene.positions = rep.frames[frame]
+        xy, grain = _periodic_discs(self.scene)
+        d = np.full(len(grain), 2.0 * self.r)
+        discs = EllipseCollection(d, d, np.zeros(len(grain)), units="xy", offsets=xy,
+                                  offset_transform=ax.transData,
+                                  facecolors=self.cmap(self.norm(values[grain])),
+                                  edgecolors="k", linewidths=0.2)
+        ax.add_collection(discs)
+        self._artists = [discs, ax.add_patch(Circle(aval.foot_xy, self.r, fill=False, ec=_FOOT, lw=1.2,
+                                                    ls="-" if frame == 0 else "--"))]
+        arch = aval.arch_after if frame == aval.last else aval.arch_before if frame == 0 else None
+        if arch is not None:
+            pts = rep.frames[frame][arch]
+            self._artists += ax.plot(pts[:, 0], pts[:, 1], "-o", color=_ARCH, lw=1.5, ms=3)
+        t0 = int(rep.frame_steps[aval.first])
+        j, n = int(rep.frame_steps[frame]) - t0, int(rep.frame_steps[aval.last]) - t0
+        when = ("before the arch breaks" if frame == 0 else "clogged again" if frame == aval.last
+                else f"time step {j}/{n}")
+        self.title.set_text(f"avalanche {aval.step}: {when}  (t = {int(rep.frame_steps[frame])}), "
+                            f"rho = {int(rep.frame_rho[frame])}")
+
+
+def fig_replay_step(rep, frame: int, path: Path, *, color: str = "displacement", region=None,
+                    dpi: int = 150) -> Path:
+    """Draw frame ``frame`` of the replay ``rep`` as the PNG ``path``.
+
+    Parameters
+    ----------
+    rep : granclog.runner.frames.Replay
+        The replay.
+    frame : int
+        The frame (0: the pile before the first break).
+    path : Path
+        The PNG to write (its folder is created).
+    color, region
+        As for :class:`FrameDrawer`.
+    dpi : int
+        Resolution.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    drawer = FrameDrawer(rep, color=color, region=region)
+    drawer.draw(frame)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    drawer.fig.savefig(path, dpi=dpi)
+    return path

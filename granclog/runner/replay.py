@@ -1,0 +1,247 @@
+"""Replay: recompute avalanches of a run file from a snapshot, bit for bit, time step by time step.
+
+A snapshot at step ``s`` holds the pile at the end of avalanche ``s`` and
+(since replay exists) the engine state that avalanche ``s + 1`` depends on
+(:class:`granclog.store.SnapshotStates`).  Every random number of the model is
+a function of (seed, counters), so an engine restored from it with the run's
+own parameters makes exactly the avalanches ``s + 1, s + 2, ...`` that the run
+made.  :func:`replay` starts from the last snapshot before the first avalanche
+asked for, runs every avalanche up to the last one asked for, checks each
+against the file's record (``rho``, ``duration``, ``moves``, ``foot`` and the
+time step counter at its end) and every snapshot it passes against the stored
+positions (and replay state): a difference is a :class:`ReplayMismatchError`.
+The avalanches asked for are traced (:class:`granclog.engine.Trace`), and the
+pile is rebuilt after every one of their time steps (:mod:`granclog.runner.frames`).
+:func:`write_replay` writes those frames and what happened in every time step
+as H5MD (:func:`granclog.store.write_h5md_file` writes the header).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from granclog import MODEL_VERSION
+from granclog.errors import ConfigError, EngineError, FileFormatError, GranclogError
+from granclog.progress import Progress
+from granclog.store import load_run, read_snapshot, require_model_version, write_h5md_file
+
+from .frames import EVENT_LISTS, FrameBuilder, Replay
+
+__all__ = ["ReplayMismatchError", "replay", "write_replay", "CHECKED"]
+
+#: the series of the run file's records that every replayed avalanche must reproduce
+CHECKED = ("rho", "duration", "moves", "foot")
+
+
+class ReplayMismatchError(GranclogError):
+    """A replayed avalanche or snapshot differs from what the run file holds."""
+
+
+class _Records:
+    """The run file's records of every avalanche (burn-in and measured), by step."""
+
+    def __init__(self, data):
+        self.path = data.path
+        self.steps = np.concatenate([data.burnin_steps, data.observable_steps]).astype(np.int64)
+        self.times = np.concatenate([data.burnin_times, data.observable_times])
+        self.values = {n: np.concatenate([data.burnin.get(n, np.zeros(0, np.int64)),
+                                          data.observables[n]]) for n in CHECKED}
+
+    def check(self, step: int, rec, time: int) -> None:
+        """Raise :class:`ReplayMismatchError` unless avalanche ``step`` replayed as recorded."""
+        hit = np.flatnonzero(self.steps == step)
+        if not hit.size:
+            raise FileFormatError(f"{self.path}: holds no record of avalanche {step} to check its "
+                                  "replay against")
+        k = int(hit[0])
+        got = {**{n: int(getattr(rec, n)) for n in CHECKED}, "time": time}
+        want = {**{n: int(self.values[n][k]) for n in CHECKED}, "time": self.times[k]}
+        for name in got:
+            if got[name] != want[name]:
+                raise ReplayMismatchError(
+                    f"{self.path}: avalanche {step} replays with {name} = {got[name]:g}, the file "
+                    f"records {want[name]:g}: the file does not hold what its own parameters make "
+                    "(edited or damaged); nothing written")
+
+
+def _start_engine(data, cfg, step: int):
+    """The engine at the end of avalanche ``step``, from the snapshot and its replay state."""
+    from granclog.engine import Engine
+
+    st = data.snapshot_states.at(step)
+    params = cfg.engine_params()
+    eng = Engine(params, cfg.seed, cfg.measure_spec())
+    state = eng.state_dict()
+    scalars = state["scalars"].copy()
+    scalars[:2] = (params.N, int(st["opened"]))          # n_deposited, opened; not measuring
+    state.update(positions=read_snapshot(data.path, step), counters=st["counters"],
+                 candidates=st["candidates"], scalars=scalars)
+    try:
+        eng = Engine.from_state(params, cfg.seed, cfg.measure_spec(), state)
+    except (EngineError, ValueError, IndexError) as exc:
+        raise FileFormatError(f"{data.path}: damaged run file: the snapshot of avalanche {step} "
+                              f"cannot be restored ({type(exc).__name__}: {exc})") from None
+    if eng.counters["avalanches"] != step + 1:
+        raise FileFormatError(f"{data.path}: damaged run file: the replay state of the snapshot of "
+                              f"avalanche {step} counts {eng.counters['avalanches']} avalanches")
+    return eng
+
+
+def _start_step(data, first: int, last: int) -> int:
+    """The last snapshot with a replay state before avalanche ``first``, checked against
+    the records (ConfigError for a bad choice, FileFormatError for a file without states)."""
+    states = data.snapshot_states
+    if not len(states):
+        raise FileFormatError(f"{data.path}: its snapshots predate replay (they hold no engine "
+                              "state to start from); run a new file with this granclog to replay it")
+    before = states.steps[states.steps < first]
+    if not before.size:
+        raise ConfigError("--avalanche", f"{first}: no snapshot of {data.path} to start from at or "
+                          f"before it (the first is the end of avalanche {int(states.steps[0])}); "
+                          f"ask for an avalanche after {int(states.steps[0])}")
+    recorded = np.concatenate([data.burnin_steps, data.observable_steps])
+    if last > int(recorded.max(initial=-1)):
+        raise ConfigError("--avalanche", f"{first} .. {last}: {data.path} records avalanches up to "
+                          f"{int(recorded.max(initial=-1))}")
+    return int(before[-1])
+
+
+def replay(path, first: int, count: int = 1, *, every: int = 1, quiet: bool = True) -> Replay:
+    """Replay avalanches ``first .. first + count - 1`` of the run file ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+        A run file of this model version whose snapshots hold the replay state.
+    first : int
+        The first avalanche to trace (the run file's step clock).
+    count : int
+        How many avalanches to trace.
+    every : int
+        Keep every ``every``-th time step as a frame (and each avalanche's last).
+    quiet : bool
+        No progress bar.
+
+    Returns
+    -------
+    Replay
+
+    Raises
+    ------
+    FileFormatError
+        Not a run file, or a damaged one, or one without replay states;
+        :class:`granclog.errors.ModelVersionError` for another model version.
+    ConfigError
+        ``first``, ``count`` or ``every`` out of range (keyed by the CLI's
+        options ``--avalanche``, ``--count``, ``--frames``).
+    ReplayMismatchError
+        A replayed avalanche or snapshot differs from the file.
+    """
+    if count < 1:
+        raise ConfigError("--count", f"must be at least 1, got {count}")
+    if every < 1:
+        raise ConfigError("--frames", f"every must be at least 1, got {every}")
+    data = load_run(path, arrays=False)
+    require_model_version(data, "replay")
+    cfg = data.config_obj()
+    last = first + count - 1
+    start = _start_step(data, first, last)
+    records = _Records(data)
+    snaps = {int(s) for s in data.snapshot_steps if start < s <= last}
+    eng = _start_engine(data, cfg, start)
+    from granclog.engine import Trace
+
+    trace = Trace()
+    with Progress("replay", last - start, unit="aval", quiet=quiet) as bar:
+        for step in range(start + 1, last + 1):
+            if step == first:
+                rebuild = FrameBuilder(eng.positions, every)
+            t0 = eng.counters["step"]
+            rec = eng.avalanche(trace=trace if step >= first else None)
+            records.check(step, rec, eng.counters["step"])
+            if step >= first:
+                rebuild.avalanche(step, rec, trace, t0, eng.counters["step"] - t0, cfg)
+            if step in snaps:
+                _check_snapshot(data, step, eng)
+            bar.update(1)
+    return rebuild.result(data.path, cfg, start)
+
+
+def _check_snapshot(data, step: int, eng) -> None:
+    """The replayed pile and engine state at the end of avalanche ``step`` equal the snapshot's."""
+    if not np.array_equal(read_snapshot(data.path, step), eng.positions):
+        raise ReplayMismatchError(f"{data.path}: the replayed pile at the end of avalanche {step} "
+                                  "differs from its snapshot: the file does not hold what its own "
+                                  "parameters make (edited or damaged); nothing written")
+    if step in data.snapshot_states.steps:
+        st, now = data.snapshot_states.at(step), eng.state_dict()
+        if not (np.array_equal(st["counters"], now["counters"])
+                and np.array_equal(st["candidates"], now["candidates"])):
+            raise ReplayMismatchError(f"{data.path}: the replayed engine state at the end of "
+                                      f"avalanche {step} differs from its snapshot's; nothing written")
+
+
+def write_replay(rep: Replay, path, *, author: str | None = None) -> Path:
+    """Write the frames and time steps of ``rep`` as H5MD to ``path`` (atomically).
+
+    Layout: ``/h5md``, ``/parameters`` and ``/particles/grains/box`` as in the
+    run file; ``/particles/grains/position/{value,step,time}`` the frames
+    (``[F, N, 2]``; ``step`` the time step counter, ``time`` the same as
+    float64); ``/observables/{avalanche,rho,n_moved,n_left,n_redeposited}``
+    one row per time step (sharing one ``step`` and ``time``);
+    ``/observables/{moved,left,redeposited}`` one row per grain and time step
+    (its ``step`` and ``time``); ``/replay`` attrs ``source``,
+    ``first_avalanche``, ``count``, ``start_snapshot``, ``frames_every``,
+    ``model_version``.
+
+    Parameters
+    ----------
+    rep : Replay
+        What :func:`replay` returned.
+    path : str or Path
+        The file to write (replaced).
+    author : str, optional
+        ``/h5md/author`` (default: the config's ``output.author``, else
+        :func:`granclog.store.default_author`).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    ev = rep.events
+    times = ev.steps.astype(np.float64)
+
+    def fill(f):
+        pos = f["particles/grains"].create_group("position")
+        pos.create_dataset("value", data=rep.frames, chunks=(1,) + rep.frames.shape[1:])
+        pos.create_dataset("step", data=rep.frame_steps)
+        pos.create_dataset("time", data=rep.frame_steps.astype(np.float64))
+        obs = f.create_group("observables")
+        series = {"avalanche": ev.avalanche, "rho": ev.rho,
+                  **{f"n_{n}": ev.lists[n][1] for n in EVENT_LISTS}}
+        clock = None
+        for name, value in series.items():
+            el = obs.create_group(name)
+            el.create_dataset("value", data=value)
+            if clock is None:
+                clock = (el.create_dataset("step", data=ev.steps), el.create_dataset("time", data=times))
+            else:
+                el["step"], el["time"] = clock
+        for name in EVENT_LISTS:
+            grains, counts = ev.lists[name]
+            el = obs.create_group(name)
+            el.create_dataset("value", data=grains)
+            el.create_dataset("step", data=np.repeat(ev.steps, counts))
+            el.create_dataset("time", data=np.repeat(times, counts))
+        meta = f.create_group("replay")
+        meta.attrs.update(source=str(rep.source), first_avalanche=rep.avalanches[0].step,
+                          count=len(rep.avalanches), start_snapshot=rep.start,
+                          frames_every=rep.every, model_version=MODEL_VERSION)
+
+    path = Path(path)
+    write_h5md_file(path, rep.cfg, fill, file_type="granclog replay",
+                    author=author or rep.cfg.output.author or None)
+    return path

@@ -1,0 +1,210 @@
+"""What a setting costs: CPU time per avalanche against the default setting, alternating.
+
+Every setting and the default (the config's own delta, epsilon and eta) run a
+short segment of ``A`` avalanches from the *same* steady state, one after the
+other in one process, and this is repeated for several rounds in alternating
+order (forwards, then backwards, ...), so that a drift of the machine's speed
+(another job, the clock) falls on all settings alike.  Each round gives each
+setting's CPU seconds per avalanche divided by the default's of the same
+round; the cost of a setting is the median of these ratios over the rounds,
+reported with their range.  A segment repeats exactly the same avalanches in
+every round (the trajectory is a function of the state and the seed), so the
+rounds differ only by timing noise.
+
+The steady state is the final pile of the reference (finest) setting's seed 0:
+its pile has no pair closer than ``2r - epsilon`` for the smallest epsilon of
+the study, so every setting accepts it.  The results go to ``OUT/cost.toml``
+and are reused by a rerun of the same study (the same settings, default,
+segment length, rounds and state), so that a resumed study prints the same
+table; any change measures them all again.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["COST_FILE", "Costs", "alternate", "measure_costs", "study_costs"]
+
+COST_FILE = "cost.toml"
+
+
+@dataclass(frozen=True)
+class Costs:
+    """CPU seconds per avalanche of every timed setting, per round.
+
+    Attributes
+    ----------
+    seconds : dict of str to list of float
+        Per setting label, the CPU seconds per avalanche of each round.
+    moves : dict of str to float
+        Per setting label, the grain moves per avalanche of its segment.
+    default : str
+        The label whose cost is 1.
+    """
+
+    seconds: dict
+    moves: dict
+    default: str
+
+    def ratio(self, label: str) -> tuple[float, float, float]:
+        """(median, smallest, largest) over the rounds of the setting's cost over the default's."""
+        r = np.asarray(self.seconds[label]) / np.asarray(self.seconds[self.default])
+        return float(np.median(r)), float(r.min()), float(r.max())
+
+    def ms_per_avalanche(self, label: str) -> float:
+        """The setting's median CPU milliseconds per avalanche over the rounds."""
+        return 1e3 * float(np.median(self.seconds[label]))
+
+
+def alternate(prepare, labels, default: str, rounds: int, timer=time.process_time) -> Costs:
+    """Time a segment of every setting, ``rounds`` times, in alternating order.
+
+    Parameters
+    ----------
+    prepare : callable
+        ``prepare(label)`` sets a segment up (not timed) and returns ``go``;
+        ``go()`` runs it (timed) and returns ``(avalanches, moves)``.
+    labels : sequence of str
+        The settings to time; ``default`` among them.
+    default : str
+        The setting every ratio is taken against.
+    rounds : int
+        Rounds; round ``i`` runs ``labels`` forwards for even ``i``, backwards for odd.
+    timer : callable
+        Seconds of CPU time (default :func:`time.process_time`; a test passes a fake).
+
+    Returns
+    -------
+    Costs
+
+    Raises
+    ------
+    ValueError
+        ``default`` not among ``labels``, or ``rounds < 1``.
+    """
+    labels = list(labels)
+    if default not in labels or rounds < 1:
+        raise ValueError(f"need the default {default!r} among the labels and rounds >= 1, got {rounds}")
+    seconds = {lab: [] for lab in labels}
+    moves = {}
+    for i in range(rounds):
+        for lab in labels if i % 2 == 0 else labels[::-1]:
+            go = prepare(lab)
+            t0 = timer()
+            n, m = go()
+            seconds[lab].append((timer() - t0) / n)
+            moves[lab] = m / n
+    return Costs(seconds, moves, default)
+
+
+def measure_costs(cfg, settings, default, state: dict, seed: int, avalanches: int, rounds: int,
+                  timer=time.process_time) -> Costs:
+    """:func:`alternate` on real engines: each segment runs ``avalanches`` avalanches of its
+    setting from ``state`` (an :meth:`Engine.state_dict` of a measured steady state).
+
+    Parameters
+    ----------
+    cfg : granclog.config.Config
+        The study's config (scene and measurements).
+    settings : list of Setting
+        The study's settings.
+    default : Setting
+        The config's own setting (timed too when it is not among ``settings``).
+    state : dict
+        The steady state every segment starts from.
+    seed : int
+        The seed of the run that state comes from.
+    avalanches, rounds : int
+        Segment length and rounds.
+    timer : callable
+        As in :func:`alternate`.
+
+    Returns
+    -------
+    Costs
+    """
+    from granclog.engine import Engine
+
+    from .. import protocol
+
+    timed = {s.label: s for s in settings}
+    timed.setdefault(default.label, default)
+    measure = cfg.measure_spec()
+
+    def prepare(label):
+        eng = Engine.from_state(timed[label].config(cfg).engine_params(), seed, measure, state)
+
+        def go():
+            m0 = eng.counters["moves"]
+            for _ in protocol.measure(eng, avalanches):
+                pass
+            return avalanches, eng.counters["moves"] - m0
+        return go
+
+    Engine.from_state(default.config(cfg).engine_params(), seed, measure, state).avalanche()  # load kernels
+    return alternate(prepare, list(timed), default.label, rounds, timer)
+
+
+def _stored(path: Path, key: dict) -> Costs | None:
+    """The costs in ``path`` when it was written for ``key`` (same study set-up), else None."""
+    from granclog.config import tomllib
+
+    try:
+        d = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    if {k: d.get(k) for k in key} != key:
+        return None
+    return Costs(d["seconds_per_avalanche"], d["moves_per_avalanche"], key["default"])
+
+
+def study_costs(cfg, settings, default, outdir, avalanches: int, rounds: int, quiet: bool = True) -> Costs:
+    """The costs of a study: read from ``OUT/cost.toml`` when it was made for this set-up,
+    else measured (:func:`measure_costs` from the reference's seed-0 run file) and written there.
+
+    Parameters
+    ----------
+    cfg : granclog.config.Config
+        The study's config.
+    settings : list of Setting
+        The study's settings; the first of :func:`~.plan.reference_of` gives the state.
+    default : Setting
+        The config's own setting.
+    outdir : Path
+        The study folder, whose runs are finished.
+    avalanches, rounds : int
+        Segment length and rounds.
+    quiet : bool
+        No line on stderr while timing.
+
+    Returns
+    -------
+    Costs
+    """
+    import sys
+
+    from granclog.config import dump_toml
+    from granclog.store import load_run, write_text_atomic
+
+    from .plan import reference_of
+
+    source = f"{reference_of(settings).label}/seed=0.h5"
+    key = {"default": default.label, "avalanches": int(avalanches), "rounds": int(rounds), "state": source,
+           "settings": sorted({s.label for s in settings} | {default.label})}
+    path = Path(outdir) / COST_FILE
+    got = _stored(path, key)
+    if got is not None:
+        return got
+    if not quiet:
+        print(f"granclog tradeoff: timing {len(key['settings'])} settings, {rounds} rounds of {avalanches} "
+              f"avalanches each, from the steady state of {source}", file=sys.stderr, flush=True)
+    run = load_run(Path(outdir) / source)
+    costs = measure_costs(cfg, settings, default, run.engine_state, run.config_obj().seed, avalanches, rounds)
+    write_text_atomic(path, "# granclog tradeoff: CPU seconds per avalanche of each setting, per round "
+                      "(alternating, in one process)\n"
+                      + dump_toml({**key, "seconds_per_avalanche": costs.seconds,
+                                   "moves_per_avalanche": costs.moves}))
+    return costs

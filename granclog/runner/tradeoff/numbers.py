@@ -1,0 +1,241 @@
+"""The numbers of a trade-off study, read from its run files.
+
+Every (setting, seed) run gives one value of each observable; a setting's
+value is the mean over its seeds, with the t interval of the seed values
+(:func:`seed_interval`: the seeds are independent runs, each with its own
+deposit and full burn-in).  The limit ``delta -> 0``, ``epsilon -> 0`` is
+estimated by the finest setting (:func:`~.plan.reference_of`) with its own
+interval, and a setting's deviation from it is the t interval of the
+differences seed by seed (seed index k has the same seed in every setting, so
+the differences pair runs that started from the same random numbers; the
+paired interval is valid whether or not that correlates them).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from granclog import analysis as an
+from granclog.analysis.groups import RunGroup, observable
+
+__all__ = ["Observable", "OBSERVABLES", "observables_of", "Context", "run_numbers", "seed_interval",
+           "setting_row"]
+
+
+@dataclass(frozen=True)
+class Observable:
+    """One observable of the study.
+
+    Attributes
+    ----------
+    name : str
+        Its name in ``--tolerance`` and the stem of its CSV columns.
+    label : str
+        Its name in the table and the figure.
+    relative : bool
+        Its deviation (and tolerance) is a fraction of the limit's value;
+        otherwise in the observable's own units.
+    needs : str or None
+        The ``measure.*`` key that must be on for a run to measure it.
+    """
+
+    name: str
+    label: str
+    relative: bool
+    needs: str | None = None
+
+
+OBSERVABLES = (
+    Observable("rho", "<rho>", True),
+    Observable("p1", "P(1)", False),
+    Observable("alpha", "tail alpha", False),
+    Observable("duration", "duration", True),
+    Observable("moves", "moves/aval", True),
+    Observable("slope", "P(ds) slope", False, "displacements"),
+    Observable("peak60", "P(60deg)", True, "contact_angles"),
+    Observable("peak120", "P(120deg)", True, "contact_angles"),
+    Observable("background", "P(phi) bkg", True, "contact_angles"),
+    Observable("phi", "packing", False, "contact_angles"),
+)
+
+
+def observables_of(cfg) -> tuple[Observable, ...]:
+    """The observables the config's ``measure.*`` keys turn on."""
+    return tuple(o for o in OBSERVABLES if o.needs is None or getattr(cfg.measure, o.needs))
+
+
+@dataclass(frozen=True)
+class Context:
+    """What every run of a study is measured with, so that their values compare.
+
+    Attributes
+    ----------
+    observables : tuple of Observable
+        :func:`observables_of` the study's config.
+    xmin : float
+        Lower end of the tail fit of ``rho``, common to every run (estimated on
+        the reference's runs pooled); NaN when that fit failed.
+    disp_window : (float, float)
+        Fit range of the slope of ``P(Delta s)``, common to every run: from 100
+        times the largest epsilon of the study to a tenth of the grain diameter
+        (:data:`granclog.analysis.summary.DISP_FIT_DECADES`).
+    """
+
+    observables: tuple
+    xmin: float
+    disp_window: tuple
+
+    @classmethod
+    def of(cls, cfg, settings, reference_rho) -> "Context":
+        """The context of a study from its config, settings and the reference's pooled ``rho``."""
+        from granclog.analysis.summary import DISP_FIT_DECADES
+
+        try:
+            xmin = an.fit_tail(reference_rho, discrete=True).xmin
+        except ValueError:
+            xmin = float("nan")
+        lo = DISP_FIT_DECADES[0] * max(s.epsilon for s in settings)
+        return cls(observables_of(cfg), float(xmin), (lo, DISP_FIT_DECADES[1] * 2 * cfg.grains.radius))
+
+
+def _mean(x) -> float:
+    """Mean of the finite values (NaN when there are none)."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else float("nan")
+
+
+def _alpha(rho, xmin) -> float:
+    if not np.isfinite(xmin):
+        return float("nan")
+    try:
+        return float(an.fit_tail(rho, discrete=True, xmin=xmin).alpha)
+    except ValueError:
+        return float("nan")
+
+
+def _slope(group, window) -> float:
+    from granclog.analysis.summary import disp_density
+
+    dd = disp_density(group, "s")
+    if dd is None:
+        return float("nan")
+    try:
+        return float(an.fit_loglog_slope(dd.centres, dd.density, window).slope)
+    except ValueError:
+        return float("nan")
+
+
+def _structure(group, run) -> dict:
+    """Fig. 2's steady-state peak heights at 60 and 120 deg and its background (the
+    median of P(phi)), at 5 deg where the bin width allows it, and the mean packing
+    fraction of the run's stored piles."""
+    from granclog.analysis.summary import angles
+    from granclog.measure.configuration import packing_fraction
+
+    nan = float("nan")
+    out = {"peak60": nan, "peak120": nan, "background": nan}
+    a = angles(group)
+    steady = a.panels[-1].entry.get("steady") if a is not None else None
+    if steady is not None:
+        peaks = {p["nominal_deg"]: p["height"] for p in steady["peaks"]}
+        out.update(peak60=peaks[60.0], peak120=peaks[120.0], background=steady["baseline"])
+    frames = run.snapshots
+    out["phi"] = _mean([packing_fraction(f, group.Lx, group.r) for f in frames])
+    return out
+
+
+def run_numbers(run, ctx: Context) -> dict:
+    """The value of every observable of ``ctx`` in one run.
+
+    Parameters
+    ----------
+    run : granclog.store.RunData
+        A finished run file, read with its arrays.
+    ctx : Context
+        The study's common fit ranges.
+
+    Returns
+    -------
+    dict of str to float
+        By observable name: ``rho`` (mean outflow of the complete avalanches),
+        ``p1`` (their fraction with ``rho = 1``), ``alpha`` (the ML power-law
+        exponent above ``ctx.xmin``), ``duration`` and ``moves`` (per measured
+        avalanche), ``slope`` (least squares of ``log P(Delta s)`` in
+        ``ctx.disp_window``), ``peak60``, ``peak120``, ``background``, ``phi``;
+        NaN where a fit fails.  Only the names of ``ctx.observables``.
+    """
+    group = RunGroup([run], ())
+    rho = group.rho()
+    out = {"rho": _mean(rho), "p1": _mean(rho == 1), "alpha": _alpha(rho, ctx.xmin),
+           "duration": _mean(observable(run, "duration")), "moves": _mean(observable(run, "moves"))}
+    names = {o.name for o in ctx.observables}
+    if "slope" in names:
+        out["slope"] = _slope(group, ctx.disp_window)
+    if "phi" in names:
+        out.update(_structure(group, run))
+    return {k: v for k, v in out.items() if k in names}
+
+
+def seed_interval(values, ci: float = 0.95) -> tuple[float, float, float]:
+    """Mean of independent per-seed values with its t interval (dof = seeds - 1).
+
+    ``analysis.runs_mean_ci`` with every seed a run of one sample: its batch
+    means are then the seed values, equally weighted.
+
+    Parameters
+    ----------
+    values : sequence of float
+        One value per seed; NaN ones are left out.
+    ci : float
+        Confidence level.
+
+    Returns
+    -------
+    mean, lo, hi : float
+        NaN bounds with fewer than two values, NaN throughout with none.
+    """
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size < 2:
+        return _mean(v), float("nan"), float("nan")
+    m, lo, hi, _, _ = an.runs_mean_ci([np.array([x]) for x in v], ci=ci, tau_int=1.0)
+    return float(m), float(lo), float(hi)
+
+
+def _paired(mine: dict, ref: dict) -> list[float]:
+    """Differences seed by seed (the seed indices both hold)."""
+    return [mine[k] - ref[k] for k in sorted(set(mine) & set(ref))]
+
+
+def setting_row(values: dict, ref_values: dict, observables) -> dict:
+    """One setting's columns: each observable's mean and interval over the seeds,
+    and its deviation from the reference (in the units of ``--tolerance``).
+
+    Parameters
+    ----------
+    values, ref_values : dict
+        Observable name -> {seed index: value}, of the setting and of the reference.
+    observables : sequence of Observable
+        The study's observables.
+
+    Returns
+    -------
+    dict
+        ``<name>``, ``<name>_lo``, ``<name>_hi`` (over the seeds) and
+        ``<name>_dev``, ``<name>_dev_lo``, ``<name>_dev_hi``: the mean paired
+        difference to the reference and its t interval, divided by the
+        reference's mean for a relative observable.  The reference's own
+        deviation is 0 with the interval [0, 0].
+    """
+    row = {}
+    for o in observables:
+        mine, ref = values[o.name], ref_values[o.name]
+        row[o.name], row[f"{o.name}_lo"], row[f"{o.name}_hi"] = seed_interval(list(mine.values()))
+        dev = np.array(seed_interval(_paired(mine, ref)))
+        if o.relative:
+            scale = abs(_mean(list(ref.values())))
+            dev = dev / scale if scale > 0 else dev * float("nan")
+        row[f"{o.name}_dev"], row[f"{o.name}_dev_lo"], row[f"{o.name}_dev_hi"] = (float(x) for x in dev)
+    return row

@@ -1,0 +1,214 @@
+"""Replay (granclog.runner.replay, granclog replay): avalanches recomputed from a snapshot bit for
+bit, checked against the run file, traced time step by time step, written as H5MD, a movie, PNGs."""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from granclog.config import parse_config
+from granclog.engine import Engine, EngineParams, Trace
+from granclog.runner.experiment import run_experiment
+from granclog.runner.frames import FrameBuilder
+from granclog.runner.replay import replay
+from granclog.store import load_run, read_snapshot
+
+from tests.conftest import SMALL_TOML
+
+
+@pytest.fixture(scope="module")
+def run_file(tmp_path_factory):
+    """SMALL_TOML run: burn-in 1 .. 5, measured 6 .. 45, snapshots at 15, 25, 35, 45."""
+    path = tmp_path_factory.mktemp("replay") / "small.h5"
+    run_experiment(parse_config(SMALL_TOML), path, quiet=True)
+    return path
+
+
+@pytest.fixture
+def copy(run_file, tmp_path):
+    """A copy of the run file to edit."""
+    path = tmp_path / "copy.h5"
+    shutil.copy(run_file, path)
+    return path
+
+
+def _quick(run_file, lo, hi, count=1):
+    """The first of ``count`` consecutive avalanches in lo .. hi with the fewest time steps."""
+    d = load_run(run_file, arrays=False)
+    steps = d.observable_steps
+    ran = d.observables["duration"] + 1 - d.observables["truncated"]
+    return min(range(lo, hi - count + 2), key=lambda k: ran[(steps >= k) & (steps < k + count)].sum())
+
+
+def test_replay_across_a_snapshot_reproduces_the_records_and_the_snapshot(run_file):
+    d = load_run(run_file, arrays=False)
+    assert list(d.snapshot_states.steps) == list(d.snapshot_steps) == [15, 25, 35, 45]
+    rep = replay(run_file, 23, 4)                        # from the snapshot at 15, through 25
+    assert rep.start == 15 and [a.step for a in rep.avalanches] == [23, 24, 25, 26]
+    k = {int(s): i for i, s in enumerate(d.observable_steps)}
+    ends = []
+    for a in rep.avalanches:
+        i = k[a.step]
+        assert tuple(a.record) == tuple(int(d.observables[n][i]) for n in a.record._fields)
+        assert rep.frame_steps[a.last] == d.observable_times[i]          # the same clock
+        assert rep.frame_rho[a.last] == a.record.rho
+        ends.append(rep.frames[a.last])
+    np.testing.assert_array_equal(ends[2], read_snapshot(run_file, 25))   # bit for bit
+    # every time step is a frame; frame 0 is the pile before avalanche 23's break
+    ran = [a.record.duration + 1 - a.record.truncated for a in rep.avalanches]
+    assert len(rep.frames) == 1 + sum(ran)
+    np.testing.assert_array_equal(np.diff(rep.frame_steps), 1)
+    # the events: one row per time step; the grains out of the bin are rho
+    ev = rep.events
+    assert len(ev.steps) == sum(ran)
+    for a in rep.avalanches:
+        here = ev.avalanche == a.step
+        assert ev.lists["left"][1][here].sum() == a.record.rho == ev.rho[here][-1]
+        assert a.foot in ev.lists["redeposited"][0]
+
+
+def test_thinned_frames_keep_the_end_of_every_avalanche(run_file):
+    full, thin = replay(run_file, 23, 2), replay(run_file, 23, 2, every=4)
+    ran = [a.record.duration + 1 - a.record.truncated for a in full.avalanches]
+    assert len(thin.frames) == 1 + sum(math.ceil(n / 4) for n in ran)
+    for a, b in zip(full.avalanches, thin.avalanches):
+        np.testing.assert_array_equal(full.frames[a.last], thin.frames[b.last])
+    np.testing.assert_array_equal(full.events.steps, thin.events.steps)   # events are not thinned
+
+
+@pytest.mark.parametrize("schedule", ["active", "sweep"])
+def test_the_trace_rebuilds_the_engine_positions(schedule):
+    p = EngineParams(Lx=20.0, Ly=60.0, N=250, radius=1.0 / math.sqrt(2.0), R=1.5, schedule=schedule)
+    traced, plain = Engine(p, seed=3), Engine(p, seed=3)
+    for e in (traced, plain):
+        e.deposit(p.N)
+        e.open_hole()
+    cfg = parse_config(SMALL_TOML).with_values(**{"grains.N": 250, "hole.R": 1.5})
+    trace, builder = Trace(capacity=2), FrameBuilder(traced.positions, 1)
+    reruns = 0
+    for step in range(12):
+        t0 = traced.counters["step"]
+        rec = traced.avalanche(trace=trace)
+        reruns += trace.reruns
+        assert rec == plain.avalanche()                              # tracing changes nothing
+        np.testing.assert_array_equal(traced.positions, plain.positions)
+        builder.avalanche(step, rec, trace, t0, traced.counters["step"] - t0, cfg)
+        np.testing.assert_array_equal(builder.pos, traced.positions)
+        assert (trace.kind == Trace.LEAVE).sum() == rec.rho
+        assert ((trace.kind == Trace.MOVE) | ((trace.kind == Trace.LEAVE) & (trace.step > 0)
+                                              & ~np.isnan(trace.xy[:, 0]))).sum() == rec.moves
+    assert reruns > 0 and traced.counters == plain.counters     # the full buffer was rerun
+
+
+def test_the_replay_file_is_h5md(run_file, tmp_path, run_cli):
+    code, out, err = run_cli(["replay", run_file, "--avalanche", 24, "--count", 2, "-o",
+                              tmp_path / "r", "--png", "-q"])
+    assert code == 0, err
+    assert out.split() == [str(tmp_path / n) for n in ("r.h5", "r_before.png", "r_clog.png")]
+    rep = replay(run_file, 24, 2)
+    with h5py.File(tmp_path / "r.h5", "r") as f:
+        assert f["h5md/creator"].attrs["name"] == b"granclog" and "name" in f["h5md/author"].attrs
+        assert f.attrs["file_type"] == "granclog replay"
+        pos = f["particles/grains/position"]
+        np.testing.assert_array_equal(pos["value"][()], rep.frames)
+        np.testing.assert_array_equal(pos["step"][()], rep.frame_steps)
+        np.testing.assert_array_equal(pos["time"][()], rep.frame_steps.astype(float))
+        obs = f["observables"]
+        assert obs["rho/step"].id == obs["n_moved/step"].id            # one clock per time step
+        for name in ("moved", "left", "redeposited"):
+            assert obs[f"{name}/value"].shape == (obs[f"n_{name}/value"][()].sum(),)
+            assert obs[f"{name}/step"].shape == obs[f"{name}/value"].shape
+        assert f["replay"].attrs["first_avalanche"] == 24 and f["replay"].attrs["start_snapshot"] == 15
+
+
+def test_a_tampered_record_or_snapshot_fails_in_one_line(run_file, copy, tmp_path, run_cli):
+    d = load_run(run_file, arrays=False)
+    i = int(np.flatnonzero(d.observable_steps == 20)[0])
+    with h5py.File(copy, "r+") as f:
+        f["observables/rho/value"][i] += 1
+    code, out, err = run_cli(["replay", copy, "--avalanche", 20, "-o", tmp_path / "bad", "-q"])
+    assert code == 1 and out == ""
+    assert err.count("\n") == 1 and "avalanche 20 replays with rho =" in err and "Traceback" not in err
+    assert not list(tmp_path.glob("bad*"))                         # never a silent movie
+    shutil.copy(run_file, copy)
+    with h5py.File(copy, "r+") as f:
+        f["particles/grains/position/value"][1, 7, 1] += 1e-12     # the snapshot at 25
+    code, _, err = run_cli(["replay", copy, "--avalanche", 25, "-o", tmp_path / "bad", "-q"])
+    assert code == 1 and "differs from its snapshot" in err and not list(tmp_path.glob("bad*"))
+
+
+def test_a_corrupted_foreign_old_or_other_model_file_is_refused(run_file, copy, tmp_path, run_cli):
+    junk = tmp_path / "junk.h5"
+    junk.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(range(256)) * 4)
+    foreign = tmp_path / "foreign.h5"
+    with h5py.File(foreign, "w") as f:
+        f["x"] = np.arange(3)
+    old = tmp_path / "old.h5"
+    shutil.copy(run_file, old)
+    with h5py.File(old, "r+") as f:
+        del f["granclog/replay"]                                   # as written before replay
+    with h5py.File(copy, "r+") as f:
+        f["granclog"].attrs["model_version"] = 1
+    for path, says in ((junk, "cannot open as HDF5"), (foreign, "not a granclog run file"),
+                       (old, "snapshots predate replay"), (copy, "model version 1")):
+        code, out, err = run_cli(["replay", path, "--avalanche", 20, "-q"])
+        assert code == 2 and out == "" and err.count("\n") == 1 and says in err, err
+        assert "Traceback" not in err
+    assert load_run(old, arrays=False).snapshot_states.steps.size == 0     # still readable
+    code, _, err = run_cli(["replay", run_file, "--avalanche", 12, "-q"])  # before the first
+    assert code == 2 and "--avalanche" in err and "after 15" in err
+
+
+def test_the_movie_has_one_frame_per_kept_time_step(run_file, tmp_path, run_cli, monkeypatch):
+    from PIL import Image
+
+    import granclog.plot.movie as movie
+
+    monkeypatch.setattr(movie.shutil, "which", lambda name: None)       # no ffmpeg: a GIF
+    k = _quick(run_file, 26, 34, count=2)
+    code, out, err = run_cli(["replay", run_file, "--avalanche", k, "--count", 2, "--frames",
+                              "every=2", "--color", "speed", "-o", tmp_path / "m", "-q"])
+    assert code == 0, err
+    assert out.split() == [str(tmp_path / "m.h5"), str(tmp_path / "m.gif")]
+    d = load_run(run_file, arrays=False)
+    here = (d.observable_steps >= k) & (d.observable_steps < k + 2)
+    ran = d.observables["duration"][here] + 1 - d.observables["truncated"][here]
+    with Image.open(tmp_path / "m.gif") as im:
+        assert im.n_frames == 1 + sum(math.ceil(n / 2) for n in ran)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temporary left
+
+
+def test_a_frame_looks_right(run_file, tmp_path):
+    from granclog.plot.replay_step import FrameDrawer, fig_replay_step
+
+    rep = replay(run_file, 24)
+    cfg = rep.cfg
+    drawer = FrameDrawer(rep)
+    drawer.draw(0)
+    drawer.fig.canvas.draw()
+    img = np.asarray(drawer.fig.canvas.buffer_rgba())[:, :, :3].astype(int)
+
+    def pixel(x, y):
+        px, py = drawer.ax.transData.transform((x, y))
+        return img[img.shape[0] - 1 - int(round(py)), int(round(px))]
+
+    xc, R = cfg.bin.Lx / 2, cfg.hole.R
+    for x in np.linspace(xc - 0.8 * R, xc + 0.8 * R, 5):
+        assert (pixel(x, -0.6) == 255).all()                        # nothing below the hole
+        red = pixel(x, 0.0)
+        assert red[0] > 150 and red[1] < 100 and red[2] < 100       # the hole, drawn in red
+    arch = set(rep.avalanches[0].arch_before)
+    still = [g for g in range(cfg.grains.N) if rep.frames[0][g, 1] > 3 and g not in arch]
+    centre = pixel(*rep.frames[0][still[0]])
+    assert not (centre == 255).all() and (centre == pixel(*rep.frames[0][still[1]])).all()
+    colours = {tuple(c) for c in img.reshape(-1, 3)[::7]}
+    assert len(colours) > 20                                        # not blank
+    png = fig_replay_step(rep, rep.avalanches[0].last, tmp_path / "clog.png", region=(5, 15, -1, 8))
+    from PIL import Image
+
+    with Image.open(png) as im:
+        assert len(im.convert("RGB").getcolors(1 << 20)) > 20
