@@ -1133,11 +1133,28 @@ def _commit_image(path: Path, image: bytes, what: str, keeps_old: str) -> None:
     _write_bytes_atomic(path, image, tmp, what=what, keeps=keeps)
 
 
+#: the oldest HDF5 whose in-memory file images of this format reopen: HDF5 1.14.6 and
+#: older write images that fail to reopen ("incorrect metadata checksum"), fixed in 2.0
+MIN_HDF5 = (2, 0, 0)
+
+
 def _memory_file(path: Path):
     """A new HDF5 file in memory (core driver, no backing store), file format version 2
-    (libver >= 1.8) as H5MD recommends; its image is ``f.id.get_file_image()``."""
+    (libver >= 1.8) as H5MD recommends; its image is ``f.id.get_file_image()``.
+
+    Raises
+    ------
+    GranclogError
+        h5py is built against an HDF5 older than :data:`MIN_HDF5` (nothing is written).
+    """
     import h5py
 
+    have = tuple(h5py.version.hdf5_version_tuple)
+    if have < MIN_HDF5:
+        raise GranclogError(
+            f"h5py {h5py.__version__} is built against HDF5 {'.'.join(map(str, have))}, whose "
+            f"in-memory file images granclog's checkpoints cannot reopen (fixed in HDF5 "
+            f"{'.'.join(map(str, MIN_HDF5))}): install h5py >= 3.16 from PyPI, whose wheels bundle it")
     return h5py.File(f"{path}.image", "w", driver="core", backing_store=False,
                      block_size=1 << 20, libver=("v108", "v110"))
 

@@ -24,7 +24,7 @@ import pytest
 
 from granclog import store
 from granclog.config import parse_config
-from granclog.errors import ConfigError, DiskFullError, FileFormatError
+from granclog.errors import ConfigError, DiskFullError, FileFormatError, GranclogError
 from granclog.records import RECORD_FIELDS
 from granclog.runner.experiment import run_experiment
 from granclog.store import Pending, bad_grain, check_state, load_run, write_checkpoint, write_text_atomic
@@ -380,3 +380,13 @@ def test_lazy_snapshots_of_a_vanished_file_are_a_file_error(tmp_path, runs):
     path.unlink()
     with pytest.raises(FileFormatError, match="gone.h5: cannot read the snapshots"):
         d.snapshots  # noqa: B018
+
+
+def test_an_hdf5_whose_images_do_not_reopen_is_refused_in_one_line(tmp_path, monkeypatch):
+    """HDF5 1.14 writes in-memory images that fail to reopen: refuse before writing anything."""
+    out = tmp_path / "run.h5"
+    monkeypatch.setattr(h5py.version, "hdf5_version_tuple", (1, 14, 6))
+    with pytest.raises(GranclogError) as e:
+        run_experiment(parse_config(SMALL_TOML), out, until="init")
+    assert "install h5py >= 3.16" in str(e.value) and "\n" not in str(e.value)
+    assert not out.exists() and not list(tmp_path.glob("*.tmp*"))

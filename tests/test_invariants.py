@@ -13,7 +13,6 @@ grains of every frame.
 from __future__ import annotations
 
 import math
-import shutil
 
 import h5py
 import numpy as np

@@ -3,7 +3,6 @@
 So they can be stepped through in a debugger and covered line by line; the bit
 scan of the bucket queue has a pure-Python twin for that (engine.queue).
 """
-import hashlib
 import os
 import subprocess
 import sys
@@ -12,7 +11,6 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 
 PROBE = """
-import hashlib
 from granclog.engine import Engine, EngineParams
 for schedule in ("active", "sweep"):
     p = EngineParams(Lx=12.0, Ly=30.0, N=60, R=1.5, schedule=schedule)
