@@ -11,6 +11,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 
 PROBE = """
+import hashlib
+
 from granclog.engine import Engine, EngineParams
 for schedule in ("active", "sweep"):
     p = EngineParams(Lx=12.0, Ly=30.0, N=60, R=1.5, schedule=schedule)
