@@ -318,6 +318,7 @@ def info(path, as_json):
         f"{d.path}: granclog run file (schema {d.schema_version}, model version {d.model_version}"
         + ("" if d.model_version == MODEL_VERSION else f"; this granclog runs model {MODEL_VERSION}: "
            "it cannot resume or extend this file") + ")",
+        *([f"  migrated  {d.migrated.removeprefix(f'{d.path}: ')}"] if d.migrated else []),
         f"  scene     N={cfg['grains']['N']} Lx={cfg['bin']['Lx']:g} Ly={cfg['bin']['Ly']:g} "
         f"r={cfg['grains']['radius']:.6g} R={cfg['hole']['R']} edge={cfg['hole']['edge']} "
         f"seed={cfg['seed']} delta={cfg['dynamics']['delta']:g} epsilon={cfg['dynamics']['epsilon']:g} "

@@ -471,3 +471,14 @@ def test_an_optional_series_begins_with_the_run_or_never(tmp_path):
                          engine_state={}, positions=np.zeros((cfg.grains.N, 2)),
                          moved_since=np.zeros(cfg.grains.N, bool), histograms={}, pending=p)
     assert load_run(out).n_measured == 2 and len(p) == 1
+
+
+def test_info_says_how_an_old_file_was_read(arch_run, run_cli):
+    """granclog info names the migration of a schema-1 file in one line; a current file has none."""
+    code, out, _ = run_cli(["info", str(arch_run["old"])])
+    assert code == 0
+    line = [ln for ln in out.splitlines() if ln.startswith("  migrated  ")]
+    assert len(line) == 1 and "a run file of schema 1, read as schema 2" in line[0]
+    assert str(arch_run["old"]) not in line[0]
+    code, out, _ = run_cli(["info", str(arch_run["now"])])
+    assert code == 0 and "migrated" not in out
