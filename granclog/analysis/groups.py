@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from granclog.config.schema import KEYS
+
 __all__ = ["RunGroup", "group_runs", "collect_runs", "outflow_families", "size_families",
            "config_value", "observable", "histogram"]
 
@@ -173,8 +175,6 @@ class RunGroup:
 _PHYSICS_KEYS = {"bin": None, "grains": None, "hole": None,
                  "dynamics": ("delta", "epsilon", "eta"),
                  "protocol": ("burnin_avalanches", "burnin_outflow")}
-#: the value of a physics key that older run files lack (dynamics.eta = 0: derived from epsilon)
-_ABSENT = {("dynamics", "eta"): 0.0}
 
 
 def _physics_key(run):
@@ -185,8 +185,9 @@ def _physics_key(run):
         d = run.config.get(sect)
         if not isinstance(d, dict):
             continue
-        keep[sect] = dict(d) if names is None else {
-            k: d.get(k, _ABSENT.get((sect, k))) for k in names if k in d or (sect, k) in _ABSENT}
+        # a key an older run file lacks (dynamics.eta) counts as its default, as on resume
+        keep[sect] = dict(d) if names is None else {k: d.get(k, KEYS[f"{sect}.{k}"].default)
+                                                    for k in names}
     return _freeze(keep)
 
 

@@ -36,7 +36,8 @@ class Key:
     minimum : int or float, optional
         The smallest value allowed (keys that do not feed the engine).
     choices : tuple of str
-        The allowed strings (empty: any).
+        The allowed strings, for the key list (empty: any). The engine checks
+        them (every such key feeds it); the error is reported under the key.
     param : str, optional
         The :class:`~granclog.engine.EngineParams` or
         :class:`~granclog.engine.MeasureSpec` field the key feeds.
@@ -195,8 +196,6 @@ def coerce(key: Key, v: Any) -> Any:
             raise ConfigError(d, f"repeated values in {list(v)}")
     else:
         v = _check_float(d, v)
-    if key.choices and v not in key.choices:
-        raise ConfigError(d, f"must be one of {', '.join(map(repr, key.choices))}, got {v!r}")
     if key.minimum is not None and v < key.minimum:
         raise ConfigError(d, f"must be >= {key.minimum:g}, got {v}")
     return v

@@ -526,19 +526,16 @@ class Runner:
             for rec in protocol.burn_in(eng, p.burnin_avalanches, p.burnin_outflow,
                                         done_avalanches=c["burnin_avalanches"],
                                         done_outflow=c["burnin_outflow"], step=self._guarded):
-                if rec.foot == -1:  # the opening flow
-                    c["hole_open"] = 1
-                else:
-                    c["burnin_avalanches"] += 1
                 c["burnin_outflow"] += int(rec.rho)
                 if keep:
                     self._keep(rec, burnin=True)
-                n = c["burnin_avalanches"]
-                if rec.foot != -1 and p.burnin_outflow > 0:
-                    bar.update(min(c["burnin_outflow"], p.burnin_outflow) - bar.n,
-                               rho=(c["burnin_outflow"]) / max(n, 1))
-                elif rec.foot != -1:
-                    bar.update(1, rho=(c["burnin_outflow"]) / max(n, 1))
+                if rec.foot == -1:  # the opening flow: no burn-in avalanche, no bar step
+                    c["hole_open"] = 1
+                else:
+                    c["burnin_avalanches"] += 1
+                    done = min(c["burnin_outflow"], p.burnin_outflow) if p.burnin_outflow > 0 \
+                        else c["burnin_avalanches"]
+                    bar.update(done - bar.n, rho=c["burnin_outflow"] / c["burnin_avalanches"])
                 self._after_work()
 
     def _measure(self) -> None:
