@@ -97,6 +97,29 @@ def test_density_from_histogram():
         an.density_from_histogram(edges[:-1], counts)
 
 
+def test_histogram_quantile_matches_the_samples():
+    """Log-uniform inside log bins: the interpolated quantile is the sample
+    quantile to within the sampling error, from the tails to the median; the
+    ends are the first and last non-empty edges; an empty histogram is NaN."""
+    edges = np.geomspace(1e-7, 10.0, 81)
+    rng = np.random.default_rng(5)
+    s = 10 ** rng.uniform(-6, 0, 200_000)
+    counts, _ = np.histogram(s, edges)
+    for q in (0.001, 0.01, 0.1, 0.5, 0.9):
+        assert an.histogram_quantile(edges, counts, q) == pytest.approx(np.quantile(s, q), rel=0.02)
+    e, c = np.array([0.0, 1.0, 10.0, 100.0, 1000.0]), np.array([0, 0, 10, 10])
+    assert an.histogram_quantile(e, c, 0.0) == 10.0
+    assert an.histogram_quantile(e, c, 0.5) == pytest.approx(100.0)
+    assert an.histogram_quantile(e, c, 0.25) == pytest.approx(math.sqrt(10 * 100))
+    assert an.histogram_quantile(e, c, 1.0) == pytest.approx(1000.0)
+    assert an.histogram_quantile(np.array([0.0, 2.0]), np.array([4]), 0.25) == pytest.approx(0.5)
+    assert math.isnan(an.histogram_quantile(e, np.zeros(4), 0.5))
+    with pytest.raises(ValueError):
+        an.histogram_quantile(e, c, 1.5)
+    with pytest.raises(ValueError):
+        an.histogram_quantile(e[:-1], c, 0.5)
+
+
 # ---------------------------------------------------------------- tail fits
 
 @pytest.mark.parametrize("seed", [0, 1])

@@ -11,7 +11,8 @@ The public names of the modules below are re-exported here
 - :mod:`.binning`: log-binned densities of raw samples
   (:func:`log_binned_density`, integer-aware for discrete data such as the
   outflow ``rho``) and of histograms accumulated by the engine
-  (:func:`density_from_histogram`, for ``disp_s/x/y``); :func:`rebin`;
+  (:func:`density_from_histogram`, for ``disp_s/x/y``, and their quantiles
+  :func:`histogram_quantile`); :func:`rebin`;
 - :mod:`.fits`: least-squares lines (:func:`fit_linear`, the slope of a
   log-log density :func:`fit_loglog_slope`) and the finite-size
   extrapolation in ``L**power`` (:func:`extrapolate_finite_size`);
@@ -36,7 +37,7 @@ The public names of the modules below are re-exported here
 from __future__ import annotations
 
 from .angles import NOMINAL_PEAKS_DEG, AngleSummary, PeakInfo, contact_angle_summary, l1_distance
-from .binning import density_from_histogram, log_binned_density, rebin
+from .binning import density_from_histogram, histogram_quantile, log_binned_density, rebin
 from .fits import FiniteSizeFit, LineFit, extrapolate_finite_size, fit_linear, fit_loglog_slope
 from .intervals import (
     MIN_BATCH_TAU,
@@ -54,6 +55,7 @@ from .tails import ALPHA_RANGE, TailFit, fit_tail, tail_alpha_jackknife
 __all__ = [
     "log_binned_density",
     "density_from_histogram",
+    "histogram_quantile",
     "rebin",
     "LineFit",
     "fit_linear",

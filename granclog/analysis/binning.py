@@ -2,7 +2,8 @@
 
 :func:`log_binned_density` bins raw samples (integer-aware for discrete data
 such as the outflow ``rho``); :func:`density_from_histogram` normalises the
-histograms the engine accumulates (``disp_s/x/y``); :func:`rebin` sums groups
+histograms the engine accumulates (``disp_s/x/y``) and
+:func:`histogram_quantile` reads their quantiles; :func:`rebin` sums groups
 of adjacent bins (e.g. of a contact-angle histogram).
 """
 
@@ -12,7 +13,7 @@ import math
 
 import numpy as np
 
-__all__ = ["log_binned_density", "density_from_histogram", "rebin"]
+__all__ = ["log_binned_density", "density_from_histogram", "histogram_quantile", "rebin"]
 
 
 def _is_integer_valued(x: np.ndarray) -> bool:
@@ -143,6 +144,55 @@ def density_from_histogram(edges, counts, total=None):
     with np.errstate(invalid="ignore"):
         centres = np.where(e[:-1] > 0, np.sqrt(np.abs(e[:-1] * e[1:])), 0.5 * (e[:-1] + e[1:]))
     return centres, c / (tot * width), c.astype(np.int64)
+
+
+def histogram_quantile(edges, counts, q: float) -> float:
+    """The ``q`` quantile of the samples of a histogram, interpolated inside its bin.
+
+    Inside a bin the samples are taken as spread uniformly in ``log x`` (the
+    engine's displacement bins are log-spaced), so the quantile is
+    interpolated geometrically between the bin's edges (linearly when an edge
+    is not positive).
+
+    Parameters
+    ----------
+    edges : array_like, shape (nb+1,)
+        Increasing bin edges.
+    counts : array_like, shape (nb,)
+        Non-negative counts per bin.
+    q : float
+        In ``[0, 1]``.
+
+    Returns
+    -------
+    float
+        NaN for an empty histogram.
+
+    Raises
+    ------
+    ValueError
+        Shapes that do not match, or ``q`` outside ``[0, 1]``.
+    """
+    e = np.asarray(edges, dtype=float)
+    c = np.asarray(counts, dtype=float)
+    if e.ndim != 1 or c.ndim != 1 or e.size != c.size + 1:
+        raise ValueError(f"edges ({e.shape}) must have one more entry than counts ({c.shape})")
+    if not 0.0 <= q <= 1.0:
+        raise ValueError(f"q = {q} is not in [0, 1]")
+    total = c.sum()
+    if total <= 0:
+        return float("nan")
+    cum = np.concatenate(([0.0], np.cumsum(c)))
+    target = q * total
+    k = min(int(np.searchsorted(cum, target, side="left")), c.size)
+    k = max(k, 1)
+    while k < c.size and c[k - 1] == 0:  # q = 0 or a quantile on the edge of empty bins
+        k += 1
+    f = (target - cum[k - 1]) / c[k - 1] if c[k - 1] > 0 else 0.0
+    lo, hi = e[k - 1], e[k]
+    if lo > 0:
+        return float(lo * (hi / lo) ** f)
+    return float(lo + f * (hi - lo))
 
 
 def rebin(counts, factor: int, offset: int = 0):

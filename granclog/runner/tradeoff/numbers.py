@@ -53,6 +53,7 @@ OBSERVABLES = (
     Observable("duration", "duration", True),
     Observable("moves", "moves/aval", True),
     Observable("slope", "P(ds) slope", False, "displacements"),
+    Observable("cutoff", "ds 1% quantile", True, "displacements"),
     Observable("peak60", "P(60deg)", True, "contact_angles"),
     Observable("peak120", "P(120deg)", True, "contact_angles"),
     Observable("background", "P(phi) bkg", True, "contact_angles"),
@@ -127,6 +128,24 @@ def _slope(group, window) -> float:
         return float("nan")
 
 
+#: The quantile of the displacements above the rounding floor that stands for
+#: the lower cut-off of P(Delta s): with a slope of -0.7 to -0.8 about 2% of
+#: the displacements lie within a decade above the cut-off, so the 1% quantile
+#: sits inside that decade and moves with it.
+CUTOFF_QUANTILE = 0.01
+
+
+def _cutoff(group) -> float:
+    """The :data:`CUTOFF_QUANTILE` quantile of ``|Delta s|`` above the rounding floor."""
+    from granclog.analysis.summary import DISP_FLOOR
+
+    edges, counts = group.disp_edges(), group.hist_sum("disp_s")
+    if edges is None or counts is None:
+        return float("nan")
+    k = int(np.searchsorted(edges[1:], DISP_FLOOR * group.epsilon, side="right"))  # first bin above
+    return an.histogram_quantile(edges[k:], counts[k:], CUTOFF_QUANTILE)
+
+
 def _structure(group, run) -> dict:
     """Fig. 2's steady-state peak heights at 60 and 120 deg and its background (the
     median of P(phi)), at 5 deg where the bin width allows it, and the mean packing
@@ -163,7 +182,8 @@ def run_numbers(run, ctx: Context) -> dict:
         ``p1`` (their fraction with ``rho = 1``), ``alpha`` (the ML power-law
         exponent above ``ctx.xmin``), ``duration`` and ``moves`` (per measured
         avalanche), ``slope`` (least squares of ``log P(Delta s)`` in
-        ``ctx.disp_window``), ``peak60``, ``peak120``, ``background``, ``phi``;
+        ``ctx.disp_window``), ``cutoff`` (the :data:`CUTOFF_QUANTILE` quantile
+        of ``|Delta s|``, the lower cut-off of ``P(Delta s)``), ``peak60``, ``peak120``, ``background``, ``phi``;
         NaN where a fit fails.  Only the names of ``ctx.observables``.
     """
     group = RunGroup([run], ())
@@ -173,6 +193,7 @@ def run_numbers(run, ctx: Context) -> dict:
     names = {o.name for o in ctx.observables}
     if "slope" in names:
         out["slope"] = _slope(group, ctx.disp_window)
+        out["cutoff"] = _cutoff(group)
     if "phi" in names:
         out.update(_structure(group, run))
     return {k: v for k, v in out.items() if k in names}
