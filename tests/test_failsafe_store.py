@@ -92,7 +92,7 @@ def test_disk_full_part_way_keeps_the_committed_file(tmp_path, monkeypatch, code
     out = tmp_path / "run.h5"
     _checkpoint(out, cfg, 3)
     before = out.read_bytes()
-    monkeypatch.setattr(store, "_WRITE_CHUNK", 4096)
+    monkeypatch.setattr(store.atomic, "_WRITE_CHUNK", 4096)
     fail = _FailingWrites(code, ok=2)
     pending = Pending()
     with monkeypatch.context() as m:
@@ -141,7 +141,7 @@ def test_a_run_on_a_full_disk_stops_in_one_line_and_resumes_exactly(tmp_path, ru
     out = tmp_path / "full.h5"
     assert run_experiment(parse_config(SMALL_TOML), out, stop_after=12)["status"] == "stopped"
     before = out.read_bytes()
-    monkeypatch.setattr(store, "_WRITE_CHUNK", 4096)
+    monkeypatch.setattr(store.atomic, "_WRITE_CHUNK", 4096)
     with monkeypatch.context() as m:
         m.setattr(os, "write", _FailingWrites(errno.ENOSPC, ok=3))
         code, _, err = run_cli(["run", cfgp, "-o", out, "-q"])
