@@ -43,6 +43,26 @@ def test_help_is_light():
         assert cmd in p.stdout
 
 
+def test_the_cli_package_keeps_its_entry_points():
+    """granclog.cli is a package of modules by concern; the entry point `granclog.cli:main`,
+    `python -m granclog.cli` and the names the tests import from granclog.cli stay."""
+    import tomllib
+
+    import click
+
+    import granclog.cli as cli
+    from tests.conftest import REPO
+
+    scripts = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
+    assert scripts == {"granclog": "granclog.cli:main"} and callable(cli.main)
+    assert set(cli.cli.commands) == {"run", "init", "burnin", "info", "config", "configs", "plot",
+                                     "sweep", "tradeoff", "replay"}
+    assert all(isinstance(getattr(cli, n), click.Command) for n in ("run", "info", "plot", "replay"))
+    p = subprocess.run([sys.executable, "-m", "granclog.cli", "--version"], capture_output=True, text=True,
+                       env=cli_env(), timeout=60)
+    assert p.returncode == 0 and p.stdout.startswith("granclog, version"), p.stderr
+
+
 # (description, config text or None for "no config file", extra args, key expected in the message)
 BAD_CLI = [
     ("toml syntax", "[bin\nLx = 3\n", [], "cfg.toml"),

@@ -212,3 +212,127 @@ def test_a_frame_looks_right(run_file, tmp_path):
 
     with Image.open(png) as im:
         assert len(im.convert("RGB").getcolors(1 << 20)) > 20
+
+
+def _assert_same_replay(a, b):
+    """Two replays hold the same frames, time steps, events, avalanches and arches."""
+    assert (a.source, a.cfg, a.start, a.every) == (b.source, b.cfg, b.start, b.every)
+    for name in ("frames", "frame_steps", "frame_avalanche", "frame_rho", "frame_out"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and np.array_equal(x, y), name
+    for name in ("steps", "avalanche", "rho"):
+        np.testing.assert_array_equal(getattr(a.events, name), getattr(b.events, name))
+    assert a.events.lists.keys() == b.events.lists.keys()
+    for name, (grains, counts) in a.events.lists.items():
+        np.testing.assert_array_equal(grains, b.events.lists[name][0])
+        np.testing.assert_array_equal(counts, b.events.lists[name][1])
+    assert len(a.avalanches) == len(b.avalanches)
+    for x, y in zip(a.avalanches, b.avalanches):
+        assert (x.step, x.record, x.foot, x.first, x.last) == (y.step, y.record, y.foot, y.first, y.last)
+        assert type(x.record) is type(y.record)
+        np.testing.assert_array_equal(x.foot_xy, y.foot_xy)
+        for arch in ("arch_before", "arch_after"):
+            u, v = getattr(x, arch), getattr(y, arch)
+            assert (u is None) == (v is None) and (u is None or np.array_equal(u, v)), arch
+
+
+@pytest.mark.parametrize("every", [1, 3])
+def test_read_replay_rebuilds_the_replay_written(run_file, tmp_path, every):
+    from granclog.runner.replay import read_replay, write_replay
+
+    k = _quick(run_file, 26, 34, count=3)
+    rep = replay(run_file, k, 3, every=every)
+    path = write_replay(rep, tmp_path / "r.h5")
+    _assert_same_replay(rep, read_replay(path))
+    with h5py.File(path, "r") as f:
+        tab = f["replay/avalanches"]
+        assert list(tab["step"][()]) == [k, k + 1, k + 2]
+        assert list(tab["first_frame"][()]) == [a.first for a in rep.avalanches]
+        assert list(tab["record/rho"][()]) == [a.record.rho for a in rep.avalanches]
+        assert "arch_before" not in tab                              # found again on reading
+
+
+def test_a_frame_drawn_as_the_start_of_the_next_avalanche(run_file):
+    """The last frame of an avalanche is the first of the next: seen from the next one,
+    nothing has moved or left yet."""
+    rep = replay(run_file, 23, 2)
+    a, b = rep.avalanches
+    assert b.first == a.last and rep.avalanche_of(b.first) is a
+    assert np.isnan(rep.displacement(a.last)).sum() == a.record.rho        # the grains that left
+    assert (rep.displacement(b.first, b) == 0).all() and (rep.speed(b.first, b) == 0).all()
+    np.testing.assert_array_equal(rep.displacement(0, a), rep.displacement(0))
+
+
+def _pixels(path):
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return np.asarray(im.convert("RGBA"))
+
+
+def test_plot_draws_a_replay_file_as_replay_png_does(run_file, tmp_path, run_cli):
+    from granclog.plot.replay_step import fig_replay_step
+
+    k = _quick(run_file, 26, 34, count=2)
+    code, out, err = run_cli(["replay", run_file, "--avalanche", k, "--count", 2, "-o", tmp_path / "r",
+                              "--png", "-q"])
+    assert code == 0, err
+    code, out, err = run_cli(["plot", tmp_path / "r.h5", "-o", tmp_path / "figs", "-q"])
+    assert code == 0, err
+    names = [f"replay_{what}_a{a}.{ext}" for a in (k, k + 1) for what in ("before", "clog")
+             for ext in ("png", "pdf")]
+    assert out.split() == [str(tmp_path / "figs" / n) for n in names]
+    figs = tmp_path / "figs"
+    assert (_pixels(figs / f"replay_before_a{k}.png") == _pixels(tmp_path / "r_before.png")).all()
+    assert (_pixels(figs / f"replay_clog_a{k + 1}.png") == _pixels(tmp_path / "r_clog.png")).all()
+    rep = replay(run_file, k, 2)                                  # drawn from memory: the same image
+    second = rep.avalanches[1]
+    mem = fig_replay_step(rep, second.first, tmp_path / "mem.png", avalanche=second)
+    assert (_pixels(figs / f"replay_before_a{k + 1}.png") == _pixels(mem)).all()
+    # one frame, by its time step, with the colouring and the region of `replay`
+    t = int(rep.frame_steps[3])
+    argv = ["--color", "speed", "--region", "5,15,-1,8"]
+    code, out, err = run_cli(["plot", tmp_path / "r.h5", "-o", tmp_path / "one", "--step", t, *argv, "-q"])
+    assert code == 0, err
+    assert out.split() == [str(tmp_path / "one" / f"replay_t{t}.{ext}") for ext in ("png", "pdf")]
+    code, _, err = run_cli(["replay", run_file, "--avalanche", k, "--count", 2, "-o", tmp_path / "p",
+                            "--png", t, *argv, "-q"])
+    assert code == 0, err
+    assert (_pixels(tmp_path / "one" / f"replay_t{t}.png") == _pixels(tmp_path / f"p_t{t}.png")).all()
+
+
+def test_plot_refuses_bad_replay_inputs_in_one_line(run_file, tmp_path, run_cli):
+    from granclog.runner.replay import write_replay
+
+    rep = replay(run_file, 24)
+    good = write_replay(rep, tmp_path / "r.h5")
+    twin = write_replay(rep, tmp_path / "twin.h5")
+
+    def refused(argv, *says):
+        code, out, err = run_cli(["plot", *argv, "-o", tmp_path / "figs", "-q"])
+        assert code == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
+        assert all(s in err for s in says), err
+        assert not (tmp_path / "figs").exists()                          # nothing written
+
+    refused([good, "--step", "12"], "--step", "'12' is not the time step of a frame of", str(good))
+    refused([run_file, "--step", "12"], "--step", "replay files", "run file")
+    refused([run_file, "--region", "0,1,0,1"], "--region", "replay files")
+    refused([run_file, "--color", "speed"], "--color", "replay files")
+    refused([good, run_file], str(run_file), "replay file", "apart")
+    refused([good, "--only", "fig1"], "--only", str(good))
+    refused([good, twin], str(twin), f"replay_before_a24, as {good} does")
+    code, out, err = run_cli(["plot", good, tmp_path / "." / "r.h5", "-o", tmp_path / "once", "-q"])
+    assert code == 0 and len(out.split()) == 4, err                      # the same file, drawn once
+    other = tmp_path / "other.h5"
+    shutil.copy(good, other)
+    with h5py.File(other, "r+") as f:
+        f["replay"].attrs["model_version"] = 1
+    refused([other], str(other), "model version 1")
+    for edit, says in ((lambda f: f["replay/avalanches/last_frame"].__setitem__(0, 0), "damaged"),
+                       (lambda f: f.__delitem__("observables/left/value"), "damaged"),
+                       (lambda f: f["observables/avalanche/value"].__setitem__(1, 99), "out of order"),
+                       (lambda f: f.__delitem__("replay/avalanches"), "without its table of avalanches")):
+        shutil.copy(good, other)
+        with h5py.File(other, "r+") as f:
+            edit(f)
+        refused([other], str(other), says)

@@ -1,4 +1,4 @@
-"""Figures of the paper from granclog run files.
+"""Figures of the paper from granclog run files, and replayed avalanches from replay files.
 
 The only package of granclog that imports matplotlib, and only in its
 drawing modules: this module holds the registry of the figures
@@ -47,10 +47,17 @@ moves the new ones in. Progress (loading files, drawing figures) goes to stderr
 unless ``quiet``.
 
 Replays are drawn apart from the registry (they come from
-:func:`granclog.runner.replay.replay`, not from run files):
+:func:`granclog.runner.replay.replay`, or a replay file read by
+:func:`granclog.runner.replay.read_replay`, not from run files):
 :mod:`granclog.plot.replay_step` draws one replayed time step (``granclog
 replay --png``), :mod:`granclog.plot.movie` the movie; :data:`REPLAY_COLORS`
-lists their colourings for the command line.
+lists their colourings for the command line.  :func:`plot_replays` (used by
+``granclog plot REPLAY.h5 -o FIGDIR``) draws, for every replayed avalanche
+``K``, ``replay_before_a<K>`` (the frame before its arch breaks) and
+``replay_clog_a<K>`` (the frame where it clogs again), or one frame
+``replay_t<T>`` (``--step T``), each as PNG and PDF, replacing only files of
+the same names in the folder (they are not among the files :func:`plot_runs`
+owns, so neither kind of plot deletes the other's).
 
 Adding a figure: a module here with ``steps(numbers)`` (the drawing steps, each
 a callable of the folder that returns the files written, from a
@@ -67,8 +74,8 @@ from pathlib import Path
 
 __all__ = ["FigureSpec", "REGISTRY", "FIGURES", "FIGURE_FILES", "REPLAY_COLORS", "figure_specs",
            "owned_files",
-           "plot_paths", "plot_runs", "fig_tradeoff", "collect_runs", "group_runs", "fig_snapshot",
-           "fig_angles", "fig_displacements", "fig_outflow", "fig_laws", "fig_arches"]
+           "plot_paths", "plot_runs", "plot_replays", "fig_tradeoff", "collect_runs", "group_runs",
+           "fig_snapshot", "fig_angles", "fig_displacements", "fig_outflow", "fig_laws", "fig_arches"]
 
 
 @dataclass(frozen=True)
@@ -137,7 +144,8 @@ FIGURES = tuple(REGISTRY)
 #: parameters and ``.png`` / ``.pdf``.
 FIGURE_FILES = {s.name: s.stems for s in REGISTRY.values()}
 
-#: The colourings of a replayed step (``granclog replay --color``): name -> colour bar label.
+#: The colourings of a replayed step (``granclog replay --color``, ``granclog plot --color``):
+#: name -> colour bar label.
 REPLAY_COLORS = {"displacement": "displacement since the avalanche began",
                  "speed": "speed (length per time step)"}
 
@@ -182,6 +190,7 @@ def owned_files(figdir) -> list[Path]:
 
 #: Entry points imported on first use: name -> module.
 _LAZY = {"plot_paths": f"{__name__}.driver", "plot_runs": f"{__name__}.driver",
+         "plot_replays": f"{__name__}.driver",
          "fig_tradeoff": f"{__name__}.tradeoff",
          "collect_runs": "granclog.analysis.groups", "group_runs": "granclog.analysis.groups",
          **{s.function: f"{__name__}.{s.module}" for s in REGISTRY.values()}}

@@ -4,6 +4,8 @@
 the runs, has each figure module of the registry draw from one
 :class:`granclog.analysis.summary.Summary` (every number computed once), and
 replaces the files it owns in the folder only once everything is drawn.
+:func:`plot_replays` draws replayed avalanches (:mod:`granclog.plot.replay_step`)
+into a figure folder the same way.
 """
 
 from __future__ import annotations
@@ -75,11 +77,8 @@ def plot_runs(runs, figdir: Path, only=None, quiet: bool = True) -> list[Path]:
     specs = figure_specs(only)
     numbers = Summary(group_runs(runs))
     steps = [s for spec in specs for s in spec.load().steps(numbers)]
-    existed = figdir.exists()
-    stage = None
-    try:
-        figdir.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=".granclog-plot-", dir=figdir))
+
+    def draw(stage: Path) -> list[Path]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             drawn = _draw(steps, stage, quiet)
@@ -87,8 +86,25 @@ def plot_runs(runs, figdir: Path, only=None, quiet: bool = True) -> list[Path]:
                 return []
             summary = numbers.as_dict([s.summary for s in specs if s.summary])
         (stage / "summary.json").write_text(json.dumps(summary, indent=1))
-        drawn.append(stage / "summary.json")
-        for p in owned_files(figdir):
+        return drawn + [stage / "summary.json"]
+
+    return _replace(figdir, draw, owned_files)
+
+
+def _replace(figdir: Path, draw, stale) -> list[Path]:
+    """``draw(stage)`` into a hidden folder inside ``figdir``; when it drew something,
+    delete the files ``stale(figdir)`` and move the new ones in (each once), and
+    return them in drawing order.  Nothing drawn, or a failure: ``figdir`` is left
+    as it was (and removed again if it was new)."""
+    existed = figdir.exists()
+    stage = None
+    try:
+        figdir.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".granclog-plot-", dir=figdir))
+        drawn = draw(stage)
+        if not drawn:
+            return []
+        for p in stale(figdir):
             p.unlink()
         return [p.replace(figdir / p.name) for p in dict.fromkeys(drawn)]   # each file once
     finally:
@@ -96,6 +112,61 @@ def plot_runs(runs, figdir: Path, only=None, quiet: bool = True) -> list[Path]:
             shutil.rmtree(stage, ignore_errors=True)
         if not existed and figdir.is_dir() and next(figdir.iterdir(), None) is None:
             figdir.rmdir()
+
+
+def plot_replays(replays, figdir: Path, frames=None, *, color: str = "displacement", region=None,
+                 quiet: bool = True) -> list[Path]:
+    """Draw replayed avalanches into ``figdir``; return the files written (PNG and PDF).
+
+    For every traced avalanche ``K`` of every replay, ``replay_before_a<K>``
+    (the frame before its arch breaks) and ``replay_clog_a<K>`` (the frame
+    where it clogs again); with ``frames``, one frame of each replay instead,
+    ``replay_t<T>`` (:func:`granclog.plot.replay_step.views`); drawn as
+    ``granclog replay --png`` draws them.  They are drawn into a hidden folder
+    first, then moved in, replacing only files of the same names (a failure
+    leaves ``figdir`` as it was).
+
+    Parameters
+    ----------
+    replays : dict
+        Replay file (str or Path) -> the :class:`granclog.runner.frames.Replay`
+        it holds (:func:`granclog.runner.replay.read_replay`).
+    figdir : Path
+        The figure folder (created).
+    frames : dict, optional
+        Replay file -> the frame of it to draw.
+    color, region
+        As for :class:`granclog.plot.replay_step.FrameDrawer`.
+    quiet : bool
+        No progress report.
+
+    Returns
+    -------
+    list of Path
+        The files written, in drawing order.
+
+    Raises
+    ------
+    ConfigError
+        Two replay files would draw a figure of the same name (the same
+        avalanche or time step), keyed by the second file.
+    """
+    from functools import partial
+
+    from .replay_step import fig_replay_view, views
+
+    steps, drawn_by = [], {}
+    for path, rep in replays.items():
+        for name, frame, aval in views(rep, None if frames is None else frames[path]):
+            if name in drawn_by:
+                from granclog.errors import ConfigError
+
+                raise ConfigError(str(path), f"draws {name}, as {drawn_by[name]} does; plot them "
+                                  "into separate folders")
+            drawn_by[name] = path
+            steps.append(partial(fig_replay_view, rep, name=name, frame=frame, avalanche=aval,
+                                 color=color, region=region))
+    return _replace(Path(figdir), lambda stage: _draw(steps, stage, quiet), lambda _: [])
 
 
 def _check_versions(runs, paths) -> None:

@@ -2,7 +2,10 @@
 
 A :class:`FrameDrawer` draws the frames of a :class:`granclog.runner.frames.Replay`
 on one Agg figure, one after the other (:mod:`granclog.plot.movie` animates
-them); :func:`fig_replay_step` writes one frame as a PNG.  Every frame shows
+them); :func:`fig_replay_step` writes one frame as a PNG (``granclog replay
+--png``), :func:`fig_replay_view` as a PNG and a PDF (``granclog plot
+REPLAY.h5``, the views of :func:`views`: for every avalanche the frame before
+its arch breaks and the one where it clogs again).  Every frame shows
 the floor and the hole, the grains (with their periodic images at the x
 boundaries) coloured by their displacement since the frame's avalanche began
 (``color="displacement"``) or by their speed over the time steps since the
@@ -12,9 +15,10 @@ and were re-deposited in grey; the foot deleted at the break (outlined where
 it was); the arch over the hole before the first break and at the end of
 every avalanche (:func:`granclog.measure.arch.find_arch`, a line through the
 centres of its grains); and a title with the avalanche, the time step within
-it and on the engine's counter, and ``rho`` so far.  Not a figure of the
-registry (:data:`granclog.plot.REGISTRY` draws from run files): ``granclog
-replay --png`` draws it.
+it and on the engine's counter, and ``rho`` so far.  The first frame of an
+avalanche is also the last of the one before: it is drawn as the one it is
+asked for as (``avalanche``), by default as the end of the one before.  Not a
+figure of the registry (:data:`granclog.plot.REGISTRY` draws from run files).
 """
 
 from __future__ import annotations
@@ -31,10 +35,10 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
 from . import REPLAY_COLORS
-from ._style import new_fig
+from ._style import new_fig, save
 from .fig1_snapshot import _floor_and_hole, _periodic_discs
 
-__all__ = ["FrameDrawer", "fig_replay_step"]
+__all__ = ["FrameDrawer", "fig_replay_step", "fig_replay_view", "views"]
 
 _OUT, _FOOT, _ARCH = "#bdbdbd", "#d62828", "#f77f00"
 
@@ -115,13 +119,16 @@ class FrameDrawer:
                                                          range(len(self.rep.frames)))), default=0.0)
         return top if top > 0 else 2.0 * self.r
 
-    def draw(self, frame: int) -> None:
-        """Draw frame ``frame`` (replacing the one drawn before)."""
+    def draw(self, frame: int, avalanche=None) -> None:
+        """Draw frame ``frame`` (replacing the one drawn before) as a frame of ``avalanche``
+        (a :class:`granclog.runner.frames.ReplayedAvalanche`; default the one it belongs
+        to), which it belongs to or is the first frame of: the pile before its break."""
         for a in self._artists:
             a.remove()
         rep, ax = self.rep, self.ax
-        aval = rep.avalanche_of(frame)
-        values = rep.displacement(frame) if self.color == "displacement" else rep.speed(frame)
+        aval = rep.avalanche_of(frame) if avalanche is None else avalanche
+        before = frame == aval.first
+        values = (rep.displacement if self.color == "displacement" else rep.speed)(frame, aval)
         self.scene.positions = rep.frames[frame]
         xy, grain = _periodic_discs(self.scene)
         d = np.full(len(grain), 2.0 * self.r)
@@ -131,21 +138,27 @@ class FrameDrawer:
                                   edgecolors="k", linewidths=0.2)
         ax.add_collection(discs)
         self._artists = [discs, ax.add_patch(Circle(aval.foot_xy, self.r, fill=False, ec=_FOOT, lw=1.2,
-                                                    ls="-" if frame == 0 else "--"))]
-        arch = aval.arch_after if frame == aval.last else aval.arch_before if frame == 0 else None
+                                                    ls="-" if before else "--"))]
+        arch = aval.arch_after if frame == aval.last else aval.arch_before if before else None
         if arch is not None:
             pts = rep.frames[frame][arch]
             self._artists += ax.plot(pts[:, 0], pts[:, 1], "-o", color=_ARCH, lw=1.5, ms=3)
         t0 = int(rep.frame_steps[aval.first])
         j, n = int(rep.frame_steps[frame]) - t0, int(rep.frame_steps[aval.last]) - t0
-        when = ("before the arch breaks" if frame == 0 else "clogged again" if frame == aval.last
+        when = ("before the arch breaks" if before else "clogged again" if frame == aval.last
                 else f"time step {j}/{n}")
         self.title.set_text(f"avalanche {aval.step}: {when}  (t = {int(rep.frame_steps[frame])}), "
-                            f"rho = {int(rep.frame_rho[frame])}")
+                            f"rho = {0 if before else int(rep.frame_rho[frame])}")
 
 
-def fig_replay_step(rep, frame: int, path: Path, *, color: str = "displacement", region=None,
-                    dpi: int = 150) -> Path:
+def _drawn(rep, frame: int, avalanche, color: str, region) -> FrameDrawer:
+    drawer = FrameDrawer(rep, color=color, region=region)
+    drawer.draw(frame, avalanche)
+    return drawer
+
+
+def fig_replay_step(rep, frame: int, path: Path, *, avalanche=None, color: str = "displacement",
+                    region=None, dpi: int = 150) -> Path:
     """Draw frame ``frame`` of the replay ``rep`` as the PNG ``path``.
 
     Parameters
@@ -156,6 +169,8 @@ def fig_replay_step(rep, frame: int, path: Path, *, color: str = "displacement",
         The frame (0: the pile before the first break).
     path : Path
         The PNG to write (its folder is created).
+    avalanche : granclog.runner.frames.ReplayedAvalanche, optional
+        As for :meth:`FrameDrawer.draw`.
     color, region
         As for :class:`FrameDrawer`.
     dpi : int
@@ -166,9 +181,36 @@ def fig_replay_step(rep, frame: int, path: Path, *, color: str = "displacement",
     Path
         ``path``.
     """
-    drawer = FrameDrawer(rep, color=color, region=region)
-    drawer.draw(frame)
+    drawer = _drawn(rep, frame, avalanche, color, region)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     drawer.fig.savefig(path, dpi=dpi)
     return path
+
+
+def views(rep, frame: int | None = None) -> list[tuple]:
+    """What ``granclog plot`` draws of the replay ``rep``: ``(name, frame, avalanche)``.
+
+    Without ``frame``, for every traced avalanche ``K`` its first frame as
+    ``replay_before_a<K>`` (the pile before its arch breaks) and its last as
+    ``replay_clog_a<K>`` (where it clogs again); with ``frame``, that frame as
+    ``replay_t<T>`` (``T`` its time step), drawn as the frame of the avalanche
+    it belongs to.
+    """
+    if frame is not None:
+        return [(f"replay_t{int(rep.frame_steps[frame])}", frame, None)]
+    return [(f"replay_{what}_a{a.step}", f, a) for a in rep.avalanches
+            for what, f in (("before", a.first), ("clog", a.last))]
+
+
+def fig_replay_view(rep, figdir: Path, *, name: str, frame: int, avalanche=None,
+                    color: str = "displacement", region=None) -> list[Path]:
+    """Draw frame ``frame`` of ``rep`` (as for :func:`fig_replay_step`) as
+    ``figdir/name.png`` (150 dpi, the pixels of :func:`fig_replay_step`) and ``.pdf``.
+
+    Returns
+    -------
+    list of Path
+        The PNG and the PDF.
+    """
+    return save(_drawn(rep, frame, avalanche, color, region).fig, Path(figdir), name)

@@ -9,7 +9,10 @@ counts with step 1), all of them, or with ``every = S`` those with ``j`` a
 multiple of ``S`` and always the last (the pile at the end of the avalanche,
 which the next one breaks).  A frame's step is the engine's time step counter
 after it, as the ``time`` of the run file's records.  The time steps' events
-(:class:`StepEvents`) are never thinned.
+(:class:`StepEvents`) are never thinned.  A replay file holds the frames, their
+steps and the events; :func:`frame_columns` rebuilds the rest of what a frame
+keeps (its avalanche, ``rho`` and the grains out so far) from them, and
+:func:`arch_of` the arches (:func:`granclog.runner.replay.read_replay`).
 """
 
 from __future__ import annotations
@@ -23,10 +26,20 @@ import numpy as np
 if TYPE_CHECKING:
     from granclog.config import Config
 
-__all__ = ["EVENT_LISTS", "ReplayedAvalanche", "StepEvents", "Replay", "FrameBuilder"]
+__all__ = ["EVENT_LISTS", "ReplayedAvalanche", "StepEvents", "Replay", "FrameBuilder", "arch_of",
+           "frame_columns"]
 
 #: the per-time-step event lists of a replay: grains that moved, left, were re-deposited
 EVENT_LISTS = ("moved", "left", "redeposited")
+
+
+def arch_of(positions: np.ndarray, cfg) -> np.ndarray | None:
+    """The arch over the hole of the pile ``positions`` in the bin of ``cfg``
+    (:func:`granclog.measure.arch.find_arch`): its grains, None without one."""
+    from granclog.measure.arch import find_arch
+
+    return find_arch(positions, float(cfg.bin.Lx), float(cfg.grains.radius), float(cfg.hole.R),
+                     float(cfg.dynamics.epsilon), cfg.hole.edge)
 
 
 @dataclass
@@ -47,7 +60,7 @@ class ReplayedAvalanche:
         The frames of the pile before its break and at its end.
     arch_before, arch_after : ndarray or None
         The grains of the arch over the hole before the break and at the end
-        (:func:`granclog.measure.arch.find_arch`), None without one.
+        (:func:`arch_of` of the frames ``first`` and ``last``), None without one.
     """
 
     step: int
@@ -155,18 +168,26 @@ class Replay:
         step = int(self.frame_avalanche[frame])
         return next(a for a in self.avalanches if a.step == step)
 
-    def displacement(self, frame: int) -> np.ndarray:
+    def displacement(self, frame: int, avalanche: ReplayedAvalanche | None = None) -> np.ndarray:
         """``(N,)`` distance of every grain from where it was when the frame's avalanche
-        began (minimum image in x); NaN for the grains that left in it so far."""
-        a = self.avalanche_of(frame)
+        began (minimum image in x); NaN for the grains that left in it so far.
+
+        ``avalanche`` (default :meth:`avalanche_of`) is the avalanche to measure
+        from, the one ``frame`` belongs to or the one it is the first frame of
+        (the pile before its break, where nothing has moved or left yet).
+        """
+        a = self.avalanche_of(frame) if avalanche is None else avalanche
         d = self._distance(self.frames[frame], self.frames[a.first])
-        d[self.frame_out[frame]] = np.nan
+        if frame != a.first:
+            d[self.frame_out[frame]] = np.nan
         return d
 
-    def speed(self, frame: int) -> np.ndarray:
-        """``(N,)`` distance moved since the frame before, per time step (0 in frame 0);
-        NaN for the grains that left in the frame's avalanche so far."""
-        if frame == 0:
+    def speed(self, frame: int, avalanche: ReplayedAvalanche | None = None) -> np.ndarray:
+        """``(N,)`` distance moved since the frame before, per time step (0 in the first
+        frame of ``avalanche``, default :meth:`avalanche_of`: frame 0); NaN for the
+        grains that left in the frame's avalanche so far."""
+        a = self.avalanche_of(frame) if avalanche is None else avalanche
+        if frame == a.first:
             return np.zeros(self.frames.shape[1])
         d = self._distance(self.frames[frame], self.frames[frame - 1])
         d /= float(self.frame_steps[frame] - self.frame_steps[frame - 1])
@@ -228,13 +249,9 @@ class FrameBuilder:
         cfg : granclog.config.Config
             The run's config (for the arch over the hole).
         """
-        from granclog.measure.arch import find_arch
-
-        geom = (float(cfg.bin.Lx), float(cfg.grains.radius), float(cfg.hole.R),
-                float(cfg.dynamics.epsilon), cfg.hole.edge)
         out = np.zeros(len(self.pos), bool)
         if not self.frames:
-            self.arch = find_arch(self.pos, *geom)
+            self.arch = arch_of(self.pos, cfg)
             self._keep(t0, step, 0, out)
         grain, kind, xy = trace.grain, trace.kind, trace.xy
         leave = kind == trace.LEAVE
@@ -254,7 +271,7 @@ class FrameBuilder:
             if j % self.every == 0 or j == n:
                 self._keep(t0 + j, step, rho, out)
             lo = hi
-        self.arch = find_arch(self.pos, *geom)
+        self.arch = arch_of(self.pos, cfg)
         self.traced.append(ReplayedAvalanche(step, rec, int(grain[foot]), xy[foot].copy(), first,
                                              len(self.frames) - 1, arch_before, self.arch))
 
@@ -266,3 +283,47 @@ class FrameBuilder:
                       frame_avalanche=np.array(self.owner, np.int64),
                       frame_rho=np.array(self.rho, np.int64), frame_out=np.stack(self.out),
                       events=self.events.arrays())
+
+
+def frame_columns(frame_steps: np.ndarray, events: StepEvents, n_grains: int):
+    """What a :class:`FrameBuilder` keeps of every frame besides the pile, rebuilt from
+    the frames' steps and the (unthinned) events of every time step.
+
+    Parameters
+    ----------
+    frame_steps : ndarray
+        ``(F,)`` the time step counter of each frame (:attr:`Replay.frame_steps`).
+    events : StepEvents
+        Every time step, as arrays (:attr:`Replay.events`).
+    n_grains : int
+        N.
+
+    Returns
+    -------
+    frame_avalanche, frame_rho, frame_out : ndarray
+        As the attributes of :class:`Replay`: frame 0 belongs to the avalanche
+        of the first time step, before its break (``rho`` 0, no grain out);
+        every other frame to the avalanche of the time step it follows.
+
+    Raises
+    ------
+    ValueError
+        A frame after frame 0 that follows no time step of ``events``.
+    """
+    steps, left = np.asarray(frame_steps, np.int64), events.lists["left"]
+    at = np.searchsorted(events.steps, steps[1:])
+    if not (at < len(events.steps)).all() or not np.array_equal(events.steps[at], steps[1:]):
+        raise ValueError("a frame follows no time step of the events")
+    owner, rho = np.empty(len(steps), np.int64), np.zeros(len(steps), np.int64)
+    owner[0], owner[1:], rho[1:] = events.avalanche[0], events.avalanche[at], events.rho[at]
+    out, now = np.zeros((len(steps), n_grains), bool), np.zeros(n_grains, bool)
+    ends = np.cumsum(left[1])
+    frame = 1
+    for i, hi in enumerate(ends):
+        if i == 0 or events.avalanche[i] != events.avalanche[i - 1]:
+            now[:] = False
+        now[left[0][hi - left[1][i]:hi]] = True
+        while frame < len(steps) and at[frame - 1] == i:
+            out[frame] = now
+            frame += 1
+    return owner, rho, out

@@ -1,0 +1,184 @@
+"""The commands that draw: ``plot`` (the figures of run files, or the frames of
+replay files) and ``replay`` (avalanches recomputed from a snapshot, written time
+step by time step)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import click
+
+from granclog.plot import FIGURES as PLOT_FIGURES   # the figures' registry: imports no matplotlib
+from granclog.plot import REGISTRY as PLOT_REGISTRY
+from granclog.plot import REPLAY_COLORS
+
+from .common import _State, _common, _echo, _module, _nonempty, cli
+
+
+@cli.command(epilog="\b\nFigures (--only):\n"
+                    + "\n".join(f"  {s.name:<7} {s.description}" for s in PLOT_REGISTRY.values()))
+@click.argument("paths", nargs=-1, required=True, type=click.Path())
+@click.option("-o", "--out", "figdir", required=True, type=click.Path(file_okay=False), callback=_nonempty,
+              help="Figure folder.")
+@click.option("--only", multiple=True, type=click.Choice(PLOT_FIGURES),
+              help="Draw only this figure (repeatable; default: every figure the data allow).")
+@click.option("--step", default=None, metavar="T",
+              help="Replay files: draw only the frame at time step T (replay_t<T>).")
+@click.option("--color", type=click.Choice(tuple(REPLAY_COLORS)), default=None,
+              help="Replay files: colour the grains by displacement since the avalanche began "
+                   "(the default), or by speed in the step.")
+@click.option("--region", default=None, metavar="x0,x1,y0,y1",
+              help="Replay files: draw only this part of the bin.")
+@_common
+def plot(paths, figdir, only, step, color, region):
+    """Draw the figures the data in PATH... allow (run files or sweep folders).
+
+    PATH may instead be replay files (`granclog replay` writes them): then, for
+    every replayed avalanche K, the frame before its arch breaks and the one
+    where it clogs again (replay_before_a<K>, replay_clog_a<K>; PNG and PDF),
+    drawn as `granclog replay --png` draws them, or with --step T the frame at
+    time step T (replay_t<T>).  Replay files and run files are plotted apart.
+    """
+    from granclog.store import check_file
+
+    replays = [p for p in paths if not Path(p).is_dir() and _module("runner.replay").is_replay_file(p)]
+    for p in paths:
+        if not Path(p).is_dir() and p not in replays:
+            check_file(p)
+    if replays:
+        _plot_replays(paths, replays, Path(figdir), only, step, color, region)
+        return
+    for option, value in (("--step", step), ("--color", color), ("--region", region)):
+        if value is not None:
+            _not_for_runs(option, paths)
+    figs = _module("plot").plot_paths([Path(p) for p in paths], Path(figdir), only=only,
+                                      quiet=_State.quiet)
+    for f in figs:
+        click.echo(str(f))
+    if not figs:
+        _echo("granclog plot: the data allow none of the figures asked for"
+              + (f" ({', '.join(only)})" if only else "") + "; nothing written")
+
+
+def _not_for_runs(option: str, paths) -> None:
+    """Refuse an option of replay files given with run files only (ConfigError keyed ``option``)."""
+    from granclog.errors import ConfigError
+
+    raise ConfigError(option, f"is for replay files (written by `granclog replay`); {paths[0]} is a "
+                      + ("folder of run files" if Path(paths[0]).is_dir() else "run file"))
+
+
+def _plot_replays(paths, replays, figdir: Path, only, step, color, region) -> None:
+    """``granclog plot`` of replay files: the frames of their avalanches (or at ``step``)."""
+    from granclog.errors import ConfigError
+
+    runs = [p for p in paths if p not in replays]
+    if runs:
+        raise ConfigError(str(runs[0]), f"a run file or folder beside the replay file {replays[0]}; "
+                          "plot replay files and run files apart")
+    if only:
+        raise ConfigError("--only", f"picks figures of run files; {replays[0]} is a replay file")
+    box = _region(region) if region is not None else None
+    rp = _module("runner.replay")
+    reps = {}
+    for p in replays:
+        if not any(Path(p).resolve() == Path(q).resolve() for q in reps):   # each file once
+            reps[p] = rp.read_replay(p)
+    frames = {p: _frame_at(rep, step, "--step", f" of {p}") for p, rep in reps.items()} \
+        if step is not None else None
+    figs = _module("plot").plot_replays(reps, figdir, frames, color=color or "displacement", region=box,
+                                        quiet=_State.quiet)
+    for f in figs:
+        click.echo(str(f))
+
+
+def _frames_every(text: str) -> int:
+    """``every=S`` as the integer S >= 1 (ConfigError keyed ``--frames`` otherwise)."""
+    from granclog.errors import ConfigError
+
+    key, _, value = text.replace(" ", "").partition("=")
+    if key != "every" or not value.isdigit() or int(value) < 1:
+        raise ConfigError("--frames", f"expected every=S with an integer S >= 1, got {text!r}")
+    return int(value)
+
+
+def _region(text: str) -> tuple[float, float, float, float]:
+    """``x0,x1,y0,y1`` as four finite floats with x0 < x1 and y0 < y1 (ConfigError keyed ``--region``)."""
+    from granclog.errors import ConfigError
+
+    try:
+        box = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        box = ()
+    if len(box) != 4 or not all(map(math.isfinite, box)) or not (box[0] < box[1] and box[2] < box[3]):
+        raise ConfigError("--region", f"expected x0,x1,y0,y1 with x0 < x1 and y0 < y1, got {text!r}")
+    return box
+
+
+def _frame_at(rep, text: str, option: str, of: str = "") -> int:
+    """The frame of the replay ``rep`` at the time step ``text`` (ConfigError keyed ``option``
+    otherwise; ``of`` names the replay in the message)."""
+    hit = [i for i, t in enumerate(rep.frame_steps) if str(t) == text.strip()]
+    if not hit:
+        from granclog.errors import ConfigError
+
+        raise ConfigError(option, f"{text!r} is not the time step of a frame{of}; the frames run from "
+                          f"{rep.frame_steps[0]} to {rep.frame_steps[-1]}"
+                          + (f", every {rep.every} time steps" if rep.every > 1 else ""))
+    return hit[0]
+
+
+def _png_frames(rep, png: str) -> list[tuple[int, str]]:
+    """The frames ``--png`` draws, with their file name suffixes."""
+    if png == "ends":
+        return [(0, "before"), (rep.avalanches[-1].last, "clog")]
+    return [(_frame_at(rep, png, "--png"), f"t{png.strip()}")]
+
+
+@cli.command()
+@click.argument("path", type=click.Path(dir_okay=False))
+@click.option("--avalanche", "first", required=True, type=int, metavar="K",
+              help="The first avalanche to replay (the run file's step clock).")
+@click.option("--count", default=1, show_default=True, type=int, metavar="M", help="Avalanches to replay.")
+@click.option("-o", "--out", type=click.Path(dir_okay=False), callback=_nonempty,
+              help="Output stem: OUT.h5 and the movie OUT.mp4 (OUT.gif without ffmpeg); "
+                   "default PATH's name with _replay<K>.")
+@click.option("--frames", default="every=1", show_default=True, metavar="every=S",
+              help="Keep every S-th time step as a frame (and the end of each avalanche).")
+@click.option("--region", default=None, metavar="x0,x1,y0,y1", help="Draw only this part of the bin.")
+@click.option("--color", type=click.Choice(tuple(REPLAY_COLORS)), default="displacement",
+              show_default=True, help="Colour the grains by displacement since the avalanche "
+                                      "began, or by speed in the step.")
+@click.option("--png", is_flag=False, flag_value="ends", default=None, metavar="[STEP]",
+              help="PNGs instead of the movie: the frame before the arch breaks and the one where "
+                   "it clogs again (OUT_before.png, OUT_clog.png), or the frame at time step STEP.")
+@_common
+def replay(path, first, count, out, frames, region, color, png):
+    """Recompute avalanches K .. K+M-1 of the run file PATH from its last snapshot before K,
+    check them against the file's records bit for bit, and write them time step by time step.
+
+    A mismatch with the file is an error (exit 1) and writes nothing.  `granclog
+    plot OUT.h5 -o FIGDIR` draws the frames of OUT.h5 again later, as --png does.
+    """
+    every = _frames_every(frames)
+    box = _region(region) if region is not None else None
+    stem = Path(out) if out else Path(path).with_name(f"{Path(path).stem}_replay{first}")
+    if stem.suffix in (".h5", ".gif", ".mp4"):
+        stem = stem.with_suffix("")
+    if not _State.quiet:
+        _module("progress").compile_notice()
+    rp = _module("runner.replay")
+    rep = rp.replay(path, first, count, every=every, quiet=_State.quiet)
+    pngs = _png_frames(rep, png) if png is not None else None
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    written = [rp.write_replay(rep, Path(f"{stem}.h5"))]
+    if pngs is None:
+        written.append(_module("plot.movie").write_movie(rep, stem, color=color, region=box,
+                                                         quiet=_State.quiet))
+    else:
+        step = _module("plot.replay_step")
+        written += [step.fig_replay_step(rep, frame, Path(f"{stem}_{name}.png"), color=color,
+                                         region=box) for frame, name in pngs]
+    for f in written:
+        click.echo(str(f))

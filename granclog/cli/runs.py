@@ -1,0 +1,111 @@
+"""The commands that make and configure run files: ``run``, ``init``, ``burnin``,
+``config``, ``configs``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from .common import _State, _common, _echo, _figure_count, _load, _module, _nonempty, _set_option, cli
+
+DEFAULT_OUT = "granclog_default.h5"
+
+
+def _print_summary(s: dict) -> None:
+    _echo(s.get("message") or f"{s['path']}: {s['status']}")
+
+
+def _run(cfg, out: Path, until: str) -> dict:
+    from granclog.runner.experiment import is_complete, run_experiment
+
+    if not _State.quiet and not (until == "done" and out.exists() and is_complete(out, cfg)):
+        _module("progress").compile_notice()  # a first run: say why it is slow to start
+    return run_experiment(cfg, out, quiet=_State.quiet, until=until)
+
+
+@cli.command()
+@click.argument("config", type=click.Path(), required=False)
+@click.option("-o", "--out", type=click.Path(dir_okay=False), callback=_nonempty,
+              help="Run file (default: CONFIG's name with .h5).")
+@_set_option
+@click.option("--plot/--no-plot", "do_plot", default=None,
+              help="Draw figures next to OUT when done (default: only for the built-in scene).")
+@_common
+def run(config, out, overrides, do_plot):
+    """Deposit, burn in and measure; resume OUT if it exists.
+
+    CONFIG is a TOML file or the name of a shipped config (`granclog configs`).
+    Without CONFIG, run the built-in default scene (the paper's Fig. 1) into
+    granclog_default.h5 and draw its figures into granclog_default_figs/.
+    """
+    cfg = _load(config, overrides)
+    if cfg.is_sweep:
+        from granclog.errors import ConfigError
+
+        raise ConfigError("hole.R", f"a list of {len(cfg.R_values)} values makes a sweep; use "
+                          "`granclog sweep CONFIG -o DIR`, or pick one with --set hole.R=...")
+    out = Path(out) if out else (Path(Path(config).stem + ".h5") if config else Path(DEFAULT_OUT))
+    s = _run(cfg, out, "done")
+    _print_summary(s)
+    if do_plot if do_plot is not None else config is None:
+        figdir = out.with_name(out.stem + "_figs")
+        figs = _module("plot").plot_paths([out], figdir, quiet=_State.quiet)
+        _echo(f"{_figure_count(figs)} in {figdir}/")
+
+
+@cli.command()
+@click.argument("config", type=click.Path(), required=False)
+@click.option("-o", "--out", type=click.Path(dir_okay=False), required=True, callback=_nonempty,
+              help="Run file to create.")
+@_set_option
+@_common
+def init(config, out, overrides):
+    """Deposit the initial pile of CONFIG (default: built-in scene) into OUT."""
+    cfg = _load(config, overrides)
+    if cfg.is_sweep:
+        cfg._single_R()
+    _print_summary(_run(cfg, Path(out), "init"))
+
+
+@cli.command()
+@click.argument("path", type=click.Path(dir_okay=False))
+@_common
+def burnin(path):
+    """Advance the run file PATH through its burn-in to the steady state."""
+    from granclog.store import load_run
+
+    cfg = load_run(path, arrays=False).config_obj()
+    _print_summary(_run(cfg, Path(path), "burnin"))
+
+
+@cli.command("config")
+@click.argument("config", required=False)
+@click.option("--keys", is_flag=True, help="List every config key with its type, default and meaning instead.")
+@_set_option
+@_common
+def config_cmd(config, keys, overrides):
+    """Print the resolved config CONFIG as TOML (every key, after --set).
+
+    CONFIG is a TOML file or the name of a shipped config; without it, the
+    built-in default scene.  The config gets the checks `granclog run` makes
+    (a list of hole sizes, a sweep, is printed as it is).
+    """
+    if keys:
+        from granclog.config import describe_keys
+
+        click.echo(describe_keys())
+        return
+    click.echo(_load(config, overrides).to_toml(), nl=False)
+
+
+@cli.command("configs")
+@_common
+def configs_cmd():
+    """List the configs shipped with granclog (`granclog run NAME` runs one)."""
+    from granclog.config import shipped_configs
+
+    names = shipped_configs()
+    width = max(map(len, names))
+    for name, desc in names.items():
+        click.echo(f"{name:<{width}}  {desc}".rstrip())
