@@ -429,6 +429,7 @@ def test_long_run_no_overlap_growth_no_drift():
     tenth = len(dmins) // 10
     assert dmins[-tenth:].min() >= dmins[:tenth].min() - 1e-12
     assert e.counters["avalanches"] == n_av + 1
-    # one avalanche in 10^5 (seed 17) ran past max_steps = 10^5 when first run
-    # (docs/tradeoff.md); cut and flagged, not hung. More would need a look.
-    assert trunc <= 2, f"{trunc} avalanches cut at max_steps"
+    # under model 1 one avalanche of these 10^5 ran past max_steps = 10^5: a
+    # conveyor held open by a hanging grain (docs/tradeoff.md, scripts/cut_avalanche.py);
+    # model 2 cuts none of them, nor of seeds 18 to 24
+    assert trunc == 0, f"{trunc} avalanches cut at max_steps"

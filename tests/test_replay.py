@@ -123,6 +123,11 @@ def test_the_replay_file_is_h5md(run_file, tmp_path, run_cli):
             assert obs[f"{name}/value"].shape == (obs[f"n_{name}/value"][()].sum(),)
             assert obs[f"{name}/step"].shape == obs[f"{name}/value"].shape
         assert f["replay"].attrs["first_avalanche"] == 24 and f["replay"].attrs["start_snapshot"] == 15
+    # commands that read run files say what the file is instead
+    for cmd in (["info"], ["replay", "--avalanche", "24"]):
+        code, _, err = run_cli([cmd[0], tmp_path / "r.h5", *cmd[1:]])
+        assert code == 2 and err.strip().endswith("a granclog replay file, not a run file "
+                                                  "(`granclog plot` draws its frames)"), err
 
 
 def test_a_tampered_record_or_snapshot_fails_in_one_line(run_file, copy, tmp_path, run_cli):

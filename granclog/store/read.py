@@ -96,6 +96,9 @@ def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
     name = creator.attrs.get("name") if creator is not None else None
     if name is not None:
         name = _text(name)
+    if name == CREATOR and "granclog" not in f and "replay" in f:
+        raise FileFormatError(f"{path}: a granclog replay file, not a run file "
+                              "(`granclog plot` draws its frames)")
     if name != CREATOR or "granclog" not in f:
         who = f" (written by {name!r})" if name else ""
         raise FileFormatError(f"{path}: an HDF5 file that is not a granclog run file{who}")
