@@ -270,10 +270,8 @@ def breakdown(e, n_snap=40, seed=7):
         sel = rng.permutation(sel)[:cap]
         return _per_call_ns(_time_updates, (P[sel], CNT[sel], BDX[sel], BY[sel], e.fp, e.ip, delta,
                                             np.empty(sel.size, dtype=np.int64)), sel.size)
-    names = {geo.ST_REST: "rest", geo.ST_BLOCKED: "blocked", geo.ST_FALL: "fall", geo.ST_ROLL: "roll",
-             geo.ST_LEAVE: "leave"}
     classes = {}
-    for code, name in names.items():
+    for code, name in enumerate(geo.ST_NAMES):
         sel = np.nonzero(status == code)[0]
         if sel.size:
             classes[name] = {"fraction": sel.size / n, "ns_per_visit": update_ns(sel)}

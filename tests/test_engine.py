@@ -1,12 +1,15 @@
 """The engine: invariants after every avalanche, rho at small holes, the
-exactness of the active scheduler, and exact resume from the state."""
+exactness of the active scheduler, exact resume from the state, and the work
+tally and what a truncated avalanche reports."""
 import math
+import re
+import warnings
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from granclog.engine import Engine, EngineParams, MeasureSpec
+from granclog.engine import Engine, EngineParams, MeasureSpec, Trace
 from granclog.errors import EngineError, ParamError
 from tests import reference as ref
 
@@ -153,3 +156,107 @@ def test_rejects_bad_parameters():
         assert e.value.param == name and "." not in str(e.value).split(":")[0]
     with pytest.raises(EngineError):
         Engine(EngineParams(N=10, Lx=20, Ly=40), 1).avalanche()
+
+
+def traced_move_lengths(trace, before, Lx):
+    """The time step index and length of every MOVE of a traced avalanche, recomputed
+    in Python from the centres: each grain's previous centre is its last MOVE or
+    REDEPOSIT, or its centre ``before`` the avalanche."""
+    at = before.copy()
+    steps, lengths = [], []
+    for step, g, kind, xy in zip(trace.step, trace.grain, trace.kind, trace.xy):
+        if kind == Trace.MOVE:
+            dx = xy[0] - at[g, 0]
+            if dx > 0.5 * Lx:
+                dx -= Lx
+            elif dx < -0.5 * Lx:
+                dx += Lx
+            dy = xy[1] - at[g, 1]
+            steps.append(int(step))
+            lengths.append(math.sqrt(dx * dx + dy * dy))
+        if kind != Trace.LEAVE:
+            at[g] = xy
+    return np.array(steps, dtype=np.int64), np.array(lengths)
+
+
+def tally_change(t0, t1):
+    return ({k: t1["visits"][k] - t0["visits"][k] for k in t1["visits"]},
+            np.subtract(t1["moves_by_length"], t0["moves_by_length"]))
+
+
+def test_move_length_bins_are_closed_below():
+    from granclog.engine.tally import MOVE_LENGTH_EDGES, length_bin
+    for b, edge in enumerate(MOVE_LENGTH_EDGES):
+        assert length_bin(edge) == b + 1 and length_bin(np.nextafter(edge, 0.0)) == b
+    assert length_bin(0.0) == 0 and length_bin(0.1) == len(MOVE_LENGTH_EDGES)
+
+
+def test_tally_sums_to_the_counters_and_is_no_part_of_the_state():
+    e = make(R=1.5)
+    e.open_hole()
+    for _ in range(30):
+        e.avalanche()
+    t, c = e.tally(), e.counters
+    v = t["visits"]
+    assert set(v) == {"rest", "blocked", "fall", "roll", "leave"}
+    assert sum(v.values()) == c["visits"] > 0
+    assert v["fall"] + v["roll"] + v["leave"] == c["moves"]
+    assert sum(t["moves_by_length"]) == v["fall"] + v["roll"] > 0
+    assert v["leave"] > 0 and v["blocked"] > 0
+    assert len(t["moves_by_length"]) == len(t["length_edges"]) + 1 == 5
+    st = e.state_dict()
+    assert not any("tally" in k for k in st)
+    e2 = Engine.from_state(e.params, e.seed, e.measure, st)
+    assert sum(e2.tally()["visits"].values()) == 0 == sum(e2.tally()["moves_by_length"])
+    e.reset_tally()
+    assert sum(e.tally()["visits"].values()) == 0
+    e.avalanche()
+    e2.avalanche()
+    assert e.tally() == e2.tally()
+    assert sum(e.tally()["visits"].values()) == e.counters["visits"] - c["visits"]
+
+
+def test_tally_length_bins_match_a_recount_from_the_trace():
+    e = make(R=1.5)
+    e.open_hole()
+    twin = Engine.from_state(e.params, e.seed, e.measure, e.state_dict())
+    recount = np.zeros(5, dtype=np.int64)
+    t0 = e.tally()
+    n_moves = 0
+    for _ in range(40):
+        before = e.positions.copy()
+        trace = Trace(capacity=16)          # small: reruns on a full buffer count nothing twice
+        e.avalanche(trace)
+        _, lengths = traced_move_lengths(trace, before, e.params.Lx)
+        recount += np.bincount(np.digitize(lengths, t0["length_edges"]), minlength=5)
+        n_moves += len(lengths)
+        twin.avalanche()
+    visits, by_length = tally_change(t0, e.tally())
+    assert by_length.tolist() == recount.tolist()
+    assert visits["fall"] + visits["roll"] == n_moves
+    assert np.count_nonzero(recount) >= 3           # creeping moves as well as full steps
+    # tracing changes nothing, the tally neither
+    untraced = twin.tally()
+    assert visits == untraced["visits"] and by_length.tolist() == untraced["moves_by_length"]
+
+
+def test_truncated_avalanche_says_why_in_its_warning():
+    # a hole a quarter of the bin wide never clogs: the avalanches are cut
+    e = make(N=200, Lx=20.0, Ly=40.0, R=5.0, max_steps=25)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        e.open_hole()
+    before = e.positions.copy()
+    trace = Trace()
+    with pytest.warns(RuntimeWarning, match="max_steps = 25: its last time step made") as w:
+        rec = e.avalanche(trace)
+    assert rec.truncated == 1 and rec.duration == 25
+    m = re.search(r"made (\d+) moves, the longest fall or roll (\S+); (\d+) grains left",
+                  str(w[0].message))
+    assert m, str(w[0].message)
+    steps, lengths = traced_move_lengths(trace, before, e.params.Lx)
+    last = trace.step == 25
+    exits = np.count_nonzero(last & (trace.kind == Trace.LEAVE) & np.isfinite(trace.xy[:, 0]))
+    assert int(m.group(1)) == np.count_nonzero(steps == 25) + exits > 0
+    assert m.group(2) == f"{lengths[steps == 25].max():.3g}"
+    assert int(m.group(3)) == rec.rho

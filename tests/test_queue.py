@@ -38,7 +38,7 @@ def drain(n, first, joins, collide_bits):
         if joins:
             j, off = joins.pop()
             k = (int(keys[g]) + off) & int(mask)
-            # only a larger (key, index) may join the current step (dynamics._wake_one)
+            # only a larger (key, index) may join the current step (avalanche._wake_one)
             if not queued[j] and (k, j) > (int(keys[g]), int(g)) and (k, j) not in pushed:
                 queue.bq_push(bq, bnext, keys, bits, shift, np.uint64(k), j)
                 queued[j] = True

@@ -10,7 +10,13 @@
 * ``jit`` kernels never allocate, so they are compiled without numba's
   reference counting (``_nrt=False``): passing arrays to a callee then costs
   no atomic increments, which halves the cost of a neighbour search.
-  Kernels that allocate (buffers, sorts) use ``jit_alloc``.
+  Kernels that allocate (buffers, sorts) use ``jit_alloc``. The avalanche
+  kernels pass their arrays in tuples; unpacking a tuple of arrays inside a
+  ``jit_alloc`` kernel costs a reference increment and decrement per array
+  (it made the loop over the visits 2.7 times slower per move), so that
+  loop is a ``jit`` kernel of its own (``avalanche._time_step``). A ``jit``
+  kernel cannot call one that allocates: numba refuses to compile the
+  sweep's sort under it.
 * ``jit_inline`` kernels are inlined into their callers by numba itself (the
   contact geometry of one move: supports, fall, roll, entry angle), which
   saves the register spills of a call per neighbour; inlining the gather or

@@ -3,7 +3,9 @@
 ``Engine`` holds the arrays of one bin and calls the numba kernels of the
 ``granclog.engine`` modules; it does no IO and prints nothing. Its whole future is
 determined by ``state_dict()`` (positions, counters, candidates, histograms),
-since every random number is a function of (seed, stream, counters).
+since every random number is a function of (seed, stream, counters). Its
+read-only views are in :mod:`.views`, its state in :mod:`.state`, the trace of
+an avalanche in :mod:`.trace`.
 """
 from __future__ import annotations
 
@@ -11,96 +13,20 @@ import warnings
 
 import numpy as np
 
-from . import avalanche, deposit, displacements, feet, grid, layout, queue
+from . import avalanche, deposit, displacements, grid, layout, queue
 from . import kparams as kp
 from ..errors import EngineError, ParamError
 from ..records import RECORD_FIELDS, AvalancheRecord
 from .params import EngineParams, MeasureSpec
+from .state import EngineState
+from .tally import new_tally, truncation_text
+from .trace import NO_TRACE, Trace
+from .views import EngineViews
+
+__all__ = ["RECORD_FIELDS", "AvalancheRecord", "Engine", "Trace"]
 
 
-class Trace:
-    """The moves of one avalanche, in the order the kernel made them.
-
-    Pass one to :meth:`Engine.avalanche`, which fills it: entry ``k`` is
-    ``(step[k], grain[k], kind[k], xy[k])``, where ``step`` is the time step
-    index within the avalanche (0: the arch break, when the foot is deleted and
-    re-deposited; 1, 2, ...: the time steps), ``kind`` one of :attr:`MOVE`
-    (``xy`` the new centre), :attr:`LEAVE` (the grain left the bin: ``xy`` its
-    last centre in it, NaN when it fell straight through the hole while being
-    re-deposited) or :attr:`REDEPOSIT` (``xy`` where it came to rest; it
-    follows the grain's exits at once).  The grain's state after the
-    avalanche is therefore its last MOVE or REDEPOSIT.
-
-    Parameters
-    ----------
-    capacity : int, optional
-        Entries of the first buffer (default 4096).  A buffer that fills
-        up is replaced by one twice as large and the avalanche is rerun from
-        the engine's state before it (the same avalanche: the model is
-        deterministic); :attr:`reruns` counts how often that happened.
-
-    Attributes
-    ----------
-    MOVE, LEAVE, REDEPOSIT : int
-        The kinds of entry.
-    capacity : int
-        Entries the buffer holds.
-    reruns : int
-        Reruns of the last traced avalanche on a full buffer.
-
-    Raises
-    ------
-    ValueError
-        ``capacity < 1``.
-    """
-
-    MOVE, LEAVE, REDEPOSIT = layout.TR_MOVE, layout.TR_LEAVE, layout.TR_REDEPOSIT
-
-    def __init__(self, capacity: int = 4096):
-        if int(capacity) < 1:
-            raise ValueError(f"a trace needs a capacity of at least 1, got {capacity}")
-        self.reruns = 0
-        self._alloc(int(capacity))
-
-    def _alloc(self, capacity: int) -> None:
-        self._int = np.zeros((capacity, layout.NTRACE), dtype=np.int64)
-        self._xy = np.zeros((capacity, 2))
-        self._n = np.zeros(1, dtype=np.int64)
-
-    @property
-    def capacity(self) -> int:
-        """Entries the buffer holds."""
-        return len(self._int)
-
-    def __len__(self) -> int:
-        return int(self._n[0])
-
-    @property
-    def step(self) -> np.ndarray:
-        """``(n,)`` int64: the time step index within the avalanche of each entry."""
-        return self._int[:len(self), layout.TR_STEP]
-
-    @property
-    def grain(self) -> np.ndarray:
-        """``(n,)`` int64: the grain of each entry."""
-        return self._int[:len(self), layout.TR_GRAIN]
-
-    @property
-    def kind(self) -> np.ndarray:
-        """``(n,)`` int64: :attr:`MOVE`, :attr:`LEAVE` or :attr:`REDEPOSIT`."""
-        return self._int[:len(self), layout.TR_KIND]
-
-    @property
-    def xy(self) -> np.ndarray:
-        """``(n, 2)`` float64: the centre of each entry (see the class docstring)."""
-        return self._xy[:len(self)]
-
-
-#: the trace buffers of an untraced avalanche
-_NO_TRACE = (np.zeros((0, layout.NTRACE), dtype=np.int64), np.zeros((0, 2)), np.zeros(1, dtype=np.int64))
-
-
-class Engine:
+class Engine(EngineViews, EngineState):
     """One bin of grains and its dynamics.
 
     Call order: ``deposit(n)`` until ``n_deposited == N``, ``open_hole()``,
@@ -148,7 +74,9 @@ class Engine:
     -----
     The engine does no IO and prints nothing. Its whole future is determined
     by :meth:`state_dict`, since every random number is a function of (seed,
-    stream, counters): :meth:`from_state` continues bit for bit.
+    stream, counters): :meth:`from_state` continues bit for bit. Where the
+    kernel's work goes (visits by outcome, moves by length) is counted by
+    :meth:`tally`, which is no part of that state.
     """
 
     def __init__(self, params: EngineParams, seed: int, measure: MeasureSpec | None = None):
@@ -181,6 +109,12 @@ class Engine:
         self._rec = np.zeros(layout.NREC, dtype=np.int64)
         nang = int(round(360.0 / self.measure.angle_bin_deg))
         self._angles = np.zeros(nang, dtype=np.int64)
+        self._tally, self._tallyx = new_tally()
+        # the kernels' tuples of these arrays (engine.avalanche), which are only written in place
+        self._grid = (self._pos, self._cells, self._gcell, self._coltop)
+        self._queue = (self._counters, self._work, self._qkey, self._bq, self._bqbits)
+        self._meas = (self._orig, self._moved_since, self._mflags, self._hist, self._hzero,
+                      self._rec, self._tally, self._tallyx)
         self.last_arch = None
         self.n_deposited = 0
         self.opened = False
@@ -238,7 +172,8 @@ class Engine:
         Warns
         -----
         RuntimeWarning
-            The flow was cut at ``max_steps`` (``truncated = 1``).
+            The flow was cut at ``max_steps`` (``truncated = 1``); the message
+            says why, as for :meth:`avalanche`.
         """
         if self.n_deposited < self.params.N:
             raise EngineError(f"only {self.n_deposited} of {self.params.N} grains deposited")
@@ -274,7 +209,10 @@ class Engine:
         Warns
         -----
         RuntimeWarning
-            The avalanche was cut at ``max_steps`` (``truncated = 1``).
+            The avalanche was cut at ``max_steps`` (``truncated = 1``). The
+            message says why: the moves of its last time step, the longest
+            fall or roll among them, and how many grains left during the
+            avalanche (its ``rho``).
 
         Notes
         -----
@@ -320,28 +258,27 @@ class Engine:
         self._hzero[:] = 0
         self._angles[:] = 0
         self.last_arch = None
+        self._measure_flags()
+
+    def _measure_flags(self):
+        """Tell the kernel to keep the moved-since flags and, with
+        ``measure.displacements``, the displacement histograms."""
         self._mflags[layout.M_MOVED_SINCE] = 1
         self._mflags[layout.M_DISP] = int(self.measure.displacements)
 
     def _kernel_arrays(self) -> tuple:
         """Every array the avalanche kernel writes."""
-        return (self._pos, self._cells, self._gcell, self._coltop, self._counters, self._work,
-                self._qkey, self._bq, self._bqbits, self._orig, self._moved_since, self._hist,
-                self._hzero, self._rec)
+        return self._grid + self._queue + self._meas
 
     def _run(self, break_arch, all_candidates, trace: Trace | None = None) -> AvalancheRecord:
         saved = None if trace is None else [a.copy() for a in self._kernel_arrays()]
         if trace is not None:
             trace.reruns = 0
         while True:
-            buffers = _NO_TRACE if trace is None else (trace._int, trace._xy, trace._n)
-            st = avalanche.run_avalanche(self._pos, self._cells, self._gcell, self._coltop, self.fp,
-                                         self.ip, np.uint64(self.seed), self._counters, self._work,
-                                         self._qkey, self._bq, self._bqbits, self._orig,
-                                         self._moved_since, self._mflags, self._hist, self._hzero,
-                                         self._rec, break_arch, all_candidates,
-                                         self.params.schedule == "active", trace is not None,
-                                         *buffers)
+            tbuf = NO_TRACE if trace is None else trace._buffers()
+            st = avalanche.run_avalanche(self._grid, self.fp, self.ip, np.uint64(self.seed),
+                                         self._queue, self._meas, tbuf, break_arch,
+                                         all_candidates, self.params.schedule == "active")
             if st != layout.ERR_TRACE_FULL:
                 break
             for a, copy in zip(self._kernel_arrays(), saved):   # rerun from the state before it
@@ -352,67 +289,16 @@ class Engine:
         rec = AvalancheRecord(*(int(v) for v in self._rec[:len(RECORD_FIELDS)]))
         if rec.truncated:
             warnings.warn(f"avalanche {int(self._counters[layout.C_AVALANCHES]) - 1} cut at "
-                          f"max_steps = {self.params.max_steps}", RuntimeWarning, stacklevel=3)
+                          f"max_steps = {self.params.max_steps}: "
+                          + truncation_text(rec.moves, rec.rho, self._tally, self._tallyx),
+                          RuntimeWarning, stacklevel=3)
         return rec
 
     def _check(self, st):
         if st != layout.OK:
             raise EngineError(layout.ERROR_TEXT.get(int(st), f"kernel status {st}"))
 
-    # ------------------------------------------------------------ views
-    @property
-    def positions(self) -> np.ndarray:
-        """Centres of the deposited grains, ``(n_deposited, 2)`` float64.
-
-        A view of the engine's own array (copy it to keep it); x in
-        ``[0, Lx)``, y > 0.
-        """
-        return self._pos[:self.n_deposited]
-
-    @property
-    def moved_since(self) -> np.ndarray:
-        """``(N,)`` bool (a copy): the grains that moved, left or were deleted
-        since :meth:`begin_measurement` (all False before it)."""
-        return self._moved_since.astype(bool)
-
-    @property
-    def counters(self) -> dict:
-        """The engine's global counters, as a new dict of ints.
-
-        Returns
-        -------
-        dict
-            ``step`` (time steps run, over all avalanches), ``deposits``
-            (BDRM deposits, re-deposits included), ``avalanches`` (the
-            opening flow included), ``outflow`` (grains that left, in all),
-            ``visits`` (grain updates evaluated) and ``moves`` (moves made).
-        """
-        c = self._counters
-        return {"step": int(c[layout.C_STEP]), "deposits": int(c[layout.C_DEPOSITS]),
-                "avalanches": int(c[layout.C_AVALANCHES]), "outflow": int(c[layout.C_OUTFLOW]),
-                "visits": int(c[layout.C_VISITS]), "moves": int(c[layout.C_MOVES])}
-
-    def histograms(self) -> dict:
-        """The measurement histograms accumulated since :meth:`begin_measurement`.
-
-        Returns
-        -------
-        dict of str to ndarray
-            Copies: ``disp_edges`` (float64, the log-spaced bin edges from
-            1e-15 to 1e3, 10 per decade); ``disp_s``, ``disp_x``, ``disp_y``
-            (int64 counts of ``|Delta s|``, ``|Delta x|``, ``|Delta y|`` of
-            the grains that moved and stayed in the bin, one entry per grain
-            and avalanche, out-of-range values in the end bins); ``disp_zero``
-            (int64 (3,), the zero displacements of each kind, grains that did
-            not move included); ``angles`` (int64, the summed steady-state
-            contact-angle counts) and ``angles_samples`` (int64, how many
-            samples that sum holds).
-        """
-        return {"disp_edges": displacements.disp_edges(), "disp_s": self._hist[0].copy(),
-                "disp_x": self._hist[1].copy(), "disp_y": self._hist[2].copy(),
-                "disp_zero": self._hzero.copy(), "angles": self._angles.copy(),
-                "angles_samples": np.int64(self.angles_samples)}
-
+    # ------------------------------------------------------------ measurements of the pile
     def contact_angle_counts(self) -> np.ndarray:
         """Histogram of the contact angles of the current pile.
 
@@ -443,161 +329,3 @@ class Engine:
         """
         from ..measure.configuration import surface_profile
         return surface_profile(self.positions, self.params.Lx, self.params.radius, nbins)
-
-    def feet(self):
-        """The feet of the current arch, as ``feet.find_feet`` finds them.
-
-        Returns
-        -------
-        (int, int)
-            Indices of the left and right foot, -1 where a side has none.
-        """
-        return tuple(int(v) for v in feet.find_feet(self._pos, self._cells, self.fp, self.ip))
-
-    def violation(self, brute_force: bool = False) -> str | None:
-        """The first broken invariant of the resting pile (:mod:`granclog.engine.invariants`).
-
-        Parameters
-        ----------
-        brute_force : bool
-            When the grid check passes, also run the all-pairs check
-            (:func:`granclog.engine.invariants.brute_force`).
-
-        Returns
-        -------
-        str or None
-            A sentence naming the avalanche, the grain and its position and
-            what is wrong; None when every invariant holds.
-        """
-        from . import invariants as inv
-
-        p = self.params
-        bj = np.empty(grid.NBUF, dtype=np.int64)
-        st, i = inv.check_grains(self._pos, self._cells, self.fp, self.ip, bj, np.empty(bj.size),
-                                 np.empty(bj.size))
-        if st == inv.OK and brute_force:
-            st, i = inv.brute_force(self.positions, p.Lx, p.radius, float(self.fp[kp.HOLE_R]), p.edge,
-                                    p.epsilon, float(self.fp[kp.ETA]))
-        if st == inv.OK:
-            return None
-        x, y = (float(v) for v in self._pos[i])
-        return (f"after avalanche {int(self._counters[layout.C_AVALANCHES]) - 1}: grain {i} at "
-                f"({x!r}, {y!r}) {inv.TEXT[st]}")
-
-    def grid_info(self) -> dict:
-        """The engine's cell grid and tolerances.
-
-        Returns
-        -------
-        dict
-            ``ncx``, ``ncy`` (cell columns and rows), ``cell`` (cell side),
-            ``stencil`` (stencil half-width k), ``reach`` and ``eta`` (the
-            shortest move made).
-        """
-        return {"ncx": int(self.ip[kp.NCX]), "ncy": int(self.ip[kp.NCY]),
-                "cell": float(self.fp[kp.CELL]), "stencil": int(self.ip[kp.K]),
-                "reach": float(self.fp[kp.REACH]), "eta": float(self.fp[kp.ETA])}
-
-    # ------------------------------------------------------------ state
-    def state_dict(self) -> dict:
-        """Everything needed to resume this engine bit for bit.
-
-        Returns
-        -------
-        dict of str to ndarray
-            Copies: ``positions`` (all N), ``counters``, ``candidates`` (the
-            grains of the next step), ``moved_since``, ``disp_hist``,
-            ``disp_zero``, ``angles`` and ``scalars`` (n_deposited, opened,
-            measuring, measured, angles_samples). Pass it to :meth:`from_state` with the same
-            parameters, seed and measurement options.
-        """
-        c = int(self._counters[layout.C_NEXT])
-        return {
-            "positions": self._pos.copy(),
-            "counters": self._counters.copy(),
-            "candidates": self._work[layout.W_NEXT, :c].copy(),
-            "moved_since": self._moved_since.copy(),
-            "disp_hist": self._hist.copy(),
-            "disp_zero": self._hzero.copy(),
-            "angles": self._angles.copy(),
-            "scalars": np.array([self.n_deposited, int(self.opened), int(self.measuring),
-                                 self.measured, self.angles_samples], dtype=np.int64),
-        }
-
-    @classmethod
-    def from_state(cls, params: EngineParams, seed: int, measure: MeasureSpec | None,
-                   state: dict) -> "Engine":
-        """An engine that continues exactly where the one of ``state`` stood.
-
-        Parameters
-        ----------
-        params : EngineParams
-            The parameters of the saved engine.
-        seed : int
-            Its seed.
-        measure : MeasureSpec or None
-            Its measurement options (None: the default).
-        state : dict
-            :meth:`state_dict` of that engine (other keys, such as the
-            ``arch_size`` and ``arch_span`` of older states, are ignored).
-
-        Returns
-        -------
-        Engine
-
-        Raises
-        ------
-        ParamError
-            Bad ``params``, ``measure`` or ``seed``, as for :class:`Engine`.
-        EngineError
-            ``state`` holds another number of grains than ``params.N``, or
-            its positions cannot be put into the cell grid (two centres in
-            one cell).
-        KeyError, ValueError, IndexError
-            A missing key, or arrays of the wrong shape or content.
-        """
-        eng = cls(params, seed, measure)
-        sc = np.asarray(state["scalars"])
-        eng.n_deposited, opened, measuring, eng.measured, eng.angles_samples = (int(v) for v in sc)
-        eng.opened, eng.measuring = bool(opened), bool(measuring)
-        pos = np.asarray(state["positions"], dtype=np.float64)
-        if pos.shape != eng._pos.shape:
-            raise EngineError(f"state holds {pos.shape[0]} grains, the parameters say {params.N}")
-        eng._pos[:] = pos
-        eng._counters[:] = state["counters"]
-        cand = np.asarray(state["candidates"], dtype=np.int64)
-        eng._work[layout.W_NEXT, :cand.size] = cand
-        eng._work[layout.W_INNEXT, cand] = 1
-        eng._counters[layout.C_NEXT] = cand.size
-        eng._moved_since[:] = state["moved_since"]
-        eng._hist[:] = state["disp_hist"]
-        eng._hzero[:] = state["disp_zero"]
-        eng._angles[:] = state["angles"]
-        if eng.opened:
-            eng.fp[kp.HOLE_R] = params.R
-        if eng.measuring:
-            eng._mflags[layout.M_MOVED_SINCE] = 1
-            eng._mflags[layout.M_DISP] = int(eng.measure.displacements)
-        eng._check(grid.grid_build(eng._pos, eng.n_deposited, eng._cells, eng._gcell, eng._coltop,
-                                  eng.fp, eng.ip))
-        return eng
-
-    def left_grains(self) -> np.ndarray:
-        """The grains that left in the last avalanche (or the opening flow) and were re-deposited.
-
-        Returns
-        -------
-        ndarray of int64
-            Their indices, sorted, each once (a grain keeps its index when it
-            is re-deposited; the deleted foot is one of them).  Empty before
-            this object ran an avalanche (also after :meth:`from_state`).
-
-        Notes
-        -----
-        Read from the kernel's work rows, no kernel call: a grain ``g`` among
-        the avalanche's touched grains ``W_MOVED[:rec[R_MOVED]]`` left in it
-        when ``W_LEFT[g]`` holds the avalanche's index.
-        """
-        av = int(self._counters[layout.C_AVALANCHES]) - 1
-        touched = self._work[layout.W_MOVED, :int(self._rec[layout.R_MOVED])]
-        return np.sort(touched[self._work[layout.W_LEFT, touched] == av])

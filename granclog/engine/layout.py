@@ -36,3 +36,9 @@ M_DISP, M_MOVED_SINCE, NMFLAGS = range(3)
 # the trace of an avalanche: columns of its int rows, and the kinds of entry
 TR_STEP, TR_GRAIN, TR_KIND, NTRACE = range(4)
 TR_MOVE, TR_LEAVE, TR_REDEPOSIT = range(3)
+# the work tally (engine.tally), int slots: visits by outcome (T_VISITS + geometry.ST_*, 5
+# slots), fall and roll moves by length bin (T_MOVE_LEN + tally.length_bin, 5 slots), and the
+# scratch of the current time step: the avalanche's moves before it
+T_VISITS, T_MOVE_LEN, T_STEP_MOVES0, NTALLY = 0, 5, 10, 11
+# float slots: the longest fall or roll of the current time step
+TX_STEP_LONGEST, NTALLYX = range(2)
