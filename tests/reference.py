@@ -2,7 +2,11 @@
 
 Everything here is O(N) or O(N^2) plain numpy over *all* grains (with the
 periodic image taken by minimum image), without cells, stencils or analytic
-shortcuts: the roll is found by sampling the arc finely and bisecting.
+shortcuts: the roll is found by sampling the arc finely and bisecting.  The
+twins of whole kernels build on the ones of the geometry: :func:`deposit`
+(``engine.deposit.redeposit``, with the random numbers of :func:`uniform`, the
+twin of ``engine.rng``) and :func:`contact_angle_counts`
+(``measure.kernels.contact_angle_counts``).
 """
 import math
 from dataclasses import dataclass
@@ -29,6 +33,13 @@ class Scene:
 
     def floor_under(self, x):
         return self.edge != "corner" or abs(x - self.xc) >= self.R
+
+    def leaves(self, x, y):
+        """Does a grain that has just moved to (x, y) leave through the hole?
+        corner: its centre reached y <= 0; line: it touches the floor line inside the hole."""
+        if self.edge == "corner":
+            return y <= 0.0
+        return y - self.r <= self.eps and abs(x - self.xc) < self.R
 
 
 def mi(dx, Lx):
@@ -100,22 +111,32 @@ def _obstacles(sc, x, y, others, pivot):
     return out
 
 
+def pivot_circle(sc: Scene, x, y, others, pivot):
+    """(px, py, a): the pivot's centre, x relative to the grain's and y absolute, and
+    the radius of the roll about it (2r about a grain, r about a hole edge)."""
+    kind, ref = pivot
+    if kind == "grain":
+        return float(mi(others[ref][0] - x, sc.Lx)), others[ref][1], 2 * sc.r
+    return float(mi(dict(sc.edges())[ref] - x, sc.Lx)), 0.0, sc.r
+
+
 def roll(sc: Scene, x, y, others, pivot, sigma, tmax, samples=20001):
     """First rotation angle at which the rolling grain touches something,
     found by sampling the arc and bisecting. Returns (t, lim) with lim in
-    {'delta', 'horizon', 'obstacle'}."""
-    kind, ref = pivot
-    if kind == "grain":
-        px, py = float(mi(others[ref][0] - x, sc.Lx)), others[ref][1]
-        a = 2 * sc.r
-    else:
-        px, py = float(mi(dict(sc.edges())[ref] - x, sc.Lx)), 0.0
-        a = sc.r
+    {'delta', 'horizon', 'obstacle'}.
+
+    An obstacle touched at the start that the roll moves away from is ignored for
+    the whole roll: right for a roll shorter than the way back into it (a step of
+    delta, a chunk of a deposit), not for one of most of a turn."""
+    px, py, a = pivot_circle(sc, x, y, others, pivot)
     theta0 = math.atan2(y - py, -px)
     th = theta0 if sigma < 0 else math.pi - theta0
     th = max(th, 0.0)
     T, lim = (th, "horizon") if th <= tmax else (tmax, "delta")
     obs = np.array(_obstacles(sc, x, y, others, pivot)).reshape(-1, 3)
+    # an obstacle farther from the pivot than a + its contact distance (+ the eps the
+    # centre may sit off the circle, and the eps of a touch) is never reached
+    obs = obs[np.hypot(obs[:, 0] - px, obs[:, 1] - py) <= a + obs[:, 2] + 3 * sc.eps]
 
     def centre(t):
         th_ = theta0 + sigma * np.asarray(t)
@@ -190,14 +211,14 @@ def is_at_rest(sc: Scene, pos, i, delta, eta):
     others = np.delete(pos, i, axis=0)
     left, right, floor = supports(sc, x, y, others)
     if floor:
-        return not (sc.edge == "line" and abs(x - sc.xc) < sc.R)
+        return not sc.leaves(x, y)
     if left and right:
         return True
     if not left and not right:
         return y - fall_target(sc, x, y, others, eta) < eta
     pivot = left or right
     sigma = -1.0 if left else 1.0
-    a = 2 * sc.r if pivot[0] == "grain" else sc.r
+    a = pivot_circle(sc, x, y, others, pivot)[2]
     t, lim = roll(sc, x, y, others, pivot, sigma, delta / a, samples=2001)
     return lim != "horizon" and a * t < eta * 10
 
@@ -253,3 +274,116 @@ def hanging(pos, Lx, r, R, edge, eps, eta):
             dx = mi(ex - x, Lx)
             held |= (y > eta) & (np.abs(dx) < r) & (np.hypot(dx, y) <= r + eps)
     return np.flatnonzero(~held)
+
+
+# ---------------------------------------------------------------- random numbers
+
+
+_M64 = 2**64 - 1
+#: the deposit stream: the bytes of "depos" (docs/model.md, "Schedulers and random numbers")
+DEPOSIT = int.from_bytes(b"depos", "big")
+
+
+def _mix(z):
+    """The splitmix64 finaliser, on Python ints modulo 2^64."""
+    z = (z + 0x9E3779B97F4A7C15) & _M64
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _M64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _M64
+    return z ^ (z >> 31)
+
+
+def uniform(seed, stream, a, b):
+    """The engine's uniform in [0, 1) of (seed, stream, counters a, b): the top 53 bits of
+    mix(mix(mix(mix(seed) ^ stream) ^ a) ^ b)."""
+    h = _mix(_mix(_mix(_mix(seed) ^ stream) ^ a) ^ b)
+    return (h >> 11) * 2.0**-53
+
+
+# ---------------------------------------------------------------- whole kernels
+
+
+def rest_position(sc: Scene, pos, x0, step, eta=None, samples=20001):
+    """BDRM by brute force: where a grain dropped at x0 from above everything comes to rest
+    among the frozen grains ``pos``, or None when it leaves through the hole.
+
+    It falls to its first contact below (:func:`fall_target` over all grains), then moves
+    by the rule (:func:`supports`) from one event to the next: the floor or a support on
+    each side hold it; without support it falls to the next contact (a fall shorter than
+    eta is not made: it rests); with one it rolls about that support (:func:`roll`, the arc
+    sampled) until the horizontal through the pivot or a contact, but by an arc of at most
+    ``step`` at a time (``engine.deposit.deposit_step``, docs/model.md, "Deposition"), its
+    supports judged anew after each; a roll shorter than eta (not ending on the
+    horizontal) is not made.
+    """
+    eta = max(1e-3 * sc.eps, 1e-12) if eta is None else eta
+    x = x0
+    y = fall_target(sc, x, math.inf, pos, eta)
+    if y == -math.inf or sc.leaves(x, y):
+        return None
+    for _ in range(10000):
+        left, right, floor = supports(sc, x, y, pos, eta)
+        if floor:
+            return None if sc.leaves(x, y) else (x, y)
+        if left and right:
+            return x, y
+        if not left and not right:
+            h = fall_target(sc, x, y, pos, eta)
+            if y - h < eta:
+                return x, y
+            y = h
+            if y == -math.inf or sc.leaves(x, y):
+                return None
+            continue
+        pivot = left or right
+        sigma = -1.0 if left else 1.0
+        px, py, a = pivot_circle(sc, x, y, pos, pivot)
+        t, lim = roll(sc, x, y, pos, pivot, sigma, step / a, samples)
+        if lim == "horizon":
+            x, y = (x + px - sigma * a) % sc.Lx, py
+        elif a * t < eta:
+            return x, y
+        else:
+            th = math.atan2(y - py, -px) + sigma * t
+            x, y = (x + px + a * math.cos(th)) % sc.Lx, py + a * math.sin(th)
+        if sc.leaves(x, y):
+            return None
+    raise AssertionError(f"the grain dropped at x = {x0!r} does not come to rest")
+
+
+def deposit(sc: Scene, pos, seed, counter, step, eta=None, samples=20001):
+    """The BDRM deposit of one grain, drawn as the engine draws it: the k-th draw of the
+    deposit stream (k = counter, counter + 1, ...) gives x = u * Lx, until a grain stays.
+
+    Returns (x, y, draws): where it rests and how many draws it took (draws - 1 grains
+    fell straight through the hole).
+    """
+    for k in range(1000):
+        at = rest_position(sc, pos, uniform(seed, DEPOSIT, counter + k, 0) * sc.Lx, step, eta, samples)
+        if at is not None:
+            return at[0], at[1], k + 1
+    raise AssertionError("no deposited grain stays in the bin")
+
+
+def contact_angle_counts(pos, Lx, r, eps, bin_deg):
+    """The contact-angle histogram of docs/model.md over all pairs: for every pair within
+    2r + eps (minimum image) both directions phi and phi + 180 degrees count, bin b
+    covering [b w - w/2, b w + w/2) of the width w = bin_deg (the last bin may be short:
+    an angle beyond it goes to bin 0).
+
+    The offsets are taken as the engine takes them (``geometry.min_image``: one Lx
+    subtracted or added, not a modulo), so that a pair exactly at the contact distance or
+    a contact exactly on a bin edge is judged on the same floating-point numbers.
+    """
+    nb = int(round(360.0 / bin_deg))
+    counts = np.zeros(nb, dtype=np.int64)
+    reach = 2.0 * r + eps
+    for i in range(len(pos)):
+        dx = pos[i + 1:, 0] - pos[i, 0]
+        dx = np.where(dx > 0.5 * Lx, dx - Lx, np.where(dx < -0.5 * Lx, dx + Lx, dx))
+        dy = pos[i + 1:, 1] - pos[i, 1]
+        for k in np.flatnonzero(dx * dx + dy * dy <= reach * reach):
+            phi = math.degrees(math.atan2(dy[k], dx[k]))
+            for a in (phi, phi + 180.0):
+                b = int(((a + 0.5 * bin_deg) % 360.0) / bin_deg)
+                counts[b if b < nb else 0] += 1
+    return counts

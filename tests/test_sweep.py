@@ -299,7 +299,7 @@ def test_signal_to_a_background_sweep_stops_it_resumably(tmp_path, signame, inhe
 
 def test_stop_handlers_are_installed_and_restored(monkeypatch):
     """The handlers replace even an inherited SIG_IGN, raise once, and are put back."""
-    from granclog.runner.sweep import STOP_SIGNALS, _install_stop_handlers
+    from granclog.runner.sweep import STOP_SIGNALS, install_stop_handlers
 
     names = [n for n in STOP_SIGNALS if hasattr(signal, n)]
     assert {"SIGINT", "SIGTERM", "SIGHUP"} <= set(STOP_SIGNALS)
@@ -307,7 +307,7 @@ def test_stop_handlers_are_installed_and_restored(monkeypatch):
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         got = {}
-        old = _install_stop_handlers(got)
+        old = install_stop_handlers(got)
         assert old[signal.SIGINT] == signal.SIG_IGN
         for n in names:
             assert callable(signal.getsignal(getattr(signal, n)))
@@ -328,7 +328,7 @@ def test_run_one_reports_a_locked_and_a_bad_file(tmp_path):
     """Without Dask: a run another process is writing is "locked", a file at its path that
     is not a run file is "bad-file", each with the line that says what to do."""
     from granclog.store import RunLock
-    from granclog.runner.sweep import _failure_line, run_one, unfinished_message
+    from granclog.runner.sweep import failure_line, run_one, unfinished_message
 
     runs = plan_sweep(parse_config(SWEEP_TOML), tmp_path, 1)
     runs[0].path.parent.mkdir(parents=True)
@@ -338,8 +338,8 @@ def test_run_one_reports_a_locked_and_a_bad_file(tmp_path):
         recs = [run_one(r) for r in runs]
     assert [r["status"] for r in recs] == ["locked", "bad-file"]
     assert recs[0]["error"] == f"another process (pid {os.getpid()}) is writing {runs[0].path}"
-    assert _failure_line(recs[0]).startswith("granclog sweep: R=1.0 seed 0: another process")
-    line = _failure_line(recs[1])
+    assert failure_line(recs[0]).startswith("granclog sweep: R=1.0 seed 0: another process")
+    line = failure_line(recs[1])
     assert line.startswith(f"granclog sweep: R=1.5 seed 0: {runs[1].path}: not an HDF5 file")
     assert line.endswith(f"; move {runs[1].path} away, then run the same command again")
     assert "Error" not in line and "rerun" not in line
@@ -430,9 +430,9 @@ def test_summary_table_lists_every_run():
     assert "2 runs: 1 failed, 1 done" in t
     # why a run failed is reported once, on stderr as it happens, not again under the table
     assert "boom" not in t and len(lines) == 4
-    from granclog.runner.sweep import _failure_line, unfinished_message
+    from granclog.runner.sweep import failure_line, unfinished_message
 
-    assert _failure_line(recs[1]) == ("granclog sweep: R=1.5 seed 1 (seed 9, d/R=1.5/seed=1.h5) failed: "
+    assert failure_line(recs[1]) == ("granclog sweep: R=1.5 seed 1 (seed 9, d/R=1.5/seed=1.h5) failed: "
                                       "EngineError: boom")
     assert unfinished_message(recs) == "1 of 2 runs did not finish: 1 failed (the same command retries it)"
     assert unfinished_message(recs[:1]) is None

@@ -137,6 +137,22 @@ def _lam_err(lam, nt, discrete):
     return lam / math.sqrt(nt)
 
 
+def _fit_samples(samples, discrete, xmax):
+    """The samples a tail fit uses: the finite positive ones up to ``xmax``, sorted.
+
+    Raises ValueError for fewer than 10 of them, or for non-integers when ``discrete``.
+    """
+    x = np.asarray(samples, dtype=float).ravel()
+    x = np.sort(x[np.isfinite(x) & (x > 0)])
+    if xmax is not None:
+        x = x[x <= xmax]
+    if x.size < 10:
+        raise ValueError(f"too few positive samples for a tail fit ({x.size})")
+    if discrete and not _is_integer_valued(x):
+        raise ValueError("discrete=True but the samples are not integers")
+    return x
+
+
 def fit_tail(samples, discrete: bool = True, xmin=None, xmax=None,
              xmin_range=None, max_candidates: int = 60, min_tail: int = 50) -> TailFit:
     """Fit a power law above ``xmin`` and compare it with an exponential tail.
@@ -189,14 +205,7 @@ def fit_tail(samples, discrete: bool = True, xmin=None, xmax=None,
     """
     import powerlaw  # imported here: it is slow to import
 
-    x = np.asarray(samples, dtype=float).ravel()
-    x = np.sort(x[np.isfinite(x) & (x > 0)])
-    if xmax is not None:
-        x = x[x <= xmax]
-    if x.size < 10:
-        raise ValueError(f"too few positive samples for a tail fit ({x.size})")
-    if discrete and not _is_integer_valued(x):
-        raise ValueError("discrete=True but the samples are not integers")
+    x = _fit_samples(samples, discrete, xmax)
     sink = io.StringIO()
     with warnings.catch_warnings(), contextlib.redirect_stdout(sink), \
             contextlib.redirect_stderr(sink), np.errstate(all="ignore"):

@@ -5,8 +5,8 @@ Definition (docs/model.md): at rest, the *arch* is the lowest chain of
 mutually touching grains that connects a *left base* grain to a *right base*
 grain, where
 
-* a left base grain rests on the floor left of the hole (floor under its
-  centre, x <= xc) or touches the left edge;
+* a left base grain rests on the floor left of the hole (x <= xc) or touches
+  the left edge;
 * a right base grain rests on the floor right of the hole (x > xc) or
   touches the right edge;
 * "touching" is a centre distance <= 2r + epsilon;
@@ -16,14 +16,23 @@ grain, where
 A grain that touches both edges (possible for R < r) is an arch of one grain.
 ``size`` counts every grain of the chain, both bases included; ``span`` is the
 horizontal distance between the centres of its two end grains (0 for one
-grain). The arch feet that the dynamics deletes (engine.feet.find_feet) need not
-belong to the chain.
+grain).
+
+"Rests on the floor" and "touches an edge" are the engine's own tests
+(``engine.geometry.floor_state`` is ``FLOOR_REST``; ``engine.feet.touches_edge``),
+the very ones from which the dynamics picks the arch's two *feet*, the grains it
+may delete (``engine.feet.find_feet``): the left foot is the left base nearest
+the hole, the right foot the right base nearest it.  Bases and feet differ in one
+point only, and on purpose: a foot's side is the side of its centre, so that no
+grain is a foot on both sides (one foot per side is deleted), while a grain that
+touches both edges (only possible for ``R < r + eps``) is a base on both sides,
+the one-grain arch.  The feet need not belong to the chain.
 
 The search runs on a window around the hole (grains within 12 diameters of
 the hole centre), once per avalanche when ``measure.arches`` is on, with
-scipy (imported inside :func:`find_arch`, so importing this module stays
-cheap): the contacts come from a k-d tree (``scipy.spatial.cKDTree``); the
-lowest height limit is the bottleneck of a minimum spanning tree
+scipy (imported by the search's steps, as is the engine, which imports numba
+and with it scipy: importing this module stays cheap): the contacts come from
+a k-d tree (``scipy.spatial.cKDTree``); the lowest height limit is the bottleneck of a minimum spanning tree
 (``scipy.sparse.csgraph``), which equals the smallest grain height at which
 the grains below it join a left base to a right base; the chain is a
 breadth-first search at that limit from every left base at once, neighbours
@@ -52,7 +61,7 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
     Parameters
     ----------
     pos : ndarray
-        (N, 2) grain centres of a pile at rest.
+        (N, 2) grain centres of a pile at rest, x in ``[0, Lx)``.
     Lx : float
         Bin width; the hole is centred at ``Lx/2``.
     r : float
@@ -78,44 +87,68 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
     ``y <= 12 * 2r`` are searched, and no contact is taken across the
     periodic seam opposite the hole. Needs scipy.
     """
-    xc = 0.5 * Lx
     d = 2.0 * r
-    rel = _min_image(pos[:, 0] - xc, Lx)
+    rel = _min_image(pos[:, 0] - 0.5 * Lx, Lx)
     win = np.flatnonzero((np.abs(rel) <= R + WINDOW_DIAMETERS * d) & (pos[:, 1] <= WINDOW_DIAMETERS * d))
     if win.size == 0:
         return None
     x = rel[win]
     y = pos[win, 1]
-    on_floor = (y - r <= eps) & ((edge != "corner") | (np.abs(x) >= R))
-    if edge == "corner" and R > 0:
-        touch_l = np.hypot(x + R, y) <= r + eps
-        touch_r = np.hypot(x - R, y) <= r + eps
-    else:
-        touch_l = touch_r = np.zeros(win.size, bool)
-    left = (on_floor & (x <= 0)) | touch_l
-    right = (on_floor & (x > 0)) | touch_r
+    left, right = _bases(pos[win, 0], y, x, Lx, r, R, eps, edge)
     if not left.any() or not right.any():
         return None
-    from scipy.sparse import coo_matrix, csr_matrix
-    from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
+    pi, pj = _contacts(x, y, d + eps)
+    limit = _height_limit(pi, pj, y, left, right)
+    if limit is None:
+        return None                                   # no chain at any height
+    return win[_fewest_grain_chain(pi, pj, y <= limit, left, right)]
+
+
+def _bases(x, y, rel, Lx, r, R, eps, edge):
+    """The left and the right base grains (masks) among grains at ``(x, y)``, ``rel``
+    their offset from the hole centre: the engine's floor and edge tests, sides by ``rel``."""
+    from granclog.engine import feet, kparams as kp     # (numba imports scipy)
+    from granclog.engine import geometry as geo
+
+    # only what the floor and edge tests read matters (Ly, N, delta, max_steps do not)
+    fp, ip = kp.pack(Lx, 0.0, 0, r, R, edge, 0.0, eps, 0)
+    left = np.zeros(x.size, dtype=bool)
+    right = np.zeros(x.size, dtype=bool)
+    for i in np.flatnonzero(y < 2.0 * r):   # higher up no grain touches the floor or an edge
+        xi, yi = float(x[i]), float(y[i])
+        on_floor = geo.floor_state(xi, yi, fp, ip) == geo.FLOOR_REST
+        left[i] = (on_floor and rel[i] <= 0.0) or feet.touches_edge(xi, yi, 0, fp, ip)
+        right[i] = (on_floor and rel[i] > 0.0) or feet.touches_edge(xi, yi, 1, fp, ip)
+    return left, right
+
+
+def _contacts(x, y, reach):
+    """Every pair (pi, pj), pi < pj, of grains within ``reach`` of each other, without a
+    periodic image (the bin is cut at the seam)."""
     from scipy.spatial import cKDTree
 
-    n = win.size
-    # contacts: a k-d tree without periodic box (the bin is cut at the seam), with a
-    # radius a hair above 2r + eps; then the exact test |dx|^2 + |dy|^2 <= (2r + eps)^2
+    # a k-d tree radius a hair above the reach, then the exact test |dx|^2 + |dy|^2 <= reach^2
     tree = cKDTree(np.column_stack([x, y]))
-    pairs = tree.query_pairs((d + eps) * (1.0 + 1e-9), output_type="ndarray")
+    pairs = tree.query_pairs(reach * (1.0 + 1e-9), output_type="ndarray")
     pi, pj = pairs[:, 0], pairs[:, 1]
     dx = x[pi] - x[pj]
     dy = y[pi] - y[pj]
-    keep = dx * dx + dy * dy <= (d + eps) ** 2
-    pi, pj = pi[keep], pj[keep]
+    keep = dx * dx + dy * dy <= reach ** 2
+    return pi[keep], pj[keep]
 
-    # the lowest height limit: the bottleneck (minimax) path from a source S = n,
-    # joined to every left base, to a sink T = n + 1, joined to every right base, where
-    # an edge weighs the height rank of its higher grain. A minimum spanning tree holds
-    # a bottleneck path between any two of its nodes, so the limit is the highest grain
-    # on the tree path from S to T (the smallest limit that still connects, exactly).
+
+def _height_limit(pi, pj, y, left, right):
+    """The lowest height limit at which the grains up to it join a left base to a right
+    base (the contacts ``pi``-``pj``), or None when no height does."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
+
+    # the bottleneck (minimax) path from a source S = n, joined to every left base, to a
+    # sink T = n + 1, joined to every right base, where an edge weighs the height rank of
+    # its higher grain. A minimum spanning tree holds a bottleneck path between any two of
+    # its nodes, so the limit is the highest grain on the tree path from S to T (the
+    # smallest limit that still connects, exactly).
+    n = y.size
     heights = np.unique(y)
     rank = np.searchsorted(heights, y)
     w = rank + 1.0                                    # > 0: a zero weight is no edge
@@ -127,17 +160,24 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
     mst = minimum_spanning_tree(coo_matrix((wts, (rows, cols)), shape=(n + 2, n + 2)))
     _, prev = breadth_first_order(mst, S, directed=False, return_predecessors=True)
     if prev[T] < 0:
-        return None                                   # no chain at any height
+        return None
     u, top = int(prev[T]), 0
     while u != S:
         top = max(top, int(rank[u]))
         u = int(prev[u])
-    limit = heights[top]
+    return heights[top]
 
-    # fewest-grain chain at that limit: breadth-first from all left bases at once
-    # (source node n, its edges and every grain's in index order, as in a plain
-    # breadth-first search over the grains; the first right base reached ends it)
-    ok = y <= limit
+
+def _fewest_grain_chain(pi, pj, ok, left, right):
+    """The chain with the fewest grains from a left base to a right base through the
+    grains ``ok`` (which must connect them), from the left base on, as grain indices."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import breadth_first_order
+
+    # breadth-first from all left bases at once (source node n, its edges and every
+    # grain's in index order, as in a plain breadth-first search over the grains; the
+    # first right base reached ends it)
+    n = ok.size
     m = ok[pi] & ok[pj]
     s = np.flatnonzero(left & ok)
     rows = np.concatenate([pi[m], pj[m], np.full(s.size, n)])
@@ -152,7 +192,7 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
     path = [int(hit[0])]
     while prev[path[-1]] != n:
         path.append(int(prev[path[-1]]))
-    return win[np.array(path[::-1])]
+    return np.array(path[::-1])
 
 
 def arch_stats(pos, Lx, r, R, eps, edge="corner"):

@@ -1,0 +1,146 @@
+"""The stages of a run: deposit, burn-in, measurement (a base of ``Runner``).
+
+Each avalanche runs guarded (:meth:`Stages._guarded`: an engine error commits
+what was measured before it; ``dynamics.check`` stops at a broken invariant,
+writing nothing) and is kept (:meth:`Stages._keep`: its record, its re-deposited
+grains and, while measuring with ``measure.arches``, its arch, buffered until the
+next checkpoint).  After each, the checkpoint policy runs
+(:meth:`granclog.runner.checkpoints.CheckpointPolicy._after_work`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granclog.progress import Progress
+from granclog.runner import protocol
+
+__all__ = ["Stages"]
+
+_DEPOSIT_CHUNK = 64
+
+
+class Stages:
+    """Deposit, burn-in and measurement of a run.
+
+    Reads and advances the runner's ``engine``, ``counters``, ``own_hist`` and
+    ``pending``, with its ``cfg``, ``params``, ``out`` and ``quiet``; calls its
+    ``checkpoint`` and ``_after_work``.
+    """
+
+    def _deposit(self) -> None:
+        eng, N = self.engine, self.cfg.grains.N
+        with Progress("deposit", N, unit="grain", initial=eng.n_deposited, quiet=self.quiet) as bar:
+            while eng.n_deposited < N:
+                before = eng.n_deposited
+                eng.deposit(min(_DEPOSIT_CHUNK, N - before))
+                bar.update(eng.n_deposited - before)
+                self.counters["deposited"] = int(eng.n_deposited)
+                if eng.n_deposited < N:
+                    self._after_work(count_avalanche=False)
+        self.own_hist["angles_initial"] = np.asarray(eng.contact_angle_counts(), dtype=np.int64).copy()
+
+    def _burnin(self) -> None:
+        eng, c, p = self.engine, self.counters, self.cfg.protocol
+        keep = self.cfg.output.keep_burnin
+        if p.burnin_outflow > 0:
+            bar = Progress("burn-in", p.burnin_outflow, unit="grain",
+                           initial=min(c["burnin_outflow"], p.burnin_outflow), quiet=self.quiet)
+        else:
+            bar = Progress("burn-in", p.burnin_avalanches, unit="aval",
+                           initial=c["burnin_avalanches"], quiet=self.quiet)
+        with bar:
+            for rec in protocol.burn_in(eng, p.burnin_avalanches, p.burnin_outflow,
+                                        done_avalanches=c["burnin_avalanches"],
+                                        done_outflow=c["burnin_outflow"], step=self._guarded):
+                c["burnin_outflow"] += int(rec.rho)
+                if keep:
+                    self._keep(rec, burnin=True)
+                if rec.foot == -1:  # the opening flow: no burn-in avalanche, no bar step
+                    c["hole_open"] = 1
+                else:
+                    c["burnin_avalanches"] += 1
+                    done = min(c["burnin_outflow"], p.burnin_outflow) if p.burnin_outflow > 0 \
+                        else c["burnin_avalanches"]
+                    bar.update(done - bar.n, rho=c["burnin_outflow"] / c["burnin_avalanches"])
+                self._after_work()
+
+    def _measure(self) -> None:
+        eng, c = self.engine, self.counters
+        A = self.cfg.protocol.avalanches
+        m = self.cfg.measure
+        every = m.snapshot_every
+        with Progress("measure", A, unit="aval", initial=c["measured"], quiet=self.quiet) as bar:
+            for rec in protocol.measure(eng, A, done=c["measured"], step=self._guarded):
+                c["measured"] += 1
+                c["measured_outflow"] += int(rec.rho)
+                k = c["measured"]
+                self._keep(rec, burnin=False)
+                if every and k % every == 0:
+                    self._snapshot()
+                bar.update(1, rho=c["measured_outflow"] / k)
+                self._after_work()
+            if c["last_snapshot"] != c["measured"]:
+                self._snapshot()
+
+    def _guarded(self, step):
+        """Run one avalanche; if the engine fails, commit what was measured before it.
+
+        The engine's state from just before the failing avalanche is restored
+        and checkpointed with the records buffered so far, then the
+        EngineError propagates.  (Re-running fails the same way: the model is
+        deterministic.)
+        """
+        from granclog.engine import Engine
+        from granclog.errors import EngineError
+
+        before = self.engine.state_dict()
+        try:
+            rec = step()
+        except EngineError as exc:
+            self.engine = Engine.from_state(self.params, self.cfg.seed, self.cfg.measure_spec(), before)
+            self.checkpoint()
+            c = self.counters
+            raise EngineError(
+                f"{exc} (after {c['measured']} measured avalanches; {self.out} keeps everything "
+                "measured up to the failing avalanche)"
+            ) from exc
+        self._check_invariants()
+        return rec
+
+    def _check_invariants(self) -> None:
+        """With ``dynamics.check``: stop at the first broken invariant, writing nothing
+        (the file keeps its last checkpoint, made before the bad avalanche)."""
+        from granclog.errors import InvariantError
+
+        d = self.cfg.dynamics
+        if not d.check:
+            return
+        n = self.engine.counters["avalanches"]
+        bad = self.engine.violation(brute_force=d.check_every > 0 and n % d.check_every == 0)
+        if bad is not None:
+            raise InvariantError(
+                f"dynamics.check: {bad}; stopped, {self.out} keeps its last checkpoint "
+                "(what ran since then was not saved); please report this with the file and the config")
+
+    def _keep(self, rec, *, burnin: bool) -> None:
+        """Buffer the record of the avalanche that just ran, with its re-deposited grains and,
+        when measured, its arch, at the engine's avalanche index and time step counter."""
+        eng = self.engine
+        values = rec._asdict()
+        if eng.last_arch is not None:
+            values["arch_size"], values["arch_span"] = eng.last_arch
+        ec = eng.counters
+        self.pending.add(values, step=ec["avalanches"] - 1, time=ec["step"], burnin=burnin,
+                         events={"redeposited": eng.left_grains()})
+
+    def _snapshot(self) -> None:
+        """Buffer the pile with its replay state (the engine's counters, the candidates of
+        the next time step, the opened flag: what the next avalanche depends on)."""
+        c, eng = self.counters, self.engine
+        ec, state = eng.counters, eng.state_dict()
+        replay = {"counters": state["counters"], "candidates": state["candidates"],
+                  "opened": eng.opened}
+        self.pending.add_snapshot(ec["avalanches"] - 1, ec["step"], eng.positions, replay=replay)
+        c["snapshots"] += 1
+        c["last_snapshot"] = c["measured"]

@@ -1,0 +1,259 @@
+"""A sweep's run records: how each is made, and how they are reported.
+
+One record (a dict) per run: :func:`run_one` makes it on a Dask worker by running
+the file; the client makes those of a run skipped as finished, a run whose worker
+failed and a run unfinished when the sweep was interrupted.  Every record has the
+keys of :func:`run_one` (:func:`_record`).  A run that did not finish is reported
+once, on stderr, as it happens (:func:`failure_line`); :func:`format_summary` is
+the table of all runs and :func:`unfinished_message` the closing line.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from granclog.errors import ConfigError
+
+from ._dask import WORKER_ENV
+from .sweep_plan import SweepRun, format_R
+
+__all__ = ["run_one", "numba_compilations", "skipped_record", "failed_record", "interrupted_record",
+           "failure_line", "unfinished_message", "format_summary", "print_summary", "UNFINISHED"]
+
+_STATUS_ORDER = ("failed", "bad-file", "locked", "interrupted", "done", "resumed", "skipped")
+
+#: statuses of a run that did not finish for a reason other than an interruption:
+#: "failed" (an error; a dead worker), "bad-file" (what lies at its path is not a run file
+#: of this sweep: move it away), "locked" (another process is writing its file)
+UNFINISHED = ("failed", "bad-file", "locked")
+
+
+def _record(run: SweepRun, status: str, **fields) -> dict:
+    """A record of ``run`` with the keys of :func:`run_one`: ``fields`` over the values of a
+    run that measured nothing, took no time and ran on no known worker."""
+    rec = dict(run.params(), status=status, measured=0, avalanches=run.cfg.protocol.avalanches,
+               rho_mean=float("nan"), wall_s=0.0, from_stage=None, from_measured=0, error="",
+               numba_threads=None, numba_compiled=None, host=None)
+    rec.update(fields)
+    return rec
+
+
+# --------------------------------------------------------------------------- worker side
+
+
+def _file_progress(path: Path) -> tuple[str | None, int]:
+    """(stage, measured avalanches) of an existing run file; (None, 0) if there is none."""
+    from granclog.store import load_run
+
+    if not path.exists():
+        return None, 0
+    try:
+        d = load_run(path, arrays=False)
+        return d.stage, int(d.counters.get("measured", 0))
+    except Exception:  # noqa: BLE001 - run_experiment reports a bad file properly
+        return "unreadable", 0
+
+
+def run_one(run: SweepRun) -> dict:
+    """Run (or resume) one run of a sweep (executed on a Dask worker).
+
+    Parameters
+    ----------
+    run : SweepRun
+        One entry of :func:`plan_sweep`.
+
+    Returns
+    -------
+    dict
+        The run's record: its parameters (``R``, ``index``, ``seed``,
+        ``path``), ``status`` ("done": ran from scratch, "resumed": continued
+        a checkpoint, "skipped": already finished, "failed": an error,
+        "bad-file": what lies at its path is not a run file of this run,
+        "locked": another process is writing its file), ``measured`` /
+        ``avalanches``, ``rho_mean`` (NaN without measured avalanches),
+        ``wall_s`` (this call), the stage and measured count it started from
+        (``from_stage``, ``from_measured``), ``error`` (one line, no class
+        name for "bad-file" and "locked"), ``traceback`` (on a failure only),
+        and the worker's ``host``, numba thread count (``numba_threads``) and
+        compilations (``numba_compiled``).
+
+    Notes
+    -----
+    Never raises for a run's own failure (it becomes the record); only
+    KeyboardInterrupt and SystemExit propagate.
+    """
+    os.environ.update(WORKER_ENV)  # (the cluster or worker plugin set them already)
+    t0 = time.monotonic()
+    rec = _record(run, "failed", host=_host())
+    try:
+        rec["from_stage"], rec["from_measured"] = _file_progress(run.path)
+        from granclog.runner.experiment import run_experiment
+
+        import numba
+
+        rec["numba_threads"] = int(numba.config.NUMBA_NUM_THREADS)
+        s = run_experiment(run.cfg, run.path, quiet=True, handle_signals=False)
+        rec["numba_compiled"] = numba_compilations()
+        rec["measured"], rec["rho_mean"] = int(s["measured"]), float(s["rho_mean"])
+        if rec["measured"] == 0:
+            rec["rho_mean"] = float("nan")
+        if s["status"] == "already-done":
+            rec["status"] = "skipped"
+        elif s["status"] == "done":
+            rec["status"] = "resumed" if rec["from_stage"] is not None else "done"
+        else:  # pragma: no cover - run_experiment(until="done") without stop_after ends "done"
+            rec["error"] = f"run ended with status {s['status']!r}"
+    except BaseException as exc:  # noqa: BLE001 - contain every failure to its run
+        from granclog.errors import FileFormatError
+        from granclog.store import RunLockedError
+
+        rec["traceback"] = traceback.format_exc()
+        if isinstance(exc, RunLockedError):
+            rec["status"] = "locked"
+            rec["error"] = f"another process{_lock_holder(run.path)} is writing {run.path}"
+        elif isinstance(exc, FileFormatError):
+            rec["status"] = "bad-file"  # the advice is the sweep's own (failure_line)
+            rec["error"] = str(exc).split("; move it away")[0]
+        elif isinstance(exc, ConfigError) and str(run.path) in str(exc) and "differs" in str(exc):
+            rec["status"] = "bad-file"  # a run file of another config at this run's path
+            rec["error"] = str(exc).split("; resume with the same config")[0]
+        else:
+            rec["error"] = f"{type(exc).__name__}: {exc}"
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+    rec["wall_s"] = time.monotonic() - t0
+    return rec
+
+
+def _lock_holder(path: Path) -> str:
+    """' (pid N)' of the process holding a run file's lock, as its lock file says, or ''."""
+    try:
+        pid = Path(path).with_name(Path(path).name + ".lock").read_text().strip()
+    except OSError:
+        return ""
+    return f" (pid {pid})" if pid.isdigit() else ""
+
+
+def numba_compilations() -> int:
+    """Kernels of granclog this process compiled instead of loading from the cache."""
+    n = 0
+    for name, mod in list(sys.modules.items()):
+        if not name.startswith("granclog.") or mod is None:
+            continue
+        for obj in vars(mod).values():
+            stats = getattr(obj, "stats", None)
+            misses = getattr(stats, "cache_misses", None)
+            if misses is not None and hasattr(obj, "py_func"):
+                n += sum(misses.values())
+    return n
+
+
+def _host() -> str:
+    import socket
+
+    return socket.gethostname()
+
+
+# --------------------------------------------------------------------------- client side
+
+
+def skipped_record(run: SweepRun) -> dict:
+    """The record of a run found finished (its file checked by the caller)."""
+    from granclog.store import load_run
+
+    d = load_run(run.path, arrays=False)
+    A = run.cfg.protocol.avalanches
+    rho = int(d.counters.get("measured_outflow", 0)) / A if A else float("nan")
+    return _record(run, "skipped", measured=int(d.n_measured), rho_mean=rho, from_stage="done",
+                   from_measured=int(d.n_measured))
+
+
+def failed_record(run: SweepRun, exc: BaseException, wall_s: float) -> dict:
+    """The record of a run whose worker raised ``exc`` (a dead worker, a lost connection)."""
+    return _record(run, "failed", wall_s=wall_s, error=f"{type(exc).__name__}: {exc}")
+
+
+def interrupted_record(run: SweepRun) -> dict:
+    """The record of a run that was unfinished when the sweep was interrupted (read from its
+    file after the workers stopped: it may have finished while the cluster shut down)."""
+    from granclog.runner.resume import is_complete
+
+    if is_complete(run.path, run.cfg):
+        return dict(skipped_record(run), status="done", from_stage=None, from_measured=0)
+    stage, measured = _file_progress(run.path)
+    return _record(run, "interrupted", measured=measured, from_stage=stage, from_measured=measured)
+
+
+# --------------------------------------------------------------------------- reports
+
+
+def failure_line(rec: dict, what: str = "sweep") -> str:
+    """The one line that reports a run that did not finish (printed as it happens)."""
+    where = rec.get("setting") or f"R={format_R(rec['R'])}"
+    who = f"granclog {what}: {where} seed {rec['index']}"
+    if rec["status"] == "locked":
+        return f"{who}: {rec['error']}; run the same command again when that process is done"
+    if rec["status"] == "bad-file":
+        return f"{who}: {rec['error']}; move {rec['path']} away, then run the same command again"
+    return f"{who} (seed {rec['seed']}, {rec['path']}) failed: {rec['error']}"
+
+
+def unfinished_message(records: list[dict]) -> str | None:
+    """What to tell the user about the runs that did not finish, or None if all did.
+
+    Parameters
+    ----------
+    records : list of dict
+        :func:`run_sweep`'s records.
+
+    Returns
+    -------
+    str or None
+        E.g. ``"2 of 4 runs did not finish: 1 bad file (move it away, then run
+        the same command again), 1 failed (the same command retries it)"``.
+    """
+    n = {s: sum(r["status"] == s for r in records) for s in UNFINISHED}
+    total = sum(n.values())
+    if not total:
+        return None
+    parts = []
+    if n["bad-file"]:
+        parts.append(f"{n['bad-file']} with a file at its path that is not a run file of this sweep "
+                     "(move it away, then run the same command again)")
+    if n["locked"]:
+        parts.append(f"{n['locked']} being written by another process (run the same command again "
+                     "when it is done)")
+    if n["failed"]:
+        parts.append(f"{n['failed']} failed (the same command retries {'it' if n['failed'] == 1 else 'them'})")
+    return f"{total} of {len(records)} runs did not finish: " + "; ".join(parts)
+
+
+def format_summary(records: list[dict]) -> str:
+    """The summary table: one line per run, then the totals by status.
+
+    Why a run did not finish is reported once, on stderr, as it happens
+    (:func:`failure_line`), not again here.
+    """
+    # the first column: the hole size, or the setting of a study of settings
+    first = [r.get("setting") or format_R(r["R"]) for r in records]
+    title = "setting" if any(r.get("setting") for r in records) else "R"
+    w = max([8, len(title)] + [len(f) for f in first])
+    head = f"{title:>{w}} {'seed':>4} {'status':>11} {'avalanches':>13} {'<rho>':>8} {'wall s':>8}  file"
+    lines = [head]
+    for f, r in zip(first, records):
+        rho = f"{r['rho_mean']:.4f}" if r["rho_mean"] == r["rho_mean"] else "-"
+        lines.append(f"{f:>{w}} {r['index']:>4} {r['status']:>11} "
+                     f"{str(r['measured']) + '/' + str(r['avalanches']):>13} {rho:>8} "
+                     f"{r['wall_s']:>8.1f}  {r['path']}")
+    counts = {s: sum(r["status"] == s for r in records) for s in _STATUS_ORDER}
+    lines.append(f"{len(records)} runs: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
+    return "\n".join(lines)
+
+
+def print_summary(records: list[dict], out=None) -> None:
+    """Print :func:`format_summary` to ``out`` (default stdout)."""
+    print(format_summary(records), file=out if out is not None else sys.stdout, flush=True)
