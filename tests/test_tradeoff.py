@@ -185,7 +185,7 @@ def test_cost_ratio_is_timed_alternating_with_a_fake_timer():
             rnd = len(calls) // 3
             calls.append(label)
             clock[0] += 10 * cost[label] * (1 + 0.5 * rnd)    # the machine slows down round by round
-            return 10, 100
+            return 10, 100, {"visits": {"rest": 3, "fall": 1}, "moves_by_length": [0, 0, 1, 0, 0]}
         return go
 
     c = tr.alternate(prepare, ["a", "b", "c"], "b", 4, timer=lambda: clock[0])
@@ -198,6 +198,18 @@ def test_cost_ratio_is_timed_alternating_with_a_fake_timer():
     assert c.ms_per_avalanche("b") == pytest.approx(1e3 * np.median([1.0, 1.5, 2.0, 2.5]))
     with pytest.raises(ValueError):
         tr.alternate(prepare, ["a"], "b", 1)
+    assert c.work["a"]["visits"] == {"rest": 3, "fall": 1}
+
+
+def test_work_fractions_of_a_tally():
+    from granclog.runner.tradeoff.report import work_columns, work_fractions
+
+    w = work_fractions({"visits": {"rest": 6, "blocked": 2, "fall": 1, "roll": 1, "leave": 0},
+                        "moves_by_length": [1, 0, 2, 1, 4]})
+    assert list(w) == work_columns()
+    assert (w["visit_rest"], w["visit_blocked"], w["visit_fall"], w["visit_leave"]) == (0.6, 0.2, 0.1, 0.0)
+    assert [w[c] for c in work_columns()[5:]] == [1 / 8, 1 / 8, 3 / 8, 4 / 8]
+    assert all(math.isnan(v) for v in work_fractions({}).values())
 
 
 def test_settings_labels_reference_and_checks():

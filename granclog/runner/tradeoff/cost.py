@@ -17,11 +17,15 @@ the study, so every setting accepts it.  The results go to ``OUT/cost.toml``
 and are reused by a rerun of the same study (the same settings, default,
 segment length, rounds and state), so that a resumed study prints the same
 table; any change measures them all again.
+
+The same segments say where the work goes: each setting's engine work tally
+(:meth:`granclog.engine.Engine.tally`: visits by outcome, falls and rolls by
+length) over its segment, which is the same in every round.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -43,11 +47,15 @@ class Costs:
         Per setting label, the grain moves per avalanche of its segment.
     default : str
         The label whose cost is 1.
+    work : dict of str to dict
+        Per setting label, the engine's work tally over its segment
+        (:meth:`granclog.engine.Engine.tally`; empty where not measured).
     """
 
     seconds: dict
     moves: dict
     default: str
+    work: dict = field(default_factory=dict)
 
     def ratio(self, label: str) -> tuple[float, float, float]:
         """(median, smallest, largest) over the rounds of the setting's cost over the default's."""
@@ -66,7 +74,8 @@ def alternate(prepare, labels, default: str, rounds: int, timer=time.process_tim
     ----------
     prepare : callable
         ``prepare(label)`` sets a segment up (not timed) and returns ``go``;
-        ``go()`` runs it (timed) and returns ``(avalanches, moves)``.
+        ``go()`` runs it (timed) and returns ``(avalanches, moves, work)``,
+        ``work`` the segment's work tally (kept from the last round).
     labels : sequence of str
         The settings to time; ``default`` among them.
     default : str
@@ -89,15 +98,15 @@ def alternate(prepare, labels, default: str, rounds: int, timer=time.process_tim
     if default not in labels or rounds < 1:
         raise ValueError(f"need the default {default!r} among the labels and rounds >= 1, got {rounds}")
     seconds = {lab: [] for lab in labels}
-    moves = {}
+    moves, work = {}, {}
     for i in range(rounds):
         for lab in labels if i % 2 == 0 else labels[::-1]:
             go = prepare(lab)
             t0 = timer()
-            n, m = go()
+            n, m, work[lab] = go()
             seconds[lab].append((timer() - t0) / n)
             moves[lab] = m / n
-    return Costs(seconds, moves, default)
+    return Costs(seconds, moves, default, work)
 
 
 def measure_costs(cfg, settings, default, state: dict, seed: int, avalanches: int, rounds: int,
@@ -141,7 +150,7 @@ def measure_costs(cfg, settings, default, state: dict, seed: int, avalanches: in
             m0 = eng.counters["moves"]
             for _ in protocol.measure(eng, avalanches):
                 pass
-            return avalanches, eng.counters["moves"] - m0
+            return avalanches, eng.counters["moves"] - m0, eng.tally()
         return go
 
     Engine.from_state(default.config(cfg).engine_params(), seed, measure, state).avalanche()  # load kernels
@@ -156,9 +165,9 @@ def _stored(path: Path, key: dict) -> Costs | None:
         d = tomllib.loads(path.read_text())
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return None
-    if {k: d.get(k) for k in key} != key:
+    if {k: d.get(k) for k in key} != key or "work" not in d:
         return None
-    return Costs(d["seconds_per_avalanche"], d["moves_per_avalanche"], key["default"])
+    return Costs(d["seconds_per_avalanche"], d["moves_per_avalanche"], key["default"], d["work"])
 
 
 def study_costs(cfg, settings, default, outdir, avalanches: int, rounds: int, quiet: bool = True) -> Costs:
@@ -206,5 +215,8 @@ def study_costs(cfg, settings, default, outdir, avalanches: int, rounds: int, qu
     write_text_atomic(path, "# granclog tradeoff: CPU seconds per avalanche of each setting, per round "
                       "(alternating, in one process)\n"
                       + dump_toml({**key, "seconds_per_avalanche": costs.seconds,
-                                   "moves_per_avalanche": costs.moves}))
+                                   "moves_per_avalanche": costs.moves,
+                                   "work": {lab: {"visits": w["visits"],
+                                                  "moves_by_length": w["moves_by_length"]}
+                                            for lab, w in costs.work.items()}}))
     return costs

@@ -15,11 +15,17 @@ import csv
 import math
 from pathlib import Path
 
+import numpy as np
+
 from granclog.errors import ConfigError
 
 from .numbers import OBSERVABLES
 
-__all__ = ["parse_tolerance", "within", "cheapest", "choice_line", "format_tables", "columns", "write_csv"]
+__all__ = ["parse_tolerance", "within", "cheapest", "choice_line", "work_fractions", "format_tables",
+           "columns", "write_csv"]
+
+#: the visits of the work tally, by outcome
+VISITS = ("rest", "blocked", "fall", "roll", "leave")
 
 #: the columns of every row before the observables'
 BASE_COLUMNS = ("label", "delta", "epsilon", "eta", "eta_used", "reference", "seeds", "avalanches",
@@ -98,6 +104,41 @@ def choice_line(rows, tolerance: dict) -> str:
             f"CPU time per avalanche{note}")
 
 
+def _length_edges() -> tuple:
+    from granclog.engine.tally import MOVE_LENGTH_EDGES  # the engine (numba) only when a study reports
+
+    return MOVE_LENGTH_EDGES
+
+
+def work_columns() -> list[str]:
+    """Where the work goes, from the timing segments (:func:`work_fractions`): the fraction
+    of visits of each outcome (``visit_rest`` ...), and of falls and rolls shorter than
+    each edge of the engine's move length bins (``moves_below_1e-09`` ...)."""
+    return [*(f"visit_{v}" for v in VISITS), *(f"moves_below_{e:g}" for e in _length_edges())]
+
+
+def work_fractions(work: dict) -> dict:
+    """:func:`work_columns` from a work tally (:meth:`granclog.engine.Engine.tally`; NaN when empty)."""
+    nan = float("nan")
+    visits = work.get("visits", {})
+    nv = sum(visits.values())
+    out = {f"visit_{v}": visits.get(v, 0) / nv if nv else nan for v in VISITS}
+    lengths = np.asarray(work.get("moves_by_length", []), dtype=float)
+    edges = _length_edges()
+    below = np.cumsum(lengths)[:len(edges)] / lengths.sum() if lengths.sum() else [nan] * len(edges)
+    out.update({f"moves_below_{e:g}": float(b) for e, b in zip(edges, below)})
+    return out
+
+
+def _work_table(rows) -> str:
+    head = ["setting", "moves/aval", *(f"{v} %" for v in VISITS),
+            *(f"move < {e:g} %" for e in _length_edges())]
+    lines = [[r["label"], f"{r['segment_moves_per_aval']:.4g}",
+              *(f"{100 * r[c]:.3g}" if math.isfinite(r[c]) else "-" for c in work_columns())] for r in rows]
+    return ("where the work goes (the timing segments): visits by outcome, % of all visits; falls and "
+            "rolls shorter than each length, % of all falls and rolls\n" + _grid(head, lines))
+
+
 def _pm(v: float, lo: float, hi: float, scale: float = 1.0, sign: bool = False, unit: str = "") -> str:
     """``v±h`` (h the half-width of the symmetric interval) to two significant digits of h."""
     if not math.isfinite(v):
@@ -139,13 +180,13 @@ def format_tables(rows, observables, tolerance: dict) -> str:
            _grid(["setting", "cost"] + labels + (["within"] if tolerance else []), devs)]
     if tolerance:
         out += ["", choice_line(rows, tolerance)]
-    return "\n".join(out)
+    return "\n".join(out + ["", _work_table(rows)])
 
 
 def columns(observables) -> list[str]:
-    """The CSV columns: :data:`BASE_COLUMNS`, six per observable, and ``within``."""
+    """The CSV columns: :data:`BASE_COLUMNS`, :func:`work_columns`, six per observable, and ``within``."""
     per = [f"{o.name}{s}" for o in observables for s in ("", "_lo", "_hi", "_dev", "_dev_lo", "_dev_hi")]
-    return [*BASE_COLUMNS, *per, "within"]
+    return [*BASE_COLUMNS, *work_columns(), *per, "within"]
 
 
 def write_csv(rows, observables, tolerance: dict, path: Path) -> None:

@@ -10,7 +10,7 @@ import numpy as np
 from .cost import study_costs
 from .numbers import Context, run_numbers, setting_row
 from .plan import Setting, check_study_file, plan_study, reference_of, settings_of, write_study_file
-from .report import cheapest, format_tables, parse_tolerance, write_csv
+from .report import cheapest, format_tables, parse_tolerance, work_fractions, write_csv
 
 __all__ = ["CSV_FILE", "FIGURE", "TradeoffResult", "run_tradeoff", "summarise"]
 
@@ -93,7 +93,8 @@ def summarise(cfg, settings, runs, costs) -> tuple[list[dict], tuple]:
                "avalanches": int(cfg.protocol.avalanches), "truncated": truncated[s.label],
                "cost_ratio": ratio[0], "cost_ratio_lo": ratio[1], "cost_ratio_hi": ratio[2],
                "cpu_ms_per_aval": costs.ms_per_avalanche(s.label),
-               "segment_moves_per_aval": costs.moves[s.label]}
+               "segment_moves_per_aval": costs.moves[s.label],
+               **work_fractions(costs.work.get(s.label, {}))}
         row.update(setting_row(values[s.label], values[ref.label], ctx.observables))
         rows.append(row)
     return rows, ctx.observables
