@@ -242,3 +242,11 @@ def test_cli_refuses_bad_settings_before_writing(tmp_path, run_cli, small_config
         code, _, err = run_cli(["tradeoff", small_config, "--delta", "0.1", *args, "-o", tmp_path / "s"])
         assert code == 2 and key in err and "Traceback" not in err
         assert not (tmp_path / "s").exists()
+
+
+def test_small_quantities_print_in_powers_of_ten():
+    from granclog.runner.tradeoff.report import _pm
+
+    assert _pm(2.1, 2.0, 2.2) == "2.10±0.10"
+    assert _pm(4.83e-8, 4.5e-8, 5.1e-8) == "4.83e-08±3.0e-09"
+    assert _pm(1e-3, 0.9e-3, 1.1e-3, 100.0, True, "%") == "+0.100±0.010%"

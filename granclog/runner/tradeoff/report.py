@@ -147,7 +147,9 @@ def _pm(v: float, lo: float, hi: float, scale: float = 1.0, sign: bool = False, 
     plus = "+" if sign else ""
     if not (math.isfinite(h) and h > 0):
         return f"{v:{plus}.4g}" + ("±0" if h == 0 else "") + unit
-    d = min(6, max(0, 1 - math.floor(math.log10(h))))
+    d = max(0, 1 - math.floor(math.log10(h)))
+    if d > 6:  # a small quantity (a length of order epsilon): in powers of ten
+        return f"{v:{plus}.{max(1, math.floor(math.log10(abs(v) / h)) + 1) if v else 1}e}±{h:.1e}{unit}"
     return f"{v:{plus}.{d}f}±{h:.{d}f}{unit}"
 
 
