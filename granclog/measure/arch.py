@@ -19,7 +19,7 @@ horizontal distance between the centres of its two end grains (0 for one
 grain).
 
 "Rests on the floor" and "touches an edge" are the engine's own tests
-(``engine.geometry.floor_state`` is ``FLOOR_REST``; ``engine.feet.touches_edge``),
+(``engine.space.floor_state`` is ``FLOOR_REST``; ``engine.feet.touches_edge``),
 the very ones from which the dynamics picks the arch's two *feet*, the grains it
 may delete (``engine.feet.find_feet``): the left foot is the left base nearest
 the hole, the right foot the right base nearest it.  Bases and feet differ in one
@@ -108,7 +108,7 @@ def _bases(x, y, rel, Lx, r, R, eps, edge):
     """The left and the right base grains (masks) among grains at ``(x, y)``, ``rel``
     their offset from the hole centre: the engine's floor and edge tests, sides by ``rel``."""
     from granclog.engine import feet, kparams as kp     # (numba imports scipy)
-    from granclog.engine import geometry as geo
+    from granclog.engine import space
 
     # only what the floor and edge tests read matters (Ly, N, delta, max_steps do not)
     fp, ip = kp.pack(Lx, 0.0, 0, r, R, edge, 0.0, eps, 0)
@@ -116,7 +116,7 @@ def _bases(x, y, rel, Lx, r, R, eps, edge):
     right = np.zeros(x.size, dtype=bool)
     for i in np.flatnonzero(y < 2.0 * r):   # higher up no grain touches the floor or an edge
         xi, yi = float(x[i]), float(y[i])
-        on_floor = geo.floor_state(xi, yi, fp, ip) == geo.FLOOR_REST
+        on_floor = space.floor_state(xi, yi, fp, ip) == space.FLOOR_REST
         left[i] = (on_floor and rel[i] <= 0.0) or feet.touches_edge(xi, yi, 0, fp, ip)
         right[i] = (on_floor and rel[i] > 0.0) or feet.touches_edge(xi, yi, 1, fp, ip)
     return left, right
