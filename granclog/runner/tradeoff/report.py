@@ -21,7 +21,8 @@ from granclog.errors import ConfigError
 
 from .numbers import OBSERVABLES
 
-__all__ = ["parse_tolerance", "within", "cheapest", "choice_line", "work_fractions", "format_tables",
+__all__ = ["parse_tolerance", "within", "cheapest", "choice_line", "work_columns", "work_fractions", "work_table",
+           "format_tables",
            "columns", "write_csv"]
 
 #: the visits of the work tally, by outcome
@@ -130,7 +131,9 @@ def work_fractions(work: dict) -> dict:
     return out
 
 
-def _work_table(rows) -> str:
+def work_table(rows) -> str:
+    """The table of where the work goes: one line per row (``label``, ``segment_moves_per_aval``
+    and :func:`work_columns`)."""
     head = ["setting", "moves/aval", *(f"{v} %" for v in VISITS),
             *(f"move < {e:g} %" for e in _length_edges())]
     lines = [[r["label"], f"{r['segment_moves_per_aval']:.4g}",
@@ -182,7 +185,7 @@ def format_tables(rows, observables, tolerance: dict) -> str:
            _grid(["setting", "cost"] + labels + (["within"] if tolerance else []), devs)]
     if tolerance:
         out += ["", choice_line(rows, tolerance)]
-    return "\n".join(out + ["", _work_table(rows)])
+    return "\n".join(out + ["", work_table(rows)])
 
 
 def columns(observables) -> list[str]:
