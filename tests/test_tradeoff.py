@@ -174,6 +174,12 @@ def test_tolerance_picks_the_cheapest_within_or_none():
         with pytest.raises(ConfigError) as e:
             tr.parse_tolerance(text, no_angles)
         assert e.value.key == "--tolerance" and what in e.value.message
+    # a hole no grain passes (Fig. 3's R < r): every avalanche has rho = 1, so no outflow observables
+    closed = parse_config(SMALL_TOML, ["hole.R=0.7"])
+    names = [o.name for o in tr.observables_of(closed)]
+    assert not set(names) & {"rho", "p1", "alpha"} and "slope" in names and "cutoff" in names
+    with pytest.raises(ConfigError, match="hole.R < grains.radius"):
+        tr.parse_tolerance("p1=0.01", tr.observables_of(closed))
 
 
 def test_cost_ratio_is_timed_alternating_with_a_fake_timer():

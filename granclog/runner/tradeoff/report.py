@@ -67,7 +67,9 @@ def parse_tolerance(text: str | None, observables) -> dict:
         if name not in known:
             raise ConfigError("--tolerance", f"unknown observable {name!r}; choose from {', '.join(known)}")
         if name not in measured:
-            raise ConfigError("--tolerance", f"{name!r} is measured only with measure.{known[name].needs} = true")
+            why = (f"is measured only with measure.{known[name].needs} = true" if known[name].needs
+                   else "is not measured: no grain can pass a hole with hole.R < grains.radius")
+            raise ConfigError("--tolerance", f"{name!r} {why}")
         try:
             tol = float(value)
         except ValueError:
