@@ -190,7 +190,7 @@ def _info_lines(d) -> list[str]:
     ]
     steps = ", ".join(str(int(s)) for s in d.snapshot_steps[:8]) + (" ..." if len(d.snapshot_steps) > 8 else "")
     lines.append(f"  snapshots {len(d.snapshot_steps)}" + (f" at avalanches {steps}" if len(d.snapshot_steps) else ""))
-    eng = {k[7:]: v for k, v in c.items() if k.startswith("engine_")}
+    eng = d.engine_counters
     if eng:
         lines.append("  engine    " + " ".join(f"{k}={v}" for k, v in eng.items()))
     lines.append(f"  wall time {float(c.get('elapsed_s', 0.0)):.1f} s")

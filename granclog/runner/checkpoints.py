@@ -22,7 +22,7 @@ from __future__ import annotations
 import signal
 import time
 
-from granclog.store import write_checkpoint
+from granclog.store import ENGINE_PREFIX, write_checkpoint
 
 from . import stop
 
@@ -59,7 +59,7 @@ class CheckpointPolicy:
         self.counters["elapsed_s"] = self._elapsed0 + (time.monotonic() - self._t_start)
         counters = dict(self.counters)
         for k, v in eng.counters.items():
-            counters[f"engine_{k}"] = int(v)
+            counters[ENGINE_PREFIX + k] = int(v)
         hist = dict(eng.histograms())
         hist.update(self.own_hist)
         write_checkpoint(

@@ -195,7 +195,7 @@ def restore(params, cfg, out, data, measure):
             f"{out}: damaged run file: the engine state cannot be restored "
             f"({type(exc).__name__}: {exc})")) from None
     stage = data.stage
-    counters = {k: v for k, v in data.counters.items() if not k.startswith("engine_")}
+    counters = data.runner_counters
     if data.migrated:
         warn(data.migrated)
     changed = provenance_changes(data)

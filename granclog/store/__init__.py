@@ -84,6 +84,7 @@ from .layout import (
     MEASURED,
     OLDEST_SCHEMA,
     SCHEMA_VERSION,
+    ENGINE_PREFIX,
     STAGES,
     default_author,
     write_h5md_file,
@@ -102,7 +103,7 @@ from .write import write_checkpoint
 
 __all__ = [
     "BURNIN", "CREATOR", "MEASURED", "MIN_HDF5", "OLDEST_SCHEMA", "PROVENANCE_PACKAGES", "SCHEMA_VERSION",
-    "STAGES", "Pending", "RunData", "RunLock", "RunLockedError", "SnapshotStates", "bad_grain",
+    "ENGINE_PREFIX", "STAGES", "Pending", "RunData", "RunLock", "RunLockedError", "SnapshotStates", "bad_grain",
     "check_file", "check_state", "default_author", "describe_versions", "load_run", "provenance",
     "provenance_changes", "read_snapshot", "remove_stale_tmp", "require_model_version",
     "write_checkpoint", "write_h5md_file", "write_text_atomic",

@@ -11,7 +11,7 @@ import numpy as np
 from granclog import MODEL_VERSION
 from granclog.errors import FileFormatError
 
-from .layout import SCHEMA_VERSION
+from .layout import ENGINE_PREFIX, SCHEMA_VERSION
 
 
 @dataclass
@@ -119,6 +119,17 @@ class RunData:
     model_version: int = MODEL_VERSION
     provenance: dict = field(default_factory=dict)
     migrated: str = ""
+
+    @property
+    def engine_counters(self) -> dict:
+        """The engine's counters (``avalanches``, ``moves``, ...): those of
+        :attr:`counters` prefixed ``engine_``, without the prefix."""
+        return {k[len(ENGINE_PREFIX):]: v for k, v in self.counters.items() if k.startswith(ENGINE_PREFIX)}
+
+    @property
+    def runner_counters(self) -> dict:
+        """The runner's counters: those of :attr:`counters` that are not the engine's."""
+        return {k: v for k, v in self.counters.items() if not k.startswith(ENGINE_PREFIX)}
 
     def config_obj(self):
         """The stored config as a :class:`granclog.config.Config`.

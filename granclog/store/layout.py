@@ -23,6 +23,8 @@ SCHEMA_VERSION = 2
 #: the oldest schema that is still read (and migrated)
 OLDEST_SCHEMA = 1
 CREATOR = "granclog"
+#: the prefix of the engine's counters among the attrs of /granclog/state/counters
+ENGINE_PREFIX = "engine_"
 STAGES = ("init", "burnin", "measure", "done")
 #: the observables group of the measured avalanches and of the burn-in
 MEASURED, BURNIN = "observables", "observables/burnin"
