@@ -97,3 +97,20 @@ class EngineState:
         eng._check(grid.grid_build(eng._pos, eng.n_deposited, eng._cells, eng._gcell, eng._coltop,
                                   eng.fp, eng.ip))
         return eng
+
+    @classmethod
+    def from_snapshot(cls, params: EngineParams, seed: int, measure: MeasureSpec | None, positions,
+                      counters, candidates, opened: bool) -> "Engine":
+        """An engine that continues from a stored pile of all N grains and the engine's
+        counters and candidates at that moment (what a run file's snapshot holds for
+        replay), measuring nothing: the avalanches that follow are those the saved
+        engine made, bit for bit, while its histograms start empty.
+
+        Raises
+        ------
+        As :meth:`from_state`.
+        """
+        state = cls(params, seed, measure).state_dict()
+        state.update(positions=positions, counters=counters, candidates=candidates)
+        state["scalars"][:2] = (params.N, int(opened))   # n_deposited, opened
+        return cls.from_state(params, seed, measure, state)

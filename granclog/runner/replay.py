@@ -85,15 +85,10 @@ def _start_engine(data, cfg, step: int):
     from granclog.engine import Engine
 
     st = data.snapshot_states.at(step)
-    params = cfg.engine_params()
-    eng = Engine(params, cfg.seed, cfg.measure_spec())
-    state = eng.state_dict()
-    scalars = state["scalars"].copy()
-    scalars[:2] = (params.N, int(st["opened"]))          # n_deposited, opened; not measuring
-    state.update(positions=read_snapshot(data.path, step), counters=st["counters"],
-                 candidates=st["candidates"], scalars=scalars)
     try:
-        eng = Engine.from_state(params, cfg.seed, cfg.measure_spec(), state)
+        eng = Engine.from_snapshot(cfg.engine_params(), cfg.seed, cfg.measure_spec(),
+                                   read_snapshot(data.path, step), st["counters"], st["candidates"],
+                                   bool(st["opened"]))
     except (EngineError, ValueError, IndexError) as exc:
         raise FileFormatError(f"{data.path}: damaged run file: the snapshot of avalanche {step} "
                               f"cannot be restored ({type(exc).__name__}: {exc})") from None
