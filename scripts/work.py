@@ -37,7 +37,7 @@ def main(argv=None) -> None:
     cfg = run.config_obj()
     settings = settings_of(cfg, _floats(a.delta), _floats(a.epsilon))
     default = Setting.of(cfg)
-    costs = measure_costs(cfg, settings, default, run.engine_state, cfg.seed, a.avalanches, a.rounds)
+    costs = measure_costs(cfg, settings, default, [(run.engine_state, cfg.seed)], a.avalanches, a.rounds)
     print(f"{a.run}: N={cfg.grains.N} Lx={cfg.bin.Lx} R={cfg.hole.R}; {a.rounds} rounds of {a.avalanches} "
           f"avalanches from its final pile; cost over the run's own setting {default.label}")
     rows = []

@@ -184,14 +184,17 @@ def test_tolerance_picks_the_cheapest_within_or_none():
 
 def test_cost_ratio_is_timed_alternating_with_a_fake_timer():
     cost = {"a": 2.0, "b": 1.0, "c": 4.0}               # seconds per avalanche on an idle machine
-    clock, calls = [0.0], []
+    clock, calls, rounds = [0.0], [], []
 
-    def prepare(label):
+    def prepare(label, i):
+        rounds.append(i)
+
         def go():
             rnd = len(calls) // 3
             calls.append(label)
             clock[0] += 10 * cost[label] * (1 + 0.5 * rnd)    # the machine slows down round by round
-            return 10, 100, {"visits": {"rest": 3, "fall": 1}, "moves_by_length": [0, 0, 1, 0, 0]}
+            moves = 100 if i % 2 == 0 else 200                # round i starts from pile i mod 2
+            return 10, moves, {"visits": {"rest": 3, "fall": 1}, "moves_by_length": [0, 0, 1, 0, 0]}
         return go
 
     c = tr.alternate(prepare, ["a", "b", "c"], "b", 4, timer=lambda: clock[0])
@@ -200,11 +203,12 @@ def test_cost_ratio_is_timed_alternating_with_a_fake_timer():
     med, lo, hi = c.ratio("c")
     assert med == pytest.approx(4.0) and lo <= med <= hi
     assert c.ratio("a")[0] == pytest.approx(2.0)       # the drift cancels within a round
-    assert c.moves == {"a": 10.0, "b": 10.0, "c": 10.0}
+    assert rounds == [0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3]
+    assert c.moves == {"a": 15.0, "b": 15.0, "c": 15.0}      # over all rounds, so over the piles
     assert c.ms_per_avalanche("b") == pytest.approx(1e3 * np.median([1.0, 1.5, 2.0, 2.5]))
     with pytest.raises(ValueError):
         tr.alternate(prepare, ["a"], "b", 1)
-    assert c.work["a"]["visits"] == {"rest": 3, "fall": 1}
+    assert c.work["a"] == {"visits": {"rest": 12, "fall": 4}, "moves_by_length": [0, 0, 4, 0, 0]}
 
 
 def test_work_fractions_of_a_tally():

@@ -7,13 +7,15 @@ order (forwards, then backwards, ...), so that a drift of the machine's speed
 (another job, the clock) falls on all settings alike.  Each round gives each
 setting's CPU seconds per avalanche divided by the default's of the same
 round; the cost of a setting is the median of these ratios over the rounds,
-reported with their range.  A segment repeats exactly the same avalanches in
-every round (the trajectory is a function of the state and the seed), so the
-rounds differ only by timing noise.
+reported with their range.
 
-The steady state is the final pile of the reference (finest) setting's seed 0:
-its pile has no pair closer than ``2r - epsilon`` for the smallest epsilon of
-the study, so every setting accepts it.  The results go to ``OUT/cost.toml``
+Round ``i`` starts from steady state ``i mod K`` of ``K`` piles: the final
+piles of the reference (finest) setting's seeds.  A segment is one sample of
+avalanches whose sizes are heavy-tailed, so a single pile can make a setting
+look cheaper or dearer than it is (a factor of 1.5 was seen); over several
+piles the median and range of the ratios show that spread.  Those piles have
+no pair closer than ``2r - epsilon`` for the smallest epsilon of the study, so
+every setting accepts them.  The results go to ``OUT/cost.toml``
 and are reused by a rerun of the same study (the same settings, default,
 segment length, rounds and state), so that a resumed study prints the same
 table; any change measures them all again.
@@ -73,9 +75,10 @@ def alternate(prepare, labels, default: str, rounds: int, timer=time.process_tim
     Parameters
     ----------
     prepare : callable
-        ``prepare(label)`` sets a segment up (not timed) and returns ``go``;
-        ``go()`` runs it (timed) and returns ``(avalanches, moves, work)``,
-        ``work`` the segment's work tally (kept from the last round).
+        ``prepare(label, i)`` sets the segment of round ``i`` up (not timed)
+        and returns ``go``; ``go()`` runs it (timed) and returns
+        ``(avalanches, moves, work)``, ``work`` the segment's work tally
+        (:meth:`granclog.engine.Engine.tally`), summed over the rounds.
     labels : sequence of str
         The settings to time; ``default`` among them.
     default : str
@@ -98,21 +101,34 @@ def alternate(prepare, labels, default: str, rounds: int, timer=time.process_tim
     if default not in labels or rounds < 1:
         raise ValueError(f"need the default {default!r} among the labels and rounds >= 1, got {rounds}")
     seconds = {lab: [] for lab in labels}
-    moves, work = {}, {}
+    done = {lab: [0, 0] for lab in labels}  # avalanches, moves over the rounds
+    work = {lab: {} for lab in labels}
     for i in range(rounds):
         for lab in labels if i % 2 == 0 else labels[::-1]:
-            go = prepare(lab)
+            go = prepare(lab, i)
             t0 = timer()
-            n, m, work[lab] = go()
+            n, m, w = go()
             seconds[lab].append((timer() - t0) / n)
-            moves[lab] = m / n
-    return Costs(seconds, moves, default, work)
+            done[lab][0] += n
+            done[lab][1] += m
+            _add_work(work[lab], w)
+    return Costs(seconds, {lab: m / n for lab, (n, m) in done.items()}, default, work)
 
 
-def measure_costs(cfg, settings, default, state: dict, seed: int, avalanches: int, rounds: int,
+def _add_work(total: dict, w: dict) -> None:
+    """Add the work tally ``w`` to ``total`` (visits by outcome, moves by length)."""
+    visits = total.setdefault("visits", {})
+    for k, v in w.get("visits", {}).items():
+        visits[k] = visits.get(k, 0) + v
+    lengths = w.get("moves_by_length", [])
+    old = total.get("moves_by_length", [0] * len(lengths))
+    total["moves_by_length"] = [a + b for a, b in zip(old, lengths)]
+
+
+def measure_costs(cfg, settings, default, states, avalanches: int, rounds: int,
                   timer=time.process_time) -> Costs:
-    """:func:`alternate` on real engines: each segment runs ``avalanches`` avalanches of its
-    setting from ``state`` (an :meth:`Engine.state_dict` of a measured steady state).
+    """:func:`alternate` on real engines: each segment of round ``i`` runs ``avalanches``
+    avalanches of its setting from ``states[i % len(states)]``.
 
     Parameters
     ----------
@@ -122,10 +138,9 @@ def measure_costs(cfg, settings, default, state: dict, seed: int, avalanches: in
         The study's settings.
     default : Setting
         The config's own setting (timed too when it is not among ``settings``).
-    state : dict
-        The steady state every segment starts from.
-    seed : int
-        The seed of the run that state comes from.
+    states : sequence of (dict, int)
+        Steady states (:meth:`Engine.state_dict` of measured runs) with the
+        seeds of their runs.
     avalanches, rounds : int
         Segment length and rounds.
     timer : callable
@@ -143,7 +158,8 @@ def measure_costs(cfg, settings, default, state: dict, seed: int, avalanches: in
     timed.setdefault(default.label, default)
     measure = cfg.measure_spec()
 
-    def prepare(label):
+    def prepare(label, i):
+        state, seed = states[i % len(states)]
         eng = Engine.from_state(timed[label].config(cfg).engine_params(), seed, measure, state)
 
         def go():
@@ -153,6 +169,7 @@ def measure_costs(cfg, settings, default, state: dict, seed: int, avalanches: in
             return avalanches, eng.counters["moves"] - m0, eng.tally()
         return go
 
+    state, seed = states[0]
     Engine.from_state(default.config(cfg).engine_params(), seed, measure, state).avalanche()  # load kernels
     return alternate(prepare, list(timed), default.label, rounds, timer)
 
@@ -170,9 +187,11 @@ def _stored(path: Path, key: dict) -> Costs | None:
     return Costs(d["seconds_per_avalanche"], d["moves_per_avalanche"], key["default"], d["work"])
 
 
-def study_costs(cfg, settings, default, outdir, avalanches: int, rounds: int, quiet: bool = True) -> Costs:
+def study_costs(cfg, settings, default, outdir, seeds: int, avalanches: int, rounds: int,
+                quiet: bool = True) -> Costs:
     """The costs of a study: read from ``OUT/cost.toml`` when it was made for this set-up,
-    else measured (:func:`measure_costs` from the reference's seed-0 run file) and written there.
+    else measured (:func:`measure_costs` from the final piles of the reference's run files,
+    one per seed, as many as there are rounds) and written there.
 
     Parameters
     ----------
@@ -184,6 +203,8 @@ def study_costs(cfg, settings, default, outdir, avalanches: int, rounds: int, qu
         The config's own setting.
     outdir : Path
         The study folder, whose runs are finished.
+    seeds : int
+        Seeds per setting.
     avalanches, rounds : int
         Segment length and rounds.
     quiet : bool
@@ -200,8 +221,8 @@ def study_costs(cfg, settings, default, outdir, avalanches: int, rounds: int, qu
 
     from .plan import reference_of
 
-    source = f"{reference_of(settings).label}/seed=0.h5"
-    key = {"default": default.label, "avalanches": int(avalanches), "rounds": int(rounds), "state": source,
+    sources = [f"{reference_of(settings).label}/seed={k}.h5" for k in range(min(seeds, rounds))]
+    key = {"default": default.label, "avalanches": int(avalanches), "rounds": int(rounds), "states": sources,
            "settings": sorted({s.label for s in settings} | {default.label})}
     path = Path(outdir) / COST_FILE
     got = _stored(path, key)
@@ -209,9 +230,10 @@ def study_costs(cfg, settings, default, outdir, avalanches: int, rounds: int, qu
         return got
     if not quiet:
         print(f"granclog tradeoff: timing {len(key['settings'])} settings, {rounds} rounds of {avalanches} "
-              f"avalanches each, from the steady state of {source}", file=sys.stderr, flush=True)
-    run = load_run(Path(outdir) / source)
-    costs = measure_costs(cfg, settings, default, run.engine_state, run.config_obj().seed, avalanches, rounds)
+              f"avalanches each, from the steady states of {', '.join(sources)}", file=sys.stderr, flush=True)
+    runs = [load_run(Path(outdir) / s) for s in sources]
+    costs = measure_costs(cfg, settings, default, [(r.engine_state, r.config_obj().seed) for r in runs],
+                          avalanches, rounds)
     write_text_atomic(path, "# granclog tradeoff: CPU seconds per avalanche of each setting, per round "
                       "(alternating, in one process)\n"
                       + dump_toml({**key, "seconds_per_avalanche": costs.seconds,

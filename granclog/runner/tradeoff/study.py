@@ -163,7 +163,7 @@ def run_tradeoff(cfg, outdir, deltas, epsilons, *, etas=None, seeds: int = 4, to
     msg = unfinished_message(records)
     if msg:
         return TradeoffResult(records, msg, [], (), None, [])
-    costs = study_costs(cfg, settings, Setting.of(cfg), outdir, cost_avalanches, cost_rounds, quiet=quiet)
+    costs = study_costs(cfg, settings, Setting.of(cfg), outdir, seeds, cost_avalanches, cost_rounds, quiet=quiet)
     rows, observables = summarise(cfg, settings, runs, costs)
     print("", format_tables(rows, observables, tol), sep="\n", file=out, flush=True)
     write_csv(rows, observables, tol, outdir / CSV_FILE)
