@@ -180,6 +180,9 @@ def test_tolerance_picks_the_cheapest_within_or_none():
     assert not set(names) & {"rho", "p1", "alpha"} and "slope" in names and "cutoff" in names
     with pytest.raises(ConfigError, match="hole.R < grains.radius"):
         tr.parse_tolerance("p1=0.01", tr.observables_of(closed))
+    # the same hole in the line edge model lets grains pass (only R = 0 blocks it there)
+    line = parse_config(SMALL_TOML, ["hole.R=0.7", "hole.edge=line"])
+    assert "rho" in [o.name for o in tr.observables_of(line)]
 
 
 def test_cost_ratio_is_timed_alternating_with_a_fake_timer():

@@ -184,12 +184,9 @@ def histogram_quantile(edges, counts, q: float) -> float:
         return float("nan")
     cum = np.concatenate(([0.0], np.cumsum(c)))
     target = q * total
-    k = min(int(np.searchsorted(cum, target, side="left")), c.size)
-    k = max(k, 1)
-    while k < c.size and c[k - 1] == 0:  # q = 0 or a quantile on the edge of empty bins
-        k += 1
-    f = (target - cum[k - 1]) / c[k - 1] if c[k - 1] > 0 else 0.0
-    lo, hi = e[k - 1], e[k]
+    k = int(np.argmax((cum[1:] >= target) & (c > 0)))  # the first non-empty bin that reaches it
+    f = (target - cum[k]) / c[k]
+    lo, hi = e[k], e[k + 1]
     if lo > 0:
         return float(lo * (hi / lo) ** f)
     return float(lo + f * (hi - lo))

@@ -17,12 +17,12 @@ piles the median and range of the ratios show that spread.  Those piles have
 no pair closer than ``2r - epsilon`` for the smallest epsilon of the study, so
 every setting accepts them.  The results go to ``OUT/cost.toml``
 and are reused by a rerun of the same study (the same settings, default,
-segment length, rounds and state), so that a resumed study prints the same
+segment length, rounds and piles), so that a resumed study prints the same
 table; any change measures them all again.
 
 The same segments say where the work goes: each setting's engine work tally
 (:meth:`granclog.engine.Engine.tally`: visits by outcome, falls and rolls by
-length) over its segment, which is the same in every round.
+length), summed over its rounds.
 """
 from __future__ import annotations
 
@@ -46,11 +46,11 @@ class Costs:
     seconds : dict of str to list of float
         Per setting label, the CPU seconds per avalanche of each round.
     moves : dict of str to float
-        Per setting label, the grain moves per avalanche of its segment.
+        Per setting label, the grain moves per avalanche of its segments (all rounds).
     default : str
         The label whose cost is 1.
     work : dict of str to dict
-        Per setting label, the engine's work tally over its segment
+        Per setting label, the engine's work tally summed over its segments
         (:meth:`granclog.engine.Engine.tally`; empty where not measured).
     """
 
@@ -182,7 +182,7 @@ def _stored(path: Path, key: dict) -> Costs | None:
         d = tomllib.loads(path.read_text())
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return None
-    if {k: d.get(k) for k in key} != key or "work" not in d:
+    if {k: d.get(k) for k in key} != key:
         return None
     return Costs(d["seconds_per_avalanche"], d["moves_per_avalanche"], key["default"], d["work"])
 

@@ -19,7 +19,7 @@ import numpy as np
 from granclog import analysis as an
 from granclog.analysis.groups import RunGroup, observable
 
-__all__ = ["Observable", "OBSERVABLES", "OUTFLOW", "flows", "observables_of", "Context", "run_numbers", "seed_interval",
+__all__ = ["Observable", "OBSERVABLES", "OUTFLOW", "observables_of", "Context", "run_numbers", "seed_interval",
            "setting_row"]
 
 
@@ -61,21 +61,17 @@ OBSERVABLES = (
 )
 
 
-#: the observables of the outflow, which a hole narrower than a grain does not have
+#: the observables of the outflow, which a hole no grain can pass does not have
 #: (every avalanche there has rho = 1: the deleted foot)
 OUTFLOW = ("rho", "p1", "alpha")
 
 
-def flows(cfg) -> bool:
-    """Whether a grain can pass the config's hole (``hole.R >= grains.radius``)."""
-    return cfg.hole.R >= cfg.grains.radius
-
-
 def observables_of(cfg) -> tuple[Observable, ...]:
     """The observables the config's ``measure.*`` keys turn on (without those of the
-    outflow when no grain can pass the hole: :func:`flows`)."""
+    outflow when no grain can pass the hole: :meth:`granclog.config.Config.blocked_R`)."""
+    blocked = bool(cfg.blocked_R())
     return tuple(o for o in OBSERVABLES if (o.needs is None or getattr(cfg.measure, o.needs))
-                 and (flows(cfg) or o.name not in OUTFLOW))
+                 and not (blocked and o.name in OUTFLOW))
 
 
 @dataclass(frozen=True)

@@ -25,9 +25,6 @@ __all__ = ["parse_tolerance", "within", "cheapest", "choice_line", "work_columns
            "format_tables",
            "columns", "write_csv"]
 
-#: the visits of the work tally, by outcome
-VISITS = ("rest", "blocked", "fall", "roll", "leave")
-
 #: the columns of every row before the observables'
 BASE_COLUMNS = ("label", "delta", "epsilon", "eta", "eta_used", "reference", "seeds", "avalanches",
                 "truncated", "cost_ratio", "cost_ratio_lo", "cost_ratio_hi", "cpu_ms_per_aval",
@@ -68,7 +65,8 @@ def parse_tolerance(text: str | None, observables) -> dict:
             raise ConfigError("--tolerance", f"unknown observable {name!r}; choose from {', '.join(known)}")
         if name not in measured:
             why = (f"is measured only with measure.{known[name].needs} = true" if known[name].needs
-                   else "is not measured: no grain can pass a hole with hole.R < grains.radius")
+                   else "is not measured: no grain can pass the hole (hole.R < grains.radius, or "
+                        "hole.R = 0 with hole.edge = 'line')")
             raise ConfigError("--tolerance", f"{name!r} {why}")
         try:
             tol = float(value)
@@ -107,27 +105,31 @@ def choice_line(rows, tolerance: dict) -> str:
             f"CPU time per avalanche{note}")
 
 
-def _length_edges() -> tuple:
-    from granclog.engine.tally import MOVE_LENGTH_EDGES  # the engine (numba) only when a study reports
+def _tally_layout() -> tuple[tuple, tuple]:
+    """The engine's visit outcomes (``geometry.ST_NAMES``) and move length edges
+    (``tally.MOVE_LENGTH_EDGES``), imported only when a study reports (numba)."""
+    from granclog.engine.geometry import ST_NAMES
+    from granclog.engine.tally import MOVE_LENGTH_EDGES
 
-    return MOVE_LENGTH_EDGES
+    return ST_NAMES, MOVE_LENGTH_EDGES
 
 
 def work_columns() -> list[str]:
     """Where the work goes, from the timing segments (:func:`work_fractions`): the fraction
     of visits of each outcome (``visit_rest`` ...), and of falls and rolls shorter than
     each edge of the engine's move length bins (``moves_below_1e-09`` ...)."""
-    return [*(f"visit_{v}" for v in VISITS), *(f"moves_below_{e:g}" for e in _length_edges())]
+    visits, edges = _tally_layout()
+    return [*(f"visit_{v}" for v in visits), *(f"moves_below_{e:g}" for e in edges)]
 
 
 def work_fractions(work: dict) -> dict:
     """:func:`work_columns` from a work tally (:meth:`granclog.engine.Engine.tally`; NaN when empty)."""
     nan = float("nan")
+    names, edges = _tally_layout()
     visits = work.get("visits", {})
     nv = sum(visits.values())
-    out = {f"visit_{v}": visits.get(v, 0) / nv if nv else nan for v in VISITS}
+    out = {f"visit_{v}": visits.get(v, 0) / nv if nv else nan for v in names}
     lengths = np.asarray(work.get("moves_by_length", []), dtype=float)
-    edges = _length_edges()
     below = np.cumsum(lengths)[:len(edges)] / lengths.sum() if lengths.sum() else [nan] * len(edges)
     out.update({f"moves_below_{e:g}": float(b) for e, b in zip(edges, below)})
     return out
@@ -136,8 +138,8 @@ def work_fractions(work: dict) -> dict:
 def work_table(rows) -> str:
     """The table of where the work goes: one line per row (``label``, ``segment_moves_per_aval``
     and :func:`work_columns`)."""
-    head = ["setting", "moves/aval", *(f"{v} %" for v in VISITS),
-            *(f"move < {e:g} %" for e in _length_edges())]
+    names, edges = _tally_layout()
+    head = ["setting", "moves/aval", *(f"{v} %" for v in names), *(f"move < {e:g} %" for e in edges)]
     lines = [[r["label"], f"{r['segment_moves_per_aval']:.4g}",
               *(f"{100 * r[c]:.3g}" if math.isfinite(r[c]) else "-" for c in work_columns())] for r in rows]
     return ("where the work goes (the timing segments): visits by outcome, % of all visits; falls and "
