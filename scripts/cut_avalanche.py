@@ -109,16 +109,7 @@ def per_step(p: EngineParams, st: dict, tr: Trace):
     step, grain, kind, xy = tr.step, tr.grain, tr.kind, tr.xy
     nsteps = int(step[-1]) + 1 if len(step) else 0
     bounds = np.searchsorted(step, np.arange(nsteps + 1))
-    out = {k: np.zeros(nsteps, dtype=np.int64) for k in ("moves", "left")}
-    out["last_seen"] = np.full(nsteps, -1, dtype=np.int64)
-    out["set_seen"] = np.full(nsteps, -1, dtype=np.int64)
-    out["max_move"] = np.zeros(nsteps)
-    out["median_move"] = np.zeros(nsteps)
-    out["min_move"] = np.zeros(nsteps)
-    out["height"] = np.zeros(nsteps)
-    seen_pos: dict[bytes, int] = {}
-    seen_set: dict[bytes, int] = {}
-    sets = []
+    rows = _Rows(nsteps)
     for s in range(nsteps):
         a, b = bounds[s], bounds[s + 1]
         g, kd, w = grain[a:b], kind[a:b], xy[a:b]
@@ -142,22 +133,43 @@ def per_step(p: EngineParams, st: dict, tr: Trace):
                 elif ki == Trace.REDEPOSIT:
                     pos[gi] = wi
             lens = np.array(lens)
-        out["moves"][s] = mv.sum()
-        out["left"][s] = (kd == Trace.LEAVE).sum()
+        rows.record(s, mv.sum(), (kd == Trace.LEAVE).sum(), lens, pos, np.unique(gm))
+    out = rows.out
+    out["sets"] = rows.sets
+    return out, pos
+
+
+class _Rows:
+    """The per-step rows of :func:`per_step` and :func:`per_step_stepping`."""
+
+    def __init__(self, n: int):
+        self.out = {k: np.zeros(n, dtype=np.int64) for k in ("moves", "left")}
+        self.out.update({k: np.full(n, -1, dtype=np.int64) for k in ("last_seen", "set_seen")})
+        self.out.update({k: np.zeros(n) for k in ("max_move", "median_move", "min_move", "height")})
+        self.seen_pos: dict[bytes, int] = {}
+        self.seen_set: dict[bytes, int] = {}
+        self.sets = []
+
+    def record(self, s: int, moves: int, left: int, lens, pos, moving) -> None:
+        """Step ``s``: its moves, exits, move lengths, positions after it and moving grains."""
+        out = self.out
+        out["moves"][s] = moves
+        out["left"][s] = left
         out["max_move"][s] = lens.max() if len(lens) else 0.0
         out["median_move"][s] = np.median(lens) if len(lens) else 0.0
         out["min_move"][s] = lens.min() if len(lens) else 0.0
         out["height"][s] = pos[:, 1].max()
         key = pos.tobytes()
-        out["last_seen"][s] = seen_pos.get(key, -1)
-        seen_pos[key] = s
-        ms = np.unique(gm)
-        sets.append(ms)
-        skey = ms.tobytes()
-        out["set_seen"][s] = seen_set.get(skey, -1)
-        seen_set[skey] = s
-    out["sets"] = sets
-    return out, pos
+        out["last_seen"][s] = self.seen_pos.get(key, -1)
+        self.seen_pos[key] = s
+        self.sets.append(moving)
+        skey = moving.tobytes()
+        out["set_seen"][s] = self.seen_set.get(skey, -1)
+        self.seen_set[skey] = s
+
+    def truncate(self, n: int) -> None:
+        for k in self.out:
+            self.out[k] = self.out[k][:n]
 
 
 def per_step_stepping(p: EngineParams, seed: int, meas, st: dict, nsteps: int):
@@ -168,15 +180,7 @@ def per_step_stepping(p: EngineParams, seed: int, meas, st: dict, nsteps: int):
     from dataclasses import replace
     e = Engine.from_state(replace(p, max_steps=1), seed, meas, st)
     pos = np.array(st["positions"], dtype=np.float64)
-    keys = ("moves", "left", "last_seen", "set_seen")
-    out = {k: np.zeros(nsteps + 1, dtype=np.int64) for k in keys}
-    out["last_seen"][:] = -1
-    out["set_seen"][:] = -1
-    for k in ("max_move", "median_move", "min_move", "height"):
-        out[k] = np.zeros(nsteps + 1)
-    seen_pos: dict[bytes, int] = {}
-    seen_set: dict[bytes, int] = {}
-    sets = []
+    rows = _Rows(nsteps + 1)
     big = p.delta * (1 + 1e-9)                # one move is at most delta: more is a re-deposit
     for s in range(1, nsteps + 1):
         rec = e.avalanche() if s == 1 else e._run(break_arch=False, all_candidates=False)
@@ -187,26 +191,15 @@ def per_step_stepping(p: EngineParams, seed: int, meas, st: dict, nsteps: int):
         moving = np.flatnonzero((dl > 0) & (dl <= big))
         lens = dl[moving]
         pos = new.copy()
-        out["moves"][s] = rec.moves
-        out["left"][s] = rec.rho - (1 if s == 1 else 0)   # step 1 carries the deleted foot
-        out["max_move"][s] = lens.max() if len(lens) else 0.0
-        out["median_move"][s] = np.median(lens) if len(lens) else 0.0
-        out["min_move"][s] = lens.min() if len(lens) else 0.0
-        out["height"][s] = pos[:, 1].max()
-        key = pos.tobytes()
-        out["last_seen"][s] = seen_pos.get(key, -1)
-        seen_pos[key] = s
-        sets.append(moving)
-        skey = moving.tobytes()
-        out["set_seen"][s] = seen_set.get(skey, -1)
-        seen_set[skey] = s
+        left = rec.rho - (1 if s == 1 else 0)   # step 1 carries the deleted foot
+        rows.record(s, rec.moves, left, lens, pos, moving)
         if not rec.truncated:
-            for k in keys + ("max_move", "median_move", "min_move", "height"):
-                out[k] = out[k][:s + 1]
+            rows.truncate(s + 1)
             break
+    out = rows.out
     out["left"][0] = 1
     out["height"][0] = np.asarray(st["positions"])[:, 1].max()
-    out["sets"] = [np.zeros(0, dtype=np.int64)] + sets
+    out["sets"] = [np.zeros(0, dtype=np.int64)] + rows.sets
     return out, pos
 
 
