@@ -3,11 +3,21 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+
+# The signal tests send SIGHUP and SIGTERM to granclog and expect it to stop, as in a terminal.
+# Under nohup (or a harness that ignores them) the children would inherit SIG_IGN, which granclog
+# keeps on purpose (README: `nohup granclog run ... &` outlives the terminal): the test processes
+# start from a terminal's dispositions instead.
+for _sig in (signal.SIGHUP, signal.SIGTERM):
+    if signal.getsignal(_sig) is signal.SIG_IGN:
+        signal.signal(_sig, signal.SIG_DFL)
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -248,6 +248,49 @@ def test_huge_bin_blames_the_bin_and_prints_a_readable_count():
     parse_config("", ["bin.Ly=2e4"])  # a tall bin with a grid that fits is fine
 
 
+def test_huge_bin_counts_cells_past_the_float_range():
+    """2 (Lx/d)(Ly/d) overflows for Ly = 1e308: the count comes from logarithms, not "inf"."""
+    with pytest.raises(ConfigError) as e:
+        parse_config("", ["bin.Ly=1e308"])
+    d = 2 * math.sqrt(0.5) - 1e-6
+    log10 = math.log10(2.0) + math.log10(50.0 / d) + math.log10(1e308 / d)
+    assert "inf" not in e.value.message
+    assert f"about {10 ** (log10 - 309):.2g}e+309 cells" in e.value.message, e.value
+
+
+@pytest.mark.parametrize("Lx", [2.0, 3.0, 3.9])
+def test_a_bin_too_narrow_for_any_delta_blames_the_bin_and_names_its_narrowest(Lx):
+    """No delta > 0 fits the stencil of these bins: the error names bin.Lx and the narrowest
+    width that takes the config's delta (which passes), not a (negative) bound on delta."""
+    sets = [f"bin.Lx={Lx}", "hole.R=0.9", "grains.N=10"]
+    with pytest.raises(ConfigError) as e:
+        parse_config("", sets)
+    assert e.value.key == "bin.Lx", e.value
+    narrowest = e.value.message.split("is ")[-1].split(" wide")[0]
+    assert "delta = 0.1" in e.value.message and "-" not in e.value.message
+    parse_config("", sets[1:] + [f"bin.Lx={narrowest}"])            # the width named passes
+    exact = parse_config("", sets[1:] + [f"bin.Lx={narrowest}"]).engine_params().narrowest_Lx()
+    assert float(narrowest) - exact < 1e-5 * exact
+    with pytest.raises(ConfigError) as e:                              # one float below it does not
+        parse_config("", sets[1:] + [f"bin.Lx={math.nextafter(exact, 0.0)!r}"])
+    assert e.value.key == "bin.Lx"
+
+
+def test_a_delta_too_large_for_its_bin_names_the_bound_and_a_bin_that_takes_it():
+    sets = ["bin.Lx=4.0", "hole.R=0.9", "grains.N=10", "dynamics.delta=0.3"]
+    with pytest.raises(ConfigError) as e:
+        parse_config("", sets)
+    assert e.value.key == "dynamics.delta", e.value
+    bound = float(e.value.message.split("must be < ")[1].split(";")[0])
+    wider = e.value.message.split("a bin ")[-1].split(" wide")[0]
+    assert 0 < bound < 0.3 and 4.0 < float(wider) < 5.0
+    parse_config("", sets[:3] + [f"dynamics.delta={bound * 0.999}"])
+    parse_config("", sets[1:] + [f"bin.Lx={wider}"])
+    with pytest.raises(ConfigError) as e:                              # no bin takes this delta
+        parse_config("", ["dynamics.delta=0.9"])
+    assert e.value.key == "dynamics.delta" and "of any bin" in e.value.message, e.value
+
+
 def test_utf8_bom_is_accepted(tmp_path):
     """A config saved with a UTF-8 byte-order mark (some Windows editors) reads as without."""
     text = "seed = 5\n[hole]\nR = 1.25\n"

@@ -106,8 +106,9 @@ def test_hole_no_grain_can_pass_is_warned_once(tmp_path, run_cli):
     out = tmp_path / "blocked.h5"
     code, _, err = run_cli(["run", cfg, "-o", out, "--set", "hole.R=0.5", "--set", "protocol.avalanches=5", "-q"])
     assert code == 0, err
-    assert err.splitlines() == ["warning: hole.R = 0.5 < grains.radius = 0.707: no grain can pass the hole; "
-                                "every avalanche has rho = 1"]
+    assert err.splitlines() == ["warning: hole.R = 0.5 < grains.radius = 0.707107: the hole's edges are 1 "
+                                "apart, narrower than a grain (2 grains.radius = 1.41421): no grain can "
+                                "pass the hole; every avalanche has rho = 1"]
     assert (load_run(out).observables["rho"] == 1).all()  # what the warning says
     # the line model lets grains through any R > 0: no warning there
     code, _, err = run_cli(["config", cfg, "--set", "hole.R=0.5", "--set", "hole.edge=line"])
@@ -119,8 +120,9 @@ def test_hole_no_grain_can_pass_is_warned_once(tmp_path, run_cli):
     code, _, err = run_cli(["sweep", cfg, "-o", sweep_dir, "--seeds", "2", "--set", "hole.R=[0.25, 0.5, 1.0, 1.5]"])
     assert code == 2
     warnings = [ln for ln in err.splitlines() if ln.startswith("warning:")]
-    assert warnings == ["warning: hole.R = 0.25, 0.5 < grains.radius = 0.707: no grain can pass the hole; "
-                        "every avalanche there has rho = 1"]
+    assert warnings == ["warning: hole.R = 0.25, 0.5 < grains.radius = 0.707107: the hole's edges are at "
+                        "most 1 apart, narrower than a grain (2 grains.radius = 1.41421): no grain can "
+                        "pass the hole; every avalanche there has rho = 1"]
 
 
 def test_zero_avalanches_prints_no_mean(tmp_path, run_cli):

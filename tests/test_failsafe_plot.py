@@ -42,15 +42,23 @@ def _sweep(root, N=300, Lx=20.0, Rs=(1.0, 1.5), seeds=(1,), arches=False, **kw):
 
 # ---------------------------------------------------------------- 1. progress
 
-def test_progress_lines_on_stderr_when_not_quiet(tmp_path, capsys):
-    """Not a terminal: a line per stage (every ~10 s, and at the end), on stderr only."""
+@pytest.mark.parametrize("slow", [False, True], ids=["fast", "slow"])
+def test_progress_lines_on_stderr_when_not_quiet(tmp_path, capsys, monkeypatch, slow):
+    """Not a terminal: a line per stage (every ~10 s, and at the end), on stderr only.
+    ("slow": as on a loaded machine, where ~10 s pass between steps, a line per step.)"""
+    if slow:
+        from granclog.progress import Progress
+
+        init = Progress.__init__
+        monkeypatch.setattr(Progress, "__init__", lambda self, *a, **k: init(self, *a, **{**k, "log_every": 0}))
     sweep, loader = _sweep(tmp_path / "sweep", Rs=(1.0, 1.5, 2.0))
     out = gp.plot_paths([sweep], tmp_path / "figs", loader=loader, quiet=False)
     cap = capsys.readouterr()
     assert out and cap.out == ""
     assert "granclog: loading run files: 3/3 file" in cap.err
-    m = re.search(r"granclog: drawing figures: (\d+)/(\d+) step", cap.err)
-    assert m and m.group(1) == m.group(2) and int(m.group(1)) >= 4   # 3 snapshots, fig4, laws, ...
+    # the last line of the stage is its final count (a slow machine logs others before it)
+    lines = re.findall(r"granclog: drawing figures: (\d+)/(\d+) figure", cap.err)
+    assert lines and lines[-1][0] == lines[-1][1] and int(lines[-1][0]) >= 4   # 3 snapshots, fig4, laws, ...
 
 
 def test_no_progress_by_default_or_when_quiet(tmp_path, capsys):

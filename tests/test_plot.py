@@ -302,7 +302,7 @@ def test_truncated_avalanches_left_out_of_rho():
 # ---------------------------------------------------------------- naming scheme
 
 _SCHEME = re.compile(r"(fig1|fig2|fig3|fig4|laws|arches)_([a-z]+)((?:_N\d+)?(?:_Lx[0-9.e+-]+)?(?:_R[0-9.e+-]+)?)"
-                     r"\.(png|pdf)")
+                     r"((?:_[A-Za-z][A-Za-z_]*=[0-9a-z.+-]+)*)\.(png|pdf)")
 
 
 def _families_sweep(tmp_path):
@@ -342,7 +342,9 @@ def test_every_figure_follows_one_naming_scheme(tmp_path):
     assert {"fig1_snapshot_N500_Lx25_R1.25", "fig1_snapshot_N800_Lx40_R2", "fig2_angles_N500_Lx25_R2",
             "fig3_displacements_N500_Lx25_R2", "fig3_components_N500_Lx25_R2",
             "fig4_outflow_N500_Lx25", "fig4_outflow_N800_Lx40",
-            "laws_outflow_N500_Lx25", "laws_outflow_N800_Lx40", "arches_stats"} <= names
+            "laws_outflow_N500_Lx25", "laws_outflow_N800_Lx40",
+            "arches_stats_N500_Lx25", "arches_stats_N800_Lx40"} <= names      # an R family each
+    assert not any("=" in n for n in names)      # N, Lx and R tell every figure apart
     # the same figure of one family alone: the same name
     alone = gp.plot_paths([sweep / "N=500"], tmp_path / "alone", loader=loader, only=["fig4", "laws"])
     assert {p.name for p in alone} == {"fig4_outflow_N500_Lx25.png", "fig4_outflow_N500_Lx25.pdf",

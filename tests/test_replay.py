@@ -14,7 +14,7 @@ from granclog.config import parse_config
 from granclog.engine import Engine, EngineParams, Trace
 from granclog.runner.experiment import run_experiment
 from granclog.runner.frames import FrameBuilder
-from granclog.runner.replay import replay
+from granclog.runner.replay import ReplayMismatchError, replay
 from granclog.store import load_run, read_snapshot
 
 from tests.conftest import SMALL_TOML
@@ -108,7 +108,8 @@ def test_the_replay_file_is_h5md(run_file, tmp_path, run_cli):
     code, out, err = run_cli(["replay", run_file, "--avalanche", 24, "--count", 2, "-o",
                               tmp_path / "r", "--png", "-q"])
     assert code == 0, err
-    assert out.split() == [str(tmp_path / n) for n in ("r.h5", "r_before.png", "r_clog.png")]
+    assert out.split() == [str(tmp_path / n) for n in ("r.h5", "r_before_a24.png", "r_clog_a24.png",
+                                                       "r_before_a25.png", "r_clog_a25.png")]
     rep = replay(run_file, 24, 2)
     with h5py.File(tmp_path / "r.h5", "r") as f:
         assert f["h5md/creator"].attrs["name"] == b"granclog" and "name" in f["h5md/author"].attrs
@@ -152,20 +153,71 @@ def test_a_corrupted_foreign_old_or_other_model_file_is_refused(run_file, copy, 
     foreign = tmp_path / "foreign.h5"
     with h5py.File(foreign, "w") as f:
         f["x"] = np.arange(3)
+    with h5py.File(copy, "r+") as f:
+        f["granclog"].attrs["model_version"] = 1
+    for path, says in ((junk, "cannot open as HDF5"), (foreign, "not a granclog run file"),
+                       (copy, "model version 1")):
+        code, out, err = run_cli(["replay", path, "--avalanche", 20, "-q"])
+        assert code == 2 and out == "" and err.count("\n") == 1 and says in err, err
+        assert "Traceback" not in err
+    for k, count in ((5, 1), (45, 2), (0, 1)):                  # 5: burn-in; 46 was never run
+        code, out, err = run_cli(["replay", run_file, "--avalanche", k, "--count", count, "-q"])
+        assert code == 2 and err.count("\n") == 1 and "--avalanche" in err, err
+        assert f"{run_file} measured the avalanches 6 .. 45" in err and "snapshot" not in err
+
+
+def test_the_first_avalanches_replay_from_the_deposit(run_file, copy):
+    """No snapshot precedes avalanches 6 .. 15: the replay starts from the deposit and the
+    burn-in, rebuilt from the seed, says how many avalanches it recomputes, and reproduces the
+    records and the first snapshot bit for bit."""
+    said = []
+    rep = replay(run_file, 14, 2, say=said.append)
+    assert rep.start == -1 and [a.step for a in rep.avalanches] == [14, 15]
+    assert said == [f"granclog replay: no snapshot of {run_file} precedes avalanche 14: starting from "
+                    "the deposit of 150 grains, 14 avalanches (0 .. 13) to recompute first"]
+    d = load_run(run_file, arrays=False)
+    for a in rep.avalanches:
+        i = int(np.flatnonzero(d.observable_steps == a.step)[0])
+        assert tuple(a.record) == tuple(int(d.observables[n][i]) for n in a.record._fields)
+        assert rep.frame_steps[a.last] == d.observable_times[i]
+    np.testing.assert_array_equal(rep.frames[rep.avalanches[1].last], read_snapshot(run_file, 15))
+    first = replay(run_file, 6)                                     # the first measured avalanche
+    assert first.start == -1 and first.avalanches[0].step == 6
+    said.clear()
+    assert replay(run_file, 16, say=said.append).start == 15        # a snapshot precedes it
+    assert said == ["granclog replay: starting from the snapshot of avalanche 15, 0 avalanches to "
+                    "recompute first"]
+    with h5py.File(copy, "r+") as f:                                # the burn-in is checked too
+        f["observables/burnin/moves/value"][3] += 1
+    with pytest.raises(ReplayMismatchError, match="avalanche 3 replays with moves"):
+        replay(copy, 8)
+
+
+def test_files_without_snapshots_before_k_replay_every_measured_avalanche(run_file, tmp_path, run_cli):
+    """snapshot_every = 0 (one snapshot, at the end), a file written before replay (no replay
+    states), and a file of `granclog init` (nothing measured yet)."""
+    none = tmp_path / "none.h5"
+    run_experiment(parse_config(SMALL_TOML, ["measure.snapshot_every=0", "protocol.avalanches=12"]), none,
+                   quiet=True)
+    assert list(load_run(none, arrays=False).snapshot_steps) == [17]
+    code, out, err = run_cli(["replay", none, "--avalanche", 10, "-o", tmp_path / "n", "--png"])
+    assert code == 0, err
+    assert "precedes avalanche 10: starting from the deposit of 150 grains, 10 avalanches" in err
+    code, _, err = run_cli(["replay", none, "--avalanche", 18, "-q"])
+    assert code == 2 and "measured the avalanches 6 .. 17" in err and "after" not in err, err
     old = tmp_path / "old.h5"
     shutil.copy(run_file, old)
     with h5py.File(old, "r+") as f:
         del f["granclog/replay"]                                   # as written before replay
-    with h5py.File(copy, "r+") as f:
-        f["granclog"].attrs["model_version"] = 1
-    for path, says in ((junk, "cannot open as HDF5"), (foreign, "not a granclog run file"),
-                       (old, "snapshots predate replay"), (copy, "model version 1")):
-        code, out, err = run_cli(["replay", path, "--avalanche", 20, "-q"])
-        assert code == 2 and out == "" and err.count("\n") == 1 and says in err, err
-        assert "Traceback" not in err
     assert load_run(old, arrays=False).snapshot_states.steps.size == 0     # still readable
-    code, _, err = run_cli(["replay", run_file, "--avalanche", 12, "-q"])  # before the first
-    assert code == 2 and "--avalanche" in err and "after 15" in err
+    rep = replay(old, 26, 1)                                       # from the deposit, through 25
+    assert rep.start == -1
+    np.testing.assert_array_equal(rep.frames[-1], replay(run_file, 26, 1).frames[-1])
+    init = tmp_path / "init.h5"
+    run_experiment(parse_config(SMALL_TOML), init, quiet=True, until="init")
+    code, out, err = run_cli(["replay", init, "--avalanche", 6, "-q"])
+    assert code == 2 and err.count("\n") == 1 and "predate" not in err, err
+    assert f"{init} holds no measured avalanche yet (stage 'burnin'); `granclog run` measures them" in err
 
 
 def test_the_movie_has_one_frame_per_kept_time_step(run_file, tmp_path, run_cli, monkeypatch):
@@ -185,6 +237,52 @@ def test_the_movie_has_one_frame_per_kept_time_step(run_file, tmp_path, run_cli,
     with Image.open(tmp_path / "m.gif") as im:
         assert im.n_frames == 1 + sum(math.ceil(n / 2) for n in ran)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temporary left
+
+
+def _spine_rows(frame):
+    """The rows of a movie frame where most pixels are dark: the axes' horizontal spines."""
+    a = np.asarray(frame.convert("RGB")).astype(int)
+    return tuple(np.flatnonzero(((a.sum(axis=2) < 150).mean(axis=1)) > 0.5))
+
+
+def test_the_movie_does_not_jump_at_frame_0(run_file, tmp_path, monkeypatch):
+    from PIL import Image, ImageSequence
+
+    import granclog.plot.movie as movie
+
+    monkeypatch.setattr(movie.shutil, "which", lambda name: None)       # no ffmpeg: a GIF
+    rep = replay(run_file, _quick(run_file, 26, 34, count=2), 2)
+    gif = movie.write_movie(rep, tmp_path / "m", region=(0.0, 20.0, -1.0, 30.0))
+    with Image.open(gif) as im:
+        rows = [_spine_rows(f) for f in ImageSequence.Iterator(im)]
+    assert len(rows) == len(rep.frames) > 2 and rows[1]               # the spines are found
+    assert rows.count(rows[0]) == len(rows), rows                      # frame 0 where the others are
+
+
+def test_png_is_a_flag_and_each_avalanche_gets_its_pair(run_file, tmp_path, run_cli):
+    k = _quick(run_file, 26, 34, count=3)
+    code, out, err = run_cli(["replay", "--png", run_file, "--avalanche", k, "--count", 3, "-o",
+                              tmp_path / "p", "-q"])
+    assert code == 0, err
+    names = ["p.h5"] + [f"p_{what}_a{a}.png" for a in (k, k + 1, k + 2) for what in ("before", "clog")]
+    assert out.split() == [str(tmp_path / n) for n in names]
+    pngs = [_pixels(tmp_path / n) for n in names[1:]]
+    assert all(not (x.shape == y.shape and (x == y).all()) for i, x in enumerate(pngs) for y in pngs[i + 1:])
+
+
+def test_a_region_outside_the_bin_is_refused(run_file, tmp_path, run_cli):
+    from granclog.runner.replay import write_replay
+
+    good = write_replay(replay(run_file, 24), tmp_path / "r.h5")
+    for region in ("21,30,0,5", "-9,-1,0,5", "0,20,41,50", "0,20,-3,0"):    # Lx = 20, Ly = 40
+        for argv in (["replay", run_file, "--avalanche", 24, "-o", tmp_path / "x", "--png"],
+                     ["plot", good, "-o", tmp_path / "figs"]):
+            code, out, err = run_cli([*argv, "--region", region, "-q"])
+            assert code == 2 and out == "" and err.count("\n") == 1, err
+            assert err.startswith(f"Error: --region: '{region}' lies outside the bin of "), err
+            assert sorted(p.name for p in tmp_path.iterdir()) == ["r.h5"]   # nothing written
+    code, _, err = run_cli(["plot", good, "-o", tmp_path / "figs", "--region", "19,30,0,5", "-q"])
+    assert code == 0, err                                                  # overlaps the bin
 
 
 def test_a_frame_looks_right(run_file, tmp_path):
@@ -288,8 +386,10 @@ def test_plot_draws_a_replay_file_as_replay_png_does(run_file, tmp_path, run_cli
              for ext in ("png", "pdf")]
     assert out.split() == [str(tmp_path / "figs" / n) for n in names]
     figs = tmp_path / "figs"
-    assert (_pixels(figs / f"replay_before_a{k}.png") == _pixels(tmp_path / "r_before.png")).all()
-    assert (_pixels(figs / f"replay_clog_a{k + 1}.png") == _pixels(tmp_path / "r_clog.png")).all()
+    for a in (k, k + 1):                                      # every avalanche's pair, as replay --png
+        for what in ("before", "clog"):
+            assert (_pixels(figs / f"replay_{what}_a{a}.png") == _pixels(tmp_path / f"r_{what}_a{a}.png")).all()
+    assert not (_pixels(figs / f"replay_before_a{k + 1}.png") == _pixels(figs / f"replay_before_a{k}.png")).all()
     rep = replay(run_file, k, 2)                                  # drawn from memory: the same image
     second = rep.avalanches[1]
     mem = fig_replay_step(rep, second.first, tmp_path / "mem.png", avalanche=second)
@@ -301,7 +401,7 @@ def test_plot_draws_a_replay_file_as_replay_png_does(run_file, tmp_path, run_cli
     assert code == 0, err
     assert out.split() == [str(tmp_path / "one" / f"replay_t{t}.{ext}") for ext in ("png", "pdf")]
     code, _, err = run_cli(["replay", run_file, "--avalanche", k, "--count", 2, "-o", tmp_path / "p",
-                            "--png", t, *argv, "-q"])
+                            "--png-step", t, *argv, "-q"])
     assert code == 0, err
     assert (_pixels(tmp_path / "one" / f"replay_t{t}.png") == _pixels(tmp_path / f"p_t{t}.png")).all()
 

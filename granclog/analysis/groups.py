@@ -1,23 +1,30 @@
-"""Runs grouped by their physical parameters, and families of groups.
+"""Runs grouped by their setting, and families of groups.
 
 Pure data: reading run files (:func:`collect_runs`), combining the runs that
-differ only in the seed (:func:`group_runs`, :class:`RunGroup`) and sorting
+differ only in the seed (:func:`group_runs`, :class:`RunGroup`: runs that
+differ in any key of :data:`MODEL_KEYS` are never combined) and sorting
 groups into the families that one figure compares (:func:`outflow_families`:
-the hole sizes of one bin; :func:`size_families`: the bin sizes of one hole).
-No plotting here, nor anything that imports matplotlib or numba.
+the hole sizes of one setting; :func:`size_families`: the bin sizes of one
+setting), and the names that tell groups and families apart
+(:func:`distinct_suffixes`, :func:`family_names`). No plotting here, nor
+anything that imports matplotlib or numba.
 """
 
 from __future__ import annotations
 
+import re
 import warnings
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from granclog.config.schema import KEYS
 
-__all__ = ["RunGroup", "group_runs", "collect_runs", "outflow_families", "size_families",
+__all__ = ["MODEL_KEYS", "NAME_KEYS", "SIZE_KEYS", "RunGroup", "group_runs", "collect_runs",
+           "outflow_families", "size_families", "families", "family_names", "distinct_suffixes",
+           "common_setting", "setting_of", "suffix_items", "name_params", "value_text",
            "config_value", "observable", "histogram"]
 
 
@@ -44,14 +51,6 @@ def observable(run, name):
     return np.zeros(0) if v is None else np.asarray(v)
 
 
-def _freeze(x):
-    if isinstance(x, dict):
-        return tuple(sorted((k, _freeze(v)) for k, v in x.items()))
-    if isinstance(x, (list, tuple)):
-        return tuple(_freeze(v) for v in x)
-    return x
-
-
 def _complete_rho(run):
     """Outflow of the complete avalanches of one run (truncated ones are cut
     at max_steps, so their outflow is incomplete: left out)."""
@@ -64,7 +63,7 @@ def _complete_rho(run):
 
 @dataclass
 class RunGroup:
-    """Runs of one set of physical parameters (they differ only in the seed).
+    """Runs of one setting (they differ only in the seed).
 
     Attributes
     ----------
@@ -72,16 +71,25 @@ class RunGroup:
         The runs (:class:`granclog.store.RunData`, or objects with the same
         attributes).
     key : tuple
-        The physical parameters they share (:func:`group_runs`).
+        The setting they share (:func:`group_runs`).
+    suffix : str
+        ``_<key>=<value>`` of the keys that tell the group apart from others of
+        the same N, Lx and R (:func:`distinct_suffixes`); "" when none does.
     """
 
     runs: list
     key: tuple = field(repr=False)
+    suffix: str = ""
 
     @property
     def first(self):
         """The first run; its config stands for the group's."""
         return self.runs[0]
+
+    @cached_property
+    def setting(self) -> dict:
+        """The values of :data:`MODEL_KEYS` (:func:`setting_of` of the first run)."""
+        return setting_of(self.first)
 
     def cfg(self, *keys, default=None):
         """The first run's config value at ``keys`` (``cfg("hole", "R")``), or ``default``."""
@@ -114,13 +122,9 @@ class RunGroup:
 
     @property
     def tag(self):
-        """``"N<N>_Lx<Lx>_R<R>"``, the group's name in file names and summary.json."""
-        return f"N{self.N}_Lx{self.Lx:g}_R{self.R:g}"
-
-    @property
-    def family_tag(self):
-        """``"N<N>_Lx<Lx>"``, the name of the family of hole sizes."""
-        return f"N{self.N}_Lx{self.Lx:g}"
+        """``"N<N>_Lx<Lx>_R<R>"`` and :attr:`suffix`: the group's name in file names
+        and summary.json."""
+        return name_params(self.setting)[1:] + self.suffix
 
     def rho(self):
         """Outflow of the complete measured avalanches of all runs, concatenated
@@ -172,32 +176,105 @@ class RunGroup:
         return int(sum(len(observable(r, "rho")) for r in self.runs))
 
 
-_PHYSICS_KEYS = {"bin": None, "grains": None, "hole": None,
-                 "dynamics": ("delta", "epsilon", "eta"),
-                 "protocol": ("burnin_avalanches", "burnin_outflow")}
+#: The keys of the model and of its steady state, by the short name that figure
+#: names and summary.json use: runs that differ in any of them are never pooled.
+MODEL_KEYS = {"N": "grains.N", "Lx": "bin.Lx", "Ly": "bin.Ly", "radius": "grains.radius",
+              "R": "hole.R", "edge": "hole.edge", "delta": "dynamics.delta",
+              "epsilon": "dynamics.epsilon", "eta": "dynamics.eta", "max_steps": "dynamics.max_steps",
+              "burnin_avalanches": "protocol.burnin_avalanches",
+              "burnin_outflow": "protocol.burnin_outflow"}
+
+#: The keys that every name carries when they have one value over what it names,
+#: written ``N<N>_Lx<Lx>_R<R>``, in this order.
+NAME_KEYS = ("N", "Lx", "R")
 
 
-def _physics_key(run):
-    """The config keys that set the physics and the steady state: not the seed,
-    the scheduler (exact either way), the run length or output options."""
-    keep = {}
-    for sect, names in _PHYSICS_KEYS.items():
-        d = run.config.get(sect)
-        if not isinstance(d, dict):
-            continue
-        # a key an older run file lacks (dynamics.eta) counts as its default, as on resume
-        keep[sect] = dict(d) if names is None else {k: d.get(k, KEYS[f"{sect}.{k}"].default)
-                                                    for k in names}
-    return _freeze(keep)
+def setting_of(run) -> dict:
+    """The run's values of :data:`MODEL_KEYS`, by short name; a key an older run
+    file lacks counts as its default (as on resume), ``N`` as its grain count."""
+    out = {}
+    for name, dotted in MODEL_KEYS.items():
+        v = config_value(run, *dotted.split("."))
+        if v is None:
+            v = len(run.positions) if name == "N" else KEYS[dotted].default
+        out[name] = v
+    return out
+
+
+def value_text(v) -> str:
+    """A key's value in a name: ``0.05``, ``1e-06``, ``line``; a float that
+    ``{:g}`` would round is written in full."""
+    if isinstance(v, float) and float(f"{v:g}") != v:
+        return repr(v)
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _name_param(key, v) -> str:
+    return f"N{int(v)}" if key == "N" else f"{key}{float(v):g}"
+
+
+def name_params(setting) -> str:
+    """``_N<N>_Lx<Lx>_R<R>`` of those :data:`NAME_KEYS` that ``setting`` holds ("" for none)."""
+    return "".join(f"_{_name_param(k, setting[k])}" for k in NAME_KEYS if k in setting)
+
+
+def distinct_suffixes(settings) -> list[str]:
+    """For each setting (a dict of model keys that have one value over what it
+    names), ``_<key>=<value>`` of the keys that tell it apart from the others.
+
+    Two settings whose :func:`name_params` do not tell them apart (N, Lx and R,
+    those both hold, read alike) would be confused; the keys they both hold
+    with different values are the distinguishing ones. Every setting is given
+    every distinguishing key it holds, in the order of :data:`MODEL_KEYS`, so
+    that the names of a split read alike; "" when nothing is confused.
+    """
+    keys = set()
+    for i, a in enumerate(settings):
+        for b in settings[i + 1:]:
+            shared = a.keys() & b.keys()
+            if all(_name_param(k, a[k]) == _name_param(k, b[k]) for k in NAME_KEYS if k in shared):
+                keys |= {k for k in shared if a[k] != b[k]}
+    order = [k for k in MODEL_KEYS if k in keys]
+    return ["".join(f"_{k}={value_text(s[k])}" for k in order if k in s) for s in settings]
+
+
+def suffix_items(name: str) -> list[tuple[str, str]]:
+    """The ``(key, value)`` pairs of the ``_<key>=<value>`` parts of a name
+    (:func:`distinct_suffixes`, :func:`family_names`), as text, in order."""
+    return re.findall(r"_([A-Za-z][A-Za-z_]*?)=([^_]+)", name)
+
+
+def common_setting(groups) -> dict:
+    """The model keys that have one value over ``groups``, with that value."""
+    settings = [g.setting for g in groups]
+    return {k: v for k, v in settings[0].items() if all(s[k] == v for s in settings[1:])}
+
+
+def family_names(families) -> list[str]:
+    """The name of each family (a list of groups) of one figure:
+    ``_N<N>_Lx<Lx>_R<R>`` of the name keys with one value over the family, then
+    the keys that tell it apart from the other families (:func:`distinct_suffixes`)."""
+    common = [common_setting(f) for f in families]
+    return [name_params(c) + s for c, s in zip(common, distinct_suffixes(common))]
+
+
+def families(groups, vary) -> list[list[RunGroup]]:
+    """The groups that agree on every model key but those named in ``vary``, in
+    the order of their first group."""
+    fams: dict = {}
+    for g in groups:
+        fams.setdefault(tuple((k, v) for k, v in g.setting.items() if k not in vary), []).append(g)
+    return list(fams.values())
 
 
 def group_runs(runs) -> list[RunGroup]:
-    """Group runs that differ only in the seed (and in output/measure options).
+    """Group the runs that differ only in the seed.
 
-    Runs go together when their sections ``bin``, ``grains`` and ``hole``,
-    ``dynamics.delta``, ``dynamics.epsilon``, ``protocol.burnin_avalanches``
-    and ``protocol.burnin_outflow`` agree; the scheduler, ``max_steps``, the
-    run length and the measure and output options may differ.
+    Runs go together when they agree on every key of :data:`MODEL_KEYS` (the
+    model, the bin, the hole and the burn-in); the scheduler, the run length
+    and the measure and output options may differ. Groups that N, Lx and R do
+    not tell apart carry the keys that do in their :attr:`RunGroup.tag`
+    (:func:`distinct_suffixes`), so that no two share a name.
 
     Parameters
     ----------
@@ -207,18 +284,21 @@ def group_runs(runs) -> list[RunGroup]:
     Returns
     -------
     list of RunGroup
-        Sorted by (N, Lx, R); runs keep their order within a group.
+        Sorted by (N, Lx, R), then the other keys as text; runs keep their
+        order within a group.
     """
     groups: dict = {}
     for r in runs:
-        groups.setdefault(_physics_key(r), []).append(r)
+        groups.setdefault(tuple(setting_of(r).items()), []).append(r)
     out = [RunGroup(v, k) for k, v in groups.items()]
-    out.sort(key=lambda g: (g.N, g.Lx, g.R))
+    for g, suffix in zip(out, distinct_suffixes([g.setting for g in out])):
+        g.suffix = suffix
+    out.sort(key=lambda g: (g.N, g.Lx, g.R, tuple(value_text(v) for v in g.setting.values())))
     return out
 
 
 def outflow_families(groups) -> list[list[RunGroup]]:
-    """The families of hole sizes: groups of equal N, Lx, grain radius and edge model.
+    """The families of hole sizes: groups that agree on every model key but R.
 
     Groups whose outflow never exceeds 1 (R < r: only the deleted grain
     leaves) are left out.
@@ -232,17 +312,18 @@ def outflow_families(groups) -> list[list[RunGroup]]:
     list of list of RunGroup
         Families sorted by (N, Lx), each sorted by R.
     """
-    fams: dict = {}
-    for g in groups:
-        rho = g.rho()
-        if len(rho) == 0 or rho.max() <= 1:
-            continue
-        fams.setdefault((g.N, g.Lx, g.r, g.cfg("hole", "edge")), []).append(g)
-    return [sorted(v, key=lambda g: g.R) for _, v in sorted(fams.items(), key=lambda kv: kv[0][:2])]
+    flowing = [g for g in groups if len(rho := g.rho()) and rho.max() > 1]
+    return [sorted(f, key=lambda g: g.R) for f in sorted(families(flowing, ("R",)),
+                                                          key=lambda f: (f[0].N, f[0].Lx))]
+
+
+#: The keys that change with the size of the bin within a family of sizes.
+SIZE_KEYS = ("N", "Lx", "Ly", "burnin_avalanches", "burnin_outflow")
 
 
 def size_families(groups) -> list[list[RunGroup]]:
-    """The families of bin sizes: groups of equal hole, grain radius and dynamics.
+    """The families of bin sizes: groups that agree on every model key but those
+    of :data:`SIZE_KEYS` (the bin and the burn-in that scales with it).
 
     Parameters
     ----------
@@ -252,15 +333,10 @@ def size_families(groups) -> list[list[RunGroup]]:
     Returns
     -------
     list of list of RunGroup
-        Families sorted by (R, r, edge, delta, epsilon) as text, each sorted
-        by (Lx, N); they differ in N and Lx only.
+        Families sorted by R, each sorted by (Lx, N).
     """
-    fams: dict = {}
-    for g in groups:
-        key = (g.R, g.r, g.cfg("hole", "edge"), g.cfg("dynamics", "delta"), g.epsilon)
-        fams.setdefault(key, []).append(g)
-    return [sorted(fams[k], key=lambda g: (g.Lx, g.N))
-            for k in sorted(fams, key=lambda k: tuple(map(str, k)))]
+    return [sorted(f, key=lambda g: (g.Lx, g.N))
+            for f in sorted(families(groups, SIZE_KEYS), key=lambda f: f[0].R)]
 
 
 def _run_files(paths) -> list[tuple[Path, bool]]:

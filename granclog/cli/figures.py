@@ -1,5 +1,5 @@
 """The commands that draw: ``plot`` (the figures of run files, or the frames of
-replay files) and ``replay`` (avalanches recomputed from a snapshot, written time
+replay files) and ``replay`` (avalanches recomputed from a snapshot or the deposit, written time
 step by time step)."""
 
 from __future__ import annotations
@@ -52,6 +52,7 @@ def plot(paths, figdir, only, step, color, region):
     for option, value in (("--step", step), ("--color", color), ("--region", region)):
         if value is not None:
             _not_for_runs(option, paths)
+    _check_summary(Path(figdir) / "summary.json")
     figs = _module("plot").plot_paths([Path(p) for p in paths], Path(figdir), only=only,
                                       quiet=_State.quiet)
     for f in figs:
@@ -59,6 +60,25 @@ def plot(paths, figdir, only, step, color, region):
     if not figs:
         _echo("granclog plot: the data allow none of the figures asked for"
               + (f" ({', '.join(only)})" if only else "") + "; nothing written")
+
+
+def _check_summary(path: Path) -> None:
+    """Refuse a FIGDIR whose ``summary.json`` granclog did not write: `plot` replaces its own
+    (a JSON object of ``groups`` and the sections of granclog.analysis.summary) only."""
+    import json
+
+    from granclog.errors import ConfigError
+
+    if not (path.exists() or path.is_symlink()):
+        return
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        data = None
+    if not (isinstance(data, dict) and "groups" in data
+            and set(data) <= {"groups", *_module("analysis.summary").SECTIONS}):
+        raise ConfigError(str(path), "is not a summary.json that granclog plot wrote, and plot would "
+                          "replace it; move it away or choose another -o")
 
 
 def _not_for_runs(option: str, paths) -> None:
@@ -85,6 +105,8 @@ def _plot_replays(paths, replays, figdir: Path, only, step, color, region) -> No
     for p in replays:
         if not any(Path(p).resolve() == Path(q).resolve() for q in reps):   # each file once
             reps[p] = rp.read_replay(p)
+            if box is not None:
+                _region_in_bin(region, box, reps[p].cfg, p)
     frames = {p: _frame_at(rep, step, "--step", f" of {p}") for p, rep in reps.items()} \
         if step is not None else None
     figs = _module("plot").plot_replays(reps, figdir, frames, color=color or "displacement", region=box,
@@ -116,6 +138,18 @@ def _region(text: str) -> tuple[float, float, float, float]:
     return box
 
 
+def _region_in_bin(text: str, box, cfg, path) -> None:
+    """Refuse a ``--region`` that lies entirely outside the bin of ``cfg`` (ConfigError keyed
+    ``--region``, naming ``path``): it would draw blank pictures."""
+    Lx, Ly = float(cfg.bin.Lx), float(cfg.bin.Ly)
+    x0, x1, y0, y1 = box
+    if x1 <= 0.0 or x0 >= Lx or y1 <= 0.0 or y0 >= Ly:
+        from granclog.errors import ConfigError
+
+        raise ConfigError("--region", f"{text!r} lies outside the bin of {path} (0 <= x <= {Lx:g}, "
+                          f"0 <= y <= {Ly:g}): nothing to draw")
+
+
 def _frame_at(rep, text: str, option: str, of: str = "") -> int:
     """The frame of the replay ``rep`` at the time step ``text`` (ConfigError keyed ``option``
     otherwise; ``of`` names the replay in the message)."""
@@ -129,11 +163,11 @@ def _frame_at(rep, text: str, option: str, of: str = "") -> int:
     return hit[0]
 
 
-def _png_frames(rep, png: str) -> list[tuple[int, str]]:
-    """The frames ``--png`` draws, with their file name suffixes."""
-    if png == "ends":
-        return [(0, "before"), (rep.avalanches[-1].last, "clog")]
-    return [(_frame_at(rep, png, "--png"), f"t{png.strip()}")]
+def _replay_stem(out, path, first: int) -> Path:
+    """The outputs' stem: ``-o NAME`` and ``-o NAME.h5`` (``.gif``, ``.mp4``, ``.png``) alike,
+    default PATH's name with ``_replay<K>``."""
+    stem = Path(out) if out else Path(path).with_name(f"{Path(path).stem}_replay{first}")
+    return stem.with_suffix("") if stem.suffix in (".h5", ".gif", ".mp4", ".png") else stem
 
 
 @cli.command()
@@ -143,42 +177,73 @@ def _png_frames(rep, png: str) -> list[tuple[int, str]]:
 @click.option("--count", default=1, show_default=True, type=int, metavar="M", help="Avalanches to replay.")
 @click.option("-o", "--out", type=click.Path(dir_okay=False), callback=_nonempty,
               help="Output stem: OUT.h5 and the movie OUT.mp4 (OUT.gif without ffmpeg); "
-                   "default PATH's name with _replay<K>.")
+                   "default PATH's name with _replay<K>.  OUT.h5 is replaced only if it is a "
+                   "replay file.")
 @click.option("--frames", default="every=1", show_default=True, metavar="every=S",
               help="Keep every S-th time step as a frame (and the end of each avalanche).")
 @click.option("--region", default=None, metavar="x0,x1,y0,y1", help="Draw only this part of the bin.")
 @click.option("--color", type=click.Choice(tuple(REPLAY_COLORS)), default="displacement",
               show_default=True, help="Colour the grains by displacement since the avalanche "
                                       "began, or by speed in the step.")
-@click.option("--png", is_flag=False, flag_value="ends", default=None, metavar="[STEP]",
-              help="PNGs instead of the movie: the frame before the arch breaks and the one where "
-                   "it clogs again (OUT_before.png, OUT_clog.png), or the frame at time step STEP.")
+@click.option("--png", is_flag=True,
+              help="PNGs instead of the movie: for every avalanche K, the frame before its arch "
+                   "breaks and the one where it clogs again (OUT_before_a<K>.png, OUT_clog_a<K>.png).")
+@click.option("--png-step", default=None, metavar="T",
+              help="A PNG of the frame at time step T instead of the movie (OUT_t<T>.png).")
 @_common
-def replay(path, first, count, out, frames, region, color, png):
-    """Recompute avalanches K .. K+M-1 of the run file PATH from its last snapshot before K,
-    check them against the file's records bit for bit, and write them time step by time step.
+def replay(path, first, count, out, frames, region, color, png, png_step):
+    """Recompute avalanches K .. K+M-1 of the run file PATH from its last snapshot before K
+    (or from the deposit, where none precedes K), check them against the file's records
+    bit for bit, and write them time step by time step.
 
     A mismatch with the file is an error (exit 1) and writes nothing.  `granclog
     plot OUT.h5 -o FIGDIR` draws the frames of OUT.h5 again later, as --png does.
     """
     every = _frames_every(frames)
     box = _region(region) if region is not None else None
-    stem = Path(out) if out else Path(path).with_name(f"{Path(path).stem}_replay{first}")
-    if stem.suffix in (".h5", ".gif", ".mp4"):
-        stem = stem.with_suffix("")
+    if box is not None:
+        from granclog.store import load_run
+
+        _region_in_bin(region, box, load_run(path, arrays=False).config_obj(), path)
+    stem, png = _replay_stem(out, path, first), png or png_step is not None
+    h5, outputs = Path(f"{stem}.h5"), _module("store.outputs")
+    with outputs.writing(h5):                         # refused at once, before the work
+        outputs.check_replay_outputs(h5, _images(stem, first, count, png, png_step))
     if not _State.quiet:
         _module("progress").compile_notice()
-    rp = _module("runner.replay")
-    rep = rp.replay(path, first, count, every=every, quiet=_State.quiet)
-    pngs = _png_frames(rep, png) if png is not None else None
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    written = [rp.write_replay(rep, Path(f"{stem}.h5"))]
-    if pngs is None:
-        written.append(_module("plot.movie").write_movie(rep, stem, color=color, region=box,
-                                                         quiet=_State.quiet))
-    else:
-        step = _module("plot.replay_step")
-        written += [step.fig_replay_step(rep, frame, Path(f"{stem}_{name}.png"), color=color,
-                                         region=box) for frame, name in pngs]
-    for f in written:
+    rep = _module("runner.replay").replay(path, first, count, every=every, quiet=_State.quiet, say=_echo)
+    views = None
+    if png:
+        frame = None if png_step is None else _frame_at(rep, png_step, "--png-step")
+        views = _module("plot.replay_step").views(rep, frame)
+    for f in _write_replay(rep, stem, views, color, box):
         click.echo(str(f))
+
+
+def _images(stem: Path, first: int, count: int, png: bool, step) -> list[Path]:
+    """The movie or the PNGs ``replay`` will write beside ``stem.h5``, known before it runs
+    (the PNGs as :func:`granclog.plot.replay_step.views` names them, without ``replay_``)."""
+    if not png:
+        return [Path(f"{stem}{_module('plot.movie').movie_suffix()}")]
+    names = ([f"t{step.strip()}"] if step is not None else
+             [f"{what}_a{k}" for k in range(first, first + count) for what in ("before", "clog")])
+    return [Path(f"{stem}_{n}.png") for n in names]
+
+
+def _write_replay(rep, stem: Path, views, color: str, box) -> list[Path]:
+    """Write ``stem.h5`` and the movie, or the PNGs of ``views``, under the writer lock of
+    ``stem.h5`` (each file atomically, the replay file first); return them."""
+    outputs, rp = _module("store.outputs"), _module("runner.replay")
+    h5 = Path(f"{stem}.h5")
+    pngs = None if views is None else [Path(f"{stem}_{name.removeprefix('replay_')}.png")
+                                       for name, _, _ in views]
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    with outputs.writing(h5):                         # no other process writes OUT.h5 meanwhile
+        outputs.check_replay_outputs(h5, pngs or [Path(f"{stem}{_module('plot.movie').movie_suffix()}")])
+        written = [rp.write_replay(rep, h5)]
+        if views is None:
+            return written + [_module("plot.movie").write_movie(rep, stem, color=color, region=box,
+                                                                quiet=_State.quiet)]
+        step = _module("plot.replay_step")
+        return written + [step.fig_replay_step(rep, frame, p, avalanche=aval, color=color, region=box)
+                          for (_, frame, aval), p in zip(views, pngs)]

@@ -21,6 +21,7 @@ from typing import Any
 from granclog.engine.params import EngineParams, MeasureSpec
 from granclog.errors import ConfigError, ParamError
 
+from .hole import edge_gap, hole_passes
 from .schema import KEYS, PARAM_KEYS, RESUME_EXEMPT, SCHEMA, SECTIONS, coerce, type_name
 
 BinConfig, GrainsConfig, HoleConfig, DynamicsConfig, ProtocolConfig, MeasureConfig, OutputConfig = (
@@ -190,21 +191,20 @@ class Config:
     def blocked_R(self) -> tuple[float, ...]:
         """The hole sizes of this config through which no grain can pass.
 
-        In the ``corner`` edge model a grain passes between the edges only if
-        ``|x - xc| <= R - r``, so none passes when ``R < r``; in the ``line``
-        model any ``R > 0`` lets grains leave, so only ``R = 0`` blocks the hole.
-        At such a size every avalanche has ``rho = 1`` (only the deleted foot
-        leaves).
+        The kernels' own rule, in floating point (:mod:`granclog.config.hole`):
+        in the ``corner`` edge model a grain passes between the edges, at
+        ``xc -+ R``, when they are at least ``2r`` apart, or rolls past one it
+        overlaps by less than eta; so ``R`` a rounding step below ``r`` lets
+        grains out, and the hole blocks from about ``R = r - eta/2`` down. In
+        the ``line`` model any ``R > 0`` lets grains leave. At a blocking size
+        every avalanche has ``rho = 1`` (only the deleted foot leaves).
 
         Returns
         -------
         tuple of float
             The blocking values of ``hole.R`` (empty for a hole that lets grains pass).
         """
-        r = self.grains.radius
-        if self.hole.edge == "line":
-            return tuple(R for R in self.R_values if R <= 0)
-        return tuple(R for R in self.R_values if R < r)
+        return tuple(c.hole.R for c in self.expand() if not hole_passes(c.engine_params()))
 
     def hole_warning(self) -> str | None:
         """One line saying that no grain can pass the hole, or None.
@@ -212,20 +212,28 @@ class Config:
         Returns
         -------
         str or None
-            E.g. ``"hole.R = 0.5 < grains.radius = 0.707: no grain can pass the
-            hole; every avalanche has rho = 1"`` (one line for all the blocking
-            values of a sweep), None when every hole size lets grains pass.
+            E.g. ``"hole.R = 0.5 < grains.radius = 0.707107: the hole's edges
+            are 1 apart, narrower than a grain (2 grains.radius = 1.41421): no
+            grain can pass the hole; every avalanche has rho = 1"`` (one line
+            for all the blocking values of a sweep; numbers that would print
+            alike are given with more digits), None when every hole size lets
+            grains pass.
         """
         bad = self.blocked_R()
         if not bad:
             return None
-        vals = ", ".join(f"{R:g}" for R in bad)
+        r = self.grains.radius
         what = "avalanche has" if len(bad) == len(self.R_values) else "avalanche there has"
         if self.hole.edge == "line":
-            why = f"hole.R = {vals} with hole.edge = 'line'"
-        else:
-            why = f"hole.R = {vals} < grains.radius = {self.grains.radius:.3g}"
-        return f"{why}: no grain can pass the hole; every {what} rho = 1"
+            return (f"hole.R = {', '.join(_distinct(*bad))} with hole.edge = 'line': "
+                    f"no grain can pass the hole; every {what} rho = 1")
+        *Rs, rs = _distinct(*bad, r)
+        gap = max(edge_gap(self.bin.Lx, R) for R in bad)
+        gs, ds = _distinct(gap, 2 * r)
+        rel = "<" if max(bad) < r else "with"
+        return (f"hole.R = {', '.join(Rs)} {rel} grains.radius = {rs}: the hole's edges are "
+                f"{'at most ' if len(bad) > 1 else ''}{gs} apart, narrower than a grain "
+                f"(2 grains.radius = {ds}): no grain can pass the hole; every {what} rho = 1")
 
     def diff(self, other: "Config", exempt=RESUME_EXEMPT) -> list[str]:
         """Dotted keys whose values differ between ``self`` and ``other``.
@@ -245,6 +253,15 @@ class Config:
         """
         a, b = self.flat(), other.flat()
         return [k for k in a if k not in exempt and a[k] != b.get(k)]
+
+
+def _distinct(*values: float) -> list[str]:
+    """The values with 6 significant digits, or as many more as tell unequal ones apart."""
+    for digits in range(6, 18):
+        out = [f"{v:.{digits}g}" for v in values]
+        if len(set(out)) == len(set(values)):
+            return out
+    return [repr(v) for v in values]
 
 
 def unknown_key_message(key: str) -> str:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ..errors import ParamError
 
@@ -106,8 +106,25 @@ def _finite(name, v):
         raise ParamError(name, f"must be a finite number, got {v!r}")
 
 
-def _count(n: float) -> str:
-    return f"{n:,.0f}" if n < 1e9 else f"{n:.2g}"
+def _count(n: float, log10_n: float) -> str:
+    """A count ``n``, short; from its logarithm when it overflowed to inf."""
+    if math.isfinite(n):
+        return f"{n:,.0f}" if n < 1e9 else f"{n:.2g}"
+    e = math.floor(log10_n)
+    m = f"{10 ** (log10_n - e):.2g}"
+    if m == "10":
+        m, e = "1", e + 1
+    return f"{m}e+{e:02d}"
+
+
+def _round_up(x: float, ok) -> str:
+    """``x`` rounded up to 6 significant digits (more if needed) so that ``ok`` holds for it."""
+    for digits in range(6, 18):
+        step = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+        text = f"{math.ceil(x / step) * step:.{digits}g}"
+        if float(text) >= x and ok(float(text)):
+            return text
+    return repr(x)
 
 
 @dataclass(frozen=True)
@@ -216,7 +233,9 @@ class EngineParams:
             more than :data:`MAX_CELLS` cells (blamed on whichever of
             ``radius``, ``Lx``, ``Ly`` grew it most against the defaults); a
             ``delta`` too large for the 5 x 5 stencil (see
-            :meth:`max_delta`); a bin too narrow for the stencil (``Lx``);
+            :meth:`max_delta`; the message names a bin that takes it); a bin
+            too narrow for the stencil at any delta (``Lx``, naming the
+            narrowest that takes this delta, :meth:`narrowest_Lx`);
             ``R`` outside ``[0, Lx/2)``; a bin too low for a loose pile of N
             grains (packing fraction :data:`PACKING_BOUND`, ``Ly``); a wake
             radius ``2r + 2 epsilon + eta`` beyond the stencil (``eta`` when it
@@ -249,13 +268,8 @@ class EngineParams:
                 raise ParamError(name, f"must be > 0, got {getattr(self, name)}")
         self._check_grid_size()
         ncx, ncy, cell, k = self.grid()
-        if k > MAX_STENCIL:
-            raise ParamError("delta", f"{self.delta:g} is too large for the 5 x 5 neighbour stencil: "
-                             f"must be < {self.max_delta():.6g}")
-        reach = reach_of(r, self.delta, eps)
-        if ncx < 2 * k + 1 or self.Lx <= 2 * reach:
-            raise ParamError("Lx", f"{self.Lx:g} is too narrow for the neighbour stencil "
-                             f"(need > {2 * reach:.4g})")
+        if not self._holds_stencil(self.Lx):
+            self._stencil_error()
         wake = wake_of(r, eps, self.shortest_move())
         if wake > MAX_STENCIL * cell:
             raise ParamError("eta" if self.eta != ETA_DERIVED else "epsilon",
@@ -269,16 +283,68 @@ class EngineParams:
                              f"(the pile needs about {height:.4g})")
         return self
 
+    def _holds_stencil(self, Lx: float) -> bool:
+        """Does a bin ``Lx`` wide hold the 5 x 5 stencil of this delta? Its cells are at
+        least half the reach wide (k <= 2), it has 5 cell columns or more (2k + 1),
+        and it is wider than twice the reach (each neighbour seen once across the seam)."""
+        ncx, _, cell = grid_shape(Lx, self.Ly, self.radius, self.epsilon)
+        reach = reach_of(self.radius, self.delta, self.epsilon)
+        k = stencil_of(reach, cell)
+        return k <= MAX_STENCIL and ncx >= 2 * k + 1 and Lx > 2 * reach
+
+    def narrowest_Lx(self, at_least: float = 0.0) -> float:
+        """The narrowest bin, at least ``at_least`` wide, that holds the 5 x 5 stencil
+        of this delta (:meth:`_holds_stencil`; inf when none does).
+
+        A bin of n + 1 cell columns is ``n c`` to ``(n + 1) c`` wide, ``c = (2r -
+        eps) / sqrt(2)`` (:func:`grid_shape`), and its cells ``Lx / (n + 1)``
+        must be half the reach wide: the narrowest is found per n, then float
+        by float up to where the check agrees.
+        """
+        col = (2.0 * self.radius - self.epsilon) / math.sqrt(2.0)
+        reach = reach_of(self.radius, self.delta, self.epsilon)
+        if reach >= MAX_STENCIL * col:
+            return math.inf
+        n0 = max(2 * MAX_STENCIL, int(at_least / col))      # cell columns - 1
+        for n in range(n0, n0 + 100):
+            L = max(at_least, n * col, (n + 1) * reach / MAX_STENCIL, 2.0 * reach)
+            for _ in range(64):
+                if self._holds_stencil(L):
+                    return L
+                L = math.nextafter(L, math.inf)
+        return math.inf  # pragma: no cover - the bound above is never off by 64 floats
+
+    def _stencil_error(self) -> None:
+        """Refuse a scene whose bin does not hold the stencil: blame the bin width when no
+        delta > 0 would fit it, else delta (with the bound, and a bin that takes it)."""
+        narrowest = self.narrowest_Lx()
+        if narrowest == math.inf:
+            col = (2.0 * self.radius - self.epsilon) / math.sqrt(2.0)
+            limit = MAX_STENCIL * col / (1 + STENCIL_MARGIN) - 2 * self.radius - self.epsilon
+            here = (f", and < {self.max_delta():.6g} in a bin {self.Lx:g} wide"
+                    if replace(self, delta=0.0)._holds_stencil(self.Lx) else "")
+            raise ParamError("delta", f"{self.delta:g} is too large for the 5 x 5 neighbour stencil of "
+                             f"any bin: must be < {limit:.6g}{here}")
+        if not replace(self, delta=0.0)._holds_stencil(self.Lx):
+            raise ParamError("Lx", f"{self.Lx:g} is too narrow for the 5 x 5 neighbour stencil at any "
+                             f"delta: the narrowest bin it allows at delta = {self.delta:g} is "
+                             f"{_round_up(narrowest, self._holds_stencil)} wide")
+        wider = self.narrowest_Lx(at_least=self.Lx)
+        hint = f"; a bin {_round_up(wider, self._holds_stencil)} wide takes it" if wider < math.inf else ""
+        raise ParamError("delta", f"{self.delta:g} is too large for the 5 x 5 neighbour stencil of a bin "
+                         f"{self.Lx:g} wide: must be < {self.max_delta():.6g}{hint}")
+
     def _check_grid_size(self) -> None:
         """Refuse a grid of more than MAX_CELLS cells, sized in floats first so
         that a huge bin (Ly = 1e308) costs no huge integers."""
         d = 2 * self.radius - self.epsilon
-        approx = 2.0 * (self.Lx / d) * (self.Ly / d)   # ncx * ncy within a few per cent
+        approx = 2.0 * (self.Lx / d) * (self.Ly / d)   # ncx * ncy within a few per cent (or inf)
         if approx <= 2 * MAX_CELLS:
             ncx, ncy, _, _ = self.grid()
             if ncx * ncy <= MAX_CELLS:
                 return
             approx = float(ncx * ncy)
+        count = _count(approx, math.log10(2.0) + math.log10(self.Lx / d) + math.log10(self.Ly / d))
         d0 = EngineParams()
         growth = {"radius": 2 * math.log(d0.radius / self.radius),
                   "Lx": math.log(self.Lx / d0.Lx), "Ly": math.log(self.Ly / d0.Ly)}
@@ -286,7 +352,7 @@ class EngineParams:
         why = {"radius": f"radius {self.radius:g} is too small for the cell grid",
                "Lx": f"a bin {self.Lx:g} wide is too wide for the cell grid at radius {self.radius:g}",
                "Ly": f"a bin {self.Ly:g} high is too high for the cell grid at radius {self.radius:g}"}
-        raise ParamError(name, f"{why[name]}: about {_count(approx)} cells exceed {MAX_CELLS:,}")
+        raise ParamError(name, f"{why[name]}: about {count} cells exceed {MAX_CELLS:,}")
 
 
 @dataclass(frozen=True)

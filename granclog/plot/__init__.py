@@ -8,10 +8,20 @@ computed by :mod:`granclog.analysis.summary`; the modules here only draw,
 with the object-oriented API on Agg canvases (no pyplot, no GUI backend, no
 global state), and write every figure as PNG and PDF.
 
-Entry point: :func:`plot_paths` (used by ``granclog plot``). Run files of the
-same physical parameters (all config keys but ``seed``) are combined: their
-avalanche records are concatenated and their histograms summed. A sweep folder
-(``DIR/R=1.25/seed=3.h5``) is searched recursively for ``*.h5`` files.
+Entry point: :func:`plot_paths` (used by ``granclog plot``). Run files that
+differ only in the seed (and in the scheduler, the run length, the measure and
+output options) are combined: their avalanche records are concatenated and
+their histograms summed. Runs that differ in any key of the model, the bin,
+the hole or the burn-in (:data:`granclog.analysis.groups.MODEL_KEYS`: N, Lx,
+Ly, radius, R, edge, delta, epsilon, eta, max_steps, burnin_avalanches,
+burnin_outflow) are never combined
+(:func:`granclog.analysis.groups.group_runs`): R becomes the axis of Fig. 4,
+the laws and the arch figure, N and Lx (with Ly and the burn-in) that of
+Fig. 3, and any other difference splits a figure into figures of their own.
+``summary.json`` lists every run file read under its group. A sweep folder
+(``DIR/R=1.25/seed=3.h5``) or a tradeoff folder
+(``DIR/delta=0.1_eps=1e-06/seed=0.h5``) is searched recursively for ``*.h5``
+files.
 
 Figures (each only when the data allow it; ``only`` / ``granclog plot --only``
 picks some of :data:`FIGURES`). Every file is named
@@ -19,7 +29,11 @@ picks some of :data:`FIGURES`). Every file is named
 ``--only`` name, ``<what>`` says what is drawn (:data:`FIGURE_FILES`), and
 ``<parameters>`` are those of ``N<N>_Lx<Lx>_R<R>`` (in this order) that have
 one value over everything drawn in the figure (those that vary within it are
-left out):
+left out), then ``_<key>=<value>`` of the other keys that tell it apart from
+a figure of the same N, Lx and R, and only those
+(:func:`granclog.analysis.groups.family_names`; e.g.
+``fig4_outflow_N150_Lx20_edge=line``, ``fig1_snapshot_N150_Lx20_R1_delta=0.05``;
+the titles say them too):
 
 - ``fig1_snapshot_N<N>_Lx<Lx>_R<R>``: discs to scale, hole marked,
   never-disturbed grains shaded, surface profile h(x);
@@ -34,8 +48,9 @@ left out):
 - ``laws_outflow_N<N>_Lx<Lx>``: <rho> against R/r with the fit
   exp(alpha (R/r - 1)), sigma(R) against R/r with a straight line, and P(1)
   against R/r;
-- ``arches_stats_...``: grains per arch and arch span against R/r, when the runs
-  hold per-arch records ``arch_size``/``arch_span``.
+- ``arches_stats_N<N>_Lx<Lx>``: grains per arch and arch span against R/r for
+  the R family (the grain radius may vary too), when the runs hold per-arch
+  records ``arch_size``/``arch_span``.
 
 All numbers behind the figures go to ``summary.json`` in the figure folder
 (:func:`granclog.analysis.summary.summarize` gives the same without drawing).
@@ -43,7 +58,8 @@ A reused folder never mixes figures of earlier data with the new summary: the
 figures are drawn into a hidden folder first, then :func:`plot_runs` deletes
 the files of the folder that it owns (names of this scheme and
 ``summary.json``, see :func:`owned_files`; other files are left alone) and
-moves the new ones in. Progress (loading files, drawing figures) goes to stderr
+moves the new ones in. Progress (loading files, computing the numbers, drawing
+the figures: one count per figure written, as a PNG and a PDF) goes to stderr
 unless ``quiet``.
 
 Replays are drawn apart from the registry (they come from
@@ -59,9 +75,9 @@ lists their colourings for the command line.  :func:`plot_replays` (used by
 the same names in the folder (they are not among the files :func:`plot_runs`
 owns, so neither kind of plot deletes the other's).
 
-Adding a figure: a module here with ``steps(numbers)`` (the drawing steps, each
-a callable of the folder that returns the files written, from a
-:class:`granclog.analysis.summary.Summary`), its numbers in
+Adding a figure: a module here with ``steps(numbers)`` (the drawing steps, one
+per figure to write, each a callable of the folder that returns its files,
+from a :class:`granclog.analysis.summary.Summary`), its numbers in
 :mod:`granclog.analysis.summary`, and an entry of :data:`REGISTRY`.
 """
 
@@ -90,7 +106,8 @@ class FigureSpec:
         The file stems ``<figure>_<what>`` it writes.
     params : tuple of str
         The parameters that may follow a stem, in order, ``"?"`` marking those
-        left out when they vary within the figure: ``("N", "Lx", "R?")``.
+        left out when they vary within the figure: ``("N", "Lx", "R?")``; the
+        keys that tell figures apart may follow them (``_edge=line``).
     description : str
         One line: what it shows.
     module : str
@@ -151,11 +168,12 @@ REPLAY_COLORS = {"displacement": "displacement since the avalanche began",
 
 _NUM = r"-?\d+(?:\.\d+)?(?:e[+-]\d+)?"          # a number as "{:g}" writes it
 _PARAM = {"N": r"_N\d+", "Lx": rf"_Lx{_NUM}", "R": rf"_R{_NUM}"}
+_KEYS = rf"(?:_[A-Za-z][A-Za-z_]*={_NUM}|_[A-Za-z][A-Za-z_]*=[a-z]+)*"   # _edge=line_delta=0.05
 
 
 def _name_pattern(spec: FigureSpec) -> str:
     params = "".join(f"(?:{_PARAM[p[:-1]]})?" if p.endswith("?") else _PARAM[p] for p in spec.params)
-    return f"(?:{'|'.join(spec.stems)}){params}"
+    return f"(?:{'|'.join(spec.stems)}){params}{_KEYS}"
 
 
 #: The names :func:`plot_runs` writes, and so may delete in a reused folder.

@@ -1,5 +1,5 @@
 """What the figures share: colours and markers, Agg figures and their files,
-number formats, file-name parameters, and tick formats of log axes."""
+number formats, the setting in a title, and tick formats of log axes."""
 
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import (FixedLocator, FuncFormatter, LogLocator, MaxNLocator, NullFormatter,
                                NullLocator)
+
+from granclog.analysis.groups import suffix_items
 
 MARKERS = "osD^v<>ph*"
 COLORS = ["#1b4f9c", "#d1495b", "#2e8540", "#edae49", "#6a4c93", "#00798c", "#8c564b", "#444444"]
@@ -49,15 +51,12 @@ def fmt(v, e, digits=2) -> str:
     return f"{v:.{d}f} ± {e:.{d}f}"
 
 
-def params_suffix(groups) -> str:
-    """``_N<N>_Lx<Lx>_R<R>``, keeping those parameters that have one value over
-    ``groups`` (RunGroup objects), in this order; "" when all three vary."""
-    out = ""
-    for f in (lambda g: f"N{g.N}", lambda g: f"Lx{g.Lx:g}", lambda g: f"R{g.R:g}"):
-        vals = {f(g) for g in groups}
-        if len(vals) == 1:
-            out += "_" + vals.pop()
-    return out
+def setting_note(name: str) -> str:
+    """``"; edge = line, delta = 0.05"``: the keys that tell a figure's data apart
+    from those of the figures beside it (the ``_<key>=<value>`` parts of its
+    name, :func:`granclog.analysis.groups.family_names`), for its title; "" for none."""
+    items = suffix_items(name)
+    return "; " + ", ".join(f"{k} = {v}" for k, v in items) if items else ""
 
 
 def plain_log_ticks(axis):

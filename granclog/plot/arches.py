@@ -3,24 +3,30 @@ with the hole width 2R for comparison."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
-from granclog.analysis.summary import arches
+from granclog.analysis.summary import arch_families, arches
 
-from ._style import new_fig, params_suffix, save, style
+from ._style import new_fig, save, setting_note, style
 
 
 def steps(numbers) -> list:
-    """One drawing step (a callable of the figure folder): ``numbers.arches``
-    (:class:`granclog.analysis.summary.Summary`)."""
-    return [lambda figdir: draw(numbers.arches, figdir)]
+    """One drawing step (a callable of the figure folder that writes one
+    figure) per family of ``numbers.arches`` (:class:`granclog.analysis.summary.Summary`,
+    :func:`granclog.analysis.summary.arch_families`)."""
+    return [partial(_draw_family, name, points) for name, points in arch_families(numbers.arches)]
 
 
 def fig_arches(groups, figdir: Path) -> list[Path]:
     """Arch statistics: P(grains per arch) and mean grains / span against R/r,
     with the hole width 2R for comparison.
+
+    One figure ``arches_stats<name>`` per family of groups that agree on every
+    model key but R and the grain radius
+    (:func:`granclog.analysis.summary.arch_families`).
 
     Parameters
     ----------
@@ -28,21 +34,27 @@ def fig_arches(groups, figdir: Path) -> list[Path]:
         Groups with at least two arch records (``arch_size`` > 0,
         :func:`granclog.analysis.summary.arch_records`) are drawn.
     figdir : Path
-        Folder of the figure (created).
+        Folder of the figures (created).
 
     Returns
     -------
     list of Path
-        The PNG and PDF written; empty without arch records.
+        The PNG and PDF written of each figure; empty without arch records.
     """
     return draw(arches(groups), figdir)
 
 
 def draw(points, figdir: Path) -> list[Path]:
-    """Draw the :class:`granclog.analysis.summary.ArchPoint` list (nothing when empty)."""
-    if not points:
-        return []
-    return save(arches_figure(points), figdir, f"arches_stats{params_suffix([p.group for p in points])}")
+    """Draw the :class:`granclog.analysis.summary.ArchPoint` list, a figure per
+    family (nothing when empty)."""
+    return [p for name, pts in arch_families(points) for p in _draw_family(name, pts, figdir)]
+
+
+def _draw_family(name: str, points, figdir: Path) -> list[Path]:
+    fig = arches_figure(points)
+    g0 = points[0].group
+    fig.suptitle(f"N = {g0.N}, $L_x$ = {g0.Lx:g}{setting_note(name)}", fontsize=8)
+    return save(fig, figdir, f"arches_stats{name}")
 
 
 def arches_figure(points):

@@ -24,15 +24,39 @@ from . import figure_specs, owned_files
 
 
 def _draw(steps, stage: Path, quiet: bool) -> list[Path]:
-    """Run the drawing steps into ``stage``, with a progress report."""
+    """Run the drawing steps (one figure each, as PNG and PDF) into ``stage``,
+    with a progress report that counts the figures as they are written.
+
+    Raises
+    ------
+    RuntimeError
+        A step writes a file that an earlier one wrote (two figures of one name).
+    """
     from granclog.progress import Progress
 
     drawn: list[Path] = []
-    with Progress("drawing figures", len(steps), unit="step", quiet=quiet) as bar:
+    with Progress("drawing figures", len(steps), unit="figure", quiet=quiet) as bar:
         for step in steps:
-            drawn += step(stage)
+            new = step(stage)
+            twice = sorted(p.name for p in set(new) & set(drawn))
+            if twice:
+                raise RuntimeError(f"two figures would be written as {', '.join(twice)}")
+            drawn += new
             bar.update(1)
     return drawn
+
+
+def _steps(specs, numbers, quiet: bool) -> list:
+    """The drawing steps of the figures ``specs`` from ``numbers``, one per
+    figure to write; their numbers are computed here, with a progress report."""
+    from granclog.progress import Progress
+
+    steps = []
+    with Progress("computing numbers", len(specs), unit="kind", quiet=quiet) as bar:
+        for spec in specs:
+            steps += spec.load().steps(numbers)
+            bar.update(1)
+    return steps
 
 
 def plot_runs(runs, figdir: Path, only=None, quiet: bool = True) -> list[Path]:
@@ -76,12 +100,11 @@ def plot_runs(runs, figdir: Path, only=None, quiet: bool = True) -> list[Path]:
     figdir = Path(figdir)
     specs = figure_specs(only)
     numbers = Summary(group_runs(runs))
-    steps = [s for spec in specs for s in spec.load().steps(numbers)]
 
     def draw(stage: Path) -> list[Path]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            drawn = _draw(steps, stage, quiet)
+            drawn = _draw(_steps(specs, numbers, quiet), stage, quiet)
             if not drawn:
                 return []
             summary = numbers.as_dict([s.summary for s in specs if s.summary])

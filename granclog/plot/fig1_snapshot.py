@@ -11,16 +11,17 @@ from matplotlib.patches import Patch
 
 from granclog.analysis.summary import Snapshot, snapshot
 
-from ._style import new_fig, params_suffix, save
+from ._style import new_fig, save, setting_note
 
 _STILL, _MOVED, _HOLE = "#264653", "#e9c46a", "#d62828"
 
 
 def steps(numbers) -> list:
-    """One drawing step (a callable of the figure folder) per group of
-    ``numbers`` (:class:`granclog.analysis.summary.Summary`): its first run."""
-    return [partial(fig_snapshot, g.first, name=f"fig1_snapshot{params_suffix([g])}")
-            for g in numbers.groups]
+    """One drawing step (a callable of the figure folder that writes one
+    figure) per group of ``numbers`` (:class:`granclog.analysis.summary.Summary`)
+    that holds positions: its first run, ``fig1_snapshot_<tag>``."""
+    snaps = [(g, snapshot(g.first)) for g in numbers.groups]
+    return [partial(draw, s, name=f"fig1_snapshot_{g.tag}") for g, s in snaps if s is not None]
 
 
 def fig_snapshot(run, figdir: Path, name: str | None = None, profile: bool = True) -> list[Path]:
@@ -50,8 +51,13 @@ def fig_snapshot(run, figdir: Path, name: str | None = None, profile: bool = Tru
     s = snapshot(run, profile)
     if s is None:
         return []
-    name = name or f"fig1_snapshot_N{len(s.positions)}_Lx{s.Lx:g}_R{s.R:g}"
-    return save(_figure(s), figdir, name)
+    return draw(s, figdir, name or f"fig1_snapshot_N{len(s.positions)}_Lx{s.Lx:g}_R{s.R:g}")
+
+
+def draw(s: Snapshot, figdir: Path, name: str) -> list[Path]:
+    """Draw the numbers of :func:`granclog.analysis.summary.snapshot` as ``figdir/name``
+    (the title adds the keys of its ``_<key>=<value>`` parts)."""
+    return save(_figure(s, setting_note(name)), figdir, name)
 
 
 def _periodic_discs(s: Snapshot):
@@ -75,7 +81,7 @@ def _floor_and_hole(ax, s: Snapshot):
         ax.plot([xc - R, xc + R], [0, 0], "o", color=_HOLE, ms=3)
 
 
-def _figure(s: Snapshot):
+def _figure(s: Snapshot, note: str = ""):
     pos, r, Lx = s.positions, s.radius, s.Lx
     ymax = float(pos[:, 1].max() + r) + 2 * r
     w = float(np.clip(Lx / 8.0, 6.0, 14.0))      # keep discs a few pixels wide in wide bins
@@ -103,6 +109,6 @@ def _figure(s: Snapshot):
     ax.set_aspect("equal")
     ax.set_xlabel("x")
     ax.set_ylabel("y")
-    ax.set_title(f"N = {len(pos)}, $L_x$ = {Lx:g}, R = {s.R:g}, r = {r:.4g}; "
+    ax.set_title(f"N = {len(pos)}, $L_x$ = {Lx:g}, R = {s.R:g}, r = {r:.4g}{note}; "
                  f"{s.n_avalanches} avalanches measured ({s.stage})", fontsize=8)
     return fig

@@ -3,19 +3,21 @@ width and rebinned to 5 deg."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from granclog.analysis.summary import Angles, angles
 
-from ._style import new_fig, params_suffix, save
+from ._style import new_fig, save, setting_note
 
 
 def steps(numbers) -> list:
-    """One drawing step (a callable of the figure folder) per group of
-    ``numbers`` (:class:`granclog.analysis.summary.Summary`)."""
-    return [lambda figdir, g=g: draw(numbers.angles(g), figdir) for g in numbers.groups]
+    """One drawing step (a callable of the figure folder that writes one
+    figure) per group of ``numbers`` (:class:`granclog.analysis.summary.Summary`)
+    with contact angles."""
+    return [partial(draw, a) for g in numbers.groups if (a := numbers.angles(g)) is not None]
 
 
 def fig_angles(group, figdir: Path) -> list[Path]:
@@ -52,10 +54,10 @@ def draw(a: Angles | None, figdir: Path) -> list[Path]:
         _panel(ax, p)
     axes[0].legend(fontsize=7, loc="upper right")
     g = a.group
-    fig.suptitle(f"contact angles: N = {g.N}, $L_x$ = {g.Lx:g}, R = {g.R:g}; "
+    fig.suptitle(f"contact angles: N = {g.N}, $L_x$ = {g.Lx:g}, R = {g.R:g}{setting_note(g.suffix)}; "
                  f"steady state averaged over {a.samples} configurations, {len(g.runs)} run(s)",
                  fontsize=8)
-    return save(fig, figdir, f"fig2_angles{params_suffix([g])}")
+    return save(fig, figdir, f"fig2_angles_{g.tag}")
 
 
 def _panel(ax, p):

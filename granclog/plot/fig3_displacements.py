@@ -3,19 +3,24 @@ slopes against L^-1/2 with their extrapolation, and |Delta x|, |Delta y|."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
+from granclog.analysis.groups import value_text
 from granclog.analysis.summary import displacements
 
-from ._style import fmt, new_fig, params_suffix, save, style
+from ._style import fmt, new_fig, save, setting_note, style
 
 
 def steps(numbers) -> list:
-    """One drawing step (a callable of the figure folder): every family of
-    ``numbers.displacements`` (:class:`granclog.analysis.summary.Summary`)."""
-    return [lambda figdir: [p for fam in numbers.displacements for p in draw(fam, figdir)]]
+    """The drawing steps (callables of the figure folder that write one figure
+    each) of every family of ``numbers.displacements``
+    (:class:`granclog.analysis.summary.Summary`): its densities, and its
+    components when it has any."""
+    return [partial(f, fam) for fam in numbers.displacements
+            for f in ((_draw_densities, _draw_components) if fam.has_components else (_draw_densities,))]
 
 
 def fig_displacements(groups, figdir: Path, disp_range=None, power: float = -0.5) -> list[Path]:
@@ -23,8 +28,8 @@ def fig_displacements(groups, figdir: Path, disp_range=None, power: float = -0.5
 
     Groups with displacement histograms are split into families of equal hole,
     grain radius and dynamics (differing in N and Lx); each family gets its own
-    figure pair (``fig3_displacements_<params>``, ``fig3_components_<params>``:
-    the parameters of N, Lx, R that are one value over the family). The
+    figure pair (``fig3_displacements<name>``, ``fig3_components<name>``: the
+    family's name, :attr:`granclog.analysis.summary.DispFamily.name`). The
     extrapolation needs two or more distinct Lx.
 
     Parameters
@@ -50,22 +55,27 @@ def fig_displacements(groups, figdir: Path, disp_range=None, power: float = -0.5
 def draw(fam, figdir: Path) -> list[Path]:
     """Draw one :class:`granclog.analysis.summary.DispFamily`:
     the densities with the slopes, and the components when there are any."""
-    suffix = params_suffix(fam.groups)
+    return _draw_densities(fam, figdir) + (_draw_components(fam, figdir) if fam.has_components else [])
+
+
+def _draw_densities(fam, figdir: Path) -> list[Path]:
     fig = new_fig(9.0, 4.0)
     ax, ax2 = fig.subplots(1, 2, width_ratios=[1.6, 1.0])
     _densities(ax, fam)
     _extrapolation(ax2, fam)
-    written = save(fig, figdir, "fig3_displacements" + suffix)
-    if fam.has_components:
-        written += save(_components(fam), figdir, "fig3_components" + suffix)
-    return written
+    return save(fig, figdir, "fig3_displacements" + fam.name)
+
+
+def _draw_components(fam, figdir: Path) -> list[Path]:
+    return save(_components(fam), figdir, "fig3_components" + fam.name)
 
 
 def _label(g, fam):
-    lab = f"N = {g.N}, $L_x$ = {g.Lx:g}"
-    if len({x.R for x in fam.groups}) > 1:
-        lab += f", R = {g.R:g}"
-    return lab
+    """N and Lx of the curve of ``g``, and the keys that tell it apart from the
+    other curves of the family of the same N and Lx (Ly, the burn-in)."""
+    twins = [o for o in fam.groups if o is not g and (o.N, o.Lx) == (g.N, g.Lx)]
+    keys = [k for k, v in g.setting.items() if any(o.setting[k] != v for o in twins)]
+    return f"N = {g.N}, $L_x$ = {g.Lx:g}" + "".join(f", {k} = {value_text(g.setting[k])}" for k in keys)
 
 
 def _points(ax, dd, i, label):
@@ -98,8 +108,8 @@ def _densities(ax, fam):
     _log_axes(ax, r"\Delta s")
     c0 = fam.curves[0]
     xr0 = c0.fit_range
-    ax.set_title(f"R = {c0.group.R:g}, r = {c0.group.r:.4g}; lines: least squares over "
-                 f"{xr0[0]:.0e} ≤ Δs ≤ {xr0[1]:.2g}", fontsize=8)
+    ax.set_title(f"R = {c0.group.R:g}, r = {c0.group.r:.4g}{setting_note(fam.name)}; lines: least "
+                 f"squares over {xr0[0]:.0e} ≤ Δs ≤ {xr0[1]:.2g}", fontsize=8)
 
 
 def _extrapolation(ax2, fam):

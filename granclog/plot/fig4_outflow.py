@@ -3,26 +3,29 @@ maximum-likelihood tail fits."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from granclog.analysis.summary import outflow
 
-from ._style import fmt, new_fig, params_suffix, save, style
+from ._style import fmt, new_fig, save, setting_note, style
 
 
 def steps(numbers) -> list:
-    """One drawing step (a callable of the figure folder): every family of
-    ``numbers.outflow`` (:class:`granclog.analysis.summary.Summary`)."""
-    return [lambda figdir: [p for fam in numbers.outflow for p in draw(fam, figdir)]]
+    """One drawing step (a callable of the figure folder that writes one
+    figure) per family of ``numbers.outflow`` (:class:`granclog.analysis.summary.Summary`)."""
+    return [partial(draw, fam) for fam in numbers.outflow]
 
 
 def fig_outflow(groups, figdir: Path) -> list[Path]:
     """Fig. 4: P(rho) on log-log axes for each R family, with tail fits.
 
-    A family is the groups of equal N, Lx, r and edge model; groups whose
-    outflow never exceeds 1 (no grain passes the hole) are left out
+    A family is the groups that agree on every model key but R, each drawn as
+    ``fig4_outflow<name>`` (:attr:`granclog.analysis.summary.OutflowFamily.name`:
+    N, Lx, and the keys that tell it apart from the other families); groups
+    whose outflow never exceeds 1 (no grain passes the hole) are left out
     (:func:`granclog.analysis.summary.outflow`).
 
     Parameters
@@ -65,8 +68,8 @@ def draw(fam, figdir: Path) -> list[Path]:
     ax.set_xlabel(r"$\rho$")
     ax.set_ylabel(r"$P(\rho)$")
     g0 = fam.groups[0]
-    ax.set_title(f"N = {g0.N}, $L_x$ = {g0.Lx:g}, r = {g0.r:.4g}\n"
+    ax.set_title(f"N = {g0.N}, $L_x$ = {g0.Lx:g}, r = {g0.r:.4g}{setting_note(fam.name)}\n"
                  r"solid: power law above $\rho_{min}$, dotted: geometric (ML fits); "
                  "LR > 0 favours the power law", fontsize=8)
     ax.legend(fontsize=7, loc="lower left")
-    return save(fig, figdir, f"fig4_outflow{params_suffix(fam.groups)}")
+    return save(fig, figdir, f"fig4_outflow{fam.name}")

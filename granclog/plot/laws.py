@@ -3,13 +3,14 @@ alternative laws, sigma against R/r with a straight line, P(1) against R/r."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from granclog.analysis.summary import laws
 
-from ._style import fmt, new_fig, params_suffix, plain_log_ticks, save
+from ._style import fmt, new_fig, plain_log_ticks, save, setting_note
 
 #: Line style, colour and label template of the alternative laws of the mean.
 _MEAN_LAWS = {
@@ -19,10 +20,10 @@ _MEAN_LAWS = {
 
 
 def steps(numbers) -> list:
-    """One drawing step (a callable of the figure folder): every family of
-    ``numbers.laws`` (:class:`granclog.analysis.summary.Summary`), whose tail
-    exponents are those of ``numbers.outflow``."""
-    return [lambda figdir: [p for lf in numbers.laws for p in draw(lf, figdir)]]
+    """One drawing step (a callable of the figure folder that writes one
+    figure) per family of ``numbers.laws`` (:class:`granclog.analysis.summary.Summary`),
+    whose tail exponents are those of ``numbers.outflow``."""
+    return [partial(draw, lf) for lf in numbers.laws]
 
 
 def fig_laws(groups, figdir: Path) -> list[Path]:
@@ -48,7 +49,7 @@ def fig_laws(groups, figdir: Path) -> list[Path]:
 
 def draw(lf, figdir: Path) -> list[Path]:
     """Draw one :class:`granclog.analysis.summary.LawsFamily`."""
-    return save(laws_figure(lf), figdir, f"laws_outflow{params_suffix(lf.groups)}")
+    return save(laws_figure(lf), figdir, f"laws_outflow{lf.name}")
 
 
 def _chi2(f) -> str:
@@ -66,6 +67,8 @@ def laws_figure(lf):
     a3.set_xlabel(r"$R/r$")
     a3.set_ylabel(r"$P(1)$")
     a3.set_title("paper: P(1) decreases with R", fontsize=8)
+    g0 = lf.groups[0]
+    fig.suptitle(f"N = {g0.N}, $L_x$ = {g0.Lx:g}, r = {g0.r:.4g}{setting_note(lf.name)}", fontsize=8)
     return fig
 
 

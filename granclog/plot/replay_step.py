@@ -23,6 +23,7 @@ figure of the registry (:data:`granclog.plot.REGISTRY` draws from run files).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -110,6 +111,10 @@ class FrameDrawer:
                   fontsize=7, frameon=False)
         self.title = ax.set_title("", fontsize=8)
         self._artists: list = []
+        # the constrained layout settles over two draws (the equal aspect shrinks the axes after
+        # the first, and the colour bar and legend follow them): draw once here, so that the
+        # first frame saved is laid out as every later one (a movie's frame 0 does not jump)
+        self.fig.canvas.draw()
 
     def _vmax(self) -> float:
         """The top of the colour scale: the largest displacement of the replay, or delta."""
@@ -159,7 +164,8 @@ def _drawn(rep, frame: int, avalanche, color: str, region) -> FrameDrawer:
 
 def fig_replay_step(rep, frame: int, path: Path, *, avalanche=None, color: str = "displacement",
                     region=None, dpi: int = 150) -> Path:
-    """Draw frame ``frame`` of the replay ``rep`` as the PNG ``path``.
+    """Draw frame ``frame`` of the replay ``rep`` as the PNG ``path`` (written to a temporary
+    name beside it and renamed, so a failure leaves no partial PNG).
 
     Parameters
     ----------
@@ -184,7 +190,13 @@ def fig_replay_step(rep, frame: int, path: Path, *, avalanche=None, color: str =
     drawer = _drawn(rep, frame, avalanche, color, region)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    drawer.fig.savefig(path, dpi=dpi)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
+    try:
+        drawer.fig.savefig(tmp, dpi=dpi, format="png")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     return path
 
 

@@ -14,9 +14,10 @@ Signals: on SIGINT/SIGTERM/SIGHUP (main thread only) the runner finishes the
 current avalanche (or deposition chunk), writes a checkpoint and raises
 :class:`Interrupted`; the CLI then exits with status 128 + signal number
 (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP: a closed terminal or ssh
-session).  The handlers are installed even where the signal was inherited as
+session).  SIGINT's handler is installed even where it was inherited as
 ignored (a background job of a script ignores SIGINT), so ``kill -INT`` still
-checkpoints.  A second SIGINT aborts at once with ``KeyboardInterrupt`` (the
+checkpoints; SIGHUP and SIGTERM inherited as ignored (``nohup``) stay ignored
+(:mod:`granclog.runner.stop`).  A second SIGINT aborts at once with ``KeyboardInterrupt`` (the
 file still holds the previous checkpoint).
 
 A file found at the output path is judged before anything runs: it must be a
@@ -133,6 +134,7 @@ class Runner(Stages, CheckpointPolicy):
         self._signal = None
         self._lock: RunLock | None = None
         self._t_start = time.monotonic()
+        self.cuts = 0  # avalanches cut at max_steps in this call (Stages._cut)
 
     # ----------------------------------------------------------- summary
     def _summary(self, status: str, message: str = "") -> dict:
@@ -221,6 +223,7 @@ class Runner(Stages, CheckpointPolicy):
             except StopRequested:
                 return self._summary("stopped", f"stopped after {self._n_this_call} avalanches")
             finally:
+                self._cut_report()
                 if old is not None:
                     stop.restore(old)
         finally:

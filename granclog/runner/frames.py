@@ -26,7 +26,7 @@ import numpy as np
 if TYPE_CHECKING:
     from granclog.config import Config
 
-__all__ = ["EVENT_LISTS", "ReplayedAvalanche", "StepEvents", "Replay", "FrameBuilder", "arch_of",
+__all__ = ["EVENT_LISTS", "periodic_distance", "ReplayedAvalanche", "StepEvents", "Replay", "FrameBuilder", "arch_of",
            "frame_columns"]
 
 #: the per-time-step event lists of a replay: grains that moved, left, were re-deposited
@@ -41,6 +41,13 @@ def arch_of(positions: np.ndarray, cfg) -> np.ndarray | None:
     return find_arch(positions, float(cfg.bin.Lx), float(cfg.grains.radius), float(cfg.hole.R),
                      float(cfg.dynamics.epsilon), cfg.hole.edge)
 
+
+
+def periodic_distance(a: np.ndarray, b: np.ndarray, Lx: float) -> np.ndarray:
+    """``(N,)`` distances from the centres ``b`` to ``a`` (``(N, 2)`` each), minimum image
+    in x (a bin of width ``Lx``); the replay's and the export's displacements."""
+    dx = (a[:, 0] - b[:, 0] + 0.5 * Lx) % Lx - 0.5 * Lx
+    return np.hypot(dx, a[:, 1] - b[:, 1])
 
 @dataclass
 class ReplayedAvalanche:
@@ -130,7 +137,8 @@ class Replay:
     cfg : granclog.config.Config
         Its config.
     start : int
-        The snapshot the replay started from (the end of avalanche ``start``).
+        The snapshot the replay started from (the end of avalanche ``start``);
+        -1 when it started from the deposit (no snapshot preceded it).
     every : int
         The frames kept (every ``every``-th time step and each avalanche's last).
     avalanches : list of ReplayedAvalanche
@@ -177,7 +185,7 @@ class Replay:
         (the pile before its break, where nothing has moved or left yet).
         """
         a = self.avalanche_of(frame) if avalanche is None else avalanche
-        d = self._distance(self.frames[frame], self.frames[a.first])
+        d = periodic_distance(self.frames[frame], self.frames[a.first], float(self.cfg.bin.Lx))
         if frame != a.first:
             d[self.frame_out[frame]] = np.nan
         return d
@@ -189,15 +197,11 @@ class Replay:
         a = self.avalanche_of(frame) if avalanche is None else avalanche
         if frame == a.first:
             return np.zeros(self.frames.shape[1])
-        d = self._distance(self.frames[frame], self.frames[frame - 1])
+        d = periodic_distance(self.frames[frame], self.frames[frame - 1], float(self.cfg.bin.Lx))
         d /= float(self.frame_steps[frame] - self.frame_steps[frame - 1])
         d[self.frame_out[frame]] = np.nan
         return d
 
-    def _distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        Lx = float(self.cfg.bin.Lx)
-        dx = (a[:, 0] - b[:, 0] + 0.5 * Lx) % Lx - 0.5 * Lx
-        return np.hypot(dx, a[:, 1] - b[:, 1])
 
 
 class FrameBuilder:
@@ -276,7 +280,8 @@ class FrameBuilder:
                                              len(self.frames) - 1, arch_before, self.arch))
 
     def result(self, source: Path, cfg, start: int) -> Replay:
-        """The :class:`Replay` of the avalanches added (``start``: the snapshot it began at)."""
+        """The :class:`Replay` of the avalanches added (``start``: the snapshot it began at,
+        -1 for the deposit)."""
         return Replay(source=Path(source), cfg=cfg, start=start, every=self.every,
                       avalanches=self.traced, frames=np.stack(self.frames),
                       frame_steps=np.array(self.steps, np.int64),

@@ -6,10 +6,14 @@ A snapshot at step ``s`` holds the pile at the end of avalanche ``s`` and
 a function of (seed, counters), so an engine restored from it with the run's
 own parameters makes exactly the avalanches ``s + 1, s + 2, ...`` that the run
 made.  :func:`replay` starts from the last snapshot before the first avalanche
-asked for, runs every avalanche up to the last one asked for, checks each
-against the file's record (``rho``, ``duration``, ``moves``, ``foot`` and the
-time step counter at its end) and every snapshot it passes against the stored
-positions (and replay state): a difference is a :class:`ReplayMismatchError`.
+asked for or, where no snapshot with a replay state precedes it (the first
+``snapshot_every`` measured avalanches, a file with ``snapshot_every = 0``, one
+written before replay), from the run's own beginning: the deposit and the
+burn-in, rebuilt from the seed as the run made them.  It runs every avalanche
+up to the last one asked for, checks each against the file's record (``rho``,
+``duration``, ``moves``, ``foot`` and the time step counter at its end; the
+burn-in's where the file kept them) and every snapshot it passes against the
+stored positions (and replay state): a difference is a :class:`ReplayMismatchError`.
 The avalanches asked for are traced (:class:`granclog.engine.Trace`), and the
 pile is rebuilt after every one of their time steps (:mod:`granclog.runner.frames`).
 :func:`write_replay` writes those frames, what happened in every time step and
@@ -63,6 +67,10 @@ class _Records:
         self.values = {n: np.concatenate([data.burnin.get(n, np.zeros(0, np.int64)),
                                           data.observables[n]]) for n in CHECKED}
 
+    def has(self, step: int) -> bool:
+        """Whether the file records avalanche ``step``."""
+        return bool((self.steps == step).any())
+
     def check(self, step: int, rec, time: int) -> None:
         """Raise :class:`ReplayMismatchError` unless avalanche ``step`` replayed as recorded."""
         hit = np.flatnonzero(self.steps == step)
@@ -98,32 +106,68 @@ def _start_engine(data, cfg, step: int):
     return eng
 
 
-def _start_step(data, first: int, last: int) -> int:
-    """The last snapshot with a replay state before avalanche ``first``, checked against
-    the records (ConfigError for a bad choice, FileFormatError for a file without states)."""
-    states = data.snapshot_states
-    if not len(states):
-        raise FileFormatError(f"{data.path}: its snapshots predate replay (they hold no engine "
-                              "state to start from); run a new file with this granclog to replay it")
-    before = states.steps[states.steps < first]
-    if not before.size:
-        raise ConfigError("--avalanche", f"{first}: no snapshot of {data.path} to start from at or "
-                          f"before it (the first is the end of avalanche {int(states.steps[0])}); "
-                          f"ask for an avalanche after {int(states.steps[0])}")
-    recorded = np.concatenate([data.burnin_steps, data.observable_steps])
-    if last > int(recorded.max(initial=-1)):
-        raise ConfigError("--avalanche", f"{first} .. {last}: {data.path} records avalanches up to "
-                          f"{int(recorded.max(initial=-1))}")
-    return int(before[-1])
+def _check_range(data, first: int, last: int) -> None:
+    """Refuse avalanches ``first .. last`` unless the file measured every one of them
+    (ConfigError keyed ``--avalanche``)."""
+    measured = data.observable_steps
+    if not len(measured):
+        raise ConfigError("--avalanche", f"{first}: {data.path} holds no measured avalanche yet (stage "
+                          f"{data.stage!r}); `granclog run` measures them")
+    lo, hi = int(measured[0]), int(measured[-1])
+    if first < lo or last > hi:
+        asked = f"{first}" if first == last else f"{first} .. {last}"
+        raise ConfigError("--avalanche", f"{asked}: {data.path} measured the avalanches {lo} .. {hi}; "
+                          "ask for avalanches among those")
 
 
-def replay(path, first: int, count: int = 1, *, every: int = 1, quiet: bool = True) -> Replay:
+def _start_step(data, first: int) -> int | None:
+    """The last snapshot with a replay state before avalanche ``first`` (None: none)."""
+    steps = data.snapshot_states.steps
+    before = steps[steps < first]
+    return int(before[-1]) if before.size else None
+
+
+def _from_deposit(data, cfg, records: _Records, bar):
+    """The engine at the end of the burn-in, rebuilt from the seed: the deposit, the opening
+    flow and the burn-in avalanches (each checked against its record where the file kept it)."""
+    from granclog.engine import Engine
+
+    from .protocol import burn_in
+
+    eng = Engine(cfg.engine_params(), cfg.seed, cfg.measure_spec())
+    eng.deposit(cfg.grains.N)
+    p = cfg.protocol
+    for rec in burn_in(eng, p.burnin_avalanches, p.burnin_outflow):
+        step = eng.counters["avalanches"] - 1
+        if records.has(step):
+            records.check(step, rec, eng.counters["step"])
+        bar.update(1)
+    burnin = int(data.counters.get("burnin_avalanches", -1))
+    if eng.counters["avalanches"] != burnin + 1:
+        raise ReplayMismatchError(f"{data.path}: the burn-in replays with {eng.counters['avalanches'] - 1} "
+                                  f"avalanches, the file counts {burnin}: the file does not hold what its "
+                                  "own parameters make (edited or damaged); nothing written")
+    return eng
+
+
+def _plan_note(data, cfg, first: int, start: int | None) -> str:
+    """One line: where the replay starts and how many avalanches it recomputes before ``first``."""
+    if start is None:
+        return (f"granclog replay: no snapshot of {data.path} precedes avalanche {first}: starting from "
+                f"the deposit of {cfg.grains.N} grains, {first} avalanches (0 .. {first - 1}) to "
+                "recompute first")
+    n = first - start - 1
+    return (f"granclog replay: starting from the snapshot of avalanche {start}, {n} "
+            f"avalanche{'s' if n != 1 else ''} to recompute first")
+
+
+def replay(path, first: int, count: int = 1, *, every: int = 1, quiet: bool = True, say=None) -> Replay:
     """Replay avalanches ``first .. first + count - 1`` of the run file ``path``.
 
     Parameters
     ----------
     path : str or Path
-        A run file of this model version whose snapshots hold the replay state.
+        A run file of this model version.
     first : int
         The first avalanche to trace (the run file's step clock).
     count : int
@@ -132,19 +176,25 @@ def replay(path, first: int, count: int = 1, *, every: int = 1, quiet: bool = Tr
         Keep every ``every``-th time step as a frame (and each avalanche's last).
     quiet : bool
         No progress bar.
+    say : callable, optional
+        Called with one line, before the work: where the replay starts (a
+        snapshot, or the deposit) and how many avalanches it recomputes
+        before ``first``.
 
     Returns
     -------
     Replay
+        Its ``start`` is the snapshot it started from, -1 for the deposit.
 
     Raises
     ------
     FileFormatError
-        Not a run file, or a damaged one, or one without replay states;
+        Not a run file, or a damaged one;
         :class:`granclog.errors.ModelVersionError` for another model version.
     ConfigError
         ``first``, ``count`` or ``every`` out of range (keyed by the CLI's
-        options ``--avalanche``, ``--count``, ``--frames``).
+        options ``--avalanche``, ``--count``, ``--frames``): the avalanches
+        asked for must be measured ones.
     ReplayMismatchError
         A replayed avalanche or snapshot differs from the file.
     """
@@ -156,15 +206,19 @@ def replay(path, first: int, count: int = 1, *, every: int = 1, quiet: bool = Tr
     require_model_version(data, "replay")
     cfg = data.config_obj()
     last = first + count - 1
-    start = _start_step(data, first, last)
+    _check_range(data, first, last)
+    start = _start_step(data, first)
+    if say is not None:
+        say(_plan_note(data, cfg, first, start))
     records = _Records(data)
-    snaps = {int(s) for s in data.snapshot_steps if start < s <= last}
-    eng = _start_engine(data, cfg, start)
+    begin = -1 if start is None else start
+    snaps = {int(s) for s in data.snapshot_steps if begin < s <= last}
     from granclog.engine import Trace
 
     trace = Trace()
-    with Progress("replay", last - start, unit="aval", quiet=quiet) as bar:
-        for step in range(start + 1, last + 1):
+    with Progress("replay", last - begin, unit="aval", quiet=quiet) as bar:
+        eng = _start_engine(data, cfg, start) if start is not None else _from_deposit(data, cfg, records, bar)
+        for step in range(eng.counters["avalanches"], last + 1):
             if step == first:
                 rebuild = FrameBuilder(eng.positions, every)
             t0 = eng.counters["step"]
@@ -175,7 +229,7 @@ def replay(path, first: int, count: int = 1, *, every: int = 1, quiet: bool = Tr
             if step in snaps:
                 _check_snapshot(data, step, eng)
             bar.update(1)
-    return rebuild.result(data.path, cfg, start)
+    return rebuild.result(data.path, cfg, begin)
 
 
 def _check_snapshot(data, step: int, eng) -> None:
@@ -202,7 +256,7 @@ def write_replay(rep: Replay, path, *, author: str | None = None) -> Path:
     one row per time step (sharing one ``step`` and ``time``);
     ``/observables/{moved,left,redeposited}`` one row per grain and time step
     (its ``step`` and ``time``); ``/replay`` attrs ``source``,
-    ``first_avalanche``, ``count``, ``start_snapshot``, ``frames_every``,
+    ``first_avalanche``, ``count``, ``start_snapshot`` (-1: the deposit), ``frames_every``,
     ``model_version``, and ``/replay/avalanches`` one row per traced
     avalanche (the columns :data:`TABLE`): ``step``, ``foot_grain`` (the grain deleted at the break),
     ``foot_xy`` (``[A, 2]``, where it was), ``first_frame`` and

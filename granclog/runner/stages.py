@@ -2,13 +2,17 @@
 
 Each avalanche runs guarded (:meth:`Stages._guarded`: an engine error commits
 what was measured before it; ``dynamics.check`` stops at a broken invariant,
-writing nothing) and is kept (:meth:`Stages._keep`: its record, its re-deposited
+writing nothing; an avalanche cut at ``dynamics.max_steps`` is one ``warning:``
+line, the first at once and the count at the end, :meth:`Stages._cut_report`)
+and is kept (:meth:`Stages._keep`: its record, its re-deposited
 grains and, while measuring with ``measure.arches``, its arch, buffered until the
 next checkpoint).  After each, the checkpoint policy runs
 (:meth:`granclog.runner.checkpoints.CheckpointPolicy._after_work`).
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
@@ -20,12 +24,20 @@ __all__ = ["Stages"]
 _DEPOSIT_CHUNK = 64
 
 
+def _is_no_foot(exc) -> bool:
+    """Is this the engine's error "no grain rests beside the hole" (no foot to delete)?"""
+    from granclog.engine.layout import ERR_NO_FOOT, ERROR_TEXT
+
+    return str(exc) == ERROR_TEXT[ERR_NO_FOOT]
+
+
 class Stages:
     """Deposit, burn-in and measurement of a run.
 
     Reads and advances the runner's ``engine``, ``counters``, ``own_hist`` and
-    ``pending``, with its ``cfg``, ``params``, ``out`` and ``quiet``; calls its
-    ``checkpoint`` and ``_after_work``.
+    ``pending``, with its ``cfg``, ``params``, ``out`` and ``quiet``; counts the
+    avalanches cut at max_steps in its ``cuts``; calls its ``checkpoint`` and
+    ``_after_work``.
     """
 
     def _deposit(self) -> None:
@@ -89,24 +101,68 @@ class Stages:
         The engine's state from just before the failing avalanche is restored
         and checkpointed with the records buffered so far, then the
         EngineError propagates.  (Re-running fails the same way: the model is
-        deterministic.)
+        deterministic.)  When the avalanches cut at ``max_steps`` left the pile
+        moving with no foot to delete, that is a ConfigError naming
+        ``dynamics.max_steps``.  The engine's warning of a cut avalanche goes
+        to :meth:`_cut`; any other warning passes on.
         """
         from granclog.engine import Engine
         from granclog.errors import EngineError
 
         before = self.engine.state_dict()
-        try:
-            rec = step()
-        except EngineError as exc:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                rec = step()
+            except EngineError as exc:
+                failure = exc
+            else:
+                failure = None
+        for w in caught:
+            if issubclass(w.category, RuntimeWarning) and " cut at max_steps = " in str(w.message):
+                self._cut(str(w.message))
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
+        if failure is not None:
             self.engine = Engine.from_state(self.params, self.cfg.seed, self.cfg.measure_spec(), before)
             self.checkpoint()
-            c = self.counters
+            if len(before["candidates"]) and _is_no_foot(failure):   # the pile was left moving
+                raise self._cut_stuck() from failure
             raise EngineError(
-                f"{exc} (after {c['measured']} measured avalanches; {self.out} keeps everything "
-                "measured up to the failing avalanche)"
-            ) from exc
+                f"{failure} (after {self.counters['measured']} measured avalanches; {self.out} keeps "
+                "everything measured up to the failing avalanche)"
+            ) from failure
         self._check_invariants()
         return rec
+
+    def _cut(self, message: str) -> None:
+        """An avalanche was cut at max_steps: the first is said at once, the others counted."""
+        from granclog.runner.resume import warn
+
+        if not self.cuts:
+            warn(f"{message} (dynamics.max_steps; later cuts are counted at the end)")
+        self.cuts += 1
+
+    def _cut_report(self) -> None:
+        """The count of the avalanches cut at max_steps, in one line, when more than one was."""
+        from granclog.runner.resume import warn
+
+        if self.cuts > 1:
+            warn(f"{self.cuts} avalanches of this run were cut at dynamics.max_steps = "
+                 f"{self.cfg.dynamics.max_steps} time steps (their records have truncated = 1)")
+
+    def _cut_stuck(self):
+        """The ConfigError of a pile that cut avalanches left moving, with no arch to break."""
+        from granclog.errors import ConfigError
+
+        ms, n = self.cfg.dynamics.max_steps, self.engine.counters["avalanches"]
+        return ConfigError(
+            "dynamics.max_steps",
+            f"avalanche {n} cannot start: the avalanches cut at max_steps = {ms} time steps left "
+            "the pile moving, with no grain resting beside the hole, so there is no arch to break "
+            "(running again stops here again); raise dynamics.max_steps (default 1000000; a smaller "
+            "hole.R if the avalanches never clog) and start a new run file with -o; "
+            f"{self.out} keeps the {self.counters['measured']} avalanches measured before it")
 
     def _check_invariants(self) -> None:
         """With ``dynamics.check``: stop at the first broken invariant, writing nothing

@@ -66,6 +66,8 @@ Modules (the public names are all importable from here):
 - :mod:`~granclog.store.atomic`: atomic and durable writes, the full disk,
   :func:`write_text_atomic`;
 - :mod:`~granclog.store.lock`: :class:`RunLock`, the exclusive writer lock;
+- :mod:`~granclog.store.outputs`: may a command write here (a replay's outputs,
+  a study's folder), so that none replaces a file granclog did not write;
 - :mod:`~granclog.store.read`: :func:`load_run`, :func:`read_snapshot`; the
   :class:`RunData` it returns in :mod:`~granclog.store.data`;
 - :mod:`~granclog.store.migrate`: the files of an older schema, read in this one;

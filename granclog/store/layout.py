@@ -69,10 +69,21 @@ def default_author() -> str:
     -------
     str
         The environment variable ``GRANCLOG_AUTHOR``, else the login name
-        (``USER``, ``LOGNAME``), else ``"unknown"``.
+        (``USER``, ``LOGNAME``, else the password database's name of this
+        user, as under cron or a bare ``env -i``), else ``"unknown"``.
     """
     env = os.environ
-    return env.get("GRANCLOG_AUTHOR") or env.get("USER") or env.get("LOGNAME") or "unknown"
+    return env.get("GRANCLOG_AUTHOR") or env.get("USER") or env.get("LOGNAME") or _user_name() or "unknown"
+
+
+def _user_name() -> str:
+    """This user's name in the password database ("" where there is none, e.g. Windows)."""
+    try:
+        import pwd
+
+        return pwd.getpwuid(os.getuid()).pw_name
+    except (ImportError, KeyError, OSError):
+        return ""
 
 
 def _write_parameters(f, cfg) -> None:

@@ -11,7 +11,13 @@ only draws them):
   tail fits;
 - :func:`laws`: <rho> with its intervals, sigma and P(1) against R/r, and the
   fitted laws, from the tail fits of :func:`outflow`;
-- :func:`arches`: grains per arch and span against R/r.
+- :func:`arches`: grains per arch and span against R/r (:func:`arch_families`:
+  the points of one figure each).
+
+Groups of one setting (runs that differ only in the seed,
+:func:`granclog.analysis.groups.group_runs`) are keyed by their tag, families
+by their name: both carry N, Lx and R, and, where those do not tell them apart,
+the keys that do (``N150_Lx20_R1_edge=line``).
 
 :class:`Summary` computes them once for a list of groups, on first use, and
 :meth:`Summary.as_dict` (or :func:`summarize`) builds the content of
@@ -33,7 +39,7 @@ from functools import cached_property
 import numpy as np
 
 from ._angles import AnglePanel, Angles, angles
-from ._arches import ArchPoint, arch_records, arches
+from ._arches import ArchPoint, arch_families, arch_records, arches
 from ._displacements import (DISP_FIT_DECADES, DISP_FLOOR, DispCurve, DispDensity, DispFamily,
                              disp_density, displacement_section, displacements)
 from ._outflow import LawsFamily, OutflowCurve, OutflowFamily, laws, outflow, tail_fit
@@ -46,7 +52,7 @@ __all__ = ["SECTIONS", "Summary", "summarize", "jsonable",
            "DISP_FIT_DECADES", "DISP_FLOOR",
            "outflow", "tail_fit", "OutflowFamily", "OutflowCurve",
            "laws", "LawsFamily",
-           "arches", "arch_records", "ArchPoint"]
+           "arches", "arch_families", "arch_records", "ArchPoint"]
 
 #: The sections of summary.json besides ``groups``, in their order.
 SECTIONS = ("angles", "displacements", "outflow", "laws", "arches")
@@ -141,8 +147,10 @@ class Summary:
         raise ValueError(f"unknown summary section {name!r}; choose from {', '.join(SECTIONS)}")
 
     def groups_section(self) -> dict:
-        """The ``groups`` section: per group tag its run files, avalanches and truncated ones."""
-        return {g.tag: {"runs": [str(getattr(r, "path", "")) for r in g.runs],
+        """The ``groups`` section: per group tag its setting (the keys of
+        :data:`granclog.analysis.groups.MODEL_KEYS`), its run files (every file
+        read is under its group), avalanches and truncated ones."""
+        return {g.tag: {"setting": g.setting, "runs": [str(getattr(r, "path", "")) for r in g.runs],
                         "avalanches": g.n_avalanches, "truncated": g.n_truncated}
                 for g in self.groups}
 

@@ -8,9 +8,12 @@ import numpy as np
 
 from granclog import analysis as an
 
-from ..groups import RunGroup
+from ..groups import RunGroup, families, family_names
 
-__all__ = ["arch_records", "ArchPoint", "arches"]
+__all__ = ["arch_records", "ArchPoint", "arches", "arch_families", "ARCH_AXIS_KEYS"]
+
+#: The keys that may change between the points of one arch figure (drawn against R/r).
+ARCH_AXIS_KEYS = ("R", "radius")
 
 
 def arch_records(run):
@@ -110,3 +113,15 @@ def arches(groups) -> list[ArchPoint]:
             points.append(_point(g, recs))
     points.sort(key=lambda p: p.group.R)
     return points
+
+
+def arch_families(points) -> list[tuple[str, list[ArchPoint]]]:
+    """The points of :func:`arches` split into the families of one figure each:
+    points that agree on every model key but R and the grain radius (drawn
+    against R/r), with the family's name
+    (:func:`granclog.analysis.groups.family_names`), sorted by R within each.
+    """
+    fams = families([p.group for p in points], ARCH_AXIS_KEYS)
+    by_group = {id(p.group): p for p in points}
+    return [(name, sorted((by_group[id(g)] for g in fam), key=lambda p: p.group.R))
+            for fam, name in zip(fams, family_names(fams))]

@@ -10,7 +10,7 @@ import numpy as np
 
 from granclog import analysis as an
 
-from ..groups import RunGroup, size_families
+from ..groups import RunGroup, family_names, size_families
 
 __all__ = ["DISP_FIT_DECADES", "DISP_FLOOR", "DispDensity", "DispCurve", "DispFamily",
            "disp_density", "displacements", "displacement_section"]
@@ -171,11 +171,16 @@ class DispFamily:
     extrapolation : FiniteSizeFit or None
         -slope against ``Lx**power``, extrapolated to Lx -> infinity (needs
         two distinct Lx with fitted slopes).
+    name : str
+        ``[_N<N>][_Lx<Lx>]_R<R>`` and the keys that tell the family apart from
+        the others (:func:`granclog.analysis.groups.family_names`): the end of
+        its figures' file names, and its key in summary.json beside others.
     """
 
     curves: list
     power: float
     extrapolation: object = None
+    name: str = ""
 
     @property
     def fitted(self) -> list:
@@ -247,8 +252,9 @@ def displacements(groups, disp_range=None, power: float = -0.5) -> list[DispFami
     """
     dens = {id(g): (g, disp_density(g)) for g in groups}
     fams = []
-    for fam in size_families([g for g, dd in dens.values() if dd is not None]):
-        df = DispFamily([_curve(g, dens[id(g)][1], disp_range) for g in fam], power)
+    sized = size_families([g for g, dd in dens.values() if dd is not None])
+    for fam, name in zip(sized, family_names(sized)):
+        df = DispFamily([_curve(g, dens[id(g)][1], disp_range) for g in fam], power, name=name)
         df.extrapolation = _extrapolation(df.fitted, power)
         fams.append(df)
     return fams
@@ -256,9 +262,10 @@ def displacements(groups, disp_range=None, power: float = -0.5) -> list[DispFami
 
 def displacement_section(families) -> dict:
     """The ``displacements`` section of summary.json: the entries of the one
-    family, or of each family under ``"R<R>"``."""
+    family, or of each family under its name (``"R<R>"``, and the keys that
+    tell it apart, :attr:`DispFamily.name`)."""
     out: dict = {}
     for fam in families:
         s = fam.summary()
-        out.update(s if len(families) == 1 else {f"R{fam.groups[0].R:g}": s})
+        out.update(s if len(families) == 1 else {fam.name[1:]: s})
     return out

@@ -12,7 +12,7 @@ import numpy as np
 
 from granclog import analysis as an
 
-from ..groups import RunGroup, outflow_families
+from ..groups import RunGroup, family_names, outflow_families
 
 __all__ = ["OutflowCurve", "OutflowFamily", "LawsFamily", "tail_fit", "outflow", "laws"]
 
@@ -94,9 +94,14 @@ class OutflowFamily:
     ----------
     curves : list of OutflowCurve
         Sorted by R.
+    name : str
+        ``_N<N>_Lx<Lx>[_R<R>]`` and the keys that tell the family apart from
+        the others (:func:`granclog.analysis.groups.family_names`): the end of
+        its figure's file name.
     """
 
     curves: list
+    name: str = ""
 
     @property
     def groups(self) -> list:
@@ -127,7 +132,8 @@ def outflow(groups) -> list[OutflowFamily]:
     -------
     list of OutflowFamily
     """
-    return [OutflowFamily([_curve(g) for g in fam]) for fam in outflow_families(groups)]
+    fams = outflow_families(groups)
+    return [OutflowFamily([_curve(g) for g in fam], name) for fam, name in zip(fams, family_names(fams))]
 
 
 @dataclass
@@ -153,6 +159,8 @@ class LawsFamily:
         fitted (:func:`granclog.analysis.fit_mean_law`).
     sigma_fit : LineFit or None
         ``sigma = k R/r + sigma_0``.
+    name : str
+        The name of the family of :func:`outflow` (:attr:`OutflowFamily.name`).
     """
 
     groups: list
@@ -164,11 +172,13 @@ class LawsFamily:
     exp_fit: object = None
     mean_laws: dict = field(default_factory=dict)
     sigma_fit: object = None
+    name: str = ""
 
     @property
     def family_tag(self) -> str:
-        """``N<N>_Lx<Lx>``, the family's key in summary.json."""
-        return self.groups[0].family_tag
+        """``N<N>_Lx<Lx>`` and the keys that tell the family apart (:attr:`name`
+        without its first ``_``): its key in summary.json."""
+        return self.name[1:]
 
     def column(self, name) -> np.ndarray:
         """The field ``name`` of :attr:`stats` (``mean``, ``mean_lo``, ...) as an array."""
@@ -260,7 +270,7 @@ def laws(groups, outflow_numbers=None) -> list[LawsFamily]:
             fam.groups, [an.outflow_stats([r for r in c.group.rho_per_run() if len(r)]) for c in curves],
             np.asarray([c.group.R / c.group.r for c in curves]),
             [c.group.R / c.group.r for c in tails], [c.fit.alpha for c in tails],
-            [c.fit.alpha_err for c in tails])
+            [c.fit.alpha_err for c in tails], name=fam.name)
         _fit_laws(lf)
         out.append(lf)
     return out
