@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import argparse
 
+from granclog.runner.tradeoff.axes import axes_of, default_of, settings_of
 from granclog.runner.tradeoff.cost import measure_costs
-from granclog.runner.tradeoff.plan import Setting, settings_of
 from granclog.runner.tradeoff.report import work_fractions, work_table
 from granclog.store import load_run
 
@@ -35,9 +35,13 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     run = load_run(a.run)
     cfg = run.config_obj()
-    settings = settings_of(cfg, _floats(a.delta), _floats(a.epsilon))
-    default = Setting.of(cfg)
-    costs = measure_costs(cfg, settings, default, [(run.engine_state, cfg.seed)], a.avalanches, a.rounds)
+    axes = axes_of([("dynamics.delta", _floats(a.delta), "--delta"),
+                    ("dynamics.epsilon", _floats(a.epsilon), "--epsilon")])
+    default = default_of(cfg, axes)
+    timed = {s.label: s for s in settings_of(cfg, axes)}
+    timed.setdefault(default.label, default)
+    states = dict.fromkeys(timed, [(run.engine_state, cfg.seed)])
+    costs = measure_costs(cfg, timed, default.label, states, a.avalanches, a.rounds)
     print(f"{a.run}: N={cfg.grains.N} Lx={cfg.bin.Lx} R={cfg.hole.R}; {a.rounds} rounds of {a.avalanches} "
           f"avalanches from its final pile; cost over the run's own setting {default.label}")
     rows = []

@@ -203,26 +203,31 @@ def test_killed_sweep_resumes_without_redoing_runs(tmp_path):
     assert not list(out.rglob("*.tmp*"))
 
 
-def test_ctrl_c_closes_the_cluster_and_exits_130(tmp_path):
+def test_ctrl_c_stops_the_worker_with_a_checkpoint_and_exits_130(tmp_path):
+    """Ctrl-C: the worker checkpoints its run at the end of the current avalanche and stops
+    (it used to compute on until the cluster killed it, losing that work); the table shows
+    the run's own wall time; 130, no traceback, no orphans."""
     cfg_path = tmp_path / "kill.toml"
-    # a run far longer than the test: it is still running when the sweep is interrupted
-    cfg_path.write_text(KILL_TOML.replace("R = [1.0, 1.5]", "R = 1.0").replace(
-        f"avalanches = {KILL_A}", "avalanches = 1000000"))   # cannot finish before the signal
+    # a run far longer than the test, and no timed checkpoint: the only checkpoint in the
+    # measurement is the one the stop makes
+    cfg_path.write_text(SWEEP_TOML.replace("R = [1.0, 1.5]", "R = 1.0").replace(
+        "avalanches = 40", "avalanches = 1000000"))
     out = tmp_path / "sweep"
     f = out / "R=1.0" / "seed=0.h5"
     proc = granclog_popen("sweep", cfg_path, "-o", out, "--workers", 1, start_new_session=True)
     try:
         t0 = time.monotonic()
-        while True:
+        while True:  # the measurement has begun (its first checkpoint, nothing measured)
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() - t0 < 120, "no checkpoint appeared"
             try:
                 s = _file_state(f)
             except Exception:  # noqa: BLE001 - a file being replaced
                 s = None
-            if s and s[0] == "measure" and s[1] > 0:
+            if s and s[0] == "measure":
                 break
             time.sleep(0.02)
+        t_signal = time.time()
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
         stdout, stderr = proc.communicate(timeout=240)  # generous: a loaded machine closes the cluster slowly
     finally:
@@ -241,7 +246,10 @@ def test_ctrl_c_closes_the_cluster_and_exits_130(tmp_path):
         assert time.monotonic() - t0 < 15, "processes of the sweep are still running"
         time.sleep(0.1)
     d = load_run(f, arrays=False)  # the table shows what the file holds after the workers stopped
-    assert d.stage == "measure" and row[0][3] == f"{d.n_measured}/1000000"
+    assert d.stage == "measure" and d.n_measured >= 1 and row[0][3] == f"{d.n_measured}/1000000"
+    # the stop's checkpoint came soon (about 1 s; the cluster killed the worker after 4 s before)
+    assert f.stat().st_mtime - t_signal < 10
+    assert float(row[0][5]) > 0  # the run's wall time, not 0.0
 
 
 def _ignore_sigint():
@@ -347,6 +355,51 @@ def test_run_one_reports_a_locked_and_a_bad_file(tmp_path):
     assert msg.startswith("2 of 2 runs did not finish") and "move it away" in msg and "another process" in msg
 
 
+def test_run_one_checkpoints_and_stops_when_the_sweep_stops(tmp_path):
+    """Without Dask (a threading.Event for the sweep's stop): a running run checkpoints at
+    the end of its avalanche and returns "interrupted" with its own wall time; the file
+    resumes; a run that finds the stop set does not begin."""
+    import threading
+
+    from granclog.runner.experiment import run_experiment
+    from granclog.runner.sweep import run_one
+    from granclog.store import RunLock
+
+    # far more avalanches than can run; no timed checkpoint, so only the stop writes one mid-measurement
+    cfg = parse_config(SWEEP_TOML.replace("avalanches = 40", "avalanches = 1000000"))
+    run = plan_sweep(cfg, tmp_path, 1)[0]
+    stop, got = threading.Event(), {}
+    worker = threading.Thread(target=lambda: got.update(run_one(run, stop)), daemon=True)
+    t0 = time.monotonic()
+    worker.start()
+    while True:  # the measurement has begun (its first checkpoint, nothing measured)
+        assert worker.is_alive(), got
+        assert time.monotonic() - t0 < 120, "the run never reached its measurement"
+        try:
+            s = _file_state(run.path)
+        except Exception:  # noqa: BLE001 - a file being replaced
+            s = None
+        if s and s[0] == "measure":
+            break
+        time.sleep(0.01)
+    t_stop = time.monotonic()
+    stop.set()
+    worker.join(timeout=120)  # generous: it stops at the end of the current avalanche
+    assert not worker.is_alive(), "the run did not stop"
+    assert got["status"] == "interrupted" and got["error"] == "" and "traceback" not in got, got
+    assert t_stop - t0 <= got["wall_s"] <= time.monotonic() - t0  # its own time, not 0.0
+    d = load_run(run.path, arrays=False)
+    assert d.stage == "measure" and d.n_measured == got["measured"] >= 1  # the stop's checkpoint
+    with RunLock(run.path):  # released
+        pass
+    s = run_experiment(run.cfg, run.path, stop_after=2)  # and it resumes
+    assert s["status"] == "stopped" and s["measured"] == got["measured"] + 2
+
+    other = plan_sweep(cfg, tmp_path, 1)[1]
+    rec = run_one(other, stop)  # the sweep is stopping: the run does not begin
+    assert rec["status"] == "interrupted" and rec["measured"] == 0 and not other.path.exists()
+
+
 # ----------------------------------------------------------------------------- external scheduler
 
 
@@ -432,6 +485,8 @@ def test_summary_table_lists_every_run():
     assert "boom" not in t and len(lines) == 4
     from granclog.runner.sweep import failure_line, unfinished_message
 
+    recs[1]["wall_s"] = float("nan")  # not known: "-"
+    assert format_summary(recs).splitlines()[2].split()[5] == "-"
     assert failure_line(recs[1]) == ("granclog sweep: R=1.5 seed 1 (seed 9, d/R=1.5/seed=1.h5) failed: "
                                       "EngineError: boom")
     assert unfinished_message(recs) == "1 of 2 runs did not finish: 1 failed (the same command retries it)"

@@ -29,6 +29,15 @@ def _cfg():
     return parse_config(SMALL_TOML, [f"protocol.avalanches={A}"])
 
 
+def _step_axes(deltas, epsilons, etas=None):
+    items = [("dynamics.delta", deltas, "--delta"), ("dynamics.epsilon", epsilons, "--epsilon")]
+    return tr.axes_of(items + ([("dynamics.eta", etas, "--eta")] if etas is not None else []))
+
+
+def _settings(cfg, deltas, epsilons, etas=None):
+    return tr.settings_of(cfg, _step_axes(deltas, epsilons, etas))
+
+
 def _study(outdir, **kw):
     table = io.StringIO()
     res = tr.run_tradeoff(_cfg(), outdir, **{**STUDY, **kw}, out=table)
@@ -56,7 +65,7 @@ def whole(tmp_path_factory):
 def test_study_writes_one_run_file_per_setting_and_seed(whole):
     outdir, text = whole
     cfg = _cfg()
-    plan = tr.plan_study(cfg, tr.settings_of(cfg, [0.2, 0.1], [1e-6]), 2, outdir)
+    plan = tr.plan_study(cfg, _settings(cfg, [0.2, 0.1], [1e-6]), 2, outdir)
     assert [r.path.relative_to(outdir).as_posix() for r in plan] == [
         "delta=0.2_eps=1e-06/seed=0.h5", "delta=0.2_eps=1e-06/seed=1.h5",
         "delta=0.1_eps=1e-06/seed=0.h5", "delta=0.1_eps=1e-06/seed=1.h5"]
@@ -85,7 +94,7 @@ def test_killed_study_resumes_and_gives_the_same_table(whole, tmp_path):
     outdir, text = whole
     part = tmp_path / "part"
     cfg = _cfg()
-    plan = tr.plan_study(cfg, tr.settings_of(cfg, [0.2, 0.1], [1e-6]), 2, part)
+    plan = tr.plan_study(cfg, _settings(cfg, [0.2, 0.1], [1e-6]), 2, part)
     # "killed": one run stopped in its measurement, one finished, two never started
     assert run_experiment(plan[0].cfg, plan[0].path, stop_after=8)["status"] == "stopped"
     assert load_run(plan[0].path, arrays=False).stage == "measure"
@@ -96,8 +105,13 @@ def test_killed_study_resumes_and_gives_the_same_table(whole, tmp_path):
     assert res.records[0]["from_measured"] > 0
     for r in plan:
         assert_same_run(load_run(r.path), load_run(outdir / r.path.relative_to(part)))
-    tail = text[text.index("values (mean"):text.index(str(outdir / tr.CSV_FILE))]
-    assert tail in table                                     # the very same table
+    # the very same tables, but for the wall seconds per seed, which the resumed runs spent otherwise
+    tail = text[text.index("deviation from the limit"):text.index(str(outdir / tr.CSV_FILE))]
+    assert tail in table
+    with open(outdir / tr.CSV_FILE, newline="") as fh:
+        first = list(csv.DictReader(fh))
+    cols = [c for c in first[0] if not c.startswith("wall_s_per_seed") and c != "within"]
+    assert [[str(r[c]) for c in cols] for r in res.rows] == [[r[c] for c in cols] for r in first]
     # a rerun checks the files, touches none, reuses the timing and prints it again
     before = {r.path: r.path.stat().st_mtime_ns for r in plan}
     again, table2 = _study(part, tolerance="rho=0.5,p1=0.3")
@@ -145,9 +159,11 @@ def test_seed_interval_and_paired_deviation_by_hand():
     assert row["rho"] == pytest.approx(2.2)
 
 
-def _row(label, cost, reference=False, **devs):
-    r = {"label": label, "cost_ratio": cost, "reference": reference}
+def _row(label, cost, reference=False, cost_range=None, **devs):
+    lo, hi = cost_range or (cost, cost)
+    r = {"label": label, "cost_ratio": cost, "cost_ratio_lo": lo, "cost_ratio_hi": hi, "reference": reference}
     for o in tr.OBSERVABLES:
+        r[o.name] = 1.0
         lo, hi = devs.get(o.name, (0.0, 0.0))
         r[f"{o.name}_dev"], r[f"{o.name}_dev_lo"], r[f"{o.name}_dev_hi"] = (lo + hi) / 2, lo, hi
     return r
@@ -163,9 +179,12 @@ def test_tolerance_picks_the_cheapest_within_or_none():
     assert [tr.within(r, tol) for r in rows] == [True, True, False, False]
     assert tr.cheapest(rows, tol)["label"] == "mid"
     assert tr.cheapest(rows, {"p1": 0.03})["label"] == "coarse"
-    assert tr.cheapest(rows[1:], {"rho": 0.005}) is None
-    assert "none" in tr.choice_line(rows[1:], {"rho": 0.005})
+    assert tr.cheapest(rows, {"rho": 0.005})["label"] == "fine"
     assert "the reference itself" in tr.choice_line(rows, {"rho": 0.005})
+    rows[0]["rho_dev_lo"] = rows[0]["rho_dev_hi"] = float("nan")  # one seed: not even the reference is within
+    assert tr.cheapest(rows, {"rho": 0.005}) is None
+    assert "none" in tr.choice_line(rows, {"rho": 0.005})
+    rows[0]["rho_dev_lo"] = rows[0]["rho_dev_hi"] = 0.0
     rows[1]["rho_dev_hi"] = float("nan")              # an interval not measured is not within
     assert tr.cheapest(rows, tol)["label"] == "fine"
     no_angles = tr.observables_of(parse_config(SMALL_TOML, ["measure.contact_angles=false"]))
@@ -227,16 +246,20 @@ def test_work_fractions_of_a_tally():
 
 def test_settings_labels_reference_and_checks():
     cfg = _cfg()
-    s = tr.settings_of(cfg, [0.1, 0.05, 0.1], [1e-6, 1e-8], [0.0, 1e-9])
-    assert len(s) == 8                                          # repeats dropped
+    s = _settings(cfg, [0.1, 0.05], [1e-6, 1e-8], [0.0, 1e-9])
+    assert len(s) == 8
     assert s[0].label == "delta=0.1_eps=1e-06" and s[1].label == "delta=0.1_eps=1e-06_eta=1e-09"
-    assert tr.reference_of(s) == tr.Setting(0.05, 1e-8, 0.0)     # eta used 1e-11 < 1e-9
-    assert tr.Setting.of(cfg) == tr.Setting(0.1, 1e-6, 0.0)
+    assert tr.reference_of(s).values == (("dynamics.delta", 0.05), ("dynamics.epsilon", 1e-8),
+                                         ("dynamics.eta", 0.0))        # eta used 1e-11 < 1e-9
+    assert tr.default_of(cfg, _step_axes([0.2], [1e-6])).label == "delta=0.1_eps=1e-06"
+    for args, key in ((([0.1], [1e-6], [1e-5]), "dynamics.eta"),          # eta above epsilon
+                      (([0.1, 0.05, 0.1], [1e-6]), "dynamics.delta")):     # a value given twice
+        with pytest.raises(ConfigError) as e:
+            _settings(cfg, *args)
+        assert e.value.key == key
     with pytest.raises(ConfigError) as e:
-        tr.settings_of(cfg, [0.1], [1e-6], [1e-5])               # eta above epsilon
-    assert e.value.key == "dynamics.eta"
-    with pytest.raises(ConfigError) as e:
-        tr.plan_study(parse_config(SMALL_TOML, ["hole.R=[1.0, 1.5]"]), s, 2, "x")
+        tr.plan_study(parse_config(SMALL_TOML, ["hole.R=[1.0, 1.5]"]),
+                      _settings(parse_config(SMALL_TOML, ["hole.R=[1.0, 1.5]"]), [0.1], [1e-6]), 2, "x")
     assert e.value.key == "hole.R"
 
 
@@ -250,7 +273,7 @@ def test_a_folder_of_another_study_is_refused(whole, tmp_path):
 
 def test_cli_refuses_bad_settings_before_writing(tmp_path, run_cli, small_config):
     for args, key in ((["--epsilon", "1e-6", "--eta", "2e-6"], "dynamics.eta"),
-                      (["--epsilon", "1e-6", "--eta", "-1"], "--eta"),
+                      (["--epsilon", "1e-6", "--eta", "-1"], "dynamics.eta"),
                       (["--epsilon", "1e-6", "--tolerance", "bogus=1"], "--tolerance")):
         code, _, err = run_cli(["tradeoff", small_config, "--delta", "0.1", *args, "-o", tmp_path / "s"])
         assert code == 2 and key in err and "Traceback" not in err
@@ -263,3 +286,212 @@ def test_small_quantities_print_in_powers_of_ten():
     assert _pm(2.1, 2.0, 2.2) == "2.10±0.10"
     assert _pm(4.83e-8, 4.5e-8, 5.1e-8) == "4.83e-08±3.0e-09"
     assert _pm(1e-3, 0.9e-3, 1.1e-3, 100.0, True, "%") == "+0.100±0.010%"
+
+
+# ------------------------------------------------------------------ axes of any config key
+
+SCENE = ["--axis", "grains.N=60,100", "--axis", "bin.Lx=8,12", "--tie", "grains.N,bin.Lx"]
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    """A study of a scene axis (N and Lx tied), through the command line."""
+    from granclog.cli import run_cli
+
+    root = tmp_path_factory.mktemp("scene")
+    cfg = root / "small.toml"
+    cfg.write_text(SMALL_TOML)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        code = run_cli([str(a) for a in ["tradeoff", cfg, *SCENE, "--seeds", 2, "--avalanches", A,
+                                         "--cost-avalanches", 5, "--cost-rounds", 1, "--workers", 1,
+                                         "-o", root / "study", "-q"]])
+    assert code == 0, out.getvalue()
+    return root / "study", out.getvalue()
+
+
+def test_a_scene_axis_runs_its_own_piles_with_unpaired_deviations(scene):
+    from scipy.stats import ttest_ind
+
+    outdir, text = scene
+    labels = ["N=60_Lx=8.0", "N=100_Lx=12.0"]
+    for lab, (n, lx) in zip(labels, [(60, 8.0), (100, 12.0)]):
+        for k in range(2):
+            d = load_run(outdir / lab / f"seed={k}.h5", arrays=False)
+            assert (d.config["grains"]["N"], d.config["bin"]["Lx"], d.config["bin"]["Ly"]) == (n, lx, 40.0)
+            assert d.config["seed"] == derive_seed(7, k) and d.stage == "done"
+    stored = tomllib.loads((outdir / tr.STUDY_FILE).read_text())
+    assert stored["reference"] == "N=100_Lx=12.0"          # the last value of the (tied) axis
+    assert stored["axes"] == [{"keys": ["grains.N", "bin.Lx"], "values": [[60, 8.0], [100, 12.0]]}]
+    cost = tomllib.loads((outdir / tr.COST_FILE).read_text())
+    # each scene timed from its own final piles; the config's scene (N = 150) is not in the study,
+    # so the reference is the unit of cost
+    assert cost["states"] == [f"{lab}/seed=0.h5" for lab in labels] and cost["default"] == "N=100_Lx=12.0"
+    with open(outdir / tr.CSV_FILE, newline="") as fh:
+        rows = {r["label"]: r for r in csv.DictReader(fh)}
+    assert list(rows) == labels
+    assert rows["N=60_Lx=8.0"]["grains.N"] == "60" and rows["N=60_Lx=8.0"]["bin.Lx"] == "8.0"
+    assert rows["N=60_Lx=8.0"]["deviation"] == "unpaired" and rows["N=100_Lx=12.0"]["deviation"] == "ref"
+    assert float(rows["N=100_Lx=12.0"]["cost_ratio"]) == 1.0
+    # the deviation is Welch's interval between the independent seeds of the two scenes
+    per = {lab: [float(np.mean(RunGroup([load_run(outdir / lab / f"seed={k}.h5", arrays=False)], ()).rho()))
+                 for k in range(2)] for lab in labels}
+    ci = ttest_ind(per[labels[0]], per[labels[1]], equal_var=False).confidence_interval(0.95)
+    scale = np.mean(per[labels[1]])
+    got = [float(rows[labels[0]][f"rho_dev{s}"]) for s in ("", "_lo", "_hi")]
+    want = [(np.mean(per[labels[0]]) - scale) / scale, ci.low / scale, ci.high / scale]
+    assert got == pytest.approx(want, rel=1e-9)
+    # the cost per seed: the wall seconds the run files record
+    walls = [load_run(outdir / labels[0] / f"seed={k}.h5", arrays=False).counters["elapsed_s"] for k in range(2)]
+    assert float(rows[labels[0]]["wall_s_per_seed"]) == pytest.approx(np.mean(walls), rel=1e-9)
+    assert float(rows[labels[0]]["wall_s_per_seed_hi"]) == pytest.approx(max(walls), rel=1e-9)
+    assert "unpaired" in text and "wall s/seed" in text and "no CPU time per stage" in text
+    assert (outdir / "tradeoff.png").stat().st_size > 10_000
+
+
+def test_scene_and_step_axes_pair_only_within_a_scene():
+    cfg = _cfg()
+    axes = tr.axes_of([("grains.N", [60, 100], "--axis"), ("bin.Lx", [8, 12], "--axis"),
+                       ("dynamics.delta", [0.2, 0.1], "--delta")], [("grains.N", "bin.Lx")])
+    s = tr.settings_of(cfg, axes)
+    assert [x.label for x in s] == ["N=60_Lx=8.0_delta=0.2", "N=60_Lx=8.0_delta=0.1",
+                                    "N=100_Lx=12.0_delta=0.2", "N=100_Lx=12.0_delta=0.1"]
+    ref = tr.reference_of(s, axes)
+    assert ref.label == "N=100_Lx=12.0_delta=0.1"            # the last scene, the finest step
+    assert [x.scene == ref.scene for x in s] == [False, False, True, True]
+    assert tr.reference_of(s, axes, [("grains.N", "60")]).label == "N=60_Lx=8.0_delta=0.1"
+    assert tr.pile_sources(s, 3, 2) == {x.scene: [f"{x.label}/seed={k}.h5" for k in (0, 1)]
+                                        for x in (s[1], s[3])}   # the finest of each scene
+    assert tr.default_of(cfg, axes).label == "N=150_Lx=20.0_delta=0.1"
+    for given, what in (([("bin.Ly", "40")], "no axis"), ([("grains.N", "70")], "no setting")):
+        with pytest.raises(ConfigError) as e:
+            tr.reference_of(s, axes, given)
+        assert e.value.key == "--reference" and what in e.value.message
+
+
+def test_welch_interval_by_hand():
+    a, b = [1.0, 2.0, 4.0], [3.0, 3.5, 5.0, 6.5]
+    va, vb = np.var(a, ddof=1) / 3, np.var(b, ddof=1) / 4
+    dof = (va + vb) ** 2 / (va ** 2 / 2 + vb ** 2 / 3)
+    h = student_t.ppf(0.975, dof) * math.sqrt(va + vb)
+    d = np.mean(a) - np.mean(b)
+    assert tr.welch_interval(a, b + [float("nan")]) == pytest.approx((d, d - h, d + h), rel=1e-12)
+    assert math.isnan(tr.welch_interval([1.0], b)[1]) and tr.welch_interval([2.0, 2.0], [1.0, 1.0]) == (1, 1, 1)
+
+
+def test_cli_refuses_a_setting_that_cannot_hold_its_pile(tmp_path, run_cli, small_config):
+    code, _, err = run_cli(["tradeoff", small_config, "--axis", "grains.N=60,2000", "--axis", "bin.Lx=8,12",
+                            "--tie", "grains.N,bin.Lx", "-o", tmp_path / "s"])
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("Error: bin.Ly: 40 is too low for N = 2000 grains") and "grains.N=2000" in err
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("args,key,what", [
+    (["--axis", "grains.N=60", "--axis", "grains.N=100"], "grains.N", "given twice"),
+    (["--axis", "dynamics.delta=0.1", "--delta", "0.2"], "dynamics.delta", "given twice"),
+    (["--axis", "grains.N=60,60"], "grains.N", "given twice"),
+    (["--axis", "grains.N=60,100", "--axis", "bin.Lx=8", "--tie", "grains.N,bin.Lx"], "grains.N", "as many"),
+    (["--axis", "grains.N=60,100", "--tie", "grains.N,bin.Lx"], "bin.Lx", "without values"),
+    (["--axis", "grains.N=60.5"], "grains.N", "integer"),
+    (["--axis", "grains.NN=60"], "grains.NN", "unknown key"),
+    (["--axis", "seed=1,2"], "seed", "--seeds"),
+    (["--axis", "grains.N=60,100", "--reference", "grains.N=70"], "--reference", "no setting"),
+    ([], "--axis", "no settings"),
+])
+def test_cli_refuses_bad_axes_before_writing(tmp_path, run_cli, small_config, args, key, what):
+    code, _, err = run_cli(["tradeoff", small_config, *args, "-o", tmp_path / "s"])
+    assert code == 2 and err.startswith(f"Error: {key}: ") and what in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "s").exists()
+
+
+def test_a_study_folder_of_the_earlier_layout_resumes(whole, tmp_path):
+    """A folder as the tool wrote it before it had axes: its run files are found and
+    skipped, its timing is read, and its description is rewritten with the axes."""
+    from granclog.config import dump_toml
+
+    outdir, _ = whole
+    old = tmp_path / "old"
+    labels = ["delta=0.2_eps=1e-06", "delta=0.1_eps=1e-06"]
+    for lab in labels:
+        shutil.copytree(outdir / lab, old / lab)
+    cfg = _cfg()
+    study = {"seeds": 2, "root_seed": 7, "reference": labels[1], "default": labels[1],
+             "settings": [{"label": lab, "delta": d, "epsilon": 1e-6, "eta": 0.0, "eta_used": 1e-9}
+                          for lab, d in zip(labels, (0.2, 0.1))],
+             "runs": [{"setting": lab, "index": k, "seed": derive_seed(7, k), "path": f"{lab}/seed={k}.h5"}
+                      for lab in labels for k in range(2)],
+             "config": cfg.to_dict()}
+    (old / tr.STUDY_FILE).write_text("# granclog tradeoff: one run file per (setting, seed index); rerunning "
+                                     "the same command resumes it\n" + dump_toml(study))
+    work = {"visits": {"rest": 3, "blocked": 0, "fall": 1, "roll": 0, "leave": 0}, "moves_by_length": [0, 0, 1, 0, 0]}
+    cost = {"default": labels[1], "avalanches": 3, "rounds": 2, "states": [f"{labels[1]}/seed={k}.h5" for k in (0, 1)],
+            "settings": sorted(labels), "seconds_per_avalanche": {labels[0]: [0.002, 0.003], labels[1]: [0.004, 0.004]},
+            "moves_per_avalanche": {labels[0]: 100.0, labels[1]: 200.0}, "work": dict.fromkeys(labels, work)}
+    (old / tr.COST_FILE).write_text("# granclog tradeoff: CPU seconds per avalanche\n" + dump_toml(cost))
+    timing = (old / tr.COST_FILE).read_bytes()
+    res, table = _study(old)
+    assert [r["status"] for r in res.records] == ["skipped"] * 4
+    assert (old / tr.COST_FILE).read_bytes() == timing          # read, not measured again
+    coarse = res.rows[0]
+    assert (coarse["cost_ratio"], coarse["cost_ratio_lo"], coarse["cost_ratio_hi"]) == (0.625, 0.5, 0.75)
+    assert coarse["deviation"] == "paired" and "0.625 [0.5, 0.75]" in table
+    stored = tomllib.loads((old / tr.STUDY_FILE).read_text())
+    assert stored["axes"][0]["keys"] == ["dynamics.delta"] and stored["reference"] == labels[1]
+
+
+def test_tolerance_names_given_twice_are_refused():
+    for text in ("rho=0.1,rho=0.2", "rho=0.1, p1=0.2, rho=0.1"):
+        with pytest.raises(ConfigError) as e:
+            tr.parse_tolerance(text, tr.OBSERVABLES)
+        assert e.value.key == "--tolerance" and "rho given twice" in e.value.message
+
+
+def test_within_but_not_shown_cheaper_is_said():
+    rows = [_row("delta=0.1", 1.0, True), _row("delta=0.2", 0.96, cost_range=(0.917, 1.59), rho=(-0.1, 0.15))]
+    tol = {"rho": 0.2}
+    assert tr.within(rows[1], tol) and not tr.shown_cheaper(rows[1], rows[0])
+    assert tr.cheapest(rows, tol)["label"] == "delta=0.1"
+    line = tr.choice_line(rows, tol)
+    assert "not shown cheaper" in line and "cheapest" not in line and "delta=0.2" in line and "0.917, 1.59" in line
+    rows[1].update(cost_ratio_lo=0.9, cost_ratio_hi=0.99)
+    assert tr.cheapest(rows, tol)["label"] == "delta=0.2" and "cheapest delta=0.2" in tr.choice_line(rows, tol)
+
+
+def test_a_tolerance_without_data_says_so(tmp_path):
+    """50 avalanches sampled every 100 take no contact-angle sample: no data, not "none"."""
+    from granclog.runner.tradeoff.study import no_data_hints
+
+    cfg = parse_config(SMALL_TOML, ["grains.N=60", "bin.Lx=8.0", "protocol.burnin_avalanches=2",
+                                    "protocol.avalanches=6", "measure.contact_angles_every=100"])
+    run_experiment(cfg, tmp_path / "r.h5")
+    obs = tr.observables_of(cfg)
+    v = tr.run_numbers(load_run(tmp_path / "r.h5"), tr.Context(obs, float("nan"), (1e-4, 0.1)))
+    assert math.isnan(v["peak60"]) and math.isfinite(v["rho"])
+    values = {o.name: {0: v[o.name], 1: v[o.name]} for o in obs}
+    rows = [{**_row("ref", 1.0, True), **tr.setting_row(values, values, obs)},
+            {**_row("coarse", 0.5), **tr.setting_row(values, values, obs)}]
+    hints = no_data_hints(tr.settings_of(cfg, _step_axes([0.1], [1e-6])))
+    line = tr.choice_line(rows, {"peak60": 0.05}, hints)
+    assert "no data for peak60" in line and "contact_angles_every = 100 > protocol.avalanches = 6" in line
+    assert "more seeds" not in line and tr.cheapest(rows, {"peak60": 0.05}) is None
+    assert "cheapest coarse" in tr.choice_line(rows, {"rho": 0.05})
+
+
+def test_the_tables_say_what_each_moves_per_avalanche_counts(whole):
+    _, text = whole
+    values, work = text[text.index("values (mean"):], text[text.index("where the work goes"):]
+    assert "moves/aval: grain moves per measured avalanche of the runs" in values
+    assert "segment moves/aval" in work and "timing segments only" in work
+
+
+def test_an_empty_panel_says_no_data():
+    from granclog.plot.tradeoff import tradeoff_figure
+
+    rows = [_row("fine", 1.0, True), _row("coarse", 0.5, rho=(-0.1, 0.1))]
+    for r in rows:
+        r.update(peak60_dev=float("nan"), peak60_dev_lo=float("nan"), peak60_dev_hi=float("nan"))
+    obs = [o for o in tr.OBSERVABLES if o.name in ("rho", "peak60")]
+    fig = tradeoff_figure(rows, obs, {})
+    texts = [[t.get_text() for t in ax.texts] for ax in fig.axes]
+    assert "no data" in texts[1] and "no data" not in texts[0]

@@ -1,9 +1,8 @@
 """The studies over many run files, on Dask: ``sweep`` (hole sizes times seeds) and
-``tradeoff`` (what the settings of delta, epsilon, eta cost and change)."""
+``tradeoff`` (what the settings of any config keys cost and change)."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import click
@@ -27,6 +26,7 @@ def sweep(config, outdir, seeds, scheduler, workers, overrides):
     each unfinished run keeps its last checkpoint, and the same command resumes.
     """
     sw = _module("runner.sweep")
+    _module("store.outputs").check_study_folder(outdir, sw.SWEEP_FILE, r"R=.+", "sweep")
     if scheduler is not None:
         scheduler = sw.check_scheduler_address(scheduler)
     cfg = _load(config, overrides)
@@ -36,26 +36,20 @@ def sweep(config, outdir, seeds, scheduler, workers, overrides):
         raise click.ClickException(msg)
 
 
-def _float_list(option: str, text: str, *, zero: bool = False) -> list[float]:
-    """A comma-separated list of positive finite numbers (``zero``: 0 allowed too)."""
-    from granclog.errors import ConfigError
-
-    try:
-        vals = [float(x) for x in text.replace(" ", "").strip("[]").split(",") if x]
-    except ValueError:
-        raise ConfigError(option, f"expected a comma-separated list of numbers, got {text!r}") from None
-    if not vals or not all(math.isfinite(v) and (v > 0 or zero and v == 0) for v in vals):
-        what = "non-negative" if zero else "positive"
-        raise ConfigError(option, f"expected {what} finite numbers, got {text!r}")
-    return vals
-
-
 @cli.command()
 @click.argument("config", type=click.Path())
-@click.option("--delta", "deltas", required=True, metavar="LIST", help="Comma-separated delta values.")
-@click.option("--epsilon", "epsilons", required=True, metavar="LIST", help="Comma-separated epsilon values.")
+@click.option("--axis", "axes", multiple=True, metavar="KEY=V1,V2,...",
+              help="An axis of the study: any config key and its values, read like --set values "
+                   "(e.g. --axis grains.N=500,1000; repeatable, a product of the axes).")
+@click.option("--tie", "ties", multiple=True, metavar="KEY,KEY,...",
+              help="Axes that vary together, value by value (e.g. --tie grains.N,bin.Lx; repeatable).")
+@click.option("--delta", "deltas", default=None, metavar="LIST", help="Short for --axis dynamics.delta=LIST.")
+@click.option("--epsilon", "epsilons", default=None, metavar="LIST", help="Short for --axis dynamics.epsilon=LIST.")
 @click.option("--eta", "etas", default=None, metavar="LIST",
-              help="Comma-separated eta values (0: derived from epsilon); default the config's.")
+              help="Short for --axis dynamics.eta=LIST (0: derived from epsilon).")
+@click.option("--reference", default=None, metavar="KEY=VALUE,...",
+              help="The setting that stands for the limit (default: the last value of each axis of the "
+                   "scene, then the smallest delta, epsilon, eta).")
 @click.option("-o", "--out", "outdir", type=click.Path(file_okay=False), default=None, callback=_nonempty,
               help="Study folder (default: CONFIG's name with _tradeoff).")
 @click.option("--seeds", default=4, show_default=True, type=click.IntRange(min=1),
@@ -73,19 +67,29 @@ def _float_list(option: str, text: str, *, zero: bool = False) -> list[float]:
 @click.option("--workers", default=None, type=click.IntRange(min=1), help="Local cluster workers.")
 @_set_option
 @_common
-def tradeoff(config, deltas, epsilons, etas, outdir, seeds, avalanches, tolerance, cost_avalanches,
-             cost_rounds, scheduler, workers, overrides):
-    """Measure what each setting of delta, epsilon (and eta) costs and changes.
+def tradeoff(config, axes, ties, deltas, epsilons, etas, reference, outdir, seeds, avalanches, tolerance,
+             cost_avalanches, cost_rounds, scheduler, workers, overrides):
+    """Measure what each setting of any config keys (delta, epsilon, eta, the scene) costs and changes.
 
-    Every (setting, seed) is a run file in the study folder, run on Dask like
-    `granclog sweep` (the same command resumes a stopped study); then the
-    settings are timed against CONFIG's own, alternating, and a table, a CSV
-    and a figure give each observable's deviation from the limit delta,
-    epsilon -> 0 (docs/tradeoff.md).
+    The settings are the product of the axes (--axis, --delta, --epsilon,
+    --eta); tied axes (--tie) vary together. Every (setting, seed) is a run
+    file in the study folder, run on Dask like `granclog sweep` (the same
+    command resumes a stopped study); then the settings are timed from final
+    piles of their own scene, alternating, and a table, a CSV and a figure give
+    each observable's deviation from the reference (docs/tradeoff.md).
     """
-    d = _float_list("--delta", deltas)
-    e = _float_list("--epsilon", epsilons)
-    h = _float_list("--eta", etas, zero=True) if etas is not None else None
+    outdir = outdir or f"{Path(config).stem}_tradeoff"
+    # a setting's run folder is named by its axis values (KEY=VALUE joined by _)
+    _module("store.outputs").check_study_folder(outdir, _module("runner.tradeoff.plan").STUDY_FILE,
+                                                r"[^=]+=.+", "trade-off study")
+    tr = _module("runner.tradeoff.axes")
+    items = [(*tr.parse_axis(a), "--axis") for a in axes]
+    for key, text, opt in (("dynamics.delta", deltas, "--delta"), ("dynamics.epsilon", epsilons, "--epsilon"),
+                           ("dynamics.eta", etas, "--eta")):
+        if text is not None:
+            items.append((key, tr.parse_values(key, text), opt))
+    tie_keys = [tr.parse_keys(t) for t in ties]
+    ref = tr.parse_pairs("--reference", reference)
     sw = _module("runner.sweep")
     if scheduler is not None:
         scheduler = sw.check_scheduler_address(scheduler)
@@ -95,8 +99,8 @@ def tradeoff(config, deltas, epsilons, etas, outdir, seeds, avalanches, toleranc
     if seeds < 4:
         _warn(f"--seeds {seeds}: intervals over fewer than 4 seeds are wide (4 or more are recommended)")
     res = _module("runner.tradeoff").run_tradeoff(
-        cfg, Path(outdir) if outdir else Path(f"{Path(config).stem}_tradeoff"), d, e, etas=h, seeds=seeds,
-        tolerance=tolerance, cost_avalanches=cost_avalanches, cost_rounds=cost_rounds, scheduler=scheduler,
-        workers=workers, quiet=_State.quiet)
+        cfg, Path(outdir), axes=items, ties=tie_keys,
+        reference=ref, seeds=seeds, tolerance=tolerance, cost_avalanches=cost_avalanches,
+        cost_rounds=cost_rounds, scheduler=scheduler, workers=workers, quiet=_State.quiet)
     if res.unfinished:
         raise click.ClickException(res.unfinished)

@@ -30,8 +30,11 @@ Order of :func:`run_sweep` (pseudocode)::
             and report each run that did not finish in one line on stderr
     print the summary table; return every record (the CLI exits 1 if one did not finish)
     (SIGINT / SIGTERM / SIGHUP, with handlers of its own, since a sweep started in the
-     background by a script inherits SIGINT ignored: close the cluster, print the table,
-     raise Interrupted: exit 130 / 143 / 129.  The workers of a LocalCluster ignore SIGINT
+     background by a script inherits SIGINT ignored: set the sweep's stop, a Dask Event
+     every run_one watches, so that each running run checkpoints at the end of its
+     avalanche and returns "interrupted" with its wall time, and no other begins; wait
+     for them (at most STOP_WAIT_S), close the cluster, print the table, raise
+     Interrupted: exit 130 / 143 / 129.  The workers of a LocalCluster ignore SIGINT
      (a Ctrl-C reaches the whole process group): the client stops them.)
 
 A run interrupted anywhere resumes from its last checkpoint the next time (that
@@ -116,8 +119,9 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
     granclog.runner.experiment.Interrupted
         On SIGINT, SIGTERM or SIGHUP (main thread only; handlers are installed
         for the time of the sweep, also when the signal was inherited as
-        ignored): the cluster is closed, the table printed, and every
-        unfinished run keeps its last checkpoint.
+        ignored): every running run checkpoints and stops, the cluster is
+        closed, the table printed, and every unfinished run keeps its last
+        checkpoint.
     """
     if scheduler is not None:
         scheduler = check_scheduler_address(scheduler)

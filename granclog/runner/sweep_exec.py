@@ -5,9 +5,12 @@ numba cache in this process (:func:`warm_numba_cache`), runs the others on a
 Dask cluster (:func:`granclog.runner._dask.client`) with
 :func:`granclog.runner.sweep_records.run_one`, contains each failure to its
 run, and prints the table.  On SIGINT, SIGTERM or SIGHUP (handlers of its own,
-:func:`install_stop_handlers`) it closes the cluster, prints the table and raises
-:class:`granclog.runner.stop.Interrupted`; every unfinished run keeps its last
-checkpoint.
+:func:`install_stop_handlers`) it sets the sweep's stop (a ``distributed.Event``
+every run watches, :func:`granclog.runner.sweep_records.run_one`): each running
+run checkpoints at the end of its current avalanche and returns, and no other
+begins; then it closes the cluster, prints the table (each run's own wall time)
+and raises :class:`granclog.runner.stop.Interrupted`.  Every unfinished run keeps
+its last checkpoint.
 """
 
 from __future__ import annotations
@@ -94,7 +97,8 @@ def run_runs(runs: list[SweepRun], cfg, *, scheduler: str | None = None, workers
     Raises
     ------
     granclog.runner.stop.Interrupted
-        On SIGINT, SIGTERM or SIGHUP, as in :func:`granclog.runner.sweep.run_sweep`.
+        On SIGINT, SIGTERM or SIGHUP, as in :func:`granclog.runner.sweep.run_sweep`
+        (every running run checkpoints and stops first: :func:`_stop_runs`).
     """
     from contextlib import ExitStack
 
@@ -186,17 +190,54 @@ def _silence_shutdown_logs(stack) -> None:
 
 
 def _execute(client, runs, todo, records, quiet, what: str = "sweep") -> None:
+    """Run ``todo`` on ``client``, filling ``records``; on KeyboardInterrupt, stop the runs
+    first (:func:`_stop_runs`), then re-raise."""
+    from distributed import Event
+
+    tag = uuid.uuid4().hex[:8]
+    stop = Event(f"granclog-stop-{tag}", client=client)  # set: every run checkpoints and stops
+    futures = {}
+    try:
+        for i in todo:
+            r = runs[i]
+            futures[client.submit(run_one, r, stop, key=f"granclog-{r.name}-{tag}", pure=False,
+                                  retries=0)] = i
+        _collect(futures, runs, records, quiet, what)
+    except KeyboardInterrupt:
+        _stop_runs(stop, futures, records)
+        raise
+
+
+#: at most this long an interrupted sweep waits for its runs to checkpoint and stop
+#: (each stops at the end of its current avalanche); then the cluster is closed anyway
+STOP_WAIT_S = 10.0
+
+
+def _stop_runs(stop, futures, records) -> None:
+    """Set the sweep's ``stop`` and collect the records of the runs that answer within
+    :data:`STOP_WAIT_S`: each running run checkpoints at the end of its avalanche and
+    returns "interrupted" with its wall time; a run not yet begun does not begin."""
+    from distributed import wait
+
+    pending = [f for f, i in futures.items() if i not in records]
+    try:
+        stop.set()
+        wait(pending, timeout=STOP_WAIT_S)
+    except Exception:  # noqa: BLE001 - a timeout, a lost scheduler: the files tell the rest
+        pass
+    for f in pending:
+        if f.status == "finished":
+            records[futures[f]] = f.result()
+
+
+def _collect(futures, runs, records, quiet, what: str) -> None:
+    """Collect the runs' records as they finish: a bar on a terminal, else a log line per
+    run; every run that did not finish reported in one line."""
     from distributed import as_completed
     from tqdm import tqdm
 
-    tag = uuid.uuid4().hex[:8]
     t_submit = time.monotonic()
-    futures = {}
-    for i in todo:
-        r = runs[i]
-        f = client.submit(run_one, r, key=f"granclog-{r.name}-{tag}", pure=False, retries=0)
-        futures[f] = i
-    n_done = len(runs) - len(todo)
+    n_done = len(runs) - len(futures)
     failed = 0
     # a bar on a terminal; one log line per finished run otherwise (batch jobs, pipes)
     tty = getattr(sys.stderr, "isatty", lambda: False)()

@@ -1,5 +1,8 @@
 """A sweep's plan: its runs (hole size x seed index), their seeds, folder and ``sweep.toml``.
 
+:func:`plan_grid` is the grid of settings times seeds that a sweep (its hole
+sizes) and a trade-off study (its settings) share.
+
 Layout of a sweep folder ``DIR`` (``granclog plot DIR`` reads it)::
 
     DIR/sweep.toml             the sweep: seeds, the run list and the full config
@@ -20,7 +23,7 @@ from typing import Any
 from granclog.config import RESUME_EXEMPT
 from granclog.errors import ConfigError
 
-__all__ = ["SweepRun", "derive_seed", "format_R", "plan_sweep", "sweep_toml", "check_sweep_file",
+__all__ = ["SweepRun", "derive_seed", "format_R", "plan_grid", "plan_sweep", "sweep_toml", "check_sweep_file",
            "SWEEP_FILE"]
 
 SWEEP_FILE = "sweep.toml"
@@ -132,8 +135,48 @@ class SweepRun:
         return out
 
 
+def plan_grid(points, seeds: int, outdir, root_seed: int) -> list[SweepRun]:
+    """A grid of settings times seeds: every (point, seed index) as a run, point by point,
+    then k = 0 .. seeds-1.  A sweep's points are its hole sizes, a trade-off
+    study's its settings (:func:`granclog.runner.tradeoff.plan_study`).
+
+    Parameters
+    ----------
+    points : sequence of (str, Config, str)
+        Each point's folder in ``outdir``, its config (one hole size) and its
+        ``SweepRun.setting`` (empty in a sweep).
+    seeds : int
+        Seeds per point; seed index k has the seed :func:`derive_seed` ``(root_seed, k)``
+        at every point.
+    outdir : str or Path
+        The folder (nothing is written): run ``k`` of a point is ``outdir/<folder>/seed=<k>.h5``.
+    root_seed : int
+        The config's seed.
+
+    Returns
+    -------
+    list of SweepRun
+
+    Raises
+    ------
+    ConfigError
+        Keyed ``--seeds`` when ``seeds < 1``; a seed out of range.
+    """
+    if int(seeds) < 1:
+        raise ConfigError("--seeds", f"must be >= 1, got {seeds}")
+    outdir = Path(outdir)
+    runs = []
+    for folder, c, setting in points:
+        for k in range(int(seeds)):
+            s = derive_seed(root_seed, k)
+            runs.append(SweepRun(R=float(c.hole.R), index=k, seed=s, cfg=c.replace_seed(s),
+                                 path=outdir / folder / f"seed={k}.h5", setting=setting))
+    return runs
+
+
 def plan_sweep(cfg, outdir, seeds: int = 1) -> list[SweepRun]:
-    """Every (R, seed index) of the sweep, in order: R as listed, then k = 0 .. seeds-1.
+    """Every (R, seed index) of the sweep, in order: R as listed, then k = 0 .. seeds-1
+    (:func:`plan_grid` over the hole sizes, each in ``R=<R>/``).
 
     Parameters
     ----------
@@ -154,17 +197,7 @@ def plan_sweep(cfg, outdir, seeds: int = 1) -> list[SweepRun]:
     ConfigError
         Keyed ``--seeds`` when ``seeds < 1``; a seed of a run out of range.
     """
-    if int(seeds) < 1:
-        raise ConfigError("--seeds", f"must be >= 1, got {seeds}")
-    outdir = Path(outdir)
-    runs = []
-    for c in cfg.expand():
-        R = float(c.hole.R)
-        for k in range(int(seeds)):
-            s = derive_seed(cfg.seed, k)
-            runs.append(SweepRun(R=R, index=k, seed=s, cfg=c.replace_seed(s),
-                                 path=outdir / f"R={format_R(R)}" / f"seed={k}.h5"))
-    return runs
+    return plan_grid([(f"R={format_R(c.hole.R)}", c, "") for c in cfg.expand()], seeds, outdir, cfg.seed)
 
 
 # --------------------------------------------------------------------------- sweep.toml

@@ -1,8 +1,9 @@
 """A sweep's run records: how each is made, and how they are reported.
 
 One record (a dict) per run: :func:`run_one` makes it on a Dask worker by running
-the file; the client makes those of a run skipped as finished, a run whose worker
-failed and a run unfinished when the sweep was interrupted.  Every record has the
+the file (and, when the sweep is interrupted, by checkpointing and stopping it:
+its ``stop`` event); the client makes those of a run skipped as finished, a run
+whose worker failed and a run whose worker did not answer the stop.  Every record has the
 keys of :func:`run_one` (:func:`_record`).  A run that did not finish is reported
 once, on stderr, as it happens (:func:`failure_line`); :func:`format_summary` is
 the table of all runs and :func:`unfinished_message` the closing line.
@@ -11,9 +12,12 @@ the table of all runs and :func:`unfinished_message` the closing line.
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
+from contextlib import contextmanager
 from pathlib import Path
 
 from granclog.errors import ConfigError
@@ -58,28 +62,32 @@ def _file_progress(path: Path) -> tuple[str | None, int]:
         return "unreadable", 0
 
 
-def run_one(run: SweepRun) -> dict:
+def run_one(run: SweepRun, stop=None) -> dict:
     """Run (or resume) one run of a sweep (executed on a Dask worker).
 
     Parameters
     ----------
     run : SweepRun
         One entry of :func:`plan_sweep`.
+    stop : distributed.Event or threading.Event, optional
+        The sweep's stop: once it is set, the run checkpoints at the end of its
+        current avalanche (or deposit chunk) and returns, "interrupted"; a run
+        that finds it set does not begin.
 
     Returns
     -------
     dict
         The run's record: its parameters (``R``, ``index``, ``seed``,
         ``path``), ``status`` ("done": ran from scratch, "resumed": continued
-        a checkpoint, "skipped": already finished, "failed": an error,
-        "bad-file": what lies at its path is not a run file of this run,
-        "locked": another process is writing its file), ``measured`` /
-        ``avalanches``, ``rho_mean`` (NaN without measured avalanches),
-        ``wall_s`` (this call), the stage and measured count it started from
-        (``from_stage``, ``from_measured``), ``error`` (one line, no class
-        name for "bad-file" and "locked"), ``traceback`` (on a failure only),
-        and the worker's ``host``, numba thread count (``numba_threads``) and
-        compilations (``numba_compiled``).
+        a checkpoint, "skipped": already finished, "interrupted": stopped by
+        ``stop``, "failed": an error, "bad-file": what lies at its path is not
+        a run file of this run, "locked": another process is writing its file),
+        ``measured`` / ``avalanches``, ``rho_mean`` (NaN without measured
+        avalanches), ``wall_s`` (this call), the stage and measured count it
+        started from (``from_stage``, ``from_measured``), ``error`` (one line,
+        no class name for "bad-file" and "locked"), ``traceback`` (on a failure
+        only), and the worker's ``host``, numba thread count
+        (``numba_threads``) and compilations (``numba_compiled``).
 
     Notes
     -----
@@ -90,13 +98,17 @@ def run_one(run: SweepRun) -> dict:
     t0 = time.monotonic()
     rec = _record(run, "failed", host=_host())
     try:
+        if stop is not None and stop.is_set():  # the sweep was stopped before this run began
+            return dict(interrupted_record(run), host=rec["host"], wall_s=time.monotonic() - t0)
         rec["from_stage"], rec["from_measured"] = _file_progress(run.path)
-        from granclog.runner.experiment import run_experiment
+        from granclog.runner.experiment import Runner
 
         import numba
 
         rec["numba_threads"] = int(numba.config.NUMBA_NUM_THREADS)
-        s = run_experiment(run.cfg, run.path, quiet=True, handle_signals=False)
+        runner = Runner(run.cfg, Path(run.path), quiet=True)  # run_experiment, with a stop
+        with _stopped_by(stop, runner):
+            s = runner.run(until="done", handle_signals=False)
         rec["numba_compiled"] = numba_compilations()
         rec["measured"], rec["rho_mean"] = int(s["measured"]), float(s["rho_mean"])
         if rec["measured"] == 0:
@@ -108,25 +120,65 @@ def run_one(run: SweepRun) -> dict:
         else:  # pragma: no cover - run_experiment(until="done") without stop_after ends "done"
             rec["error"] = f"run ended with status {s['status']!r}"
     except BaseException as exc:  # noqa: BLE001 - contain every failure to its run
-        from granclog.errors import FileFormatError
-        from granclog.store import RunLockedError
-
-        rec["traceback"] = traceback.format_exc()
-        if isinstance(exc, RunLockedError):
-            rec["status"] = "locked"
-            rec["error"] = f"another process{_lock_holder(run.path)} is writing {run.path}"
-        elif isinstance(exc, FileFormatError):
-            rec["status"] = "bad-file"  # the advice is the sweep's own (failure_line)
-            rec["error"] = str(exc).split("; move it away")[0]
-        elif isinstance(exc, ConfigError) and str(run.path) in str(exc) and "differs" in str(exc):
-            rec["status"] = "bad-file"  # a run file of another config at this run's path
-            rec["error"] = str(exc).split("; resume with the same config")[0]
-        else:
-            rec["error"] = f"{type(exc).__name__}: {exc}"
+        rec.update(_ended_by(run, exc))
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
             raise
     rec["wall_s"] = time.monotonic() - t0
     return rec
+
+
+def _ended_by(run: SweepRun, exc: BaseException) -> dict:
+    """The fields of the record of a run that ``exc`` ended: stopped by the sweep (after a
+    checkpoint), another process writing its file, a file not its own, or a failure."""
+    from granclog.errors import FileFormatError
+    from granclog.store import RunLockedError
+
+    from .stop import Interrupted
+
+    if isinstance(exc, Interrupted):
+        return dict(status="interrupted", measured=_file_progress(run.path)[1])
+    tb = traceback.format_exc()
+    if isinstance(exc, RunLockedError):
+        return dict(status="locked", traceback=tb,
+                    error=f"another process{_lock_holder(run.path)} is writing {run.path}")
+    if isinstance(exc, FileFormatError):  # the advice is the sweep's own (failure_line)
+        return dict(status="bad-file", traceback=tb, error=str(exc).split("; move it away")[0])
+    if isinstance(exc, ConfigError) and str(run.path) in str(exc) and "differs" in str(exc):
+        # a run file of another config at this run's path
+        return dict(status="bad-file", traceback=tb, error=str(exc).split("; resume with the same config")[0])
+    return dict(status="failed", traceback=tb, error=f"{type(exc).__name__}: {exc}")
+
+
+#: seconds between two looks of a run's watcher at the sweep's stop (a look waits on the
+#: scheduler, which answers at once when the stop is set)
+STOP_POLL_S = 0.2
+
+
+@contextmanager
+def _stopped_by(stop, runner):
+    """While the block runs, a thread watches ``stop``; once it is set, ``runner`` stops as
+    a signal stops a run of the main thread: the run's ``_signal`` is set, and at the end
+    of its current avalanche (or deposit chunk) it checkpoints and raises Interrupted.
+    (Signal handlers exist in the main thread only; a worker runs its task in another.)"""
+    if stop is None:
+        yield
+        return
+    done = threading.Event()
+
+    def watch():
+        try:
+            while not done.is_set():
+                if stop.wait(STOP_POLL_S):
+                    runner._signal = signal.SIGINT
+                    return
+        except Exception:  # noqa: BLE001 - the scheduler is gone: the cluster is closing
+            return
+
+    threading.Thread(target=watch, name="granclog-stop", daemon=True).start()
+    try:
+        yield
+    finally:
+        done.set()
 
 
 def _lock_holder(path: Path) -> str:
@@ -178,14 +230,17 @@ def failed_record(run: SweepRun, exc: BaseException, wall_s: float) -> dict:
 
 
 def interrupted_record(run: SweepRun) -> dict:
-    """The record of a run that was unfinished when the sweep was interrupted (read from its
-    file after the workers stopped: it may have finished while the cluster shut down)."""
+    """The record of a run unfinished when the sweep was interrupted whose worker did not
+    answer the stop, read from its file (it may have finished meanwhile); its wall time is
+    not known (NaN)."""
     from granclog.runner.resume import is_complete
 
     if is_complete(run.path, run.cfg):
-        return dict(skipped_record(run), status="done", from_stage=None, from_measured=0)
+        return dict(skipped_record(run), status="done", from_stage=None, from_measured=0,
+                    wall_s=float("nan"))
     stage, measured = _file_progress(run.path)
-    return _record(run, "interrupted", measured=measured, from_stage=stage, from_measured=measured)
+    return _record(run, "interrupted", measured=measured, from_stage=stage, from_measured=measured,
+                   wall_s=float("nan"))
 
 
 # --------------------------------------------------------------------------- reports
@@ -235,7 +290,8 @@ def unfinished_message(records: list[dict]) -> str | None:
 def format_summary(records: list[dict]) -> str:
     """The summary table: one line per run, then the totals by status.
 
-    Why a run did not finish is reported once, on stderr, as it happens
+    ``wall s`` is a run's time in this sweep ("-" where not known: a run whose
+    worker did not answer the stop).  Why a run did not finish is reported once, on stderr, as it happens
     (:func:`failure_line`), not again here.
     """
     # the first column: the hole size, or the setting of a study of settings
@@ -246,9 +302,10 @@ def format_summary(records: list[dict]) -> str:
     lines = [head]
     for f, r in zip(first, records):
         rho = f"{r['rho_mean']:.4f}" if r["rho_mean"] == r["rho_mean"] else "-"
+        wall = f"{r['wall_s']:.1f}" if r["wall_s"] == r["wall_s"] else "-"
         lines.append(f"{f:>{w}} {r['index']:>4} {r['status']:>11} "
                      f"{str(r['measured']) + '/' + str(r['avalanches']):>13} {rho:>8} "
-                     f"{r['wall_s']:>8.1f}  {r['path']}")
+                     f"{wall:>8}  {r['path']}")
     counts = {s: sum(r["status"] == s for r in records) for s in _STATUS_ORDER}
     lines.append(f"{len(records)} runs: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
     return "\n".join(lines)

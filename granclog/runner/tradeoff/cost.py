@@ -1,24 +1,32 @@
-"""What a setting costs: CPU time per avalanche against the default setting, alternating.
+"""What a setting costs: CPU time per measured avalanche against a unit setting, alternating.
 
-Every setting and the default (the config's own delta, epsilon and eta) run a
-short segment of ``A`` avalanches from the *same* steady state, one after the
-other in one process, and this is repeated for several rounds in alternating
-order (forwards, then backwards, ...), so that a drift of the machine's speed
-(another job, the clock) falls on all settings alike.  Each round gives each
-setting's CPU seconds per avalanche divided by the default's of the same
-round; the cost of a setting is the median of these ratios over the rounds,
-reported with their range.
+Every setting and the unit run a short segment of ``A`` avalanches from a
+steady state of their scene, one after the other in one process, and this is
+repeated for several rounds in alternating order (forwards, then backwards,
+...), so that a drift of the machine's speed (another job, the clock) falls on
+all settings alike.  Each round gives each setting's CPU seconds per avalanche
+divided by the unit's of the same round; the cost of a setting is the median
+of these ratios over the rounds, reported with their range.  The unit is the
+*default* (the config's own values of the axis keys) when the study has its
+scene, timed even when it is not among the settings; else the reference.
 
-Round ``i`` starts from steady state ``i mod K`` of ``K`` piles: the final
-piles of the reference (finest) setting's seeds.  A segment is one sample of
+Round ``i`` starts each setting from steady state ``i mod K`` of ``K`` piles
+of its own scene (:attr:`~.axes.Setting.scene`: settings that differ only in
+delta, epsilon and eta share them): the final piles of the seeds of the
+scene's setting of least epsilon (then delta, eta).  A segment is one sample of
 avalanches whose sizes are heavy-tailed, so a single pile can make a setting
 look cheaper or dearer than it is (a factor of 1.5 was seen); over several
 piles the median and range of the ratios show that spread.  Those piles have
-no pair closer than ``2r - epsilon`` for the smallest epsilon of the study, so
-every setting accepts them.  The results go to ``OUT/cost.toml``
-and are reused by a rerun of the same study (the same settings, default,
+no pair closer than ``2r - epsilon`` for the smallest epsilon of their scene,
+so every setting of the scene accepts them.  The results go to ``OUT/cost.toml``
+and are reused by a rerun of the same study (the same settings, unit,
 segment length, rounds and piles), so that a resumed study prints the same
 table; any change measures them all again.
+
+The run files record no CPU time per stage, only the wall-clock seconds of
+each run over all its calls (``elapsed_s``: deposit, burn-in, measurement and
+checkpoints); the cost per seed is reported from those
+(:func:`granclog.runner.tradeoff.summarise`).
 
 The same segments say where the work goes: each setting's engine work tally
 (:meth:`granclog.engine.Engine.tally`: visits by outcome, falls and rolls by
@@ -32,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COST_FILE", "Costs", "alternate", "measure_costs", "study_costs"]
+__all__ = ["COST_FILE", "Costs", "alternate", "measure_costs", "pile_sources", "study_costs"]
 
 COST_FILE = "cost.toml"
 
@@ -125,22 +133,22 @@ def _add_work(total: dict, w: dict) -> None:
     total["moves_by_length"] = [a + b for a, b in zip(old, lengths)]
 
 
-def measure_costs(cfg, settings, default, states, avalanches: int, rounds: int,
+def measure_costs(cfg, timed: dict, unit: str, states: dict, avalanches: int, rounds: int,
                   timer=time.process_time) -> Costs:
     """:func:`alternate` on real engines: each segment of round ``i`` runs ``avalanches``
-    avalanches of its setting from ``states[i % len(states)]``.
+    avalanches of its setting from ``states[label][i % len(states[label])]``.
 
     Parameters
     ----------
     cfg : granclog.config.Config
-        The study's config (scene and measurements).
-    settings : list of Setting
-        The study's settings.
-    default : Setting
-        The config's own setting (timed too when it is not among ``settings``).
-    states : sequence of (dict, int)
-        Steady states (:meth:`Engine.state_dict` of measured runs) with the
-        seeds of their runs.
+        The study's config (unused: each setting carries its own).
+    timed : dict of str to Setting
+        The settings to time by label, the unit among them.
+    unit : str
+        The label whose cost is 1.
+    states : dict of str to sequence of (dict, int)
+        Per label, the steady states of its scene (:meth:`Engine.state_dict` of
+        measured runs) with the seeds of their runs.
     avalanches, rounds : int
         Segment length and rounds.
     timer : callable
@@ -154,13 +162,13 @@ def measure_costs(cfg, settings, default, states, avalanches: int, rounds: int,
 
     from .. import protocol
 
-    timed = {s.label: s for s in settings}
-    timed.setdefault(default.label, default)
-    measure = cfg.measure_spec()
+    def engine(label, i):
+        state, seed = states[label][i % len(states[label])]
+        c = timed[label].cfg
+        return Engine.from_state(c.engine_params(), seed, c.measure_spec(), state)
 
     def prepare(label, i):
-        state, seed = states[i % len(states)]
-        eng = Engine.from_state(timed[label].config(cfg).engine_params(), seed, measure, state)
+        eng = engine(label, i)
 
         def go():
             m0 = eng.counters["moves"]
@@ -169,9 +177,24 @@ def measure_costs(cfg, settings, default, states, avalanches: int, rounds: int,
             return avalanches, eng.counters["moves"] - m0, eng.tally()
         return go
 
-    state, seed = states[0]
-    Engine.from_state(default.config(cfg).engine_params(), seed, measure, state).avalanche()  # load kernels
-    return alternate(prepare, list(timed), default.label, rounds, timer)
+    engine(unit, 0).avalanche()  # load the kernels
+    return alternate(prepare, list(timed), unit, rounds, timer)
+
+
+def pile_sources(settings, seeds: int, rounds: int) -> dict:
+    """Per scene, the run files whose final piles time its settings: seeds
+    ``0 .. min(seeds, rounds) - 1`` of its setting of least (epsilon, delta, eta used).
+
+    Returns
+    -------
+    dict of tuple to list of str
+        Scene (:attr:`~.axes.Setting.scene`) -> paths relative to the study folder.
+    """
+    out = {}
+    for scene in dict.fromkeys(s.scene for s in settings):
+        src = min((s for s in settings if s.scene == scene), key=lambda s: (s.epsilon, s.delta, s.eta_used))
+        out[scene] = [f"{src.label}/seed={k}.h5" for k in range(min(seeds, rounds))]
+    return out
 
 
 def _stored(path: Path, key: dict) -> Costs | None:
@@ -187,20 +210,21 @@ def _stored(path: Path, key: dict) -> Costs | None:
     return Costs(d["seconds_per_avalanche"], d["moves_per_avalanche"], key["default"], d["work"])
 
 
-def study_costs(cfg, settings, default, outdir, seeds: int, avalanches: int, rounds: int,
+def study_costs(cfg, settings, unit, outdir, seeds: int, avalanches: int, rounds: int,
                 quiet: bool = True) -> Costs:
     """The costs of a study: read from ``OUT/cost.toml`` when it was made for this set-up,
-    else measured (:func:`measure_costs` from the final piles of the reference's run files,
-    one per seed, as many as there are rounds) and written there.
+    else measured (:func:`measure_costs` from the final piles of :func:`pile_sources`,
+    as many per scene as there are rounds, at most one per seed) and written there.
 
     Parameters
     ----------
     cfg : granclog.config.Config
         The study's config.
     settings : list of Setting
-        The study's settings; the first of :func:`~.plan.reference_of` gives the state.
-    default : Setting
-        The config's own setting.
+        The study's settings.
+    unit : Setting
+        The setting whose cost is 1 (timed too when it is not among ``settings``);
+        its scene is one of theirs.
     outdir : Path
         The study folder, whose runs are finished.
     seeds : int
@@ -219,23 +243,24 @@ def study_costs(cfg, settings, default, outdir, seeds: int, avalanches: int, rou
     from granclog.config import dump_toml
     from granclog.store import load_run, write_text_atomic
 
-    from .plan import reference_of
-
-    sources = [f"{reference_of(settings).label}/seed={k}.h5" for k in range(min(seeds, rounds))]
-    key = {"default": default.label, "avalanches": int(avalanches), "rounds": int(rounds), "states": sources,
-           "settings": sorted({s.label for s in settings} | {default.label})}
+    sources = pile_sources(settings, seeds, rounds)
+    timed = {s.label: s for s in settings}
+    timed.setdefault(unit.label, unit)
+    key = {"default": unit.label, "avalanches": int(avalanches), "rounds": int(rounds),
+           "states": [p for paths in sources.values() for p in paths], "settings": sorted(timed)}
     path = Path(outdir) / COST_FILE
     got = _stored(path, key)
     if got is not None:
         return got
     if not quiet:
-        print(f"granclog tradeoff: timing {len(key['settings'])} settings, {rounds} rounds of {avalanches} "
-              f"avalanches each, from the steady states of {', '.join(sources)}", file=sys.stderr, flush=True)
-    runs = [load_run(Path(outdir) / s) for s in sources]
-    costs = measure_costs(cfg, settings, default, [(r.engine_state, r.config_obj().seed) for r in runs],
-                          avalanches, rounds)
+        print(f"granclog tradeoff: timing {len(timed)} settings, {rounds} rounds of {avalanches} "
+              f"avalanches each, from the steady states of {', '.join(key['states'])}", file=sys.stderr, flush=True)
+    piles = {p: load_run(Path(outdir) / p) for p in key["states"]}
+    states = {lab: [(piles[p].engine_state, piles[p].config_obj().seed) for p in sources[s.scene]]
+              for lab, s in timed.items()}
+    costs = measure_costs(cfg, timed, unit.label, states, avalanches, rounds)
     write_text_atomic(path, "# granclog tradeoff: CPU seconds per avalanche of each setting, per round "
-                      "(alternating, in one process)\n"
+                      "(alternating, in one process, each from piles of its own scene)\n"
                       + dump_toml({**key, "seconds_per_avalanche": costs.seconds,
                                    "moves_per_avalanche": costs.moves,
                                    "work": {lab: {"visits": w["visits"],

@@ -3,15 +3,19 @@
 Every (setting, seed) run gives one value of each observable; a setting's
 value is the mean over its seeds, with the t interval of the seed values
 (:func:`seed_interval`: the seeds are independent runs, each with its own
-deposit and full burn-in).  The limit ``delta -> 0``, ``epsilon -> 0`` is
-estimated by the finest setting (:func:`~.plan.reference_of`) with its own
-interval, and a setting's deviation from it is the t interval of the
-differences seed by seed (seed index k has the same seed in every setting, so
-the differences pair runs that started from the same random numbers; the
-paired interval is valid whether or not that correlates them).
+deposit and full burn-in).  The limit is estimated by the reference
+(:func:`~.axes.reference_of`) with its own interval.  A setting's deviation
+from it is, when both have the same scene (only delta, epsilon, eta differ),
+the t interval of the differences seed by seed (*paired*: seed index k has the
+same seed in every setting, so the differences pair runs that started from the
+same random numbers; the paired interval is valid whether or not that
+correlates them); between scenes, whose deposits differ, the Welch interval of
+the difference of the two means over independent seeds (*unpaired*,
+:func:`welch_interval`).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +24,10 @@ from granclog import analysis as an
 from granclog.analysis.groups import RunGroup, observable
 
 __all__ = ["Observable", "OBSERVABLES", "OUTFLOW", "observables_of", "Context", "run_numbers", "seed_interval",
-           "setting_row"]
+           "welch_interval", "setting_row", "PAIRED", "UNPAIRED"]
+
+#: the kinds of deviation (``deviation`` in the rows and the CSV)
+PAIRED, UNPAIRED = "paired", "unpaired"
 
 
 @dataclass(frozen=True)
@@ -74,6 +81,13 @@ def observables_of(cfg) -> tuple[Observable, ...]:
                  and not (blocked and o.name in OUTFLOW))
 
 
+def study_observables(cfg, settings=()) -> tuple[Observable, ...]:
+    """The observables every setting's config measures (:func:`observables_of`; the config's own
+    without settings)."""
+    names = set.intersection(*({o.name for o in observables_of(s.cfg)} for s in settings)) if settings else None
+    return tuple(o for o in observables_of(cfg) if names is None or o.name in names)
+
+
 @dataclass(frozen=True)
 class Context:
     """What every run of a study is measured with, so that their values compare.
@@ -97,7 +111,8 @@ class Context:
 
     @classmethod
     def of(cls, cfg, settings, reference_rho) -> "Context":
-        """The context of a study from its config, settings and the reference's pooled ``rho``."""
+        """The context of a study from its config, settings and the reference's pooled ``rho``
+        (the displacement window ends at a tenth of the smallest grain diameter)."""
         from granclog.analysis.summary import DISP_FIT_DECADES
 
         try:
@@ -105,7 +120,8 @@ class Context:
         except ValueError:
             xmin = float("nan")
         lo = DISP_FIT_DECADES[0] * max(s.epsilon for s in settings)
-        return cls(observables_of(cfg), float(xmin), (lo, DISP_FIT_DECADES[1] * 2 * cfg.grains.radius))
+        hi = DISP_FIT_DECADES[1] * 2 * min(s.cfg.grains.radius for s in settings)
+        return cls(study_observables(cfg, settings), float(xmin), (lo, hi))
 
 
 def _mean(x) -> float:
@@ -233,12 +249,48 @@ def seed_interval(values, ci: float = 0.95) -> tuple[float, float, float]:
     return float(m), float(lo), float(hi)
 
 
+def welch_interval(a, b, ci: float = 0.95) -> tuple[float, float, float]:
+    """Difference of the means of two independent samples, ``mean(a) - mean(b)``, with its
+    Welch t interval (unequal variances, Welch-Satterthwaite dof).
+
+    Parameters
+    ----------
+    a, b : sequence of float
+        Per-seed values of two settings; NaN ones are left out.
+    ci : float
+        Confidence level.
+
+    Returns
+    -------
+    diff, lo, hi : float
+        NaN bounds unless each holds two values or more, NaN throughout when one holds none;
+        ``[diff, diff]`` when both are constant.
+    """
+    from scipy.stats import t as student_t
+
+    a, b = (np.asarray(x, dtype=float) for x in (a, b))
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    nan = float("nan")
+    if not (a.size and b.size):
+        return nan, nan, nan
+    d = float(a.mean() - b.mean())
+    if a.size < 2 or b.size < 2:
+        return d, nan, nan
+    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    se = math.sqrt(va + vb)
+    if se == 0:
+        return d, d, d
+    dof = (va + vb) ** 2 / (va ** 2 / (a.size - 1) + vb ** 2 / (b.size - 1))
+    h = float(student_t.ppf(0.5 + ci / 2, dof)) * se
+    return d, d - h, d + h
+
+
 def _paired(mine: dict, ref: dict) -> list[float]:
     """Differences seed by seed (the seed indices both hold)."""
     return [mine[k] - ref[k] for k in sorted(set(mine) & set(ref))]
 
 
-def setting_row(values: dict, ref_values: dict, observables) -> dict:
+def setting_row(values: dict, ref_values: dict, observables, paired: bool = True) -> dict:
     """One setting's columns: each observable's mean and interval over the seeds,
     and its deviation from the reference (in the units of ``--tolerance``).
 
@@ -248,12 +300,15 @@ def setting_row(values: dict, ref_values: dict, observables) -> dict:
         Observable name -> {seed index: value}, of the setting and of the reference.
     observables : sequence of Observable
         The study's observables.
+    paired : bool
+        The same scene as the reference: the deviation pairs the seeds; else it is
+        :func:`welch_interval` between the independent seeds of the two.
 
     Returns
     -------
     dict
         ``<name>``, ``<name>_lo``, ``<name>_hi`` (over the seeds) and
-        ``<name>_dev``, ``<name>_dev_lo``, ``<name>_dev_hi``: the mean paired
+        ``<name>_dev``, ``<name>_dev_lo``, ``<name>_dev_hi``: the mean
         difference to the reference and its t interval, divided by the
         reference's mean for a relative observable.  The reference's own
         deviation is 0 with the interval [0, 0].
@@ -262,7 +317,8 @@ def setting_row(values: dict, ref_values: dict, observables) -> dict:
     for o in observables:
         mine, ref = values[o.name], ref_values[o.name]
         row[o.name], row[f"{o.name}_lo"], row[f"{o.name}_hi"] = seed_interval(list(mine.values()))
-        dev = np.array(seed_interval(_paired(mine, ref)))
+        dev = np.array(seed_interval(_paired(mine, ref)) if paired
+                       else welch_interval(list(mine.values()), list(ref.values())))
         if o.relative:
             scale = abs(_mean(list(ref.values())))
             dev = dev / scale if scale > 0 else dev * float("nan")

@@ -7,7 +7,13 @@ units are those of the deviation columns: a fraction of the limit's value for
 the relative observables (``rho``, ``duration``, ``moves``, ``peak60``,
 ``peak120``, ``background``: ``rho=0.02`` is 2%), the observable's own units
 for the others (``p1``: a probability, ``alpha`` and ``slope``: exponents,
-``phi``: a packing fraction).
+``phi``: a packing fraction).  A name given twice is refused.
+
+The choice: among the settings within tolerance, the one of least cost whose
+cost range lies wholly below the reference's (*shown cheaper*); when none is,
+the reference, naming the cheapest one within tolerance that is *not shown
+cheaper*.  An observable that no run measured (no contact-angle sample within
+the run, say) is reported as *no data*, not as "none within".
 """
 from __future__ import annotations
 
@@ -19,16 +25,17 @@ import numpy as np
 
 from granclog.errors import ConfigError
 
+from .axes import STEP_KEYS, parse_pairs
 from .numbers import OBSERVABLES
 
-__all__ = ["parse_tolerance", "within", "cheapest", "choice_line", "work_columns", "work_fractions", "work_table",
-           "format_tables",
-           "columns", "write_csv"]
+__all__ = ["parse_tolerance", "within", "no_data", "shown_cheaper", "cheapest", "choice_line", "work_columns",
+           "work_fractions", "work_table", "format_tables", "columns", "write_csv"]
 
-#: the columns of every row before the observables'
-BASE_COLUMNS = ("label", "delta", "epsilon", "eta", "eta_used", "reference", "seeds", "avalanches",
-                "truncated", "cost_ratio", "cost_ratio_lo", "cost_ratio_hi", "cpu_ms_per_aval",
-                "segment_moves_per_aval")
+#: the columns of every row before the axis keys' and the observables'
+BASE_COLUMNS = ("label", "delta", "epsilon", "eta", "eta_used", "reference", "deviation", "seeds", "avalanches",
+                "truncated", "cost_unit", "cost_ratio", "cost_ratio_lo", "cost_ratio_hi", "cpu_ms_per_aval",
+                "segment_moves_per_aval", "wall_s_per_seed", "wall_s_per_seed_lo", "wall_s_per_seed_hi",
+                "burnin_avalanches_per_seed")
 
 
 def parse_tolerance(text: str | None, observables) -> dict:
@@ -48,19 +55,14 @@ def parse_tolerance(text: str | None, observables) -> dict:
     Raises
     ------
     ConfigError
-        Keyed ``--tolerance``: not ``NAME=VALUE,...``, an unknown name, a value
-        that is not a positive number, or an observable the config does not
-        measure (naming the ``measure.*`` key that turns it on).
+        Keyed ``--tolerance``: not ``NAME=VALUE,...``, a name given twice, an
+        unknown name, a value that is not a positive number, or an observable
+        the config does not measure (naming the ``measure.*`` key that turns it on).
     """
-    if not text:
-        return {}
     known = {o.name: o for o in OBSERVABLES}
     measured = {o.name for o in observables}
     out = {}
-    for part in (p.strip() for p in text.split(",") if p.strip()):
-        name, eq, value = (x.strip() for x in part.partition("="))
-        if not eq:
-            raise ConfigError("--tolerance", f"expected NAME=VALUE, got {part!r}")
+    for name, value in parse_pairs("--tolerance", text):
         if name not in known:
             raise ConfigError("--tolerance", f"unknown observable {name!r}; choose from {', '.join(known)}")
         if name not in measured:
@@ -87,22 +89,59 @@ def within(row: dict, tolerance: dict) -> bool:
     return True
 
 
+def no_data(rows, name: str) -> bool:
+    """Whether the reference has no value of ``name`` (so no setting has a deviation): no run
+    measured it, or the reference's runs did not."""
+    ref = next(r for r in rows if r["reference"])
+    return not math.isfinite(ref[name])
+
+
+def shown_cheaper(row: dict, ref: dict) -> bool:
+    """Whether ``row``'s cost range lies wholly below the reference's."""
+    return row["cost_ratio_hi"] < ref["cost_ratio_lo"]
+
+
 def cheapest(rows, tolerance: dict) -> dict | None:
-    """The row of least ``cost_ratio`` :func:`within` ``tolerance``; None when no row is."""
+    """The row :func:`within` ``tolerance`` of least ``cost_ratio`` that is :func:`shown_cheaper`
+    than the reference; else the reference (within by construction); None when an observable
+    of ``tolerance`` has :func:`no_data` or no row is within."""
+    if any(no_data(rows, name) for name in tolerance):
+        return None
+    ref = next(r for r in rows if r["reference"])
     ok = [r for r in rows if math.isfinite(r["cost_ratio"]) and within(r, tolerance)]
-    return min(ok, key=lambda r: r["cost_ratio"]) if ok else None
+    cheaper = [r for r in ok if not r["reference"] and shown_cheaper(r, ref)]
+    if cheaper:
+        return min(cheaper, key=lambda r: r["cost_ratio"])
+    return ref if ref in ok else None
 
 
-def choice_line(rows, tolerance: dict) -> str:
-    """The sentence naming the cheapest setting within ``tolerance``, or saying that none is."""
+def _cost(r: dict) -> str:
+    return f"{r['cost_ratio']:.3g} [{r['cost_ratio_lo']:.3g}, {r['cost_ratio_hi']:.3g}]"
+
+
+def choice_line(rows, tolerance: dict, hints: dict | None = None) -> str:
+    """The sentence naming the cheapest setting within ``tolerance`` (:func:`cheapest`), or
+    saying that none is, or that an observable has no data (``hints``: why, by name)."""
     tol = ", ".join(f"{k}={v:g}" for k, v in tolerance.items())
+    head = f"within tolerance {tol}:"
+    empty = [k for k in tolerance if no_data(rows, k)]
+    if empty:
+        why = "; ".join(f"{k}: {(hints or {}).get(k, 'no run has a value of it')}" for k in empty)
+        return f"{head} cannot tell: no data for {', '.join(empty)} ({why})"
     best = cheapest(rows, tolerance)
     if best is None:
-        return (f"within tolerance {tol}: none (no setting's deviation interval lies inside it; more seeds "
+        return (f"{head} none (no setting's deviation interval lies inside it; more seeds "
                 "narrow the intervals)")
-    note = " (the reference itself: no coarser setting is shown to be within it)" if best["reference"] else ""
-    return (f"within tolerance {tol}: cheapest {best['label']} at {best['cost_ratio']:.3g} x the default's "
-            f"CPU time per avalanche{note}")
+    unit = f"x {best.get('cost_unit', 'the unit')}'s CPU time per measured avalanche"
+    if not best["reference"]:
+        return f"{head} cheapest {best['label']} at {_cost(best)} {unit} (shown cheaper than the reference)"
+    others = sorted((r for r in rows if not r["reference"] and math.isfinite(r["cost_ratio"])
+                     and within(r, tolerance)), key=lambda r: r["cost_ratio"])
+    if not others:
+        return f"{head} the reference itself, {best['label']} (no other setting is shown to be within it)"
+    o = others[0]
+    return (f"{head} the reference {best['label']} ({_cost(best)}): {o['label']} is within it at "
+            f"{_cost(o)} {unit}, not shown cheaper (its cost range reaches the reference's)")
 
 
 def _tally_layout() -> tuple[tuple, tuple]:
@@ -139,11 +178,13 @@ def work_table(rows) -> str:
     """The table of where the work goes: one line per row (``label``, ``segment_moves_per_aval``
     and :func:`work_columns`)."""
     names, edges = _tally_layout()
-    head = ["setting", "moves/aval", *(f"{v} %" for v in names), *(f"move < {e:g} %" for e in edges)]
+    head = ["setting", "segment moves/aval", *(f"{v} %" for v in names), *(f"move < {e:g} %" for e in edges)]
     lines = [[r["label"], f"{r['segment_moves_per_aval']:.4g}",
               *(f"{100 * r[c]:.3g}" if math.isfinite(r[c]) else "-" for c in work_columns())] for r in rows]
-    return ("where the work goes (the timing segments): visits by outcome, % of all visits; falls and "
-            "rolls shorter than each length, % of all falls and rolls\n" + _grid(head, lines))
+    return ("where the work goes (the timing segments): segment moves/aval counts the grain moves per "
+            "avalanche of the timing segments only (a short sample from a few final piles; the values table's "
+            "moves/aval counts every measured avalanche of the runs); visits by outcome, % of all visits; "
+            "falls and rolls shorter than each length, % of all falls and rolls\n" + _grid(head, lines))
 
 
 def _pm(v: float, lo: float, hi: float, scale: float = 1.0, sign: bool = False, unit: str = "") -> str:
@@ -165,42 +206,56 @@ def _grid(head, lines) -> str:
     return "\n".join("  ".join(c.ljust(w[i]) for i, c in enumerate(ln)).rstrip() for ln in [head, *lines])
 
 
-def format_tables(rows, observables, tolerance: dict) -> str:
-    """The two tables: each setting's values (mean ± 95% half-width over the seeds), and its
-    deviations from the limit (relative ones in %), with its cost and, given a tolerance,
-    whether it is within it; then the choice."""
+def _range(v: float, lo: float, hi: float) -> str:
+    return f"{v:.3g} [{lo:.3g}, {hi:.3g}]" if math.isfinite(v) else "-"
+
+
+def format_tables(rows, observables, tolerance: dict, hints: dict | None = None) -> str:
+    """The tables: each setting's values (mean ± 95% half-width over the seeds) with its costs,
+    its deviations from the reference (relative ones in %, each paired or unpaired) with
+    its cost and, given a tolerance, whether it is within it; then the choice
+    (:func:`choice_line`, ``hints`` saying why an observable has no data) and
+    where the work goes."""
     ref = next(r for r in rows if r["reference"])
-    cost = [f"{r['cost_ratio']:.3g} [{r['cost_ratio_lo']:.3g}, {r['cost_ratio_hi']:.3g}]" for r in rows]
-    values = [[r["label"], str(r["seeds"]), c] + [_pm(r[o.name], r[f"{o.name}_lo"], r[f"{o.name}_hi"])
-                                                 for o in observables] for r, c in zip(rows, cost)]
+    unit = rows[0]["cost_unit"]
+    cost = [_cost(r) for r in rows]
+    wall = [_range(r["wall_s_per_seed"], r["wall_s_per_seed_lo"], r["wall_s_per_seed_hi"]) for r in rows]
+    values = [[r["label"], str(r["seeds"]), c, w] + [_pm(r[o.name], r[f"{o.name}_lo"], r[f"{o.name}_hi"])
+                                                    for o in observables] for r, c, w in zip(rows, cost, wall)]
     devs = []
     for r, c in zip(rows, cost):
-        line = [r["label"], c] + [
+        line = [r["label"], r["deviation"], c] + [
             "ref" if r["reference"] else _pm(r[f"{o.name}_dev"], r[f"{o.name}_dev_lo"], r[f"{o.name}_dev_hi"],
                                              100.0 if o.relative else 1.0, True, "%" if o.relative else "")
             for o in observables]
         devs.append(line + (["yes" if within(r, tolerance) else "no"] if tolerance else []))
     labels = [o.label for o in observables]
-    out = [f"values (mean ± 95% over the seeds); cost: CPU time per avalanche over the default's "
-           f"(median [range] of the rounds)",
-           _grid(["setting", "seeds", "cost"] + labels, values), "",
-           f"deviation from the limit delta -> 0, epsilon -> 0, estimated by the finest setting {ref['label']} "
-           "(± 95%, paired by seed; relative in %)",
-           _grid(["setting", "cost"] + labels + (["within"] if tolerance else []), devs)]
+    out = [f"values (mean ± 95% over the seeds); cost: CPU time per measured avalanche over {unit}'s "
+           "(median [range] of the timing rounds, each setting from final piles of its own scene);\n"
+           "wall s/seed: mean [min, max] over the seeds of the wall-clock seconds each run file records for "
+           "its deposit, burn-in and measurement together (the run files keep no CPU time per stage); "
+           "moves/aval: grain moves per measured avalanche of the runs",
+           _grid(["setting", "seeds", "cost", "wall s/seed"] + labels, values), "",
+           f"deviation from the limit, estimated by the reference {ref['label']} (± 95%;\npaired: the same "
+           "scene, differences seed by seed; unpaired: another scene, Welch interval between independent "
+           "seeds; relative in %)",
+           _grid(["setting", "kind", "cost"] + labels + (["within"] if tolerance else []), devs)]
     if tolerance:
-        out += ["", choice_line(rows, tolerance)]
+        out += ["", choice_line(rows, tolerance, hints)]
     return "\n".join(out + ["", work_table(rows)])
 
 
-def columns(observables) -> list[str]:
-    """The CSV columns: :data:`BASE_COLUMNS`, :func:`work_columns`, six per observable, and ``within``."""
+def columns(observables, axis_keys=()) -> list[str]:
+    """The CSV columns: :data:`BASE_COLUMNS`, the axis keys not among them (``grains.N``, ...),
+    :func:`work_columns`, six per observable, and ``within``."""
     per = [f"{o.name}{s}" for o in observables for s in ("", "_lo", "_hi", "_dev", "_dev_lo", "_dev_hi")]
-    return [*BASE_COLUMNS, *work_columns(), *per, "within"]
+    keys = [k for k in axis_keys if k not in STEP_KEYS]
+    return [*BASE_COLUMNS, *keys, *work_columns(), *per, "within"]
 
 
-def write_csv(rows, observables, tolerance: dict, path: Path) -> None:
+def write_csv(rows, observables, tolerance: dict, path: Path, axis_keys=()) -> None:
     """Write the rows as CSV (``within`` empty without a tolerance)."""
-    cols = columns(observables)
+    cols = columns(observables, axis_keys)
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
