@@ -56,7 +56,7 @@ def test_the_cli_package_keeps_its_entry_points():
     scripts = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
     assert scripts == {"granclog": "granclog.cli:main"} and callable(cli.main)
     assert set(cli.cli.commands) == {"run", "init", "burnin", "info", "config", "configs", "plot",
-                                     "sweep", "tradeoff", "replay"}
+                                     "sweep", "tradeoff", "replay", "export", "plan"}
     assert all(isinstance(getattr(cli, n), click.Command) for n in ("run", "info", "plot", "replay"))
     p = subprocess.run([sys.executable, "-m", "granclog.cli", "--version"], capture_output=True, text=True,
                        env=cli_env(), timeout=60)
@@ -394,3 +394,46 @@ def test_other_model_version_is_refused(tmp_path, run_cli, finished_run):
     assert code == 2 and "model versions" in err and not (tmp_path / "figs").exists()
     code, out, err = run_cli(["plot", tmp_path / "mix" / "b.h5", "-o", tmp_path / "figs"])
     assert code == 0, err
+
+
+def test_avalanches_cut_at_max_steps_are_one_line_each_and_the_stuck_pile_is_a_config_error(tmp_path, run_cli):
+    """dynamics.max_steps = 1: the first cut is one `warning:` line (no Python warning with its
+    source line), the number cut one more at the end; when the moving pile leaves no arch to
+    break, `Error: dynamics.max_steps: ...`, exit 2, the file keeping what was measured, and a
+    second run says the same."""
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(SMALL_TOML)
+    out = tmp_path / "cut.h5"
+    p = granclog_proc("run", cfg, "-o", out, "--set", "dynamics.max_steps=1", "-q")
+    lines = p.stderr.splitlines()
+    assert p.returncode == 2, p.stderr
+    assert "RuntimeWarning" not in p.stderr and "rec = step()" not in p.stderr
+    assert len(lines) == 3 and lines[0].startswith("warning: avalanche 0 cut at max_steps = 1: "), lines
+    d = load_run(out)
+    cut = int(d.observables["truncated"].sum() + d.burnin["truncated"].sum())
+    assert cut > 1 and lines[1] == (f"warning: {cut} avalanches of this run were cut at dynamics.max_steps"
+                                    " = 1 time steps (their records have truncated = 1)")
+    assert lines[2].startswith("Error: dynamics.max_steps: ") and "no arch to break" in lines[2]
+    assert f"keeps the {d.counters['measured']} avalanches" in lines[2]
+    code, _, err = run_cli(["run", cfg, "-o", out, "--set", "dynamics.max_steps=1", "-q"])
+    assert code == 2 and err.strip() == lines[2]
+    again = load_run(out)
+    assert {k: v for k, v in again.counters.items() if k != "elapsed_s"} == \
+        {k: v for k, v in d.counters.items() if k != "elapsed_s"}
+    assert np.array_equal(again.observables["rho"], d.observables["rho"])
+
+
+def test_author_without_user_or_logname_is_the_login_name(tmp_path):
+    """/h5md/author falls back on the password database, not "unknown", when neither USER nor
+    LOGNAME is set (cron, `env -i`)."""
+    pwd = pytest.importorskip("pwd")
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(SMALL_TOML)
+    env = {k: v for k, v in cli_env().items() if k not in ("USER", "LOGNAME", "GRANCLOG_AUTHOR")}
+    p = subprocess.run([sys.executable, "-c", "from granclog.cli import main; main()", "init", str(cfg),
+                        "-o", str(tmp_path / "a.h5"), "-q"], env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    with h5py.File(tmp_path / "a.h5", "r") as f:
+        author = f["h5md/author"].attrs["name"].decode("utf-8")
+    assert author == pwd.getpwuid(os.getuid()).pw_name != "unknown"
