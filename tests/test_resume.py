@@ -159,7 +159,7 @@ def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, na
 
 
 def test_sighup_checkpoints_and_the_same_command_resumes_exactly(tmp_path, reference):
-    """A closed ssh session: SIGHUP checkpoints like SIGTERM, exit 129; running the same
+    """A closed ssh login: SIGHUP checkpoints like SIGTERM, exit 129; running the same
     command again finishes with the records of an uninterrupted run."""
     cfg = tmp_path / "hup.toml"
     cfg.write_text(KILL_TOML)  # a checkpoint after every avalanche: seconds to run

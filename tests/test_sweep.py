@@ -259,7 +259,7 @@ def _ignore_sigint():
 
 @pytest.mark.parametrize("signame,inherit_ignored,code", [
     ("SIGINT", True, 130),    # `kill -INT` to a sweep a script started in the background
-    ("SIGHUP", False, 129),   # the ssh session closed
+    ("SIGHUP", False, 129),   # the ssh login closed
 ], ids=["SIGINT-inherited-ignored", "SIGHUP"])
 def test_signal_to_a_background_sweep_stops_it_resumably(tmp_path, signame, inherit_ignored, code):
     """The sweep installs its own handlers for SIGINT, SIGTERM and SIGHUP: a SIGINT

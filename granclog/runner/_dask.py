@@ -132,3 +132,23 @@ def client(scheduler: str | None, workers: int | None, n_todo: int, stack, *, wh
         preload=["granclog.runner._dask"],  # dask_setup: one thread, SIGINT ignored
     ))
     return stack.enter_context(Client(cluster))
+
+
+def kill_local_workers(client) -> None:
+    """SIGKILL the worker processes of a LocalCluster of :func:`client`, before it is closed.
+
+    For an interrupted run list only, after its runs have checkpointed and returned
+    (or did not answer in time: their files survive a ``kill -9`` too).  A graceful
+    close waits for each worker's interpreter to exit, 1-4 s on a loaded machine;
+    after this the close takes milliseconds.  A client of an external scheduler has
+    no ``cluster``: its workers are their owner's and are left alone (as is ``None``,
+    an interruption before the client was made).
+    """
+    cluster = getattr(client, "cluster", None)
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(getattr(nanny, "process", None), "pid", None)
+        if pid:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:  # already gone
+                pass

@@ -14,7 +14,7 @@ Signals: on SIGINT/SIGTERM/SIGHUP (main thread only) the runner finishes the
 current avalanche (or deposition chunk), writes a checkpoint and raises
 :class:`Interrupted`; the CLI then exits with status 128 + signal number
 (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP: a closed terminal or ssh
-session).  SIGINT's handler is installed even where it was inherited as
+login).  SIGINT's handler is installed even where it was inherited as
 ignored (a background job of a script ignores SIGINT), so ``kill -INT`` still
 checkpoints; SIGHUP and SIGTERM inherited as ignored (``nohup``) stay ignored
 (:mod:`granclog.runner.stop`).  A second SIGINT aborts at once with ``KeyboardInterrupt`` (the

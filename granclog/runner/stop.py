@@ -1,7 +1,7 @@
 """Stopping by a signal: the signals that stop a run or a sweep, their handlers, :class:`Interrupted`.
 
 SIGINT (Ctrl-C), SIGTERM (a job's time limit) and SIGHUP (a closed terminal or
-ssh session) stop a run after a checkpoint (:mod:`granclog.runner.experiment`)
+ssh login) stop a run after a checkpoint (:mod:`granclog.runner.experiment`)
 and a sweep after its cluster is closed (:mod:`granclog.runner.sweep`); both then
 raise :class:`Interrupted`, and the CLI exits with status 128 + the signal
 number.  SIGINT's handler is installed whatever the inherited disposition: a process

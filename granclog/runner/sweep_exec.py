@@ -8,7 +8,8 @@ run, and prints the table.  On SIGINT, SIGTERM or SIGHUP (handlers of its own,
 :func:`install_stop_handlers`) it sets the sweep's stop (a ``distributed.Event``
 every run watches, :func:`granclog.runner.sweep_records.run_one`): each running
 run checkpoints at the end of its current avalanche and returns, and no other
-begins; then it closes the cluster, prints the table (each run's own wall time)
+begins; then it kills its own local workers and closes the cluster (in well
+under a second), prints the table (each run's own wall time)
 and raises :class:`granclog.runner.stop.Interrupted`.  Every unfinished run keeps
 its last checkpoint.
 """
@@ -22,6 +23,7 @@ import uuid
 
 from . import stop
 from ._dask import client as _client
+from ._dask import kill_local_workers
 from .sweep_plan import SweepRun
 from .sweep_records import (UNFINISHED, failed_record, failure_line, interrupted_record,
                             print_summary, run_one, skipped_record)
@@ -119,14 +121,16 @@ def run_runs(runs: list[SweepRun], cfg, *, scheduler: str | None = None, workers
             try:
                 _warm(cfg, quiet, what)
                 with ExitStack() as logs, ExitStack() as stack:
+                    client = None
                     try:
                         client = _client(scheduler, workers, len(todo), stack, what=what)
                         _execute(client, runs, todo, records, quiet, what)
                     except KeyboardInterrupt:
                         _silence_shutdown_logs(logs)  # while `stack` closes the cluster
+                        kill_local_workers(client)  # the runs have answered: no graceful close
                         raise
             except KeyboardInterrupt:
-                # Ctrl-C, SIGTERM (a job's time limit), SIGHUP (a closed session): the cluster is
+                # Ctrl-C, SIGTERM (a job's time limit), SIGHUP (a closed terminal): the cluster is
                 # closed; every run file keeps its last checkpoint.  Report, then exit 128 + signal.
                 got.setdefault("signum", signal.SIGINT)
                 signum = got["signum"]
