@@ -120,7 +120,7 @@ class Config:
         return dump_toml(self.to_dict())
 
     def with_values(self, **dotted: Any) -> "Config":
-        """A copy with some dotted keys replaced, validated.
+        """A copy with some dotted keys replaced, validated as :func:`build` validates.
 
         Parameters
         ----------
@@ -136,7 +136,9 @@ class Config:
         Raises
         ------
         ConfigError
-            An unknown key or an invalid value (no engine checks).
+            An unknown key, an invalid value, or a scene the engine refuses
+            (:meth:`EngineParams.validate` for every hole size,
+            :meth:`MeasureSpec.validate`), named by its key.
         """
         data = self.to_dict()
         for key, value in dotted.items():

@@ -159,7 +159,12 @@ def parse_set(item: str) -> tuple[str, Any]:
 
 
 def parse_config(text: str, overrides: list[str] | tuple[str, ...] = (), origin: str = "config") -> Config:
-    """Parse and validate TOML text and ``--set`` overrides (no engine checks).
+    """Parse and validate TOML text and ``--set`` overrides, with the engine's checks.
+
+    Validation is that of :func:`build`: the schema's types and ranges, then
+    :meth:`EngineParams.validate` for every hole size and
+    :meth:`MeasureSpec.validate`, each failure reported under the config key
+    that feeds the parameter.
 
     Parameters
     ----------
@@ -178,7 +183,8 @@ def parse_config(text: str, overrides: list[str] | tuple[str, ...] = (), origin:
     Raises
     ------
     ConfigError
-        Naming the offending key.
+        Naming the offending key: text that is not TOML (keyed by ``origin``),
+        an unknown key, a wrong type or range, or a scene the engine refuses.
     """
     data = parse_toml_text(text, origin)
     for item in overrides:
