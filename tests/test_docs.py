@@ -226,3 +226,10 @@ def test_a_planted_mistake_is_found(planted, found):
 ])
 def test_what_exists_is_not_flagged(fine):
     assert mistakes(REPO / "README.md", fine) == []
+
+
+def test_the_readme_lists_every_command_once():
+    """The README's table of commands has one line per subcommand of ``granclog --help``."""
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    listed = re.findall(r"^\| `granclog ([a-z-]+)[ `]", readme, flags=re.M)
+    assert sorted(listed) == sorted(COMMANDS)
