@@ -3,12 +3,13 @@
 A checkpoint (:meth:`CheckpointPolicy.checkpoint`) commits the records and
 snapshots buffered since the last one, with the engine's whole state, atomically
 (:func:`granclog.store.write_checkpoint`).  After every avalanche (and every
-deposit chunk but the last) :meth:`CheckpointPolicy._after_work` decides:
+deposit chunk but the last) :meth:`CheckpointPolicy.after_work` decides:
 
 * the run file's lock is verified (RunLockedError if another process took a
   deleted ``OUT.lock``);
 * ``stop_after`` avalanches ran in this call: checkpoint, stop (``"stopped"``);
-* a stop signal arrived (:meth:`CheckpointPolicy._install_signals`):
+* a stop signal arrived (:meth:`CheckpointPolicy.install_signals`, or
+  :meth:`CheckpointPolicy.request_stop` from another thread):
   checkpoint, raise :class:`granclog.runner.stop.Interrupted`;
 * ``output.checkpoint_every_s`` passed since the last checkpoint: checkpoint.
 
@@ -25,6 +26,7 @@ import time
 from granclog.store import ENGINE_PREFIX, write_checkpoint
 
 from . import stop
+from .state import RunState
 
 __all__ = ["CheckpointPolicy", "StopRequested"]
 
@@ -34,60 +36,86 @@ class StopRequested(Exception):
 
 
 class CheckpointPolicy:
-    """The checkpoints of a run and the signals that stop it (a base of ``Runner``).
+    """The checkpoints of a run and the signals that stop it (held by ``Runner``).
 
-    Reads the runner's ``engine``, ``cfg``, ``out``, ``stage``, ``counters``,
-    ``own_hist``, ``pending``, ``stop_after`` and the bookkeeping its ``_setup``
-    and ``run`` set (``_lock``, ``_signal``, ``_n_this_call``, ``_elapsed0``,
-    ``_t_start``, ``_last_ckpt``).
+    Parameters
+    ----------
+    every_s : float
+        ``output.checkpoint_every_s``: the longest time between two checkpoints.
+
+    Attributes
+    ----------
+    signal : int or None
+        The first stop signal that arrived (None: none).
+    stop_after : int or None
+        Stop after that many avalanches of this call (:meth:`start`).
+    n_this_call : int
+        The avalanches of this call so far.
     """
 
-    def _install_signals(self) -> dict:
-        """Record the first stop signal in ``_signal``; a second SIGINT raises
+    def __init__(self, every_s: float):
+        self.every_s = every_s
+        self.signal: int | None = None
+        self.stop_after: int | None = None
+        self.n_this_call = 0
+        self._last = time.monotonic()
+
+    def start(self, stop_after: int | None) -> None:
+        """Begin a call: no avalanche run yet, the clock of the checkpoints from now."""
+        self.stop_after = stop_after
+        self.n_this_call = 0
+        self._last = time.monotonic()
+
+    def request_stop(self, signum: int) -> None:
+        """Stop as the signal ``signum`` stops a run (checkpoint at the end of the current
+        avalanche, then Interrupted); for a run outside the main thread, which has no handlers."""
+        self.signal = signum
+
+    def install_signals(self) -> dict:
+        """Record the first stop signal in :attr:`signal`; a second SIGINT raises
         KeyboardInterrupt.  Returns the old handlers (:func:`granclog.runner.stop.restore`)."""
         def handler(signum, frame):
-            if self._signal is not None and signum == signal.SIGINT:
+            if self.signal is not None and signum == signal.SIGINT:
                 raise KeyboardInterrupt
-            self._signal = signum
+            self.signal = signum
 
         return stop.install(handler)
 
-    def checkpoint(self) -> None:
+    def checkpoint(self, st: RunState) -> None:
         """Write the buffered records and snapshots and the engine's state to the run file."""
-        eng = self.engine
-        self.counters["deposited"] = int(eng.n_deposited)
-        self.counters["elapsed_s"] = self._elapsed0 + (time.monotonic() - self._t_start)
-        counters = dict(self.counters)
+        eng = st.engine
+        st.counters["deposited"] = int(eng.n_deposited)
+        st.counters["elapsed_s"] = st.elapsed()
+        counters = dict(st.counters)
         for k, v in eng.counters.items():
             counters[ENGINE_PREFIX + k] = int(v)
         hist = dict(eng.histograms())
-        hist.update(self.own_hist)
+        hist.update(st.own_hist)
         write_checkpoint(
-            self.out, self.cfg, stage=self.stage, counters=counters,
+            st.out, st.cfg, stage=st.stage, counters=counters,
             engine_state=eng.state_dict(), positions=eng.positions,
-            moved_since=eng.moved_since, histograms=hist, pending=self.pending, lock=self._lock,
-            author=self.cfg.output.author or None,
+            moved_since=eng.moved_since, histograms=hist, pending=st.pending, lock=st.lock,
+            author=st.cfg.output.author or None,
         )
-        self._last_ckpt = time.monotonic()
+        self._last = time.monotonic()
 
-    def _after_work(self, count_avalanche: bool = True) -> None:
+    def after_work(self, st: RunState, count_avalanche: bool = True) -> None:
         """The policy after an avalanche (or, ``count_avalanche=False``, a deposit chunk)."""
-        if self._lock is not None:
-            self._lock.verify()  # one os.stat; recreates a deleted OUT.lock (see store.py)
+        st.lock.verify()  # one os.stat; recreates a deleted OUT.lock (granclog.store.lock)
         if count_avalanche:
-            self._n_this_call += 1
-            if self.stop_after is not None and self._n_this_call >= self.stop_after:
-                self.checkpoint()
+            self.n_this_call += 1
+            if self.stop_after is not None and self.n_this_call >= self.stop_after:
+                self.checkpoint(st)
                 raise StopRequested
-        if self._signal is not None:
-            self.checkpoint()
-            name = signal.Signals(self._signal).name
-            c = self.counters
+        if self.signal is not None:
+            self.checkpoint(st)
+            name = signal.Signals(self.signal).name
+            c = st.counters
             raise stop.Interrupted(
-                self._signal,
-                f"interrupted by {name}: checkpoint written to {self.out} at stage {self.stage!r} "
-                f"({c['measured']}/{self.cfg.protocol.avalanches} avalanches measured); "
+                self.signal,
+                f"interrupted by {name}: checkpoint written to {st.out} at stage {st.stage!r} "
+                f"({c['measured']}/{st.cfg.protocol.avalanches} avalanches measured); "
                 "run the same command again to resume",
             )
-        if time.monotonic() - self._last_ckpt >= self.cfg.output.checkpoint_every_s:
-            self.checkpoint()
+        if time.monotonic() - self._last >= self.every_s:
+            self.checkpoint(st)

@@ -40,17 +40,17 @@ Their public names used from here stay importable from here.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 
-from granclog.store import Pending, RunLock, remove_stale_tmp
+from granclog.store import RunLock, remove_stale_tmp
 
 from . import resume, stop
 from .checkpoints import CheckpointPolicy, StopRequested
 from .resume import config_mismatch, is_complete
 from .stages import Stages
+from .state import RunState
 from .stop import STOP_SIGNALS, Interrupted
 
 __all__ = ["run_experiment", "is_complete", "config_mismatch", "Interrupted", "UNTIL", "STOP_SIGNALS"]
@@ -122,8 +122,15 @@ def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = Non
     return runner.run(until=until, stop_after=stop_after, handle_signals=handle_signals)
 
 
-class Runner(Stages, CheckpointPolicy):
-    """Drives one engine through the protocol and writes the run file."""
+class Runner:
+    """Drives one engine through the protocol and writes the run file.
+
+    The set-up of :meth:`run` makes the run's :class:`~granclog.runner.state.RunState`
+    (new, or restored from the file); :class:`~granclog.runner.stages.Stages` advance
+    it and :attr:`policy` (:class:`~granclog.runner.checkpoints.CheckpointPolicy`)
+    writes it.  :meth:`CheckpointPolicy.request_stop` of :attr:`policy` stops a run
+    of another thread as a signal would.
+    """
 
     def __init__(self, cfg, out: Path, *, quiet: bool = True):
         self.params = cfg.engine_params()  # ConfigError for a list-valued R
@@ -131,18 +138,15 @@ class Runner(Stages, CheckpointPolicy):
         self.cfg = cfg
         self.out = Path(out)
         self.quiet = quiet
-        self._signal = None
-        self._lock: RunLock | None = None
-        self._t_start = time.monotonic()
-        self.cuts = 0  # avalanches cut at max_steps in this call (Stages._cut)
+        self.policy = CheckpointPolicy(cfg.output.checkpoint_every_s)
 
     # ----------------------------------------------------------- summary
-    def _summary(self, status: str, message: str = "") -> dict:
-        c = self.counters
+    def _summary(self, status: str, stage: str, counters: dict, message: str = "") -> dict:
+        c = counters
         measured = int(c.get("measured", 0))
         rho_mean = c["measured_outflow"] / measured if measured else float("nan")
         return dict(
-            path=str(self.out), status=status, stage=self.stage, measured=measured,
+            path=str(self.out), status=status, stage=stage, measured=measured,
             avalanches=self.cfg.protocol.avalanches, rho_mean=rho_mean,
             elapsed_s=float(c.get("elapsed_s", 0.0)), seed=self.cfg.seed,
             R=float(self.cfg.hole.R), N=self.cfg.grains.N, message=message,
@@ -195,89 +199,90 @@ class Runner(Stages, CheckpointPolicy):
                 if checkpoint_every_s elapsed since the last checkpoint: checkpoint
 
         Records and snapshots are buffered in memory between checkpoints; a
-        checkpoint commits them and the full state atomically (see store.py).
+        checkpoint commits them and the full state atomically
+        (:mod:`granclog.store.write`; the file: docs/file-format.md).
         The stage stored in the file is the one in progress or next to run:
         "init" (depositing), "burnin" (pile deposited; hole_open tells whether
         the opening flow ran), "measure", "done".
         """
         self.until = until
-        self.stop_after = stop_after
-        self._n_this_call = 0
         data = None
         if self.out.exists():
             data = resume.check_existing(self.cfg, self.out)
             if data is not None and resume.reached(data.stage, data.counters, until,
                                                    self.cfg.protocol.avalanches):
-                self.stage, self.counters = data.stage, data.counters
-                return self._summary("already-done", self._done_message(data.stage))
+                return self._summary("already-done", data.stage, data.counters,
+                                     self._done_message(data.stage))
         self.out.parent.mkdir(parents=True, exist_ok=True)
-        lock = self._lock = RunLock(self.out).acquire()
+        lock = RunLock(self.out).acquire()
         try:
             remove_stale_tmp(self.out)
             if self.out.exists():  # reload under the lock
                 data = resume.check_existing(self.cfg, self.out)
-            self._setup(data)
-            old = self._install_signals() if handle_signals else None
+            st = self._setup(data, lock)
+            self.policy.start(stop_after)
+            stages = Stages(st, self.policy)
+            old = self.policy.install_signals() if handle_signals else None
             try:
-                return self._loop()
+                return self._loop(st, stages)
             except StopRequested:
-                return self._summary("stopped", f"stopped after {self._n_this_call} avalanches")
+                return self._summary("stopped", st.stage, st.counters,
+                                     f"stopped after {self.policy.n_this_call} avalanches")
             finally:
-                self._cut_report()
+                stages.cut_report()
                 if old is not None:
                     stop.restore(old)
         finally:
             lock.release()
-            self._lock = None
 
     def _done_message(self, stage: str) -> str:
         if stage == "done":
             return f"{self.out}: run already finished; nothing to do"
         return f"{self.out}: already at stage {stage!r}; nothing to do for {self.until!r}"
 
-    def _setup(self, data) -> None:
+    def _setup(self, data, lock: RunLock) -> RunState:
+        """The run's state: new (``data`` None), or restored from the checked file ``data``."""
         from granclog.engine import Engine
 
         m = self.cfg.measure_spec()
-        nb = int(round(360.0 / self.cfg.measure.angle_bin_deg))
-        self.pending = Pending()
         if data is None:
-            self.engine = Engine(self.params, self.cfg.seed, m)
-            self.stage = "init"
-            self.counters = dict(
+            engine = Engine(self.params, self.cfg.seed, m)
+            stage = "init"
+            counters = dict(
                 deposited=0, hole_open=0, burnin_avalanches=0, burnin_outflow=0,
                 measured=0, measured_outflow=0, snapshots=0, last_snapshot=-1,
                 elapsed_s=0.0,
             )
-            self.own_hist = dict(angles_initial=np.zeros(nb, np.int64))
+            nb = int(round(360.0 / self.cfg.measure.angle_bin_deg))
+            own_hist = dict(angles_initial=np.zeros(nb, np.int64))
         else:
-            self.engine, self.own_hist, self.stage, self.counters = resume.restore(
-                self.params, self.cfg, self.out, data, m)
-        self._elapsed0 = float(self.counters["elapsed_s"])
-        self._t_start = time.monotonic()
-        self._last_ckpt = time.monotonic()
+            engine, own_hist, stage, counters = resume.restore(self.params, self.cfg, self.out, data, m)
+        return RunState(cfg=self.cfg, params=self.params, out=self.out, quiet=self.quiet, engine=engine,
+                        stage=stage, counters=counters, own_hist=own_hist, lock=lock,
+                        elapsed0=float(counters["elapsed_s"]))
 
     # ----------------------------------------------------------- stages
-    def _loop(self) -> dict:
-        c = self.counters
-        if self.stage == "init":
-            self._deposit()
-            self.stage = "burnin"
-            self.checkpoint()
+    def _loop(self, st: RunState, stages: Stages) -> dict:
+        c = st.counters
+        if st.stage == "init":
+            stages.deposit()
+            st.stage = "burnin"
+            self.policy.checkpoint(st)
         if self.until == "init":
-            return self._summary("reached", f"{self.out}: initial pile of {self.cfg.grains.N} grains deposited")
-        if self.stage == "burnin":
-            self._burnin()
-            self.engine.begin_measurement()
-            self.stage = "measure"
-            self.checkpoint()
+            return self._summary("reached", st.stage, c,
+                                 f"{self.out}: initial pile of {self.cfg.grains.N} grains deposited")
+        if st.stage == "burnin":
+            stages.burnin()
+            st.engine.begin_measurement()
+            st.stage = "measure"
+            self.policy.checkpoint(st)
         if self.until == "burnin":
-            return self._summary("reached", f"{self.out}: burn-in finished after "
+            return self._summary("reached", st.stage, c, f"{self.out}: burn-in finished after "
                                  f"{c['burnin_avalanches']} avalanches, {c['burnin_outflow']} grains out")
-        if self.stage == "measure":
-            self._measure()
-            self.stage = "done"
-            self.checkpoint()
+        if st.stage == "measure":
+            stages.measure()
+            st.stage = "done"
+            self.policy.checkpoint(st)
         mean = (f"<rho> = {c['measured_outflow'] / c['measured']:.4f}" if c["measured"]
                 else "nothing to average")
-        return self._summary("done", f"{self.out}: finished {c['measured']} avalanches, {mean}")
+        return self._summary("done", st.stage, c, f"{self.out}: finished {c['measured']} avalanches, {mean}")

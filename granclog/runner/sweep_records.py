@@ -157,7 +157,7 @@ STOP_POLL_S = 0.2
 @contextmanager
 def _stopped_by(stop, runner):
     """While the block runs, a thread watches ``stop``; once it is set, ``runner`` stops as
-    a signal stops a run of the main thread: the run's ``_signal`` is set, and at the end
+    a signal stops a run of the main thread (``runner.policy.request_stop``): at the end
     of its current avalanche (or deposit chunk) it checkpoints and raises Interrupted.
     (Signal handlers exist in the main thread only; a worker runs its task in another.)"""
     if stop is None:
@@ -169,7 +169,7 @@ def _stopped_by(stop, runner):
         try:
             while not done.is_set():
                 if stop.wait(STOP_POLL_S):
-                    runner._signal = signal.SIGINT
+                    runner.policy.request_stop(signal.SIGINT)
                     return
         except Exception:  # noqa: BLE001 - the scheduler is gone: the cluster is closing
             return
