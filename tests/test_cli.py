@@ -28,7 +28,7 @@ def finished_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("finished")
     out = d / "done.h5"
     s = run_experiment(parse_config(SMALL_TOML), out)
-    assert s["status"] == "done"
+    assert s.status == "done"
     return out
 
 

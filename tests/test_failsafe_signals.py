@@ -61,7 +61,7 @@ def test_signal_while_the_slow_modules_load(tmp_path, command, inherit_ignored, 
     if existing:  # a checkpoint to resume: it must come out untouched
         from granclog.runner.experiment import run_experiment
 
-        assert run_experiment(parse_config(SMALL_TOML), out, stop_after=2)["status"] == "stopped"
+        assert run_experiment(parse_config(SMALL_TOML), out, stop_after=2).status == "stopped"
     before = snapshot_dir(tmp_path)
     p = subprocess.run([sys.executable, "-c", TRIP, command, str(cfg), "-o", str(out)],
                        capture_output=True, text=True, env=cli_env(), timeout=300,

@@ -206,7 +206,7 @@ def test_a_run_file_of_another_config_at_a_runs_path_is_not_touched(run_file, tm
     shutil.copy(run_file, runs[1].path)                  # a run of R = 1.0 where R = 1.5's goes
     before = snapshot_dir(tmp_path)
     rec = run_one(runs[1])
-    assert rec["status"] == "bad-file" and "hole.R" in rec["error"], rec
+    assert rec.status == "bad-file" and "hole.R" in rec.error, rec
     assert snapshot_dir(tmp_path) == before
 
 

@@ -63,15 +63,15 @@ def test_stop_and_resume_in_process_is_exact(tmp_path, reference):
     statuses = []
     while True:
         s = run_experiment(cfg, out, stop_after=next(sizes))
-        statuses.append(s["status"])
-        if s["status"] == "done":
+        statuses.append(s.status)
+        if s.status == "done":
             break
         assert not is_complete(out, cfg)
     assert statuses.count("stopped") >= 3
     assert_same_run(load_run(out), reference["small"])
     assert is_complete(out, cfg)
     assert not is_complete(out, cfg.with_values(**{"hole.R": 1.5}))
-    assert run_experiment(cfg, out)["status"] == "already-done"
+    assert run_experiment(cfg, out).status == "already-done"
 
 
 def test_sigkill_at_random_moments_resumes_exactly(tmp_path, reference):
@@ -151,7 +151,7 @@ def test_signal_checkpoints_and_exits_cleanly(tmp_path, reference, sig, code, na
         np.testing.assert_array_equal(d.observables[k][:m], ref.observables[k][:m], err_msg=k)
     # and it resumes where it stopped
     s = run_experiment(d.config_obj(), out, stop_after=3)
-    assert s["status"] == "stopped" and s["measured"] == n + 3
+    assert s.status == "stopped" and s.measured == n + 3
     d2 = load_run(out)
     np.testing.assert_array_equal(d2.observables["rho"][:n], d.observables["rho"])
     if n + 3 <= ref.n_measured:
@@ -246,7 +246,7 @@ def test_config_mismatch_on_resume_in_process(tmp_path, reference):
     assert e.value.key == "dynamics.delta"
     # the checkpoint cadence may change on resume
     s = run_experiment(parse_config(SMALL_TOML, ["output.checkpoint_every_s=5"]), out)
-    assert s["status"] == "already-done"
+    assert s.status == "already-done"
 
 
 def test_raising_the_avalanche_target_extends_a_finished_run(tmp_path, reference):
@@ -257,19 +257,19 @@ def test_raising_the_avalanche_target_extends_a_finished_run(tmp_path, reference
     cfg40 = parse_config(SMALL_TOML)
     cfg20 = parse_config(SMALL_TOML, ["protocol.avalanches=20"])
     out = tmp_path / "ext.h5"
-    assert run_experiment(cfg20, out)["status"] == "done"
+    assert run_experiment(cfg20, out).status == "done"
     assert is_complete(out, cfg20) and not is_complete(out, cfg40)
     assert load_run(out).n_measured == 20
     with pytest.raises(ConfigError) as e:
         run_experiment(parse_config(SMALL_TOML, ["protocol.avalanches=19"]), out)
     assert e.value.key == "protocol.avalanches" and "20" in str(e.value)
     assert load_run(out).n_measured == 20          # the refused call changed nothing
-    assert run_experiment(cfg40, out)["status"] == "done"
+    assert run_experiment(cfg40, out).status == "done"
     data = load_run(out)
     assert_same_run(data, reference["small"])
     assert data.config_obj().protocol.avalanches == 40
     assert is_complete(out, cfg40)
-    assert run_experiment(cfg40, out)["status"] == "already-done"
+    assert run_experiment(cfg40, out).status == "already-done"
 
 
 def test_engine_error_keeps_what_was_measured(tmp_path, reference, monkeypatch):
@@ -294,7 +294,7 @@ def test_engine_error_keeps_what_was_measured(tmp_path, reference, monkeypatch):
     d = load_run(out)
     assert d.stage == "measure" and d.n_measured == 16
     monkeypatch.setattr(Engine, "avalanche", real)
-    assert run_experiment(cfg, out)["status"] == "done"
+    assert run_experiment(cfg, out).status == "done"
     assert_same_run(load_run(out), reference["small"])
 
 
@@ -307,7 +307,7 @@ def arch_reference(tmp_path_factory):
     from tests.test_store import ARCH_TOML
 
     out = tmp_path_factory.mktemp("arch") / "ref.h5"
-    assert run_experiment(parse_config(ARCH_TOML), out)["status"] == "done"
+    assert run_experiment(parse_config(ARCH_TOML), out).status == "done"
     return load_run(out)
 
 
@@ -348,7 +348,7 @@ def test_arch_records_resume_exactly(tmp_path, arch_reference):
     cfg = parse_config(ARCH_TOML)
     out = tmp_path / "pieces.h5"
     sizes = iter([1, 3, 7, 2, 9, 4] * 10)
-    while run_experiment(cfg, out, stop_after=next(sizes))["status"] != "done":
+    while run_experiment(cfg, out, stop_after=next(sizes)).status != "done":
         pass
     d = load_run(out)
     assert d.observables["arch_size"].size == 40 and (d.observables["arch_size"] >= 1).all()
@@ -364,10 +364,10 @@ def test_schema1_file_resumes_exactly_and_is_rewritten(tmp_path, arch_reference,
 
     cfg = parse_config(ARCH_TOML)
     now = tmp_path / "now.h5"
-    assert run_experiment(cfg, now, stop_after=23)["status"] == "stopped"  # 17 measured
+    assert run_experiment(cfg, now, stop_after=23).status == "stopped"  # 17 measured
     old = write_schema1(now, tmp_path / "old.h5")
     capsys.readouterr()
-    assert run_experiment(cfg, old, stop_after=1)["status"] == "stopped"
+    assert run_experiment(cfg, old, stop_after=1).status == "stopped"
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"warning: {old}: a run file of schema 1")
     d = load_run(old)
@@ -376,7 +376,7 @@ def test_schema1_file_resumes_exactly_and_is_rewritten(tmp_path, arch_reference,
         assert "arch_size" not in f["granclog/state/engine"]
         assert f["h5md/creator"].attrs["name"] == b"granclog"
         assert f["granclog/provenance"].attrs["since_avalanche"] == 23
-    assert run_experiment(cfg, old)["status"] == "done"
+    assert run_experiment(cfg, old).status == "done"
     assert capsys.readouterr().err == ""  # no more migration
     d = load_run(old)
     np.testing.assert_array_equal(d.observables["redeposits"][:17], -1)
@@ -390,11 +390,11 @@ def test_other_versions_are_said_and_the_run_goes_on(tmp_path, reference, capsys
 
     cfg = parse_config(SMALL_TOML)
     out = tmp_path / "v.h5"
-    assert run_experiment(cfg, out, stop_after=12)["status"] == "stopped"
+    assert run_experiment(cfg, out, stop_after=12).status == "stopped"
     with h5py.File(out, "r+") as f:
         f["granclog/provenance"].attrs["numpy"] = "1.0.0"
     capsys.readouterr()
-    assert run_experiment(cfg, out)["status"] == "done"
+    assert run_experiment(cfg, out).status == "done"
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"warning: {out}: last written with other versions "
                                                f"(numpy 1.0.0 -> {np.__version__})")

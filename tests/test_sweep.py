@@ -6,6 +6,7 @@ processes on loopback only.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import os
@@ -106,10 +107,10 @@ def test_local_cluster_sweep_equals_one_by_one_runs(tmp_path, run_cli, sweep_con
     out = tmp_path / "sweep"
     table = io.StringIO()
     recs = run_sweep(parse_config(SWEEP_TOML), out, seeds=2, workers=2, quiet=True, out=table)
-    assert [(r["R"], r["index"], r["status"]) for r in recs] == [
+    assert [(r.R, r.index, r.status) for r in recs] == [
         (1.0, 0, "done"), (1.0, 1, "done"), (1.5, 0, "done"), (1.5, 1, "done")]
-    assert all(r["numba_threads"] == 1 and r["measured"] == 40 and r["error"] == "" for r in recs)
-    assert [r["numba_compiled"] for r in recs] == [0] * 4  # the warmed cache served every kernel
+    assert all(r.numba_threads == 1 and r.measured == 40 and r.error == "" for r in recs)
+    assert [r.numba_compiled for r in recs] == [0] * 4  # the warmed cache served every kernel
     assert "4 runs: 4 done" in table.getvalue()
     plan = plan_sweep(parse_config(SWEEP_TOML), out, 2)
     stored = tomllib.loads((out / SWEEP_FILE).read_text())
@@ -144,8 +145,8 @@ def test_local_cluster_sweep_equals_one_by_one_runs(tmp_path, run_cli, sweep_con
     before = {r.path: _file_state(r.path) for r in plan}
     recs2 = run_sweep(parse_config(SWEEP_TOML), out, seeds=2, scheduler="tcp://127.0.0.1:9", quiet=True,
                       out=io.StringIO())
-    assert [r["status"] for r in recs2] == ["skipped"] * 4
-    assert [r["rho_mean"] for r in recs2] == [r["rho_mean"] for r in recs]
+    assert [r.status for r in recs2] == ["skipped"] * 4
+    assert [r.rho_mean for r in recs2] == [r.rho_mean for r in recs]
     assert {r.path: _file_state(r.path) for r in plan} == before
 
 
@@ -186,20 +187,20 @@ def test_killed_sweep_resumes_without_redoing_runs(tmp_path):
     recs = run_sweep(cfg, out, seeds=1, workers=1, quiet=True, out=io.StringIO())
     for r, rec in zip(plan, recs):
         s = at_kill[r.path]
-        assert rec["error"] == "", rec
+        assert rec.error == "", rec
         if s is not None and s[0] == "done":
-            assert rec["status"] == "skipped"
+            assert rec.status == "skipped"
             assert _file_state(r.path) == s  # not rewritten: same bytes, same mtime
         elif s is None:
-            assert rec["status"] == "done" and rec["from_stage"] is None
+            assert rec.status == "done" and rec.from_stage is None
         else:  # continued from the checkpoint found at the kill, not from scratch
-            assert rec["status"] == "resumed"
-            assert (rec["from_stage"], rec["from_measured"]) == s[:2]
+            assert rec.status == "resumed"
+            assert (rec.from_stage, rec.from_measured) == s[:2]
         assert is_complete(r.path, r.cfg)
         d = load_run(r.path)
         B = d.burnin["rho"].size - 1   # the global avalanche clock: measured ones follow the burn-in
         np.testing.assert_array_equal(d.observable_steps, np.arange(B + 1, B + KILL_A + 1))  # no duplicates
-    assert any(rec["status"] == "resumed" and rec["from_measured"] > 0 for rec in recs)
+    assert any(rec.status == "resumed" and rec.from_measured > 0 for rec in recs)
     assert not list(out.rglob("*.tmp*"))
 
 
@@ -302,7 +303,7 @@ def test_signal_to_a_background_sweep_stops_it_resumably(tmp_path, signame, inhe
     for r in plan:  # resumable: the checkpoint loads and the run goes on from it
         before = load_run(r.path, arrays=False).n_measured
         s = run_experiment(r.cfg, r.path, stop_after=2)
-        assert s["status"] == "stopped" and s["measured"] == before + 2
+        assert s.status == "stopped" and s.measured == before + 2
 
 
 def test_stop_handlers_are_installed_and_restored(monkeypatch):
@@ -344,8 +345,8 @@ def test_run_one_reports_a_locked_and_a_bad_file(tmp_path):
     runs[1].path.write_bytes(b"junk")
     with RunLock(runs[0].path):
         recs = [run_one(r) for r in runs]
-    assert [r["status"] for r in recs] == ["locked", "bad-file"]
-    assert recs[0]["error"] == f"another process (pid {os.getpid()}) is writing {runs[0].path}"
+    assert [r.status for r in recs] == ["locked", "bad-file"]
+    assert recs[0].error == f"another process (pid {os.getpid()}) is writing {runs[0].path}"
     assert failure_line(recs[0]).startswith("granclog sweep: R=1.0 seed 0: another process")
     line = failure_line(recs[1])
     assert line.startswith(f"granclog sweep: R=1.5 seed 0: {runs[1].path}: not an HDF5 file")
@@ -386,18 +387,18 @@ def test_run_one_checkpoints_and_stops_when_the_sweep_stops(tmp_path):
     stop.set()
     worker.join(timeout=120)  # generous: it stops at the end of the current avalanche
     assert not worker.is_alive(), "the run did not stop"
-    assert got["status"] == "interrupted" and got["error"] == "" and "traceback" not in got, got
-    assert t_stop - t0 <= got["wall_s"] <= time.monotonic() - t0  # its own time, not 0.0
+    assert got.status == "interrupted" and got.error == "" and got.traceback == "", got
+    assert t_stop - t0 <= got.wall_s <= time.monotonic() - t0  # its own time, not 0.0
     d = load_run(run.path, arrays=False)
-    assert d.stage == "measure" and d.n_measured == got["measured"] >= 1  # the stop's checkpoint
+    assert d.stage == "measure" and d.n_measured == got.measured >= 1  # the stop's checkpoint
     with RunLock(run.path):  # released
         pass
     s = run_experiment(run.cfg, run.path, stop_after=2)  # and it resumes
-    assert s["status"] == "stopped" and s["measured"] == got["measured"] + 2
+    assert s.status == "stopped" and s.measured == got.measured + 2
 
     other = plan_sweep(cfg, tmp_path, 1)[1]
     rec = run_one(other, stop)  # the sweep is stopping: the run does not begin
-    assert rec["status"] == "interrupted" and rec["measured"] == 0 and not other.path.exists()
+    assert rec.status == "interrupted" and rec.measured == 0 and not other.path.exists()
 
 
 # ----------------------------------------------------------------------------- external scheduler
@@ -461,8 +462,8 @@ def test_external_scheduler_and_contained_failure(tmp_path, sweep_config):
         bad.unlink()
         recs = run_sweep(parse_config(SWEEP_TOML), out, seeds=1, scheduler=address, quiet=True,
                          out=io.StringIO())
-        assert [(r["R"], r["status"]) for r in recs] == [(1.0, "skipped"), (1.5, "done")]
-        assert recs[1]["numba_threads"] == 1
+        assert [(r.R, r.status) for r in recs] == [(1.0, "skipped"), (1.5, "done")]
+        assert recs[1].numba_threads == 1
         assert good.stat().st_mtime_ns == mtime
         assert is_complete(bad, plan_sweep(parse_config(SWEEP_TOML), out, 1)[1].cfg)
     finally:
@@ -471,10 +472,12 @@ def test_external_scheduler_and_contained_failure(tmp_path, sweep_config):
 
 
 def test_summary_table_lists_every_run():
-    recs = [dict(R=1.0, index=0, seed=7, path="d/R=1.0/seed=0.h5", status="done", measured=40, avalanches=40,
-                 rho_mean=1.7, wall_s=2.0, error=""),
-            dict(R=1.5, index=1, seed=9, path="d/R=1.5/seed=1.h5", status="failed", measured=0, avalanches=40,
-                 rho_mean=float("nan"), wall_s=0.1, error="EngineError: boom")]
+    from granclog.runner.sweep_records import SweepRecord
+
+    recs = [SweepRecord(R=1.0, index=0, seed=7, path="d/R=1.0/seed=0.h5", status="done", measured=40,
+                        avalanches=40, rho_mean=1.7, wall_s=2.0),
+            SweepRecord(R=1.5, index=1, seed=9, path="d/R=1.5/seed=1.h5", status="failed", measured=0,
+                        avalanches=40, rho_mean=float("nan"), wall_s=0.1, error="EngineError: boom")]
     t = format_summary(recs)
     lines = t.splitlines()
     assert lines[0].split()[:6] == ["R", "seed", "status", "avalanches", "<rho>", "wall"]
@@ -485,7 +488,7 @@ def test_summary_table_lists_every_run():
     assert "boom" not in t and len(lines) == 4
     from granclog.runner.sweep import failure_line, unfinished_message
 
-    recs[1]["wall_s"] = float("nan")  # not known: "-"
+    recs[1] = dataclasses.replace(recs[1], wall_s=float("nan"))  # not known: "-"
     assert format_summary(recs).splitlines()[2].split()[5] == "-"
     assert failure_line(recs[1]) == ("granclog sweep: R=1.5 seed 1 (seed 9, d/R=1.5/seed=1.h5) failed: "
                                       "EngineError: boom")

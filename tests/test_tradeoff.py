@@ -96,13 +96,13 @@ def test_killed_study_resumes_and_gives_the_same_table(whole, tmp_path):
     cfg = _cfg()
     plan = tr.plan_study(cfg, _settings(cfg, [0.2, 0.1], [1e-6]), 2, part)
     # "killed": one run stopped in its measurement, one finished, two never started
-    assert run_experiment(plan[0].cfg, plan[0].path, stop_after=8)["status"] == "stopped"
+    assert run_experiment(plan[0].cfg, plan[0].path, stop_after=8).status == "stopped"
     assert load_run(plan[0].path, arrays=False).stage == "measure"
     run_experiment(plan[3].cfg, plan[3].path)
     shutil.copy(outdir / tr.COST_FILE, part / tr.COST_FILE)   # the timing of the first study
     res, table = _study(part, tolerance="rho=0.5,p1=0.3")
-    assert [r["status"] for r in res.records] == ["resumed", "done", "done", "skipped"]
-    assert res.records[0]["from_measured"] > 0
+    assert [r.status for r in res.records] == ["resumed", "done", "done", "skipped"]
+    assert res.records[0].from_measured > 0
     for r in plan:
         assert_same_run(load_run(r.path), load_run(outdir / r.path.relative_to(part)))
     # the very same tables, but for the wall seconds per seed, which the resumed runs spent otherwise
@@ -115,7 +115,7 @@ def test_killed_study_resumes_and_gives_the_same_table(whole, tmp_path):
     # a rerun checks the files, touches none, reuses the timing and prints it again
     before = {r.path: r.path.stat().st_mtime_ns for r in plan}
     again, table2 = _study(part, tolerance="rho=0.5,p1=0.3")
-    assert [r["status"] for r in again.records] == ["skipped"] * 4
+    assert [r.status for r in again.records] == ["skipped"] * 4
     assert {r.path: r.path.stat().st_mtime_ns for r in plan} == before
     assert tail in table2
     assert again.rows == res.rows
@@ -431,7 +431,7 @@ def test_a_study_folder_of_the_earlier_layout_resumes(whole, tmp_path):
     (old / tr.COST_FILE).write_text("# granclog tradeoff: CPU seconds per avalanche\n" + dump_toml(cost))
     timing = (old / tr.COST_FILE).read_bytes()
     res, table = _study(old)
-    assert [r["status"] for r in res.records] == ["skipped"] * 4
+    assert [r.status for r in res.records] == ["skipped"] * 4
     assert (old / tr.COST_FILE).read_bytes() == timing          # read, not measured again
     coarse = res.rows[0]
     assert (coarse["cost_ratio"], coarse["cost_ratio_lo"], coarse["cost_ratio_hi"]) == (0.625, 0.5, 0.75)

@@ -12,11 +12,11 @@ from .common import _State, _common, _echo, _figure_count, _load, _module, _none
 DEFAULT_OUT = "granclog_default.h5"
 
 
-def _print_summary(s: dict) -> None:
-    _echo(s.get("message") or f"{s['path']}: {s['status']}")
+def _print_summary(s) -> None:
+    _echo(s.message or f"{s.path}: {s.status}")
 
 
-def _run(cfg, out: Path, until: str) -> dict:
+def _run(cfg, out: Path, until: str):
     from granclog.runner.experiment import is_complete, run_experiment
 
     if not _State.quiet and not (until == "done" and out.exists() and is_complete(out, cfg)):

@@ -40,6 +40,7 @@ Their public names used from here stay importable from here.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -53,15 +54,61 @@ from .stages import Stages
 from .state import RunState
 from .stop import STOP_SIGNALS, Interrupted
 
-__all__ = ["run_experiment", "is_complete", "config_mismatch", "Interrupted", "UNTIL", "STOP_SIGNALS"]
+__all__ = ["run_experiment", "RunSummary", "Runner", "is_complete", "config_mismatch", "Interrupted", "UNTIL", "STOP_SIGNALS"]
 
 #: how far run_experiment goes: "init" = deposited pile, "burnin" = steady state reached
 #: (measurement begun, none measured), "done" = all measured
 UNTIL = ("init", "burnin", "done")
 
 
+@dataclass(frozen=True)
+class RunSummary:
+    """What :func:`run_experiment` did.
+
+    Attributes
+    ----------
+    path : str
+        The run file.
+    status : str
+        "done", "reached" (``until`` reached before "done"), "already-done"
+        (nothing to do) or "stopped" (``stop_after`` hit).
+    stage : str
+        The run's stage now (the stage in progress or next to run).
+    measured, avalanches : int
+        Avalanches measured, and the config's target.
+    rho_mean : float
+        Mean outflow (NaN without measured avalanches).
+    elapsed_s : float
+        Run time over all calls.
+    seed : int
+    R : float
+    N : int
+    message : str
+        The line the CLI prints.
+
+    ``summary["status"]`` reads ``summary.status`` (the summary was a dict).
+    """
+
+    path: str
+    status: str
+    stage: str
+    measured: int
+    avalanches: int
+    rho_mean: float
+    elapsed_s: float
+    seed: int
+    R: float
+    N: int
+    message: str
+
+    def __getitem__(self, key: str):
+        if key not in self.__dataclass_fields__:
+            raise KeyError(key)
+        return getattr(self, key)
+
+
 def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = None,
-                   until: str = "done", handle_signals: bool = True) -> dict:
+                   until: str = "done", handle_signals: bool = True) -> RunSummary:
     """Create or resume the run ``out`` of ``cfg`` and advance it to ``until``.
 
     Parameters
@@ -86,13 +133,7 @@ def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = Non
 
     Returns
     -------
-    dict
-        A summary: ``path``, ``status``, ``stage``, ``measured``,
-        ``avalanches`` (the config's target), ``rho_mean`` (NaN without
-        measured avalanches), ``elapsed_s`` (run time over all calls),
-        ``seed``, ``R``, ``N``, ``message``.  ``status`` is "done",
-        "reached" (``until`` reached before "done"), "already-done"
-        (nothing to do) or "stopped" (``stop_after`` hit).
+    RunSummary
 
     Raises
     ------
@@ -141,11 +182,11 @@ class Runner:
         self.policy = CheckpointPolicy(cfg.output.checkpoint_every_s)
 
     # ----------------------------------------------------------- summary
-    def _summary(self, status: str, stage: str, counters: dict, message: str = "") -> dict:
+    def _summary(self, status: str, stage: str, counters: dict, message: str = "") -> RunSummary:
         c = counters
         measured = int(c.get("measured", 0))
         rho_mean = c["measured_outflow"] / measured if measured else float("nan")
-        return dict(
+        return RunSummary(
             path=str(self.out), status=status, stage=stage, measured=measured,
             avalanches=self.cfg.protocol.avalanches, rho_mean=rho_mean,
             elapsed_s=float(c.get("elapsed_s", 0.0)), seed=self.cfg.seed,
@@ -153,7 +194,7 @@ class Runner:
         )
 
     # ----------------------------------------------------------- main
-    def run(self, until: str = "done", stop_after: int | None = None, handle_signals: bool = True) -> dict:
+    def run(self, until: str = "done", stop_after: int | None = None, handle_signals: bool = True) -> RunSummary:
         """Advance the run to ``until``.
 
         Main loop (pseudocode)::
@@ -262,7 +303,7 @@ class Runner:
                         elapsed0=float(counters["elapsed_s"]))
 
     # ----------------------------------------------------------- stages
-    def _loop(self, st: RunState, stages: Stages) -> dict:
+    def _loop(self, st: RunState, stages: Stages) -> RunSummary:
         c = st.counters
         if st.stage == "init":
             stages.deposit()

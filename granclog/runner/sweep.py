@@ -77,7 +77,7 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
-              workers: int | None = None, quiet: bool = False, out=None) -> list[dict]:
+              workers: int | None = None, quiet: bool = False, out=None) -> list:
     """Run every (R, seed) of ``cfg`` into ``outdir``; return one record per run.
 
     Parameters
@@ -103,7 +103,7 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
 
     Returns
     -------
-    list of dict
+    list of SweepRecord
         One record per run, in plan order; see :func:`run_one` for the keys.
         :func:`unfinished_message` tells whether some did not finish.
 

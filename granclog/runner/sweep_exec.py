@@ -25,7 +25,7 @@ from . import stop
 from ._dask import client as _client
 from ._dask import kill_local_workers
 from .sweep_plan import SweepRun
-from .sweep_records import (UNFINISHED, failed_record, failure_line, interrupted_record,
+from .sweep_records import (UNFINISHED, SweepRecord, failed_record, failure_line, interrupted_record,
                             print_summary, run_one, skipped_record)
 
 __all__ = ["run_runs", "warm_numba_cache", "install_stop_handlers"]
@@ -72,7 +72,7 @@ def warm_numba_cache(cfg) -> float:
 
 
 def run_runs(runs: list[SweepRun], cfg, *, scheduler: str | None = None, workers: int | None = None,
-             quiet: bool = False, out=None, what: str = "sweep") -> list[dict]:
+             quiet: bool = False, out=None, what: str = "sweep") -> list[SweepRecord]:
     """Run (or resume, or skip when finished) every run file of ``runs`` on Dask.
 
     The machinery of :func:`granclog.runner.sweep.run_sweep`, for any list of runs (a sweep's, a
@@ -93,7 +93,7 @@ def run_runs(runs: list[SweepRun], cfg, *, scheduler: str | None = None, workers
 
     Returns
     -------
-    list of dict
+    list of SweepRecord
         One record per run, in the order of ``runs`` (:func:`run_one`).
 
     Raises
@@ -106,7 +106,7 @@ def run_runs(runs: list[SweepRun], cfg, *, scheduler: str | None = None, workers
 
     from granclog.runner.resume import is_complete
 
-    records: dict[int, dict] = {}
+    records: dict[int, SweepRecord] = {}
     todo = []
     for i, r in enumerate(runs):
         if is_complete(r.path, r.cfg):
@@ -138,7 +138,7 @@ def run_runs(runs: list[SweepRun], cfg, *, scheduler: str | None = None, workers
                     if i not in records:
                         records[i] = interrupted_record(runs[i])
                 print_summary([records[i] for i in range(len(runs))], out=out)
-                n = sum(r["status"] == "interrupted" for r in records.values())
+                n = sum(r.status == "interrupted" for r in records.values())
                 raise stop.Interrupted(signum, f"{what} interrupted by {signal.Signals(signum).name}: "
                                        f"{n} unfinished run(s) keep their last checkpoint; run the "
                                        "same command again to resume") from None
@@ -256,13 +256,13 @@ def _collect(futures, runs, records, quiet, what: str) -> None:
                 rec = failed_record(runs[i], exc, time.monotonic() - t_submit)
             records[i] = rec
             n_done += 1
-            if rec["status"] in UNFINISHED:
+            if rec.status in UNFINISHED:
                 failed += 1
                 tqdm.write(failure_line(rec, what), file=sys.stderr)  # the one report, even when quiet
             elif not quiet and not tty:
-                print(f"granclog {what}: {n_done}/{len(runs)} runs; {runs[i].name} {rec['status']} "
-                      f"in {rec['wall_s']:.1f} s", file=sys.stderr, flush=True)
-            bar.set_postfix_str(f"last {runs[i].name} {rec['status']}" +
+                print(f"granclog {what}: {n_done}/{len(runs)} runs; {runs[i].name} {rec.status} "
+                      f"in {rec.wall_s:.1f} s", file=sys.stderr, flush=True)
+            bar.set_postfix_str(f"last {runs[i].name} {rec.status}" +
                                 (f", {failed} not finished" if failed else ""), refresh=False)
             bar.update(1)
             f.release()

@@ -126,14 +126,6 @@ class SweepRun:
         """``"R=<R>/seed=<index>"`` (or ``"<setting>/seed=<index>"``), the run's place in its folder."""
         return f"{self.where}/seed={self.index}"
 
-    def params(self) -> dict:
-        """``R``, ``index``, ``seed``, ``path`` (as str) and, in a study of settings,
-        ``setting``: the start of a run record."""
-        out = {"R": self.R, "index": self.index, "seed": self.seed, "path": str(self.path)}
-        if self.setting:
-            out["setting"] = self.setting
-        return out
-
 
 def plan_grid(points, seeds: int, outdir, root_seed: int) -> list[SweepRun]:
     """A grid of settings times seeds: every (point, seed index) as a run, point by point,

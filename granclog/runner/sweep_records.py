@@ -1,10 +1,9 @@
 """A sweep's run records: how each is made, and how they are reported.
 
-One record (a dict) per run: :func:`run_one` makes it on a Dask worker by running
+One record (a :class:`SweepRecord`) per run: :func:`run_one` makes it on a Dask worker by running
 the file (and, when the sweep is interrupted, by checkpointing and stopping it:
 its ``stop`` event); the client makes those of a run skipped as finished, a run
-whose worker failed and a run whose worker did not answer the stop.  Every record has the
-keys of :func:`run_one` (:func:`_record`).  A run that did not finish is reported
+whose worker failed and a run whose worker did not answer the stop.  A run that did not finish is reported
 once, on stderr, as it happens (:func:`failure_line`); :func:`format_summary` is
 the table of all runs and :func:`unfinished_message` the closing line.
 """
@@ -18,6 +17,7 @@ import threading
 import time
 import traceback
 from contextlib import contextmanager
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from granclog.errors import ConfigError
@@ -25,7 +25,7 @@ from granclog.errors import ConfigError
 from ._dask import WORKER_ENV
 from .sweep_plan import SweepRun, format_R
 
-__all__ = ["run_one", "numba_compilations", "skipped_record", "failed_record", "interrupted_record",
+__all__ = ["SweepRecord", "run_one", "numba_compilations", "skipped_record", "failed_record", "interrupted_record",
            "failure_line", "unfinished_message", "format_summary", "print_summary", "UNFINISHED"]
 
 _STATUS_ORDER = ("failed", "bad-file", "locked", "interrupted", "done", "resumed", "skipped")
@@ -36,14 +36,69 @@ _STATUS_ORDER = ("failed", "bad-file", "locked", "interrupted", "done", "resumed
 UNFINISHED = ("failed", "bad-file", "locked")
 
 
-def _record(run: SweepRun, status: str, **fields) -> dict:
-    """A record of ``run`` with the keys of :func:`run_one`: ``fields`` over the values of a
-    run that measured nothing, took no time and ran on no known worker."""
-    rec = dict(run.params(), status=status, measured=0, avalanches=run.cfg.protocol.avalanches,
-               rho_mean=float("nan"), wall_s=0.0, from_stage=None, from_measured=0, error="",
-               numba_threads=None, numba_compiled=None, host=None)
-    rec.update(fields)
-    return rec
+@dataclass(frozen=True)
+class SweepRecord:
+    """What became of one run of a sweep (or of a trade-off study).
+
+    Attributes
+    ----------
+    R, index, seed, path, setting
+        The run's hole size, seed index, seed, file (as str) and setting
+        (:class:`~granclog.runner.sweep_plan.SweepRun`; ``setting`` empty in a sweep).
+    status : str
+        "done" (ran from scratch), "resumed" (continued a checkpoint),
+        "skipped" (already finished), "interrupted" (stopped by the sweep's
+        stop), "failed" (an error), "bad-file" (what lies at its path is not a
+        run file of this run), "locked" (another process is writing its file).
+    measured, avalanches : int
+        Avalanches measured, and the config's target.
+    rho_mean : float
+        Mean outflow (NaN without measured avalanches).
+    wall_s : float
+        This call's time (NaN where not known).
+    from_stage : str or None
+        The stage the run started from (None: no file).
+    from_measured : int
+        The avalanches its file held then.
+    error : str
+        One line (no class name for "bad-file" and "locked"); empty when none.
+    traceback : str
+        On a failure only; empty otherwise.
+    host : str or None
+        The worker's host.
+    numba_threads, numba_compiled : int or None
+        The worker's numba thread count and kernels it compiled.
+    """
+
+    R: float
+    index: int
+    seed: int
+    path: str
+    status: str
+    avalanches: int
+    setting: str = ""
+    measured: int = 0
+    rho_mean: float = float("nan")
+    wall_s: float = 0.0
+    from_stage: str | None = None
+    from_measured: int = 0
+    error: str = ""
+    traceback: str = ""
+    numba_threads: int | None = None
+    numba_compiled: int | None = None
+    host: str | None = None
+
+    @property
+    def where(self) -> str:
+        """``"R=<R>"``, or the setting when there is one: the run's folder."""
+        return self.setting or f"R={format_R(self.R)}"
+
+
+def _record(run: SweepRun, status: str, **fields) -> SweepRecord:
+    """A record of ``run``: ``fields`` over the values of a run that measured nothing, took
+    no time and ran on no known worker."""
+    return SweepRecord(R=run.R, index=run.index, seed=run.seed, path=str(run.path), setting=run.setting,
+                       status=status, avalanches=run.cfg.protocol.avalanches, **fields)
 
 
 # --------------------------------------------------------------------------- worker side
@@ -62,7 +117,7 @@ def _file_progress(path: Path) -> tuple[str | None, int]:
         return "unreadable", 0
 
 
-def run_one(run: SweepRun, stop=None) -> dict:
+def run_one(run: SweepRun, stop=None) -> SweepRecord:
     """Run (or resume) one run of a sweep (executed on a Dask worker).
 
     Parameters
@@ -76,18 +131,9 @@ def run_one(run: SweepRun, stop=None) -> dict:
 
     Returns
     -------
-    dict
-        The run's record: its parameters (``R``, ``index``, ``seed``,
-        ``path``), ``status`` ("done": ran from scratch, "resumed": continued
-        a checkpoint, "skipped": already finished, "interrupted": stopped by
-        ``stop``, "failed": an error, "bad-file": what lies at its path is not
-        a run file of this run, "locked": another process is writing its file),
-        ``measured`` / ``avalanches``, ``rho_mean`` (NaN without measured
-        avalanches), ``wall_s`` (this call), the stage and measured count it
-        started from (``from_stage``, ``from_measured``), ``error`` (one line,
-        no class name for "bad-file" and "locked"), ``traceback`` (on a failure
-        only), and the worker's ``host``, numba thread count
-        (``numba_threads``) and compilations (``numba_compiled``).
+    SweepRecord
+        The run's record, with the worker's ``host``, numba thread count and
+        compilations, and ``wall_s`` the time of this call.
 
     Notes
     -----
@@ -96,35 +142,33 @@ def run_one(run: SweepRun, stop=None) -> dict:
     """
     os.environ.update(WORKER_ENV)  # (the cluster or worker plugin set them already)
     t0 = time.monotonic()
-    rec = _record(run, "failed", host=_host())
+    f = dict(status="failed", host=_host())
     try:
         if stop is not None and stop.is_set():  # the sweep was stopped before this run began
-            return dict(interrupted_record(run), host=rec["host"], wall_s=time.monotonic() - t0)
-        rec["from_stage"], rec["from_measured"] = _file_progress(run.path)
+            return replace(interrupted_record(run), host=f["host"], wall_s=time.monotonic() - t0)
+        f["from_stage"], f["from_measured"] = _file_progress(run.path)
         from granclog.runner.experiment import Runner
 
         import numba
 
-        rec["numba_threads"] = int(numba.config.NUMBA_NUM_THREADS)
+        f["numba_threads"] = int(numba.config.NUMBA_NUM_THREADS)
         runner = Runner(run.cfg, Path(run.path), quiet=True)  # run_experiment, with a stop
         with _stopped_by(stop, runner):
             s = runner.run(until="done", handle_signals=False)
-        rec["numba_compiled"] = numba_compilations()
-        rec["measured"], rec["rho_mean"] = int(s["measured"]), float(s["rho_mean"])
-        if rec["measured"] == 0:
-            rec["rho_mean"] = float("nan")
-        if s["status"] == "already-done":
-            rec["status"] = "skipped"
-        elif s["status"] == "done":
-            rec["status"] = "resumed" if rec["from_stage"] is not None else "done"
+        f["numba_compiled"] = numba_compilations()
+        f["measured"] = s.measured
+        f["rho_mean"] = float(s.rho_mean) if s.measured else float("nan")
+        if s.status == "already-done":
+            f["status"] = "skipped"
+        elif s.status == "done":
+            f["status"] = "resumed" if f["from_stage"] is not None else "done"
         else:  # pragma: no cover - run_experiment(until="done") without stop_after ends "done"
-            rec["error"] = f"run ended with status {s['status']!r}"
+            f["error"] = f"run ended with status {s.status!r}"
     except BaseException as exc:  # noqa: BLE001 - contain every failure to its run
-        rec.update(_ended_by(run, exc))
+        f.update(_ended_by(run, exc))
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
             raise
-    rec["wall_s"] = time.monotonic() - t0
-    return rec
+    return _record(run, **f, wall_s=time.monotonic() - t0)
 
 
 def _ended_by(run: SweepRun, exc: BaseException) -> dict:
@@ -213,7 +257,7 @@ def _host() -> str:
 # --------------------------------------------------------------------------- client side
 
 
-def skipped_record(run: SweepRun) -> dict:
+def skipped_record(run: SweepRun) -> SweepRecord:
     """The record of a run found finished (its file checked by the caller)."""
     from granclog.store import load_run
 
@@ -224,20 +268,20 @@ def skipped_record(run: SweepRun) -> dict:
                    from_measured=int(d.n_measured))
 
 
-def failed_record(run: SweepRun, exc: BaseException, wall_s: float) -> dict:
+def failed_record(run: SweepRun, exc: BaseException, wall_s: float) -> SweepRecord:
     """The record of a run whose worker raised ``exc`` (a dead worker, a lost connection)."""
     return _record(run, "failed", wall_s=wall_s, error=f"{type(exc).__name__}: {exc}")
 
 
-def interrupted_record(run: SweepRun) -> dict:
+def interrupted_record(run: SweepRun) -> SweepRecord:
     """The record of a run unfinished when the sweep was interrupted whose worker did not
     answer the stop, read from its file (it may have finished meanwhile); its wall time is
     not known (NaN)."""
     from granclog.runner.resume import is_complete
 
     if is_complete(run.path, run.cfg):
-        return dict(skipped_record(run), status="done", from_stage=None, from_measured=0,
-                    wall_s=float("nan"))
+        return replace(skipped_record(run), status="done", from_stage=None, from_measured=0,
+                       wall_s=float("nan"))
     stage, measured = _file_progress(run.path)
     return _record(run, "interrupted", measured=measured, from_stage=stage, from_measured=measured,
                    wall_s=float("nan"))
@@ -246,23 +290,22 @@ def interrupted_record(run: SweepRun) -> dict:
 # --------------------------------------------------------------------------- reports
 
 
-def failure_line(rec: dict, what: str = "sweep") -> str:
+def failure_line(rec: SweepRecord, what: str = "sweep") -> str:
     """The one line that reports a run that did not finish (printed as it happens)."""
-    where = rec.get("setting") or f"R={format_R(rec['R'])}"
-    who = f"granclog {what}: {where} seed {rec['index']}"
-    if rec["status"] == "locked":
-        return f"{who}: {rec['error']}; run the same command again when that process is done"
-    if rec["status"] == "bad-file":
-        return f"{who}: {rec['error']}; move {rec['path']} away, then run the same command again"
-    return f"{who} (seed {rec['seed']}, {rec['path']}) failed: {rec['error']}"
+    who = f"granclog {what}: {rec.where} seed {rec.index}"
+    if rec.status == "locked":
+        return f"{who}: {rec.error}; run the same command again when that process is done"
+    if rec.status == "bad-file":
+        return f"{who}: {rec.error}; move {rec.path} away, then run the same command again"
+    return f"{who} (seed {rec.seed}, {rec.path}) failed: {rec.error}"
 
 
-def unfinished_message(records: list[dict]) -> str | None:
+def unfinished_message(records: list[SweepRecord]) -> str | None:
     """What to tell the user about the runs that did not finish, or None if all did.
 
     Parameters
     ----------
-    records : list of dict
+    records : list of SweepRecord
         :func:`run_sweep`'s records.
 
     Returns
@@ -271,7 +314,7 @@ def unfinished_message(records: list[dict]) -> str | None:
         E.g. ``"2 of 4 runs did not finish: 1 bad file (move it away, then run
         the same command again), 1 failed (the same command retries it)"``.
     """
-    n = {s: sum(r["status"] == s for r in records) for s in UNFINISHED}
+    n = {s: sum(r.status == s for r in records) for s in UNFINISHED}
     total = sum(n.values())
     if not total:
         return None
@@ -287,7 +330,7 @@ def unfinished_message(records: list[dict]) -> str | None:
     return f"{total} of {len(records)} runs did not finish: " + "; ".join(parts)
 
 
-def format_summary(records: list[dict]) -> str:
+def format_summary(records: list[SweepRecord]) -> str:
     """The summary table: one line per run, then the totals by status.
 
     ``wall s`` is a run's time in this sweep ("-" where not known: a run whose
@@ -295,22 +338,22 @@ def format_summary(records: list[dict]) -> str:
     (:func:`failure_line`), not again here.
     """
     # the first column: the hole size, or the setting of a study of settings
-    first = [r.get("setting") or format_R(r["R"]) for r in records]
-    title = "setting" if any(r.get("setting") for r in records) else "R"
+    first = [r.setting or format_R(r.R) for r in records]
+    title = "setting" if any(r.setting for r in records) else "R"
     w = max([8, len(title)] + [len(f) for f in first])
     head = f"{title:>{w}} {'seed':>4} {'status':>11} {'avalanches':>13} {'<rho>':>8} {'wall s':>8}  file"
     lines = [head]
     for f, r in zip(first, records):
-        rho = f"{r['rho_mean']:.4f}" if r["rho_mean"] == r["rho_mean"] else "-"
-        wall = f"{r['wall_s']:.1f}" if r["wall_s"] == r["wall_s"] else "-"
-        lines.append(f"{f:>{w}} {r['index']:>4} {r['status']:>11} "
-                     f"{str(r['measured']) + '/' + str(r['avalanches']):>13} {rho:>8} "
-                     f"{wall:>8}  {r['path']}")
-    counts = {s: sum(r["status"] == s for r in records) for s in _STATUS_ORDER}
+        rho = f"{r.rho_mean:.4f}" if r.rho_mean == r.rho_mean else "-"
+        wall = f"{r.wall_s:.1f}" if r.wall_s == r.wall_s else "-"
+        lines.append(f"{f:>{w}} {r.index:>4} {r.status:>11} "
+                     f"{str(r.measured) + '/' + str(r.avalanches):>13} {rho:>8} "
+                     f"{wall:>8}  {r.path}")
+    counts = {s: sum(r.status == s for r in records) for s in _STATUS_ORDER}
     lines.append(f"{len(records)} runs: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
     return "\n".join(lines)
 
 
-def print_summary(records: list[dict], out=None) -> None:
+def print_summary(records: list[SweepRecord], out=None) -> None:
     """Print :func:`format_summary` to ``out`` (default stdout)."""
     print(format_summary(records), file=out if out is not None else sys.stdout, flush=True)

@@ -26,7 +26,7 @@ class TradeoffResult:
 
     Attributes
     ----------
-    records : list of dict
+    records : list of SweepRecord
         One per run file (:func:`granclog.runner.sweep.run_one`).
     unfinished : str or None
         What to tell about the runs that did not finish
