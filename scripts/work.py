@@ -48,8 +48,7 @@ def main(argv=None) -> None:
     for label in costs.seconds:
         med, lo, hi = costs.ratio(label)
         print(f"  {label:24s} cost {med:.3g} [{lo:.3g}, {hi:.3g}]  {costs.ms_per_avalanche(label):.3g} ms/aval")
-        rows.append({"label": label, "segment_moves_per_aval": costs.moves[label],
-                     **work_fractions(costs.work[label])})
+        rows.append((label, costs.moves[label], work_fractions(costs.work[label])))
     print(work_table(rows))
 
 

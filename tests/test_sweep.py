@@ -369,12 +369,12 @@ def test_run_one_checkpoints_and_stops_when_the_sweep_stops(tmp_path):
     # far more avalanches than can run; no timed checkpoint, so only the stop writes one mid-measurement
     cfg = parse_config(SWEEP_TOML.replace("avalanches = 40", "avalanches = 1000000"))
     run = plan_sweep(cfg, tmp_path, 1)[0]
-    stop, got = threading.Event(), {}
-    worker = threading.Thread(target=lambda: got.update(run_one(run, stop)), daemon=True)
+    stop, result = threading.Event(), []
+    worker = threading.Thread(target=lambda: result.append(run_one(run, stop)), daemon=True)
     t0 = time.monotonic()
     worker.start()
     while True:  # the measurement has begun (its first checkpoint, nothing measured)
-        assert worker.is_alive(), got
+        assert worker.is_alive(), result
         assert time.monotonic() - t0 < 120, "the run never reached its measurement"
         try:
             s = _file_state(run.path)
@@ -387,6 +387,7 @@ def test_run_one_checkpoints_and_stops_when_the_sweep_stops(tmp_path):
     stop.set()
     worker.join(timeout=120)  # generous: it stops at the end of the current avalanche
     assert not worker.is_alive(), "the run did not stop"
+    got = result[0]
     assert got.status == "interrupted" and got.error == "" and got.traceback == "", got
     assert t_stop - t0 <= got.wall_s <= time.monotonic() - t0  # its own time, not 0.0
     d = load_run(run.path, arrays=False)

@@ -1,6 +1,7 @@
 """The trade-off study (granclog tradeoff, granclog.runner.tradeoff) on a small scene,
 and its statistics, selection and timing on made-up numbers."""
 import contextlib
+import dataclasses
 import csv
 import io
 import math
@@ -111,7 +112,7 @@ def test_killed_study_resumes_and_gives_the_same_table(whole, tmp_path):
     with open(outdir / tr.CSV_FILE, newline="") as fh:
         first = list(csv.DictReader(fh))
     cols = [c for c in first[0] if not c.startswith("wall_s_per_seed") and c != "within"]
-    assert [[str(r[c]) for c in cols] for r in res.rows] == [[r[c] for c in cols] for r in first]
+    assert [[str(r.columns()[c]) for c in cols] for r in res.rows] == [[r[c] for c in cols] for r in first]
     # a rerun checks the files, touches none, reuses the timing and prints it again
     before = {r.path: r.path.stat().st_mtime_ns for r in plan}
     again, table2 = _study(part, tolerance="rho=0.5,p1=0.3")
@@ -125,18 +126,18 @@ def test_intervals_come_from_the_seeds(whole):
     outdir, _ = whole
     res, _ = _study(outdir)
     for row in res.rows:
-        per = [RunGroup([load_run(outdir / row["label"] / f"seed={k}.h5", arrays=False)], ()).rho()
+        per = [RunGroup([load_run(outdir / row.label / f"seed={k}.h5", arrays=False)], ()).rho()
                for k in range(2)]
         means = [float(np.mean(x)) for x in per]
         m, h = np.mean(means), math.tan(0.475 * math.pi) * np.std(means, ddof=1) / math.sqrt(2)  # t(0.975, 1)
-        assert (row["rho"], row["rho_lo"], row["rho_hi"]) == pytest.approx((m, m - h, m + h), rel=1e-9)
-        assert row["seeds"] == 2 and row["avalanches"] == A
-    ref = next(r for r in res.rows if r["reference"])
-    assert ref["label"] == "delta=0.1_eps=1e-06" and ref["cost_ratio"] == 1.0
-    assert all(ref[f"{o.name}_dev{s}"] == 0 for o in res.observables for s in ("", "_lo", "_hi")
-               if math.isfinite(ref[o.name]))
-    coarse = next(r for r in res.rows if not r["reference"])
-    assert 0 < coarse["cost_ratio_lo"] <= coarse["cost_ratio"] <= coarse["cost_ratio_hi"]
+        rho = row.observables["rho"]
+        assert (rho.mean, rho.lo, rho.hi) == pytest.approx((m, m - h, m + h), rel=1e-9)
+        assert row.seeds == 2 and row.avalanches == A
+    ref = next(r for r in res.rows if r.reference)
+    assert ref.label == "delta=0.1_eps=1e-06" and ref.cost_ratio == 1.0
+    assert all((e.dev, e.dev_lo, e.dev_hi) == (0, 0, 0) for e in ref.observables.values() if math.isfinite(e.mean))
+    coarse = next(r for r in res.rows if not r.reference)
+    assert 0 < coarse.cost_ratio_lo <= coarse.cost_ratio <= coarse.cost_ratio_hi
 
 
 def test_seed_interval_and_paired_deviation_by_hand():
@@ -149,24 +150,39 @@ def test_seed_interval_and_paired_deviation_by_hand():
     mine = {"rho": {0: 2.2, 1: 2.4, 2: 2.0}, "p1": {0: 0.5, 1: 0.45, 2: 0.52}}
     ref = {"rho": {0: 2.0, 1: 2.0, 2: 2.0, 3: 9.0}, "p1": {0: 0.55, 1: 0.5, 2: 0.5, 3: 0.0}}
     row = tr.setting_row(mine, ref, obs)
+    rho = row["rho"]
     d = np.array([0.2, 0.4, 0.0])                    # paired: seed 3 has no partner
     hd = student_t.ppf(0.975, 2) * d.std(ddof=1) / math.sqrt(3)
     scale = np.mean([2.0, 2.0, 2.0, 9.0])            # relative to the reference's mean
-    assert (row["rho_dev"], row["rho_dev_lo"], row["rho_dev_hi"]) == pytest.approx(
+    assert (rho.dev, rho.dev_lo, rho.dev_hi) == pytest.approx(
         ((d.mean()) / scale, (d.mean() - hd) / scale, (d.mean() + hd) / scale), rel=1e-12)
     dp = np.array([-0.05, -0.05, 0.02])              # p1: absolute
-    assert row["p1_dev"] == pytest.approx(dp.mean(), rel=1e-12)
-    assert row["rho"] == pytest.approx(2.2)
+    assert row["p1"].dev == pytest.approx(dp.mean(), rel=1e-12)
+    assert rho.mean == pytest.approx(2.2)
 
 
-def _row(label, cost, reference=False, cost_range=None, **devs):
+def _row(label, cost, reference=False, cost_range=None, observables=None, **devs):
+    """A row of these costs and deviations (every observable 1.0), the rest placeholders."""
     lo, hi = cost_range or (cost, cost)
-    r = {"label": label, "cost_ratio": cost, "cost_ratio_lo": lo, "cost_ratio_hi": hi, "reference": reference}
-    for o in tr.OBSERVABLES:
-        r[o.name] = 1.0
-        lo, hi = devs.get(o.name, (0.0, 0.0))
-        r[f"{o.name}_dev"], r[f"{o.name}_dev_lo"], r[f"{o.name}_dev_hi"] = (lo + hi) / 2, lo, hi
-    return r
+    if observables is None:
+        observables = {o.name: _estimate(*devs.get(o.name, (0.0, 0.0))) for o in tr.OBSERVABLES}
+    nan = float("nan")
+    return tr.TradeoffRow(
+        label=label, axis_values={}, delta=0.1, epsilon=1e-6, eta=0.0, eta_used=0.0, reference=reference,
+        deviation="ref" if reference else "paired", seeds=2, avalanches=A, truncated=0, cost_unit="the unit",
+        cost_ratio=cost, cost_ratio_lo=lo, cost_ratio_hi=hi, cpu_ms_per_aval=nan, segment_moves_per_aval=nan,
+        wall_s_per_seed=nan, wall_s_per_seed_lo=nan, wall_s_per_seed_hi=nan, burnin_avalanches_per_seed=nan,
+        work={}, observables=observables, series="", point="", order=0, point_name="delta")
+
+
+def _estimate(dev_lo, dev_hi):
+    return tr.Estimate(1.0, 1.0, 1.0, (dev_lo + dev_hi) / 2, dev_lo, dev_hi)
+
+
+def _with_dev(row, name, lo, hi):
+    """``row`` with the deviation interval [lo, hi] of ``name``."""
+    e = dataclasses.replace(row.observables[name], dev_lo=lo, dev_hi=hi)
+    return dataclasses.replace(row, observables={**row.observables, name: e})
 
 
 def test_tolerance_picks_the_cheapest_within_or_none():
@@ -177,16 +193,16 @@ def test_tolerance_picks_the_cheapest_within_or_none():
     tol = tr.parse_tolerance("rho=0.02, p1=0.01", tr.OBSERVABLES)
     assert tol == {"rho": 0.02, "p1": 0.01}
     assert [tr.within(r, tol) for r in rows] == [True, True, False, False]
-    assert tr.cheapest(rows, tol)["label"] == "mid"
-    assert tr.cheapest(rows, {"p1": 0.03})["label"] == "coarse"
-    assert tr.cheapest(rows, {"rho": 0.005})["label"] == "fine"
+    assert tr.cheapest(rows, tol).label == "mid"
+    assert tr.cheapest(rows, {"p1": 0.03}).label == "coarse"
+    assert tr.cheapest(rows, {"rho": 0.005}).label == "fine"
     assert "the reference itself" in tr.choice_line(rows, {"rho": 0.005})
-    rows[0]["rho_dev_lo"] = rows[0]["rho_dev_hi"] = float("nan")  # one seed: not even the reference is within
+    rows[0] = _with_dev(rows[0], "rho", float("nan"), float("nan"))  # one seed: not even the reference is within
     assert tr.cheapest(rows, {"rho": 0.005}) is None
     assert "none" in tr.choice_line(rows, {"rho": 0.005})
-    rows[0]["rho_dev_lo"] = rows[0]["rho_dev_hi"] = 0.0
-    rows[1]["rho_dev_hi"] = float("nan")              # an interval not measured is not within
-    assert tr.cheapest(rows, tol)["label"] == "fine"
+    rows[0] = _with_dev(rows[0], "rho", 0.0, 0.0)
+    rows[1] = _with_dev(rows[1], "rho", rows[1].observables["rho"].dev_lo, float("nan"))  # not measured: not within
+    assert tr.cheapest(rows, tol).label == "fine"
     no_angles = tr.observables_of(parse_config(SMALL_TOML, ["measure.contact_angles=false"]))
     for text, what in (("rho", "NAME=VALUE"), ("rhoo=0.1", "unknown"), ("rho=-1", "positive"),
                        ("rho=x", "positive"), ("peak60=0.1", "measure.contact_angles")):
@@ -434,8 +450,8 @@ def test_a_study_folder_of_the_earlier_layout_resumes(whole, tmp_path):
     assert [r.status for r in res.records] == ["skipped"] * 4
     assert (old / tr.COST_FILE).read_bytes() == timing          # read, not measured again
     coarse = res.rows[0]
-    assert (coarse["cost_ratio"], coarse["cost_ratio_lo"], coarse["cost_ratio_hi"]) == (0.625, 0.5, 0.75)
-    assert coarse["deviation"] == "paired" and "0.625 [0.5, 0.75]" in table
+    assert (coarse.cost_ratio, coarse.cost_ratio_lo, coarse.cost_ratio_hi) == (0.625, 0.5, 0.75)
+    assert coarse.deviation == "paired" and "0.625 [0.5, 0.75]" in table
     stored = tomllib.loads((old / tr.STUDY_FILE).read_text())
     assert stored["axes"][0]["keys"] == ["dynamics.delta"] and stored["reference"] == labels[1]
 
@@ -451,11 +467,11 @@ def test_within_but_not_shown_cheaper_is_said():
     rows = [_row("delta=0.1", 1.0, True), _row("delta=0.2", 0.96, cost_range=(0.917, 1.59), rho=(-0.1, 0.15))]
     tol = {"rho": 0.2}
     assert tr.within(rows[1], tol) and not tr.shown_cheaper(rows[1], rows[0])
-    assert tr.cheapest(rows, tol)["label"] == "delta=0.1"
+    assert tr.cheapest(rows, tol).label == "delta=0.1"
     line = tr.choice_line(rows, tol)
     assert "not shown cheaper" in line and "cheapest" not in line and "delta=0.2" in line and "0.917, 1.59" in line
-    rows[1].update(cost_ratio_lo=0.9, cost_ratio_hi=0.99)
-    assert tr.cheapest(rows, tol)["label"] == "delta=0.2" and "cheapest delta=0.2" in tr.choice_line(rows, tol)
+    rows[1] = dataclasses.replace(rows[1], cost_ratio_lo=0.9, cost_ratio_hi=0.99)
+    assert tr.cheapest(rows, tol).label == "delta=0.2" and "cheapest delta=0.2" in tr.choice_line(rows, tol)
 
 
 def test_a_tolerance_without_data_says_so(tmp_path):
@@ -469,8 +485,8 @@ def test_a_tolerance_without_data_says_so(tmp_path):
     v = tr.run_numbers(load_run(tmp_path / "r.h5"), tr.Context(obs, float("nan"), (1e-4, 0.1)))
     assert math.isnan(v["peak60"]) and math.isfinite(v["rho"])
     values = {o.name: {0: v[o.name], 1: v[o.name]} for o in obs}
-    rows = [{**_row("ref", 1.0, True), **tr.setting_row(values, values, obs)},
-            {**_row("coarse", 0.5), **tr.setting_row(values, values, obs)}]
+    rows = [_row("ref", 1.0, True, observables=tr.setting_row(values, values, obs)),
+            _row("coarse", 0.5, observables=tr.setting_row(values, values, obs))]
     hints = no_data_hints(tr.settings_of(cfg, _step_axes([0.1], [1e-6])))
     line = tr.choice_line(rows, {"peak60": 0.05}, hints)
     assert "no data for peak60" in line and "contact_angles_every = 100 > protocol.avalanches = 6" in line
@@ -488,9 +504,10 @@ def test_the_tables_say_what_each_moves_per_avalanche_counts(whole):
 def test_an_empty_panel_says_no_data():
     from granclog.plot.tradeoff import tradeoff_figure
 
+    nan = float("nan")
     rows = [_row("fine", 1.0, True), _row("coarse", 0.5, rho=(-0.1, 0.1))]
-    for r in rows:
-        r.update(peak60_dev=float("nan"), peak60_dev_lo=float("nan"), peak60_dev_hi=float("nan"))
+    rows = [dataclasses.replace(r, observables={**r.observables, "peak60": tr.Estimate(1.0, 1.0, 1.0, nan, nan, nan)})
+            for r in rows]
     obs = [o for o in tr.OBSERVABLES if o.name in ("rho", "peak60")]
     fig = tradeoff_figure(rows, obs, {})
     texts = [[t.get_text() for t in ax.texts] for ax in fig.axes]

@@ -34,16 +34,16 @@ Then (pseudocode)::
 from .axes import (STEP_KEYS, Axis, Setting, axes_of, axis_options, default_of, parse_axis, reference_of,
                    reference_options, settings_of)
 from .cost import COST_FILE, Costs, alternate, measure_costs, pile_sources, study_costs
-from .numbers import (OBSERVABLES, PAIRED, UNPAIRED, Context, Observable, observables_of, run_numbers, seed_interval,
-                      setting_row, study_observables, welch_interval)
+from .numbers import (OBSERVABLES, PAIRED, UNPAIRED, Context, Estimate, Observable, observables_of, run_numbers,
+                      seed_interval, setting_row, study_observables, welch_interval)
 from .plan import STUDY_FILE, StudyFile, check_study_file, plan_study, read_study_file, write_study_file
-from .report import cheapest, choice_line, columns, format_tables, no_data, parse_tolerance, shown_cheaper, within, \
-    write_csv
+from .report import TradeoffRow, cheapest, choice_line, columns, format_tables, no_data, parse_tolerance, \
+    shown_cheaper, within, write_csv
 from .study import CSV_FILE, FIGURE, TradeoffResult, run_tradeoff, summarise
 
 __all__ = ["COST_FILE", "CSV_FILE", "FIGURE", "OBSERVABLES", "PAIRED", "STEP_KEYS", "STUDY_FILE", "UNPAIRED", "Axis",
-           "Context", "Costs", "Observable", "Setting", "StudyFile", "TradeoffResult", "alternate", "axes_of",
-           "axis_options", "check_study_file",
+           "Context", "Costs", "Estimate", "Observable", "Setting", "StudyFile", "TradeoffResult", "TradeoffRow",
+           "alternate", "axes_of", "axis_options", "check_study_file",
            "cheapest", "choice_line", "columns", "default_of", "format_tables", "measure_costs", "no_data",
            "observables_of", "parse_axis", "parse_tolerance", "pile_sources", "plan_study", "read_study_file",
            "reference_of", "reference_options",

@@ -24,7 +24,7 @@ from granclog import analysis as an
 from granclog.analysis.groups import RunGroup, observable
 
 __all__ = ["Observable", "OBSERVABLES", "OUTFLOW", "observables_of", "Context", "run_numbers", "seed_interval",
-           "welch_interval", "setting_row", "PAIRED", "UNPAIRED"]
+           "welch_interval", "Estimate", "setting_row", "PAIRED", "UNPAIRED"]
 
 #: the kinds of deviation (``deviation`` in the rows and the CSV)
 PAIRED, UNPAIRED = "paired", "unpaired"
@@ -285,13 +285,42 @@ def welch_interval(a, b, ci: float = 0.95) -> tuple[float, float, float]:
     return d, d - h, d + h
 
 
+@dataclass(frozen=True)
+class Estimate:
+    """One observable of one setting: its value over the seeds and its deviation from the reference.
+
+    Attributes
+    ----------
+    mean, lo, hi : float
+        The mean over the seeds and its t interval (:func:`seed_interval`).
+    dev, dev_lo, dev_hi : float
+        The mean difference to the reference and its t interval, divided by
+        the reference's mean for a relative observable.
+    """
+
+    mean: float
+    lo: float
+    hi: float
+    dev: float
+    dev_lo: float
+    dev_hi: float
+
+    #: the suffixes of the CSV columns of an observable NAME (``NAME``, ``NAME_lo`` ...), in field order
+    SUFFIXES = ("", "_lo", "_hi", "_dev", "_dev_lo", "_dev_hi")
+
+    def columns(self, name: str) -> dict:
+        """The values by their CSV column names (``rho``, ``rho_lo``, ... ``rho_dev_hi``)."""
+        return {f"{name}{s}": v for s, v in zip(self.SUFFIXES, (self.mean, self.lo, self.hi, self.dev,
+                                                                self.dev_lo, self.dev_hi))}
+
+
 def _paired(mine: dict, ref: dict) -> list[float]:
     """Differences seed by seed (the seed indices both hold)."""
     return [mine[k] - ref[k] for k in sorted(set(mine) & set(ref))]
 
 
 def setting_row(values: dict, ref_values: dict, observables, paired: bool = True) -> dict:
-    """One setting's columns: each observable's mean and interval over the seeds,
+    """One setting's estimates: each observable's mean and interval over the seeds,
     and its deviation from the reference (in the units of ``--tolerance``).
 
     Parameters
@@ -306,21 +335,17 @@ def setting_row(values: dict, ref_values: dict, observables, paired: bool = True
 
     Returns
     -------
-    dict
-        ``<name>``, ``<name>_lo``, ``<name>_hi`` (over the seeds) and
-        ``<name>_dev``, ``<name>_dev_lo``, ``<name>_dev_hi``: the mean
-        difference to the reference and its t interval, divided by the
-        reference's mean for a relative observable.  The reference's own
-        deviation is 0 with the interval [0, 0].
+    dict of str to Estimate
+        By observable name.  The reference's own deviation is 0 with the
+        interval [0, 0].
     """
     row = {}
     for o in observables:
         mine, ref = values[o.name], ref_values[o.name]
-        row[o.name], row[f"{o.name}_lo"], row[f"{o.name}_hi"] = seed_interval(list(mine.values()))
         dev = np.array(seed_interval(_paired(mine, ref)) if paired
                        else welch_interval(list(mine.values()), list(ref.values())))
         if o.relative:
             scale = abs(_mean(list(ref.values())))
             dev = dev / scale if scale > 0 else dev * float("nan")
-        row[f"{o.name}_dev"], row[f"{o.name}_dev_lo"], row[f"{o.name}_dev_hi"] = (float(x) for x in dev)
+        row[o.name] = Estimate(*seed_interval(list(mine.values())), *(float(x) for x in dev))
     return row

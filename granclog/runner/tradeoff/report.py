@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import math
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -26,16 +27,101 @@ import numpy as np
 from granclog.errors import ConfigError
 
 from .axes import STEP_KEYS, parse_pairs
-from .numbers import OBSERVABLES
+from .numbers import OBSERVABLES, Estimate
 
-__all__ = ["parse_tolerance", "within", "no_data", "shown_cheaper", "cheapest", "choice_line", "work_columns",
-           "work_fractions", "work_table", "format_tables", "columns", "write_csv"]
+__all__ = ["TradeoffRow", "parse_tolerance", "within", "no_data", "shown_cheaper", "cheapest", "choice_line",
+           "work_columns", "work_fractions", "work_table", "format_tables", "columns", "write_csv"]
 
 #: the columns of every row before the axis keys' and the observables'
 BASE_COLUMNS = ("label", "delta", "epsilon", "eta", "eta_used", "reference", "deviation", "seeds", "avalanches",
                 "truncated", "cost_unit", "cost_ratio", "cost_ratio_lo", "cost_ratio_hi", "cpu_ms_per_aval",
                 "segment_moves_per_aval", "wall_s_per_seed", "wall_s_per_seed_lo", "wall_s_per_seed_hi",
                 "burnin_avalanches_per_seed")
+
+
+@dataclass(frozen=True)
+class TradeoffRow:
+    """One setting of a study: what it costs and what it measures (a line of the tables and the CSV).
+
+    Attributes
+    ----------
+    label : str
+        The setting's label (its folder).
+    axis_values : dict
+        Config key -> the setting's value, for every axis key.
+    delta, epsilon, eta, eta_used : float
+        The step's keys (``eta_used``: the shortest move the engine uses).
+    reference : bool
+        Whether it is the reference.
+    deviation : str
+        How its deviation was estimated: ``paired``, ``unpaired``, or ``ref``.
+    seeds, avalanches, truncated : int
+        Its seeds, avalanches per seed, and avalanches cut at max_steps.
+    cost_unit : str
+        The setting whose CPU time per avalanche is the unit of cost.
+    cost_ratio, cost_ratio_lo, cost_ratio_hi : float
+        The cost ratio with its range; ``cpu_ms_per_aval`` its CPU milliseconds per avalanche.
+    segment_moves_per_aval : float
+        Grain moves per avalanche of the timing segments.
+    wall_s_per_seed, wall_s_per_seed_lo, wall_s_per_seed_hi, burnin_avalanches_per_seed : float
+        Mean [min, max] over its seeds of the wall seconds each run file records, and the
+        mean of the burn-in avalanches.
+    work : dict
+        :func:`work_fractions` by :func:`work_columns`.
+    observables : dict
+        Observable name -> :class:`~.numbers.Estimate`.
+    series, point, order, point_name
+        Where it sits in the figure (its line, its text on it, its place along it, the
+        line axis' keys).
+
+    ``row[column]`` (and ``row.get``) reads a value by its CSV column name (:meth:`columns`),
+    as the figure does.
+    """
+
+    label: str
+    axis_values: dict
+    delta: float
+    epsilon: float
+    eta: float
+    eta_used: float
+    reference: bool
+    deviation: str
+    seeds: int
+    avalanches: int
+    truncated: int
+    cost_unit: str
+    cost_ratio: float
+    cost_ratio_lo: float
+    cost_ratio_hi: float
+    cpu_ms_per_aval: float
+    segment_moves_per_aval: float
+    wall_s_per_seed: float
+    wall_s_per_seed_lo: float
+    wall_s_per_seed_hi: float
+    burnin_avalanches_per_seed: float
+    work: dict
+    observables: dict
+    series: str
+    point: str
+    order: int
+    point_name: str
+
+    def columns(self) -> dict:
+        """Every value by its column name: the fields, the axis keys, the work columns and
+        six per observable (``rho``, ``rho_lo``, ... ``rho_dev_hi``)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)
+               if f.name not in ("axis_values", "work", "observables")}
+        out.update(self.axis_values)
+        out.update(self.work)
+        for name, e in self.observables.items():
+            out.update(e.columns(name))
+        return out
+
+    def __getitem__(self, column: str):
+        return self.columns()[column]
+
+    def get(self, column: str, default=None):
+        return self.columns().get(column, default)
 
 
 def parse_tolerance(text: str | None, observables) -> dict:
@@ -80,10 +166,10 @@ def parse_tolerance(text: str | None, observables) -> dict:
     return out
 
 
-def within(row: dict, tolerance: dict) -> bool:
+def within(row: TradeoffRow, tolerance: dict) -> bool:
     """Whether the deviation interval of every observable of ``tolerance`` lies inside ``±tol``."""
     for name, tol in tolerance.items():
-        lo, hi = row[f"{name}_dev_lo"], row[f"{name}_dev_hi"]
+        lo, hi = row.observables[name].dev_lo, row.observables[name].dev_hi
         if not (math.isfinite(lo) and math.isfinite(hi) and -tol <= lo and hi <= tol):
             return False
     return True
@@ -92,31 +178,31 @@ def within(row: dict, tolerance: dict) -> bool:
 def no_data(rows, name: str) -> bool:
     """Whether the reference has no value of ``name`` (so no setting has a deviation): no run
     measured it, or the reference's runs did not."""
-    ref = next(r for r in rows if r["reference"])
-    return not math.isfinite(ref[name])
+    ref = next(r for r in rows if r.reference)
+    return not math.isfinite(ref.observables[name].mean)
 
 
-def shown_cheaper(row: dict, ref: dict) -> bool:
+def shown_cheaper(row: TradeoffRow, ref: TradeoffRow) -> bool:
     """Whether ``row``'s cost range lies wholly below the reference's."""
-    return row["cost_ratio_hi"] < ref["cost_ratio_lo"]
+    return row.cost_ratio_hi < ref.cost_ratio_lo
 
 
-def cheapest(rows, tolerance: dict) -> dict | None:
+def cheapest(rows, tolerance: dict) -> TradeoffRow | None:
     """The row :func:`within` ``tolerance`` of least ``cost_ratio`` that is :func:`shown_cheaper`
     than the reference; else the reference (within by construction); None when an observable
     of ``tolerance`` has :func:`no_data` or no row is within."""
     if any(no_data(rows, name) for name in tolerance):
         return None
-    ref = next(r for r in rows if r["reference"])
-    ok = [r for r in rows if math.isfinite(r["cost_ratio"]) and within(r, tolerance)]
-    cheaper = [r for r in ok if not r["reference"] and shown_cheaper(r, ref)]
+    ref = next(r for r in rows if r.reference)
+    ok = [r for r in rows if math.isfinite(r.cost_ratio) and within(r, tolerance)]
+    cheaper = [r for r in ok if not r.reference and shown_cheaper(r, ref)]
     if cheaper:
-        return min(cheaper, key=lambda r: r["cost_ratio"])
+        return min(cheaper, key=lambda r: r.cost_ratio)
     return ref if ref in ok else None
 
 
-def _cost(r: dict) -> str:
-    return f"{r['cost_ratio']:.3g} [{r['cost_ratio_lo']:.3g}, {r['cost_ratio_hi']:.3g}]"
+def _cost(r: TradeoffRow) -> str:
+    return f"{r.cost_ratio:.3g} [{r.cost_ratio_lo:.3g}, {r.cost_ratio_hi:.3g}]"
 
 
 def choice_line(rows, tolerance: dict, hints: dict | None = None) -> str:
@@ -132,15 +218,15 @@ def choice_line(rows, tolerance: dict, hints: dict | None = None) -> str:
     if best is None:
         return (f"{head} none (no setting's deviation interval lies inside it; more seeds "
                 "narrow the intervals)")
-    unit = f"x {best.get('cost_unit', 'the unit')}'s CPU time per measured avalanche"
-    if not best["reference"]:
-        return f"{head} cheapest {best['label']} at {_cost(best)} {unit} (shown cheaper than the reference)"
-    others = sorted((r for r in rows if not r["reference"] and math.isfinite(r["cost_ratio"])
-                     and within(r, tolerance)), key=lambda r: r["cost_ratio"])
+    unit = f"x {best.cost_unit}'s CPU time per measured avalanche"
+    if not best.reference:
+        return f"{head} cheapest {best.label} at {_cost(best)} {unit} (shown cheaper than the reference)"
+    others = sorted((r for r in rows if not r.reference and math.isfinite(r.cost_ratio)
+                     and within(r, tolerance)), key=lambda r: r.cost_ratio)
     if not others:
-        return f"{head} the reference itself, {best['label']} (no other setting is shown to be within it)"
+        return f"{head} the reference itself, {best.label} (no other setting is shown to be within it)"
     o = others[0]
-    return (f"{head} the reference {best['label']} ({_cost(best)}): {o['label']} is within it at "
+    return (f"{head} the reference {best.label} ({_cost(best)}): {o.label} is within it at "
             f"{_cost(o)} {unit}, not shown cheaper (its cost range reaches the reference's)")
 
 
@@ -174,13 +260,13 @@ def work_fractions(work: dict) -> dict:
     return out
 
 
-def work_table(rows) -> str:
-    """The table of where the work goes: one line per row (``label``, ``segment_moves_per_aval``
-    and :func:`work_columns`)."""
+def work_table(settings) -> str:
+    """The table of where the work goes: one line per setting, given as (label, grain moves per
+    avalanche of the timing segments, :func:`work_fractions`)."""
     names, edges = _tally_layout()
     head = ["setting", "segment moves/aval", *(f"{v} %" for v in names), *(f"move < {e:g} %" for e in edges)]
-    lines = [[r["label"], f"{r['segment_moves_per_aval']:.4g}",
-              *(f"{100 * r[c]:.3g}" if math.isfinite(r[c]) else "-" for c in work_columns())] for r in rows]
+    lines = [[label, f"{moves:.4g}", *(f"{100 * work[c]:.3g}" if math.isfinite(work[c]) else "-"
+                                       for c in work_columns())] for label, moves, work in settings]
     return ("where the work goes (the timing segments): segment moves/aval counts the grain moves per "
             "avalanche of the timing segments only (a short sample from a few final piles; the values table's "
             "moves/aval counts every measured avalanche of the runs); visits by outcome, % of all visits; "
@@ -216,17 +302,19 @@ def format_tables(rows, observables, tolerance: dict, hints: dict | None = None)
     its cost and, given a tolerance, whether it is within it; then the choice
     (:func:`choice_line`, ``hints`` saying why an observable has no data) and
     where the work goes."""
-    ref = next(r for r in rows if r["reference"])
-    unit = rows[0]["cost_unit"]
+    ref = next(r for r in rows if r.reference)
+    unit = rows[0].cost_unit
     cost = [_cost(r) for r in rows]
-    wall = [_range(r["wall_s_per_seed"], r["wall_s_per_seed_lo"], r["wall_s_per_seed_hi"]) for r in rows]
-    values = [[r["label"], str(r["seeds"]), c, w] + [_pm(r[o.name], r[f"{o.name}_lo"], r[f"{o.name}_hi"])
-                                                    for o in observables] for r, c, w in zip(rows, cost, wall)]
+    wall = [_range(r.wall_s_per_seed, r.wall_s_per_seed_lo, r.wall_s_per_seed_hi) for r in rows]
+    values = [[r.label, str(r.seeds), c, w] + [_pm(r.observables[o.name].mean, r.observables[o.name].lo,
+                                                   r.observables[o.name].hi)
+                                               for o in observables] for r, c, w in zip(rows, cost, wall)]
     devs = []
     for r, c in zip(rows, cost):
-        line = [r["label"], r["deviation"], c] + [
-            "ref" if r["reference"] else _pm(r[f"{o.name}_dev"], r[f"{o.name}_dev_lo"], r[f"{o.name}_dev_hi"],
-                                             100.0 if o.relative else 1.0, True, "%" if o.relative else "")
+        line = [r.label, r.deviation, c] + [
+            "ref" if r.reference else _pm(r.observables[o.name].dev, r.observables[o.name].dev_lo,
+                                          r.observables[o.name].dev_hi,
+                                          100.0 if o.relative else 1.0, True, "%" if o.relative else "")
             for o in observables]
         devs.append(line + (["yes" if within(r, tolerance) else "no"] if tolerance else []))
     labels = [o.label for o in observables]
@@ -236,19 +324,19 @@ def format_tables(rows, observables, tolerance: dict, hints: dict | None = None)
            "its deposit, burn-in and measurement together (the run files keep no CPU time per stage); "
            "moves/aval: grain moves per measured avalanche of the runs",
            _grid(["setting", "seeds", "cost", "wall s/seed"] + labels, values), "",
-           f"deviation from the limit, estimated by the reference {ref['label']} (± 95%;\npaired: the same "
+           f"deviation from the limit, estimated by the reference {ref.label} (± 95%;\npaired: the same "
            "scene, differences seed by seed; unpaired: another scene, Welch interval between independent "
            "seeds; relative in %)",
            _grid(["setting", "kind", "cost"] + labels + (["within"] if tolerance else []), devs)]
     if tolerance:
         out += ["", choice_line(rows, tolerance, hints)]
-    return "\n".join(out + ["", work_table(rows)])
+    return "\n".join(out + ["", work_table([(r.label, r.segment_moves_per_aval, r.work) for r in rows])])
 
 
 def columns(observables, axis_keys=()) -> list[str]:
     """The CSV columns: :data:`BASE_COLUMNS`, the axis keys not among them (``grains.N``, ...),
     :func:`work_columns`, six per observable, and ``within``."""
-    per = [f"{o.name}{s}" for o in observables for s in ("", "_lo", "_hi", "_dev", "_dev_lo", "_dev_hi")]
+    per = [f"{o.name}{s}" for o in observables for s in Estimate.SUFFIXES]
     keys = [k for k in axis_keys if k not in STEP_KEYS]
     return [*BASE_COLUMNS, *keys, *work_columns(), *per, "within"]
 
@@ -260,4 +348,5 @@ def write_csv(rows, observables, tolerance: dict, path: Path, axis_keys=()) -> N
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
         for r in rows:
-            w.writerow({**{k: r[k] for k in cols[:-1]}, "within": within(r, tolerance) if tolerance else ""})
+            values = r.columns()
+            w.writerow({**{k: values[k] for k in cols[:-1]}, "within": within(r, tolerance) if tolerance else ""})

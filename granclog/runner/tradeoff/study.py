@@ -11,7 +11,7 @@ from .axes import STEP_KEYS, axes_of, default_of, reference_of, settings_of, sho
 from .cost import study_costs
 from .numbers import PAIRED, UNPAIRED, Context, run_numbers, setting_row, study_observables
 from .plan import check_study_file, plan_study, write_study_file
-from .report import cheapest, format_tables, parse_tolerance, work_fractions, write_csv
+from .report import TradeoffRow, cheapest, format_tables, parse_tolerance, work_fractions, write_csv
 
 __all__ = ["CSV_FILE", "FIGURE", "TradeoffResult", "run_tradeoff", "summarise"]
 
@@ -31,11 +31,11 @@ class TradeoffResult:
     unfinished : str or None
         What to tell about the runs that did not finish
         (:func:`granclog.runner.sweep.unfinished_message`); then nothing was analysed.
-    rows : list of dict
+    rows : list of TradeoffRow
         One per setting, in the order of the settings (empty when unfinished).
     observables : tuple of Observable
         The observables of the rows.
-    best : dict or None
+    best : TradeoffRow or None
         The cheapest row within the tolerance (None: no tolerance, or none within it).
     files : list of Path
         The CSV and the figure written.
@@ -45,7 +45,7 @@ class TradeoffResult:
     unfinished: str | None
     rows: list
     observables: tuple
-    best: dict | None
+    best: TradeoffRow | None
     files: list
 
 
@@ -91,7 +91,7 @@ def no_data_hints(settings) -> dict:
     return {}
 
 
-def summarise(cfg, settings, runs, costs, axes=(), reference=None) -> tuple[list[dict], tuple]:
+def summarise(cfg, settings, runs, costs, axes=(), reference=None) -> tuple[list[TradeoffRow], tuple]:
     """The rows of the study from its finished run files and its costs.
 
     Parameters
@@ -111,7 +111,7 @@ def summarise(cfg, settings, runs, costs, axes=(), reference=None) -> tuple[list
 
     Returns
     -------
-    rows : list of dict
+    rows : list of TradeoffRow
         One per setting: its label, axis values, delta, epsilon, eta, the
         kind of its deviation (``paired`` in the reference's scene, else
         ``unpaired``; ``ref`` for the reference), seeds, avalanches per seed, truncated avalanches, the cost
@@ -143,19 +143,20 @@ def summarise(cfg, settings, runs, costs, axes=(), reference=None) -> tuple[list
     for s in settings:
         ratio = costs.ratio(s.label)
         w = _spread(wall[s.label])
-        row = {"label": s.label, **{k: v for k, v in s.values}, "delta": s.delta, "epsilon": s.epsilon,
-               "eta": s.eta, "eta_used": s.eta_used, "reference": s == ref,
-               "deviation": "ref" if s == ref else PAIRED if s.scene == ref.scene else UNPAIRED,
-               "seeds": sum(r.setting == s.label for r in runs),
-               "avalanches": int(s.cfg.protocol.avalanches), "truncated": truncated[s.label],
-               "cost_unit": costs.default, "cost_ratio": ratio[0], "cost_ratio_lo": ratio[1],
-               "cost_ratio_hi": ratio[2], "cpu_ms_per_aval": costs.ms_per_avalanche(s.label),
-               "segment_moves_per_aval": costs.moves[s.label],
-               "wall_s_per_seed": w[0], "wall_s_per_seed_lo": w[1], "wall_s_per_seed_hi": w[2],
-               "burnin_avalanches_per_seed": _spread(burnin[s.label])[0],
-               **work_fractions(costs.work.get(s.label, {})), **_figure_place(s, axes)}
-        row.update(setting_row(values[s.label], values[ref.label], ctx.observables, s.scene == ref.scene))
-        rows.append(row)
+        rows.append(TradeoffRow(
+            label=s.label, axis_values=dict(s.values), delta=s.delta, epsilon=s.epsilon,
+            eta=s.eta, eta_used=s.eta_used, reference=s == ref,
+            deviation="ref" if s == ref else PAIRED if s.scene == ref.scene else UNPAIRED,
+            seeds=sum(r.setting == s.label for r in runs),
+            avalanches=int(s.cfg.protocol.avalanches), truncated=truncated[s.label],
+            cost_unit=costs.default, cost_ratio=ratio[0], cost_ratio_lo=ratio[1],
+            cost_ratio_hi=ratio[2], cpu_ms_per_aval=costs.ms_per_avalanche(s.label),
+            segment_moves_per_aval=costs.moves[s.label],
+            wall_s_per_seed=w[0], wall_s_per_seed_lo=w[1], wall_s_per_seed_hi=w[2],
+            burnin_avalanches_per_seed=_spread(burnin[s.label])[0],
+            work=work_fractions(costs.work.get(s.label, {})),
+            observables=setting_row(values[s.label], values[ref.label], ctx.observables, s.scene == ref.scene),
+            **_figure_place(s, axes)))
     return rows, ctx.observables
 
 
