@@ -178,7 +178,7 @@ def test_early_handlers_hold_then_raise_and_are_restored():
     raises KeyboardInterrupt and names itself; afterwards the old handlers are back."""
     from granclog.runner import stop
 
-    saved = {s: signal.getsignal(s) for s in stop.STOP_SIGNALS}
+    saved = {s: signal.getsignal(s) for s in stop.STOP_SIGNUMS}
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         stop.hold()

@@ -308,10 +308,10 @@ def test_signal_to_a_background_sweep_stops_it_resumably(tmp_path, signame, inhe
 
 def test_stop_handlers_are_installed_and_restored(monkeypatch):
     """The handlers replace even an inherited SIG_IGN, raise once, and are put back."""
-    from granclog.runner.sweep import STOP_SIGNALS, install_stop_handlers
+    from granclog.runner.sweep import STOP_SIGNAL_NAMES, install_stop_handlers
 
-    names = [n for n in STOP_SIGNALS if hasattr(signal, n)]
-    assert {"SIGINT", "SIGTERM", "SIGHUP"} <= set(STOP_SIGNALS)
+    names = [n for n in STOP_SIGNAL_NAMES if hasattr(signal, n)]
+    assert {"SIGINT", "SIGTERM", "SIGHUP"} <= set(STOP_SIGNAL_NAMES)
     saved = {n: signal.getsignal(getattr(signal, n)) for n in names}
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -52,9 +52,9 @@ from .checkpoints import CheckpointPolicy, StopRequested
 from .resume import config_mismatch, is_complete
 from .stages import Stages
 from .state import RunState
-from .stop import STOP_SIGNALS, Interrupted
+from .stop import STOP_SIGNUMS, Interrupted
 
-__all__ = ["run_experiment", "RunSummary", "Runner", "is_complete", "config_mismatch", "Interrupted", "UNTIL", "STOP_SIGNALS"]
+__all__ = ["run_experiment", "RunSummary", "Runner", "is_complete", "config_mismatch", "Interrupted", "UNTIL", "STOP_SIGNUMS"]
 
 #: how far run_experiment goes: "init" = deposited pile, "burnin" = steady state reached
 #: (measurement begun, none measured), "done" = all measured

@@ -30,13 +30,13 @@ from contextlib import contextmanager
 
 from granclog.errors import GranclogError
 
-__all__ = ["Interrupted", "STOP_SIGNAL_NAMES", "STOP_SIGNALS", "install", "restore", "hold", "early",
+__all__ = ["Interrupted", "STOP_SIGNAL_NAMES", "STOP_SIGNUMS", "install", "restore", "hold", "early",
            "raise_held", "early_signum"]
 
 #: the names of the signals that stop a run or a sweep
 STOP_SIGNAL_NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
-#: those of them this platform has
-STOP_SIGNALS = tuple(getattr(signal, n) for n in STOP_SIGNAL_NAMES if hasattr(signal, n))
+#: the numbers of those of them this platform has
+STOP_SIGNUMS = tuple(getattr(signal, n) for n in STOP_SIGNAL_NAMES if hasattr(signal, n))
 
 
 class Interrupted(GranclogError):
@@ -72,7 +72,7 @@ def install(handler) -> dict:
     """
     if threading.current_thread() is not threading.main_thread():
         return {}
-    return {s: signal.signal(s, handler) for s in STOP_SIGNALS
+    return {s: signal.signal(s, handler) for s in STOP_SIGNUMS
             if s == signal.SIGINT or signal.getsignal(s) is not signal.SIG_IGN}
 
 

@@ -54,7 +54,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._dask import check_scheduler_address
-from .stop import STOP_SIGNAL_NAMES as STOP_SIGNALS
+from .stop import STOP_SIGNAL_NAMES
 from .sweep_exec import install_stop_handlers, run_runs, warm_numba_cache
 from .sweep_plan import SWEEP_FILE, SweepRun, check_sweep_file, derive_seed, format_R, plan_sweep, sweep_toml
 from .sweep_records import (UNFINISHED, failure_line, format_summary, numba_compilations, print_summary,
@@ -63,7 +63,7 @@ from .sweep_records import (UNFINISHED, failure_line, format_summary, numba_comp
 __all__ = [
     "SweepRun", "derive_seed", "format_R", "plan_sweep", "run_sweep", "run_runs", "run_one",
     "SWEEP_FILE", "warm_numba_cache",
-    "unfinished_message", "STOP_SIGNALS", "UNFINISHED",
+    "unfinished_message", "STOP_SIGNAL_NAMES", "UNFINISHED",
     "sweep_toml", "check_sweep_file", "install_stop_handlers", "numba_compilations",
     "failure_line", "format_summary", "print_summary",
 ]
