@@ -199,7 +199,8 @@ def test_a_sweep_folder_of_run_folders_is_accepted(tmp_path):
 
 
 def test_a_run_file_of_another_config_at_a_runs_path_is_not_touched(run_file, tmp_path):
-    from granclog.runner.sweep import plan_sweep, run_one
+    from granclog.runner.sweep_plan import plan_sweep
+    from granclog.runner.sweep_records import run_one
 
     runs = plan_sweep(parse_config(SMALL_TOML, ["hole.R=[1.0, 1.5]", *SHORT]), tmp_path, 1)
     runs[1].path.parent.mkdir(parents=True)

@@ -374,7 +374,7 @@ def test_plan_of_a_study_folder_of_the_earlier_layout(tmp_path, run_cli):
     no axes in tradeoff.toml): the command gives its deltas and epsilons as axes and resumes it."""
     from granclog.config import dump_toml
     from granclog.runner import tradeoff as tr
-    from granclog.runner.sweep import derive_seed
+    from granclog.runner.sweep_plan import derive_seed
 
     cfg = parse_config(TINY.replace("R = [1.0, 1.5]", "R = 1.0").replace("avalanches = 30", "avalanches = 20"))
     old = tmp_path / "study"

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from granclog.config import parse_config
-from granclog.runner.experiment import is_complete, run_experiment
+from granclog.runner.experiment import run_experiment
+from granclog.runner.resume import is_complete
 from granclog.store import load_run
 from tests.conftest import SMALL_TOML, assert_same_run, granclog_popen, granclog_proc
 

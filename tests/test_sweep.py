@@ -20,17 +20,11 @@ import numpy as np
 import pytest
 
 from granclog.config import parse_config, tomllib
-from granclog.runner.experiment import is_complete
+from granclog.runner.resume import is_complete
+from granclog.runner.sweep import run_sweep
+from granclog.runner.sweep_plan import SWEEP_FILE, derive_seed, format_R, plan_sweep, sweep_toml
+from granclog.runner.sweep_records import format_summary
 from granclog.store import load_run
-from granclog.runner.sweep import (
-    SWEEP_FILE,
-    derive_seed,
-    format_R,
-    format_summary,
-    plan_sweep,
-    run_sweep,
-    sweep_toml,
-)
 from tests.conftest import REPO, SMALL_TOML, assert_same_run, cli_env, granclog_popen, granclog_proc
 
 #: the small scene at two hole sizes; rare checkpoints (the cadence does not change results)
@@ -308,7 +302,8 @@ def test_signal_to_a_background_sweep_stops_it_resumably(tmp_path, signame, inhe
 
 def test_stop_handlers_are_installed_and_restored(monkeypatch):
     """The handlers replace even an inherited SIG_IGN, raise once, and are put back."""
-    from granclog.runner.sweep import STOP_SIGNAL_NAMES, install_stop_handlers
+    from granclog.runner.stop import STOP_SIGNAL_NAMES
+    from granclog.runner.sweep_exec import install_stop_handlers
 
     names = [n for n in STOP_SIGNAL_NAMES if hasattr(signal, n)]
     assert {"SIGINT", "SIGTERM", "SIGHUP"} <= set(STOP_SIGNAL_NAMES)
@@ -337,7 +332,7 @@ def test_run_one_reports_a_locked_and_a_bad_file(tmp_path):
     """Without Dask: a run another process is writing is "locked", a file at its path that
     is not a run file is "bad-file", each with the line that says what to do."""
     from granclog.store import RunLock
-    from granclog.runner.sweep import failure_line, run_one, unfinished_message
+    from granclog.runner.sweep_records import failure_line, run_one, unfinished_message
 
     runs = plan_sweep(parse_config(SWEEP_TOML), tmp_path, 1)
     runs[0].path.parent.mkdir(parents=True)
@@ -363,7 +358,7 @@ def test_run_one_checkpoints_and_stops_when_the_sweep_stops(tmp_path):
     import threading
 
     from granclog.runner.experiment import run_experiment
-    from granclog.runner.sweep import run_one
+    from granclog.runner.sweep_records import run_one
     from granclog.store import RunLock
 
     # far more avalanches than can run; no timed checkpoint, so only the stop writes one mid-measurement
@@ -487,7 +482,7 @@ def test_summary_table_lists_every_run():
     assert "2 runs: 1 failed, 1 done" in t
     # why a run failed is reported once, on stderr as it happens, not again under the table
     assert "boom" not in t and len(lines) == 4
-    from granclog.runner.sweep import failure_line, unfinished_message
+    from granclog.runner.sweep_records import failure_line, unfinished_message
 
     recs[1] = dataclasses.replace(recs[1], wall_s=float("nan"))  # not known: "-"
     assert format_summary(recs).splitlines()[2].split()[5] == "-"
@@ -501,7 +496,7 @@ def test_sweep_folder_accepts_what_a_resume_may_change(tmp_path):
     """A sweep folder may gain R values, a higher avalanche target (which extends
     its finished runs) and the invariant checks; any other key is another sweep."""
     from granclog.errors import ConfigError
-    from granclog.runner.sweep import SWEEP_FILE, check_sweep_file, plan_sweep, sweep_toml
+    from granclog.runner.sweep_plan import check_sweep_file
 
     cfg = parse_config(SWEEP_TOML)
     (tmp_path / SWEEP_FILE).write_text(sweep_toml(cfg, plan_sweep(cfg, tmp_path, 2), 2, tmp_path))

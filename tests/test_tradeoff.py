@@ -15,8 +15,9 @@ from granclog.analysis.groups import RunGroup
 from granclog.config import parse_config, tomllib
 from granclog.errors import ConfigError
 from granclog.runner import tradeoff as tr
-from granclog.runner.experiment import is_complete, run_experiment
-from granclog.runner.sweep import derive_seed
+from granclog.runner.experiment import run_experiment
+from granclog.runner.resume import is_complete
+from granclog.runner.sweep_plan import derive_seed
 from granclog.store import load_run
 from tests.conftest import SMALL_TOML, assert_same_run
 

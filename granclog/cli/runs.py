@@ -17,7 +17,8 @@ def _print_summary(s) -> None:
 
 
 def _run(cfg, out: Path, until: str):
-    from granclog.runner.experiment import is_complete, run_experiment
+    from granclog.runner.experiment import run_experiment
+    from granclog.runner.resume import is_complete
 
     if not _State.quiet and not (until == "done" and out.exists() and is_complete(out, cfg)):
         _module("progress").compile_notice()  # a first run: say why it is slow to start

@@ -25,13 +25,13 @@ def sweep(config, outdir, seeds, scheduler, workers, overrides):
     SIGINT, SIGTERM and SIGHUP stop it (exit 130, 143, 129): the workers stop,
     each unfinished run keeps its last checkpoint, and the same command resumes.
     """
-    sw = _module("runner.sweep")
-    _module("store.outputs").check_study_folder(outdir, sw.SWEEP_FILE, r"R=.+", "sweep")
+    _module("store.outputs").check_study_folder(outdir, _module("runner.sweep_plan").SWEEP_FILE, r"R=.+", "sweep")
     if scheduler is not None:
-        scheduler = sw.check_scheduler_address(scheduler)
+        scheduler = _module("runner._dask").check_scheduler_address(scheduler)
     cfg = _load(config, overrides)
-    res = sw.run_sweep(cfg, Path(outdir), seeds=seeds, scheduler=scheduler, workers=workers, quiet=_State.quiet)
-    msg = sw.unfinished_message(res or [])
+    res = _module("runner.sweep").run_sweep(cfg, Path(outdir), seeds=seeds, scheduler=scheduler,
+                                           workers=workers, quiet=_State.quiet)
+    msg = _module("runner.sweep_records").unfinished_message(res or [])
     if msg:
         raise click.ClickException(msg)
 
@@ -90,9 +90,8 @@ def tradeoff(config, axes, ties, deltas, epsilons, etas, reference, outdir, seed
             items.append((key, tr.parse_values(key, text), opt))
     tie_keys = [tr.parse_keys(t) for t in ties]
     ref = tr.parse_pairs("--reference", reference)
-    sw = _module("runner.sweep")
     if scheduler is not None:
-        scheduler = sw.check_scheduler_address(scheduler)
+        scheduler = _module("runner._dask").check_scheduler_address(scheduler)
     cfg = _load(config, overrides)
     if avalanches is not None:
         cfg = cfg.with_values(**{"protocol.avalanches": avalanches})

@@ -4,7 +4,8 @@ Public entry points:
 
 * :func:`run_experiment` creates or resumes one run file (used by the CLI and
   by the sweep runner);
-* :func:`is_complete` tells whether a file is a finished run of a config.
+* :func:`granclog.runner.resume.is_complete` tells whether a file is a
+  finished run of a config.
 
 Resumption is exact because the engine's randomness is counter based and its
 whole state is in ``Engine.state_dict()``: a resumed run recomputes the
@@ -12,7 +13,7 @@ avalanches lost since the last checkpoint and produces the same records.
 
 Signals: on SIGINT/SIGTERM/SIGHUP (main thread only) the runner finishes the
 current avalanche (or deposition chunk), writes a checkpoint and raises
-:class:`Interrupted`; the CLI then exits with status 128 + signal number
+:class:`granclog.runner.stop.Interrupted`; the CLI then exits with status 128 + signal number
 (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP: a closed terminal or ssh
 login).  SIGINT's handler is installed even where it was inherited as
 ignored (a background job of a script ignores SIGINT), so ``kill -INT`` still
@@ -33,9 +34,8 @@ Where each part lives: this module holds the entry points and the driver
 (:class:`Runner`: set-up and the order of the stages); the stages themselves in
 :mod:`granclog.runner.stages`; when to checkpoint and the signal handlers in
 :mod:`granclog.runner.checkpoints`; judging and restoring a file found at the
-output path (and :func:`is_complete`) in :mod:`granclog.runner.resume`;
-:class:`Interrupted` and the stop signals in :mod:`granclog.runner.stop`.
-Their public names used from here stay importable from here.
+output path (and ``is_complete``) in :mod:`granclog.runner.resume`;
+``Interrupted`` and the stop signals in :mod:`granclog.runner.stop`.
 """
 
 from __future__ import annotations
@@ -49,12 +49,10 @@ from granclog.store import RunLock, remove_stale_tmp
 
 from . import resume, stop
 from .checkpoints import CheckpointPolicy, StopRequested
-from .resume import config_mismatch, is_complete
 from .stages import Stages
 from .state import RunState
-from .stop import STOP_SIGNUMS, Interrupted
 
-__all__ = ["run_experiment", "RunSummary", "Runner", "is_complete", "config_mismatch", "Interrupted", "UNTIL", "STOP_SIGNUMS"]
+__all__ = ["run_experiment", "RunSummary", "Runner", "UNTIL"]
 
 #: how far run_experiment goes: "init" = deposited pile, "burnin" = steady state reached
 #: (measurement begun, none measured), "done" = all measured
@@ -129,7 +127,7 @@ def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = Non
         (measurement begun, none measured), or the initial pile deposited.
     handle_signals : bool
         Install SIGINT/SIGTERM/SIGHUP handlers for the call (main thread
-        only), which checkpoint and raise :class:`Interrupted`.
+        only), which checkpoint and raise :class:`granclog.runner.stop.Interrupted`.
 
     Returns
     -------
@@ -148,7 +146,7 @@ def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = Non
         :class:`ModelVersionError` when another model version made it.
     RunLockedError
         Another process is writing ``out``.
-    Interrupted
+    granclog.runner.stop.Interrupted
         A signal arrived (with ``handle_signals``); a checkpoint was written.
     EngineError
         The simulation failed; everything measured before the failing

@@ -9,7 +9,7 @@ Layout of a sweep folder ``DIR`` (``granclog plot DIR`` reads it)::
 
 ``<R>`` is ``repr(float(R))``, the shortest text that reads back as the same
 float (``R=1.0``, ``R=1.25``); ``k`` is the seed *index*.  The run's own seed is
-:func:`derive_seed` ``(root, k)``: index 0 keeps the config's root seed (so
+:func:`granclog.runner.sweep_plan.derive_seed` ``(root, k)``: index 0 keeps the config's root seed (so
 ``seed=0.h5`` is exactly the file ``granclog run CONFIG --set hole.R=<R>``
 writes), and index k >= 1 gets a 63-bit hash of (root, k) from numpy's
 ``SeedSequence``.
@@ -45,8 +45,8 @@ rewritten.  A failed run does not stop the others, and the next sweep retries it
 Where each part lives: the plan, the seeds and ``sweep.toml`` in
 :mod:`granclog.runner.sweep_plan`; running the files on Dask (shared with
 ``granclog tradeoff``) in :mod:`granclog.runner.sweep_exec`; the run records, the
-failure lines and the table in :mod:`granclog.runner.sweep_records`.  Their public
-names are importable from here too.
+failure lines and the table in :mod:`granclog.runner.sweep_records`; each name is
+imported from its own module.
 """
 
 from __future__ import annotations
@@ -54,19 +54,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._dask import check_scheduler_address
-from .stop import STOP_SIGNAL_NAMES
-from .sweep_exec import install_stop_handlers, run_runs, warm_numba_cache
-from .sweep_plan import SWEEP_FILE, SweepRun, check_sweep_file, derive_seed, format_R, plan_sweep, sweep_toml
-from .sweep_records import (UNFINISHED, failure_line, format_summary, numba_compilations, print_summary,
-                            run_one, unfinished_message)
+from .sweep_exec import run_runs
+from .sweep_plan import SWEEP_FILE, check_sweep_file, plan_sweep, sweep_toml
 
-__all__ = [
-    "SweepRun", "derive_seed", "format_R", "plan_sweep", "run_sweep", "run_runs", "run_one",
-    "SWEEP_FILE", "warm_numba_cache",
-    "unfinished_message", "STOP_SIGNAL_NAMES", "UNFINISHED",
-    "sweep_toml", "check_sweep_file", "install_stop_handlers", "numba_compilations",
-    "failure_line", "format_summary", "print_summary",
-]
+__all__ = ["run_sweep"]
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -104,8 +95,10 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
     Returns
     -------
     list of SweepRecord
-        One record per run, in plan order; see :func:`run_one` for the keys.
-        :func:`unfinished_message` tells whether some did not finish.
+        One record per run, in plan order
+        (:class:`granclog.runner.sweep_records.SweepRecord`);
+        :func:`granclog.runner.sweep_records.unfinished_message` tells whether
+        some did not finish.
 
     Raises
     ------
@@ -116,7 +109,7 @@ def run_sweep(cfg, outdir, *, seeds: int = 1, scheduler: str | None = None,
         No Dask scheduler answered at ``scheduler`` within 30 s.
     DiskFullError
         ``sweep.toml`` could not be written.
-    granclog.runner.experiment.Interrupted
+    granclog.runner.stop.Interrupted
         On SIGINT, SIGTERM or SIGHUP (main thread only; handlers are installed
         for the time of the sweep, also when the signal was inherited as
         ignored): every running run checkpoints and stops, the cluster is

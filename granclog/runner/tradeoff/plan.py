@@ -2,7 +2,7 @@
 
 A study folder ``OUT`` holds one ordinary run file per (setting, seed index)
 and ``OUT/tradeoff.toml``, which describes the study and is checked on every
-rerun like a sweep's ``sweep.toml`` (:func:`granclog.runner.sweep.check_sweep_file`)::
+rerun like a sweep's ``sweep.toml`` (:func:`granclog.runner.sweep_plan.check_sweep_file`)::
 
     OUT/tradeoff.toml                       axes, settings, reference, seeds, runs, the full config
     OUT/<label>/seed=<k>.h5                 e.g. delta=0.1_eps=1e-06/, N=500_Lx=20.0/
@@ -11,7 +11,7 @@ rerun like a sweep's ``sweep.toml`` (:func:`granclog.runner.sweep.check_sweep_fi
 epsilon and eta alone keeps the names of before, ``delta=<d>_eps=<e>`` and
 ``_eta=<h>`` for a given eta, so that its folders made by earlier versions are
 found and resume.  Seed index ``k`` has the seed
-:func:`granclog.runner.sweep.derive_seed` ``(root, k)`` in every setting, as
+:func:`granclog.runner.sweep_plan.derive_seed` ``(root, k)`` in every setting, as
 every hole size of a sweep has (:func:`granclog.runner.sweep_plan.plan_grid`,
 the grid of both).
 
@@ -27,7 +27,7 @@ from typing import Any
 from granclog.config import RESUME_EXEMPT
 from granclog.errors import ConfigError
 
-from ..sweep import SweepRun, check_sweep_file
+from ..sweep_plan import SweepRun, check_sweep_file
 from ..sweep_plan import plan_grid
 from .axes import STEP_KEYS, axes_of, settings_of
 

@@ -27,10 +27,10 @@ class TradeoffResult:
     Attributes
     ----------
     records : list of SweepRecord
-        One per run file (:func:`granclog.runner.sweep.run_one`).
+        One per run file (:func:`granclog.runner.sweep_records.run_one`).
     unfinished : str or None
         What to tell about the runs that did not finish
-        (:func:`granclog.runner.sweep.unfinished_message`); then nothing was analysed.
+        (:func:`granclog.runner.sweep_records.unfinished_message`); then nothing was analysed.
     rows : list of TradeoffRow
         One per setting, in the order of the settings (empty when unfinished).
     observables : tuple of Observable
@@ -180,7 +180,7 @@ def run_tradeoff(cfg, outdir, deltas=None, epsilons=None, *, etas=None, axes=Non
 
     Order: check the axes, the settings, the reference, the tolerance and
     ``OUT/tradeoff.toml`` (nothing runs before); write it; run every (setting,
-    seed) run file on Dask (:func:`granclog.runner.sweep.run_runs`: finished
+    seed) run file on Dask (:func:`granclog.runner.sweep_exec.run_runs`: finished
     files are checked and skipped, the others resume from their checkpoints);
     when all finished, time the settings (:func:`~.cost.study_costs`),
     analyse the run files (:func:`summarise`), print the tables and write
@@ -224,12 +224,13 @@ def run_tradeoff(cfg, outdir, deltas=None, epsilons=None, *, etas=None, axes=Non
         A refused axis, setting (a bin too low for its grains), reference,
         tolerance or seed count, a list of hole sizes, or a folder that holds
         another study, before anything runs.
-    granclog.runner.experiment.Interrupted
+    granclog.runner.stop.Interrupted
         SIGINT, SIGTERM or SIGHUP while the runs ran (each keeps its checkpoint).
     """
     from granclog.plot.tradeoff import fig_tradeoff
 
-    from ..sweep import run_runs, unfinished_message
+    from ..sweep_exec import run_runs
+    from ..sweep_records import unfinished_message
 
     out = sys.stdout if out is None else out
     outdir = Path(outdir)
