@@ -258,12 +258,12 @@ def test_info_imports_scipy_only_for_an_interval(tmp_path, done_run):
 
 
 def test_figure_count_counts_figures_not_files():
-    from granclog.cli import _figure_count
+    from granclog.cli.common import figure_count
 
     files = [Path(f"d/{n}.{e}") for n in ("fig1_snapshot", "fig2_angles", "laws") for e in ("png", "pdf")]
-    assert _figure_count(files + [Path("d/summary.json")]) == "3 figures (pdf, png)"
-    assert _figure_count([Path("d/a.png")]) == "1 figure (png)"
-    assert _figure_count([]) == "0 figures"
+    assert figure_count(files + [Path("d/summary.json")]) == "3 figures (pdf, png)"
+    assert figure_count([Path("d/a.png")]) == "1 figure (png)"
+    assert figure_count([]) == "0 figures"
 
 
 class _Clock:

@@ -165,10 +165,10 @@ def test_click_abort_of_a_keyboard_interrupt_is_130(run_cli, monkeypatch):
             raise exc
         return f
 
-    monkeypatch.setattr(runs, "_load", raiser(KeyboardInterrupt))
+    monkeypatch.setattr(runs, "load", raiser(KeyboardInterrupt))
     code, _, err = run_cli(["config"])
     _assert_interrupted(code, err)
-    monkeypatch.setattr(runs, "_load", raiser(click.Abort))
+    monkeypatch.setattr(runs, "load", raiser(click.Abort))
     code, _, err = run_cli(["config"])
     assert code == 1 and err.strip() == "Error: aborted"
 

@@ -298,11 +298,11 @@ def test_cli_refuses_bad_settings_before_writing(tmp_path, run_cli, small_config
 
 
 def test_small_quantities_print_in_powers_of_ten():
-    from granclog.runner.tradeoff.report import _pm
+    from granclog.runner.tradeoff.report import plus_minus
 
-    assert _pm(2.1, 2.0, 2.2) == "2.10±0.10"
-    assert _pm(4.83e-8, 4.5e-8, 5.1e-8) == "4.83e-08±3.0e-09"
-    assert _pm(1e-3, 0.9e-3, 1.1e-3, 100.0, True, "%") == "+0.100±0.010%"
+    assert plus_minus(2.1, 2.0, 2.2) == "2.10±0.10"
+    assert plus_minus(4.83e-8, 4.5e-8, 5.1e-8) == "4.83e-08±3.0e-09"
+    assert plus_minus(1e-3, 0.9e-3, 1.1e-3, 100.0, True, "%") == "+0.100±0.010%"
 
 
 # ------------------------------------------------------------------ axes of any config key

@@ -25,7 +25,7 @@ import sys
 
 import click
 
-from .common import _State, _figure_count, cli
+from .common import State, cli
 from .export import export_cmd  # noqa: F401 - registers `granclog export`
 from .figures import PLOT_FIGURES, plot, replay
 from .plan import plan_cmd  # noqa: F401 - registers `granclog plan`
@@ -34,8 +34,7 @@ from .runs import DEFAULT_OUT, burnin, config_cmd, configs_cmd, init, run
 from .studies import sweep, tradeoff
 
 __all__ = ["cli", "run_cli", "main", "info_record", "DEFAULT_OUT", "PLOT_FIGURES", "run", "init",
-           "burnin", "info", "config_cmd", "configs_cmd", "plot", "sweep", "tradeoff", "replay",
-           "_figure_count"]
+           "burnin", "info", "config_cmd", "configs_cmd", "plot", "sweep", "tradeoff", "replay"]
 
 
 # ------------------------------------------------------------------ error boundary
@@ -67,8 +66,8 @@ def run_cli(argv=None) -> int:
     from granclog.runner import stop
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    _State.debug = "--debug" in argv
-    _State.quiet = False
+    State.debug = "--debug" in argv
+    State.quiet = False
     with stop.early():  # a signal before the run's own handlers: exit 128 + signal, not "aborted"
         try:
             stop.raise_held()
@@ -77,7 +76,7 @@ def run_cli(argv=None) -> int:
         except click.exceptions.Exit as exc:
             return exc.exit_code
         except click.UsageError as exc:
-            if _State.debug:
+            if State.debug:
                 raise
             msg = exc.format_message()
             if exc.ctx is not None:
@@ -85,7 +84,7 @@ def run_cli(argv=None) -> int:
             _error(msg)
             return 2
         except (ConfigError, FileFormatError) as exc:
-            if _State.debug:
+            if State.debug:
                 raise
             _error(str(exc))
             return 2
@@ -95,7 +94,7 @@ def run_cli(argv=None) -> int:
             _error("aborted")
             return 1
         except click.ClickException as exc:
-            if _State.debug:
+            if State.debug:
                 raise
             _error(exc.format_message())
             return 1
@@ -103,14 +102,14 @@ def run_cli(argv=None) -> int:
             if isinstance(exc, stop.Interrupted):
                 _error(str(exc))
                 return 128 + int(exc.signum)
-            if _State.debug:
+            if State.debug:
                 raise
             _error(str(exc))
             return 1
         except KeyboardInterrupt:
             return _interrupted(stop.early_signum())
         except Exception as exc:  # noqa: BLE001 - the one boundary
-            if _State.debug:
+            if State.debug:
                 raise
             _error(f"{type(exc).__name__}: {exc} (run with --debug for the traceback)")
             return 1

@@ -16,12 +16,12 @@ import click
 from granclog import __version__
 
 
-class _State:
+class State:
     debug = False
     quiet = False
 
 
-def _common(f):
+def common_options(f):
     """--quiet/--debug accepted on every command as well as on the group."""
     f = click.option("--debug", is_flag=True, expose_value=False, is_eager=True,
                      callback=_set_flag("debug"), help="Show tracebacks on errors.")(f)
@@ -33,19 +33,19 @@ def _common(f):
 def _set_flag(name):
     def cb(ctx, param, value):
         if value:
-            setattr(_State, name, True)
+            setattr(State, name, True)
         return value
     return cb
 
 
-def _nonempty(ctx, param, value):
+def nonempty(ctx, param, value):
     """Refuse an empty option value (``-o ""`` would silently fall back to a default name)."""
     if value is not None and not str(value).strip():
         raise click.BadParameter("must not be empty", ctx=ctx, param=param)
     return value
 
 
-_set_option = click.option(
+set_option = click.option(
     "--set", "overrides", multiple=True, metavar="KEY=VALUE",
     help="Override a config key, e.g. --set hole.R=1.25 (repeatable; values are TOML).",
 )
@@ -53,34 +53,33 @@ _set_option = click.option(
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="granclog")
-@_common
+@common_options
 def cli():
     """granclog: grains draining through a hole, clogging and avalanching (Manna-Herrmann pseudo-dynamics)."""
 
 
-def _echo(msg: str) -> None:
-    if not _State.quiet:
+def echo(msg: str) -> None:
+    if not State.quiet:
         click.echo(msg, err=True)
 
 
-def _warn(msg: str) -> None:
+def warn(msg: str) -> None:
     """A warning: one line on stderr (also with --quiet, which silences progress only)."""
     click.echo(f"warning: {msg}", err=True)
 
 
-def _load(config, overrides, *, warn: bool = True):
+def load(config, overrides):
     """load_config, and the warning (once, for a whole sweep) when no grain can pass the hole."""
     from granclog.config import load_config
 
     cfg = load_config(config, list(overrides))
-    if warn:
-        w = cfg.hole_warning()
-        if w:
-            _warn(w)
+    w = cfg.hole_warning()
+    if w:
+        warn(w)
     return cfg
 
 
-def _module(name: str):
+def granclog_module(name: str):
     """Import granclog.<name>; a missing module is a clear one-line error, not a traceback."""
     import importlib
 
@@ -94,7 +93,7 @@ def _module(name: str):
         raise
 
 
-def _figure_count(figs) -> str:
+def figure_count(figs) -> str:
     """'3 figures (png, pdf)': figures, not files (each figure is written in two formats)."""
     images = [Path(f) for f in figs if Path(f).suffix in (".png", ".pdf", ".svg")]
     n = len({f.with_suffix("") for f in images})

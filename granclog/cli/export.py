@@ -6,12 +6,12 @@ import click
 
 from granclog.export import FORMATS
 
-from .common import _State, _common, _echo, _module, _nonempty, cli
+from .common import State, cli, common_options, echo, granclog_module, nonempty
 
 
 @cli.command("export")
 @click.argument("path", type=click.Path(dir_okay=False))
-@click.option("-o", "--out", required=True, type=click.Path(dir_okay=False), callback=_nonempty,
+@click.option("-o", "--out", required=True, type=click.Path(dir_okay=False), callback=nonempty,
               help="The file to write (replaced only if an earlier export wrote it).")
 @click.option("--format", "fmt", required=True, type=click.Choice(FORMATS),
               help="Extended XYZ (OVITO), GSD (HOOMD, freud, OVITO) or a LAMMPS text dump.")
@@ -20,7 +20,7 @@ from .common import _State, _common, _echo, _module, _nonempty, cli
                    "steps are avalanches in a run file, time steps in a replay file.")
 @click.option("--avalanche", type=int, default=None, metavar="K",
               help="Replay files: only the frames of replayed avalanche K.")
-@_common
+@common_options
 def export_cmd(path, out, fmt, frames, avalanche):
     """Write the snapshots of the run file PATH, or the frames of the replay file PATH
     (`granclog replay`), as extended XYZ, GSD or a LAMMPS dump.
@@ -30,9 +30,9 @@ def export_cmd(path, out, fmt, frames, avalanche):
     re-deposited since the frame before (redeposited).  The box is Lx by Ly,
     periodic in x only; the floor and the hole are properties of each frame.
     """
-    done = _module("export").export(path, out, fmt, frames=frames, avalanche=avalanche,
-                                    quiet=_State.quiet)
+    done = granclog_module("export").export(path, out, fmt, frames=frames, avalanche=avalanche,
+                                    quiet=State.quiet)
     steps = done.steps
-    _echo(f"granclog export: {len(steps)} frame{'s' if len(steps) != 1 else ''} "
+    echo(f"granclog export: {len(steps)} frame{'s' if len(steps) != 1 else ''} "
           f"(steps {steps[0]} .. {steps[-1]}) as {fmt}")
     click.echo(str(done.path))

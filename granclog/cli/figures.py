@@ -13,13 +13,13 @@ from granclog.plot import FIGURES as PLOT_FIGURES   # the figures' registry: imp
 from granclog.plot import REGISTRY as PLOT_REGISTRY
 from granclog.plot import REPLAY_COLORS
 
-from .common import _State, _common, _echo, _module, _nonempty, cli
+from .common import State, cli, common_options, echo, granclog_module, nonempty
 
 
 @cli.command(epilog="\b\nFigures (--only):\n"
                     + "\n".join(f"  {s.name:<7} {s.description}" for s in PLOT_REGISTRY.values()))
 @click.argument("paths", nargs=-1, required=True, type=click.Path())
-@click.option("-o", "--out", "figdir", required=True, type=click.Path(file_okay=False), callback=_nonempty,
+@click.option("-o", "--out", "figdir", required=True, type=click.Path(file_okay=False), callback=nonempty,
               help="Figure folder.")
 @click.option("--only", multiple=True, type=click.Choice(PLOT_FIGURES),
               help="Draw only this figure (repeatable; default: every figure the data allow).")
@@ -30,7 +30,7 @@ from .common import _State, _common, _echo, _module, _nonempty, cli
                    "(the default), or by speed in the step.")
 @click.option("--region", default=None, metavar="x0,x1,y0,y1",
               help="Replay files: draw only this part of the bin.")
-@_common
+@common_options
 def plot(paths, figdir, only, step, color, region):
     """Draw the figures the data in PATH... allow (run files or sweep folders).
 
@@ -42,7 +42,7 @@ def plot(paths, figdir, only, step, color, region):
     """
     from granclog.store import check_file
 
-    replays = [p for p in paths if not Path(p).is_dir() and _module("runner.replay").is_replay_file(p)]
+    replays = [p for p in paths if not Path(p).is_dir() and granclog_module("runner.replay").is_replay_file(p)]
     for p in paths:
         if not Path(p).is_dir() and p not in replays:
             check_file(p)
@@ -53,12 +53,12 @@ def plot(paths, figdir, only, step, color, region):
         if value is not None:
             _not_for_runs(option, paths)
     _check_summary(Path(figdir) / "summary.json")
-    figs = _module("plot").plot_paths([Path(p) for p in paths], Path(figdir), only=only,
-                                      quiet=_State.quiet)
+    figs = granclog_module("plot").plot_paths([Path(p) for p in paths], Path(figdir), only=only,
+                                      quiet=State.quiet)
     for f in figs:
         click.echo(str(f))
     if not figs:
-        _echo("granclog plot: the data allow none of the figures asked for"
+        echo("granclog plot: the data allow none of the figures asked for"
               + (f" ({', '.join(only)})" if only else "") + "; nothing written")
 
 
@@ -76,7 +76,7 @@ def _check_summary(path: Path) -> None:
     except (OSError, UnicodeDecodeError, ValueError):
         data = None
     if not (isinstance(data, dict) and "groups" in data
-            and set(data) <= {"groups", *_module("analysis.summary").SECTIONS}):
+            and set(data) <= {"groups", *granclog_module("analysis.summary").SECTIONS}):
         raise ConfigError(str(path), "is not a summary.json that granclog plot wrote, and plot would "
                           "replace it; move it away or choose another -o")
 
@@ -100,7 +100,7 @@ def _plot_replays(paths, replays, figdir: Path, only, step, color, region) -> No
     if only:
         raise ConfigError("--only", f"picks figures of run files; {replays[0]} is a replay file")
     box = _region(region) if region is not None else None
-    rp = _module("runner.replay")
+    rp = granclog_module("runner.replay")
     reps = {}
     for p in replays:
         if not any(Path(p).resolve() == Path(q).resolve() for q in reps):   # each file once
@@ -109,8 +109,8 @@ def _plot_replays(paths, replays, figdir: Path, only, step, color, region) -> No
                 _region_in_bin(region, box, reps[p].cfg, p)
     frames = {p: _frame_at(rep, step, "--step", f" of {p}") for p, rep in reps.items()} \
         if step is not None else None
-    figs = _module("plot").plot_replays(reps, figdir, frames, color=color or "displacement", region=box,
-                                        quiet=_State.quiet)
+    figs = granclog_module("plot").plot_replays(reps, figdir, frames, color=color or "displacement", region=box,
+                                        quiet=State.quiet)
     for f in figs:
         click.echo(str(f))
 
@@ -175,7 +175,7 @@ def _replay_stem(out, path, first: int) -> Path:
 @click.option("--avalanche", "first", required=True, type=int, metavar="K",
               help="The first avalanche to replay (the run file's step clock).")
 @click.option("--count", default=1, show_default=True, type=int, metavar="M", help="Avalanches to replay.")
-@click.option("-o", "--out", type=click.Path(dir_okay=False), callback=_nonempty,
+@click.option("-o", "--out", type=click.Path(dir_okay=False), callback=nonempty,
               help="Output stem: OUT.h5 and the movie OUT.mp4 (OUT.gif without ffmpeg); "
                    "default PATH's name with _replay<K>.  OUT.h5 is replaced only if it is a "
                    "replay file.")
@@ -190,7 +190,7 @@ def _replay_stem(out, path, first: int) -> Path:
                    "breaks and the one where it clogs again (OUT_before_a<K>.png, OUT_clog_a<K>.png).")
 @click.option("--png-step", default=None, metavar="T",
               help="A PNG of the frame at time step T instead of the movie (OUT_t<T>.png).")
-@_common
+@common_options
 def replay(path, first, count, out, frames, region, color, png, png_step):
     """Recompute avalanches K .. K+M-1 of the run file PATH from its last snapshot before K
     (or from the deposit, where none precedes K), check them against the file's records
@@ -206,16 +206,16 @@ def replay(path, first, count, out, frames, region, color, png, png_step):
 
         _region_in_bin(region, box, load_run(path, arrays=False).config_obj(), path)
     stem, png = _replay_stem(out, path, first), png or png_step is not None
-    h5, outputs = Path(f"{stem}.h5"), _module("store.outputs")
+    h5, outputs = Path(f"{stem}.h5"), granclog_module("store.outputs")
     with outputs.writing(h5):                         # refused at once, before the work
         outputs.check_replay_outputs(h5, _images(stem, first, count, png, png_step))
-    if not _State.quiet:
-        _module("progress").compile_notice()
-    rep = _module("runner.replay").replay(path, first, count, every=every, quiet=_State.quiet, say=_echo)
+    if not State.quiet:
+        granclog_module("progress").compile_notice()
+    rep = granclog_module("runner.replay").replay(path, first, count, every=every, quiet=State.quiet, say=echo)
     views = None
     if png:
         frame = None if png_step is None else _frame_at(rep, png_step, "--png-step")
-        views = _module("plot.replay_step").views(rep, frame)
+        views = granclog_module("plot.replay_step").views(rep, frame)
     for f in _write_replay(rep, stem, views, color, box):
         click.echo(str(f))
 
@@ -224,7 +224,7 @@ def _images(stem: Path, first: int, count: int, png: bool, step) -> list[Path]:
     """The movie or the PNGs ``replay`` will write beside ``stem.h5``, known before it runs
     (the PNGs as :func:`granclog.plot.replay_step.views` names them, without ``replay_``)."""
     if not png:
-        return [Path(f"{stem}{_module('plot.movie').movie_suffix()}")]
+        return [Path(f"{stem}{granclog_module('plot.movie').movie_suffix()}")]
     names = ([f"t{step.strip()}"] if step is not None else
              [f"{what}_a{k}" for k in range(first, first + count) for what in ("before", "clog")])
     return [Path(f"{stem}_{n}.png") for n in names]
@@ -233,17 +233,17 @@ def _images(stem: Path, first: int, count: int, png: bool, step) -> list[Path]:
 def _write_replay(rep, stem: Path, views, color: str, box) -> list[Path]:
     """Write ``stem.h5`` and the movie, or the PNGs of ``views``, under the writer lock of
     ``stem.h5`` (each file atomically, the replay file first); return them."""
-    outputs, rp = _module("store.outputs"), _module("runner.replay")
+    outputs, rp = granclog_module("store.outputs"), granclog_module("runner.replay")
     h5 = Path(f"{stem}.h5")
     pngs = None if views is None else [Path(f"{stem}_{name.removeprefix('replay_')}.png")
                                        for name, _, _ in views]
     stem.parent.mkdir(parents=True, exist_ok=True)
     with outputs.writing(h5):                         # no other process writes OUT.h5 meanwhile
-        outputs.check_replay_outputs(h5, pngs or [Path(f"{stem}{_module('plot.movie').movie_suffix()}")])
+        outputs.check_replay_outputs(h5, pngs or [Path(f"{stem}{granclog_module('plot.movie').movie_suffix()}")])
         written = [rp.write_replay(rep, h5)]
         if views is None:
-            return written + [_module("plot.movie").write_movie(rep, stem, color=color, region=box,
-                                                                quiet=_State.quiet)]
-        step = _module("plot.replay_step")
+            return written + [granclog_module("plot.movie").write_movie(rep, stem, color=color, region=box,
+                                                                quiet=State.quiet)]
+        step = granclog_module("plot.replay_step")
         return written + [step.fig_replay_step(rep, frame, p, avalanche=aval, color=color, region=box)
                           for (_, frame, aval), p in zip(views, pngs)]

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import click
 
-from .common import _State, _common, _warn, cli
+from .common import State, cli, common_options, warn
 
 #: keys that do not set a run's physics or length (RESUME_EXEMPT and the seed): runs
 #: that differ only in them are seeds of one setting
@@ -111,9 +111,9 @@ def _load_pilot(path: Path) -> tuple[str, list]:
         raise FileFormatError(f"{path}: no run files (*.h5)")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        runs = collect_runs([path], quiet=_State.quiet)
+        runs = collect_runs([path], quiet=State.quiet)
     for w in caught:
-        _warn(str(w.message))
+        warn(str(w.message))
     if not runs:
         raise FileFormatError(f"{path}: no run files (*.h5)")
     if path.is_file():
@@ -509,7 +509,7 @@ def _core_hours(ext) -> dict:
 def _record(label, where, runs, g, ext) -> dict:
     from dataclasses import asdict
 
-    from .report import _jsonable
+    from .report import jsonable
 
     comps = {n: {**asdict(c), "estimated": c.estimated, "tau_batch": c.tau_batch, "sigma_b2_planned": c.b2()}
              for n, c in g["comps"].items()}
@@ -523,7 +523,7 @@ def _record(label, where, runs, g, ext) -> dict:
            "all": plan(g["all"]), "extend_plan": plan(g["extend"])}
     if ext is not None:
         rec["extend"] = _core_hours(ext)
-    return _jsonable(rec)
+    return jsonable(rec)
 
 
 def _plan_groups(kind, path, runs, targets, confidence) -> list[tuple]:
@@ -539,12 +539,12 @@ def _plan_groups(kind, path, runs, targets, confidence) -> list[tuple]:
         where = str(members[0].path.parent if kind in ("sweep", "study") else path)
         use = [r for r in members if r.n_measured >= 2]
         if len(use) < len(members):
-            _warn(f"{label}: {len(members) - len(use)} run file(s) with fewer than 2 measured avalanches left out")
+            warn(f"{label}: {len(members) - len(use)} run file(s) with fewer than 2 measured avalanches left out")
         if not use:
             continue
         unfinished = sum(r.stage != "done" for r in use)
         if unfinished:
-            _warn(f"{label}: {unfinished} of {len(use)} runs unfinished; planned from what they measured so far")
+            warn(f"{label}: {unfinished} of {len(use)} runs unfinished; planned from what they measured so far")
         least = whole if kind in ("sweep", "study") else pilot_size(kind, path, members)
         g = plan_group(use, targets, relative, confidence, least)
         own = g["extend"] is not None and kind not in ("sweep", "study")
@@ -574,7 +574,7 @@ def _confidence(value: float) -> float:
               help="Plan with the one-sided C upper confidence bound on the between-seed variance sigma_b^2 "
                    "(default 0.8; 0.5 is about the point estimate).")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object.")
-@_common
+@common_options
 def plan_cmd(path, target, confidence, as_json):
     """How many seeds and avalanches reach a target interval, from the pilot PATH.
 

@@ -10,7 +10,7 @@ import click
 
 from granclog import MODEL_VERSION
 
-from .common import _common, _module, cli
+from .common import cli, common_options, granclog_module
 
 
 def _finite(x):
@@ -19,15 +19,15 @@ def _finite(x):
     return x if math.isfinite(x) else None
 
 
-def _jsonable(v):
+def jsonable(v):
     import numpy as np
 
     if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
+        return {str(k): jsonable(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
+        return [jsonable(x) for x in v]
     if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
+        return jsonable(v.tolist())
     if isinstance(v, np.generic):
         v = v.item()
     if isinstance(v, float):
@@ -43,7 +43,7 @@ def _short_batches_note(b, explain: bool = False) -> str:
     Needs no scipy."""
     if not b.batches_short:
         return ""
-    an = _module("analysis")
+    an = granclog_module("analysis")
     if b.batch_tau < an.MIN_BATCH_TAU:
         note = f"batches shorter than {an.MIN_BATCH_TAU:g} tau_int, tau_int {b.tau_int:.1f} avalanches"
         why = "the interval covers less than it says"
@@ -83,13 +83,13 @@ def info_record(d) -> dict:
         r = d.observables["rho"]
         rho = {"mean": float(r.mean())}
         if d.n_measured >= 2:
-            st = _module("analysis").outflow_stats(r)
+            st = granclog_module("analysis").outflow_stats(r)
             rho.update(ci_lo=st.mean_lo, ci_hi=st.mean_hi, ci=0.95, ci_method=st.method,
                        tau_int=st.tau_int, ess=st.ess, n_batches=st.n_batches,
                        batch_len=st.batch_len, batch_tau=st.batch_tau, batches_short=st.batches_short)
         rho.update(max=int(r.max()), p1=float((r == 1).mean()),
                    truncated=int(d.observables["truncated"].sum()))
-    return _jsonable({
+    return jsonable({
         "path": str(d.path), "schema_version": d.schema_version, "model_version": d.model_version,
         "model_current": d.model_version == MODEL_VERSION, "stage": d.stage,
         "counters": dict(d.counters), "config": d.config,
@@ -109,7 +109,7 @@ def _of(done, target) -> str:
 @click.argument("path", type=click.Path())
 @click.option("--json", "as_json", is_flag=True,
               help="One JSON object (a folder: one JSON object per run file and line).")
-@_common
+@common_options
 def info(path, as_json):
     """Print what the run file PATH holds and how far it got (a folder: one line per run file)."""
     import json
@@ -151,7 +151,7 @@ def _info_folder(path, as_json: bool) -> None:
             continue
         A = d.config["protocol"]["avalanches"]
         rho = f"{d.observables['rho'].mean():.4f}" if d.n_measured else "-"
-        note = _short_batches_note(_module("analysis").batch_design([d.observables["rho"]])) \
+        note = _short_batches_note(granclog_module("analysis").batch_design([d.observables["rho"]])) \
             if d.n_measured >= 2 else ""
         flag = f"  ({note}: see granclog info FILE)" if note else ""
         click.echo(f"{f}: {d.stage:7s} model {d.model_version}  {d.n_measured}/{A} avalanches  "
@@ -202,7 +202,7 @@ def _rho_lines(d) -> list[str]:
     if not d.n_measured:
         return []
     rho = d.observables["rho"]
-    st = _module("analysis").outflow_stats(rho) if d.n_measured >= 2 else None
+    st = granclog_module("analysis").outflow_stats(rho) if d.n_measured >= 2 else None
     ci = f" [{st.mean_lo:.4f}, {st.mean_hi:.4f}] (95% CI, {st.n_batches} batch means)" if st else ""
     lines = [f"  <rho>     {rho.mean():.4f}{ci}"]
     if st and not math.isnan(st.tau_int):

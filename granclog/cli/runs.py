@@ -7,32 +7,32 @@ from pathlib import Path
 
 import click
 
-from .common import _State, _common, _echo, _figure_count, _load, _module, _nonempty, _set_option, cli
+from .common import State, cli, common_options, echo, figure_count, granclog_module, load, nonempty, set_option
 
 DEFAULT_OUT = "granclog_default.h5"
 
 
 def _print_summary(s) -> None:
-    _echo(s.message or f"{s.path}: {s.status}")
+    echo(s.message or f"{s.path}: {s.status}")
 
 
 def _run(cfg, out: Path, until: str):
     from granclog.runner.experiment import run_experiment
     from granclog.runner.resume import is_complete
 
-    if not _State.quiet and not (until == "done" and out.exists() and is_complete(out, cfg)):
-        _module("progress").compile_notice()  # a first run: say why it is slow to start
-    return run_experiment(cfg, out, quiet=_State.quiet, until=until)
+    if not State.quiet and not (until == "done" and out.exists() and is_complete(out, cfg)):
+        granclog_module("progress").compile_notice()  # a first run: say why it is slow to start
+    return run_experiment(cfg, out, quiet=State.quiet, until=until)
 
 
 @cli.command()
 @click.argument("config", type=click.Path(), required=False)
-@click.option("-o", "--out", type=click.Path(dir_okay=False), callback=_nonempty,
+@click.option("-o", "--out", type=click.Path(dir_okay=False), callback=nonempty,
               help="Run file (default: CONFIG's name with .h5).")
-@_set_option
+@set_option
 @click.option("--plot/--no-plot", "do_plot", default=None,
               help="Draw figures next to OUT when done (default: only for the built-in scene).")
-@_common
+@common_options
 def run(config, out, overrides, do_plot):
     """Deposit, burn in and measure; resume OUT if it exists.
 
@@ -40,7 +40,7 @@ def run(config, out, overrides, do_plot):
     Without CONFIG, run the built-in default scene (the paper's Fig. 1) into
     granclog_default.h5 and draw its figures into granclog_default_figs/.
     """
-    cfg = _load(config, overrides)
+    cfg = load(config, overrides)
     if cfg.is_sweep:
         from granclog.errors import ConfigError
 
@@ -51,19 +51,19 @@ def run(config, out, overrides, do_plot):
     _print_summary(s)
     if do_plot if do_plot is not None else config is None:
         figdir = out.with_name(out.stem + "_figs")
-        figs = _module("plot").plot_paths([out], figdir, quiet=_State.quiet)
-        _echo(f"{_figure_count(figs)} in {figdir}/")
+        figs = granclog_module("plot").plot_paths([out], figdir, quiet=State.quiet)
+        echo(f"{figure_count(figs)} in {figdir}/")
 
 
 @cli.command()
 @click.argument("config", type=click.Path(), required=False)
-@click.option("-o", "--out", type=click.Path(dir_okay=False), required=True, callback=_nonempty,
+@click.option("-o", "--out", type=click.Path(dir_okay=False), required=True, callback=nonempty,
               help="Run file to create.")
-@_set_option
-@_common
+@set_option
+@common_options
 def init(config, out, overrides):
     """Deposit the initial pile of CONFIG (default: built-in scene) into OUT."""
-    cfg = _load(config, overrides)
+    cfg = load(config, overrides)
     if cfg.is_sweep:
         cfg._single_R()
     _print_summary(_run(cfg, Path(out), "init"))
@@ -71,7 +71,7 @@ def init(config, out, overrides):
 
 @cli.command()
 @click.argument("path", type=click.Path(dir_okay=False))
-@_common
+@common_options
 def burnin(path):
     """Advance the run file PATH through its burn-in to the steady state."""
     from granclog.store import load_run
@@ -83,8 +83,8 @@ def burnin(path):
 @cli.command("config")
 @click.argument("config", required=False)
 @click.option("--keys", is_flag=True, help="List every config key with its type, default and meaning instead.")
-@_set_option
-@_common
+@set_option
+@common_options
 def config_cmd(config, keys, overrides):
     """Print the resolved config CONFIG as TOML (every key, after --set).
 
@@ -97,11 +97,11 @@ def config_cmd(config, keys, overrides):
 
         click.echo(describe_keys())
         return
-    click.echo(_load(config, overrides).to_toml(), nl=False)
+    click.echo(load(config, overrides).to_toml(), nl=False)
 
 
 @cli.command("configs")
-@_common
+@common_options
 def configs_cmd():
     """List the configs shipped with granclog (`granclog run NAME` runs one)."""
     from granclog.config import shipped_configs

@@ -7,31 +7,31 @@ from pathlib import Path
 
 import click
 
-from .common import _State, _common, _load, _module, _nonempty, _set_option, _warn, cli
+from .common import State, cli, common_options, granclog_module, load, nonempty, set_option, warn
 
 
 @cli.command()
 @click.argument("config", type=click.Path())
-@click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False), callback=_nonempty,
+@click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False), callback=nonempty,
               help="Sweep folder.")
 @click.option("--seeds", default=1, show_default=True, type=click.IntRange(min=1), help="Seeds per R.")
 @click.option("--scheduler", default=None, metavar="ADDRESS", help="Existing Dask scheduler (tcp://host:port).")
 @click.option("--workers", default=None, type=click.IntRange(min=1), help="Local cluster workers.")
-@_set_option
-@_common
+@set_option
+@common_options
 def sweep(config, outdir, seeds, scheduler, workers, overrides):
     """Run every hole size R listed in CONFIG, times --seeds seeds, on Dask.
 
     SIGINT, SIGTERM and SIGHUP stop it (exit 130, 143, 129): the workers stop,
     each unfinished run keeps its last checkpoint, and the same command resumes.
     """
-    _module("store.outputs").check_study_folder(outdir, _module("runner.sweep_plan").SWEEP_FILE, r"R=.+", "sweep")
+    granclog_module("store.outputs").check_study_folder(outdir, granclog_module("runner.sweep_plan").SWEEP_FILE, r"R=.+", "sweep")
     if scheduler is not None:
-        scheduler = _module("runner._dask").check_scheduler_address(scheduler)
-    cfg = _load(config, overrides)
-    res = _module("runner.sweep").run_sweep(cfg, Path(outdir), seeds=seeds, scheduler=scheduler,
-                                           workers=workers, quiet=_State.quiet)
-    msg = _module("runner.sweep_records").unfinished_message(res or [])
+        scheduler = granclog_module("runner._dask").check_scheduler_address(scheduler)
+    cfg = load(config, overrides)
+    res = granclog_module("runner.sweep").run_sweep(cfg, Path(outdir), seeds=seeds, scheduler=scheduler,
+                                           workers=workers, quiet=State.quiet)
+    msg = granclog_module("runner.sweep_records").unfinished_message(res or [])
     if msg:
         raise click.ClickException(msg)
 
@@ -50,7 +50,7 @@ def sweep(config, outdir, seeds, scheduler, workers, overrides):
 @click.option("--reference", default=None, metavar="KEY=VALUE,...",
               help="The setting that stands for the limit (default: the last value of each axis of the "
                    "scene, then the smallest delta, epsilon, eta).")
-@click.option("-o", "--out", "outdir", type=click.Path(file_okay=False), default=None, callback=_nonempty,
+@click.option("-o", "--out", "outdir", type=click.Path(file_okay=False), default=None, callback=nonempty,
               help="Study folder (default: CONFIG's name with _tradeoff).")
 @click.option("--seeds", default=4, show_default=True, type=click.IntRange(min=1),
               help="Seeds per setting (4 or more recommended).")
@@ -65,8 +65,8 @@ def sweep(config, outdir, seeds, scheduler, workers, overrides):
               help="Alternating rounds of timed segments.")
 @click.option("--scheduler", default=None, metavar="ADDRESS", help="Existing Dask scheduler (tcp://host:port).")
 @click.option("--workers", default=None, type=click.IntRange(min=1), help="Local cluster workers.")
-@_set_option
-@_common
+@set_option
+@common_options
 def tradeoff(config, axes, ties, deltas, epsilons, etas, reference, outdir, seeds, avalanches, tolerance,
              cost_avalanches, cost_rounds, scheduler, workers, overrides):
     """Measure what each setting of any config keys (delta, epsilon, eta, the scene) costs and changes.
@@ -80,9 +80,9 @@ def tradeoff(config, axes, ties, deltas, epsilons, etas, reference, outdir, seed
     """
     outdir = outdir or f"{Path(config).stem}_tradeoff"
     # a setting's run folder is named by its axis values (KEY=VALUE joined by _)
-    _module("store.outputs").check_study_folder(outdir, _module("runner.tradeoff.plan").STUDY_FILE,
+    granclog_module("store.outputs").check_study_folder(outdir, granclog_module("runner.tradeoff.plan").STUDY_FILE,
                                                 r"[^=]+=.+", "trade-off study")
-    tr = _module("runner.tradeoff.axes")
+    tr = granclog_module("runner.tradeoff.axes")
     items = [(*tr.parse_axis(a), "--axis") for a in axes]
     for key, text, opt in (("dynamics.delta", deltas, "--delta"), ("dynamics.epsilon", epsilons, "--epsilon"),
                            ("dynamics.eta", etas, "--eta")):
@@ -91,15 +91,15 @@ def tradeoff(config, axes, ties, deltas, epsilons, etas, reference, outdir, seed
     tie_keys = [tr.parse_keys(t) for t in ties]
     ref = tr.parse_pairs("--reference", reference)
     if scheduler is not None:
-        scheduler = _module("runner._dask").check_scheduler_address(scheduler)
-    cfg = _load(config, overrides)
+        scheduler = granclog_module("runner._dask").check_scheduler_address(scheduler)
+    cfg = load(config, overrides)
     if avalanches is not None:
         cfg = cfg.with_values(**{"protocol.avalanches": avalanches})
     if seeds < 4:
-        _warn(f"--seeds {seeds}: intervals over fewer than 4 seeds are wide (4 or more are recommended)")
-    res = _module("runner.tradeoff").run_tradeoff(
+        warn(f"--seeds {seeds}: intervals over fewer than 4 seeds are wide (4 or more are recommended)")
+    res = granclog_module("runner.tradeoff").run_tradeoff(
         cfg, Path(outdir), axes=items, ties=tie_keys,
         reference=ref, seeds=seeds, tolerance=tolerance, cost_avalanches=cost_avalanches,
-        cost_rounds=cost_rounds, scheduler=scheduler, workers=workers, quiet=_State.quiet)
+        cost_rounds=cost_rounds, scheduler=scheduler, workers=workers, quiet=State.quiet)
     if res.unfinished:
         raise click.ClickException(res.unfinished)

@@ -273,7 +273,7 @@ def work_table(settings) -> str:
             "falls and rolls shorter than each length, % of all falls and rolls\n" + _grid(head, lines))
 
 
-def _pm(v: float, lo: float, hi: float, scale: float = 1.0, sign: bool = False, unit: str = "") -> str:
+def plus_minus(v: float, lo: float, hi: float, scale: float = 1.0, sign: bool = False, unit: str = "") -> str:
     """``v±h`` (h the half-width of the symmetric interval) to two significant digits of h."""
     if not math.isfinite(v):
         return "-"
@@ -306,16 +306,14 @@ def format_tables(rows, observables, tolerance: dict, hints: dict | None = None)
     unit = rows[0].cost_unit
     cost = [_cost(r) for r in rows]
     wall = [_range(r.wall_s_per_seed, r.wall_s_per_seed_lo, r.wall_s_per_seed_hi) for r in rows]
-    values = [[r.label, str(r.seeds), c, w] + [_pm(r.observables[o.name].mean, r.observables[o.name].lo,
-                                                   r.observables[o.name].hi)
-                                               for o in observables] for r, c, w in zip(rows, cost, wall)]
-    devs = []
-    for r, c in zip(rows, cost):
+    values, devs = [], []
+    for r, c, w in zip(rows, cost, wall):
+        est = [r.observables[o.name] for o in observables]
+        values.append([r.label, str(r.seeds), c, w] + [plus_minus(e.mean, e.lo, e.hi) for e in est])
         line = [r.label, r.deviation, c] + [
-            "ref" if r.reference else _pm(r.observables[o.name].dev, r.observables[o.name].dev_lo,
-                                          r.observables[o.name].dev_hi,
-                                          100.0 if o.relative else 1.0, True, "%" if o.relative else "")
-            for o in observables]
+            "ref" if r.reference else plus_minus(e.dev, e.dev_lo, e.dev_hi, 100.0 if o.relative else 1.0, True,
+                                                 "%" if o.relative else "")
+            for o, e in zip(observables, est)]
         devs.append(line + (["yes" if within(r, tolerance) else "no"] if tolerance else []))
     labels = [o.label for o in observables]
     out = [f"values (mean ± 95% over the seeds); cost: CPU time per measured avalanche over {unit}'s "
