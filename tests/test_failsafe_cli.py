@@ -34,7 +34,7 @@ def done_run(tmp_path_factory) -> Path:
     from granclog.runner.experiment import run_experiment
 
     out = tmp_path_factory.mktemp("done") / "done.h5"
-    assert run_experiment(parse_config(SMALL_TOML), out)["status"] == "done"
+    assert run_experiment(parse_config(SMALL_TOML), out).status == "done"
     return out
 
 
