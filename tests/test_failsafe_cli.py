@@ -34,7 +34,7 @@ def done_run(tmp_path_factory) -> Path:
     from granclog.runner.experiment import run_experiment
 
     out = tmp_path_factory.mktemp("done") / "done.h5"
-    assert run_experiment(parse_config(SMALL_TOML), out)["status"] == "done"
+    assert run_experiment(parse_config(SMALL_TOML), out).status == "done"
     return out
 
 
@@ -258,12 +258,12 @@ def test_info_imports_scipy_only_for_an_interval(tmp_path, done_run):
 
 
 def test_figure_count_counts_figures_not_files():
-    from granclog.cli import _figure_count
+    from granclog.cli.common import figure_count
 
     files = [Path(f"d/{n}.{e}") for n in ("fig1_snapshot", "fig2_angles", "laws") for e in ("png", "pdf")]
-    assert _figure_count(files + [Path("d/summary.json")]) == "3 figures (pdf, png)"
-    assert _figure_count([Path("d/a.png")]) == "1 figure (png)"
-    assert _figure_count([]) == "0 figures"
+    assert figure_count(files + [Path("d/summary.json")]) == "3 figures (pdf, png)"
+    assert figure_count([Path("d/a.png")]) == "1 figure (png)"
+    assert figure_count([]) == "0 figures"
 
 
 class _Clock:

@@ -61,7 +61,7 @@ def test_signal_while_the_slow_modules_load(tmp_path, command, inherit_ignored, 
     if existing:  # a checkpoint to resume: it must come out untouched
         from granclog.runner.experiment import run_experiment
 
-        assert run_experiment(parse_config(SMALL_TOML), out, stop_after=2)["status"] == "stopped"
+        assert run_experiment(parse_config(SMALL_TOML), out, stop_after=2).status == "stopped"
     before = snapshot_dir(tmp_path)
     p = subprocess.run([sys.executable, "-c", TRIP, command, str(cfg), "-o", str(out)],
                        capture_output=True, text=True, env=cli_env(), timeout=300,
@@ -165,10 +165,10 @@ def test_click_abort_of_a_keyboard_interrupt_is_130(run_cli, monkeypatch):
             raise exc
         return f
 
-    monkeypatch.setattr(runs, "_load", raiser(KeyboardInterrupt))
+    monkeypatch.setattr(runs, "load", raiser(KeyboardInterrupt))
     code, _, err = run_cli(["config"])
     _assert_interrupted(code, err)
-    monkeypatch.setattr(runs, "_load", raiser(click.Abort))
+    monkeypatch.setattr(runs, "load", raiser(click.Abort))
     code, _, err = run_cli(["config"])
     assert code == 1 and err.strip() == "Error: aborted"
 
@@ -178,7 +178,7 @@ def test_early_handlers_hold_then_raise_and_are_restored():
     raises KeyboardInterrupt and names itself; afterwards the old handlers are back."""
     from granclog.runner import stop
 
-    saved = {s: signal.getsignal(s) for s in stop.STOP_SIGNALS}
+    saved = {s: signal.getsignal(s) for s in stop.STOP_SIGNUMS}
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         stop.hold()

@@ -6,6 +6,7 @@ processes on loopback only.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import os
@@ -19,17 +20,11 @@ import numpy as np
 import pytest
 
 from granclog.config import parse_config, tomllib
-from granclog.runner.experiment import is_complete
+from granclog.runner.resume import is_complete
+from granclog.runner.sweep import run_sweep
+from granclog.runner.sweep_plan import SWEEP_FILE, derive_seed, format_R, plan_sweep, sweep_toml
+from granclog.runner.sweep_records import format_summary
 from granclog.store import load_run
-from granclog.runner.sweep import (
-    SWEEP_FILE,
-    derive_seed,
-    format_R,
-    format_summary,
-    plan_sweep,
-    run_sweep,
-    sweep_toml,
-)
 from tests.conftest import REPO, SMALL_TOML, assert_same_run, cli_env, granclog_popen, granclog_proc
 
 #: the small scene at two hole sizes; rare checkpoints (the cadence does not change results)
@@ -106,10 +101,10 @@ def test_local_cluster_sweep_equals_one_by_one_runs(tmp_path, run_cli, sweep_con
     out = tmp_path / "sweep"
     table = io.StringIO()
     recs = run_sweep(parse_config(SWEEP_TOML), out, seeds=2, workers=2, quiet=True, out=table)
-    assert [(r["R"], r["index"], r["status"]) for r in recs] == [
+    assert [(r.R, r.index, r.status) for r in recs] == [
         (1.0, 0, "done"), (1.0, 1, "done"), (1.5, 0, "done"), (1.5, 1, "done")]
-    assert all(r["numba_threads"] == 1 and r["measured"] == 40 and r["error"] == "" for r in recs)
-    assert [r["numba_compiled"] for r in recs] == [0] * 4  # the warmed cache served every kernel
+    assert all(r.numba_threads == 1 and r.measured == 40 and r.error == "" for r in recs)
+    assert [r.numba_compiled for r in recs] == [0] * 4  # the warmed cache served every kernel
     assert "4 runs: 4 done" in table.getvalue()
     plan = plan_sweep(parse_config(SWEEP_TOML), out, 2)
     stored = tomllib.loads((out / SWEEP_FILE).read_text())
@@ -144,8 +139,8 @@ def test_local_cluster_sweep_equals_one_by_one_runs(tmp_path, run_cli, sweep_con
     before = {r.path: _file_state(r.path) for r in plan}
     recs2 = run_sweep(parse_config(SWEEP_TOML), out, seeds=2, scheduler="tcp://127.0.0.1:9", quiet=True,
                       out=io.StringIO())
-    assert [r["status"] for r in recs2] == ["skipped"] * 4
-    assert [r["rho_mean"] for r in recs2] == [r["rho_mean"] for r in recs]
+    assert [r.status for r in recs2] == ["skipped"] * 4
+    assert [r.rho_mean for r in recs2] == [r.rho_mean for r in recs]
     assert {r.path: _file_state(r.path) for r in plan} == before
 
 
@@ -186,20 +181,20 @@ def test_killed_sweep_resumes_without_redoing_runs(tmp_path):
     recs = run_sweep(cfg, out, seeds=1, workers=1, quiet=True, out=io.StringIO())
     for r, rec in zip(plan, recs):
         s = at_kill[r.path]
-        assert rec["error"] == "", rec
+        assert rec.error == "", rec
         if s is not None and s[0] == "done":
-            assert rec["status"] == "skipped"
+            assert rec.status == "skipped"
             assert _file_state(r.path) == s  # not rewritten: same bytes, same mtime
         elif s is None:
-            assert rec["status"] == "done" and rec["from_stage"] is None
+            assert rec.status == "done" and rec.from_stage is None
         else:  # continued from the checkpoint found at the kill, not from scratch
-            assert rec["status"] == "resumed"
-            assert (rec["from_stage"], rec["from_measured"]) == s[:2]
+            assert rec.status == "resumed"
+            assert (rec.from_stage, rec.from_measured) == s[:2]
         assert is_complete(r.path, r.cfg)
         d = load_run(r.path)
         B = d.burnin["rho"].size - 1   # the global avalanche clock: measured ones follow the burn-in
         np.testing.assert_array_equal(d.observable_steps, np.arange(B + 1, B + KILL_A + 1))  # no duplicates
-    assert any(rec["status"] == "resumed" and rec["from_measured"] > 0 for rec in recs)
+    assert any(rec.status == "resumed" and rec.from_measured > 0 for rec in recs)
     assert not list(out.rglob("*.tmp*"))
 
 
@@ -302,15 +297,16 @@ def test_signal_to_a_background_sweep_stops_it_resumably(tmp_path, signame, inhe
     for r in plan:  # resumable: the checkpoint loads and the run goes on from it
         before = load_run(r.path, arrays=False).n_measured
         s = run_experiment(r.cfg, r.path, stop_after=2)
-        assert s["status"] == "stopped" and s["measured"] == before + 2
+        assert s.status == "stopped" and s.measured == before + 2
 
 
 def test_stop_handlers_are_installed_and_restored(monkeypatch):
     """The handlers replace even an inherited SIG_IGN, raise once, and are put back."""
-    from granclog.runner.sweep import STOP_SIGNALS, install_stop_handlers
+    from granclog.runner.stop import STOP_SIGNAL_NAMES
+    from granclog.runner.sweep_exec import install_stop_handlers
 
-    names = [n for n in STOP_SIGNALS if hasattr(signal, n)]
-    assert {"SIGINT", "SIGTERM", "SIGHUP"} <= set(STOP_SIGNALS)
+    names = [n for n in STOP_SIGNAL_NAMES if hasattr(signal, n)]
+    assert {"SIGINT", "SIGTERM", "SIGHUP"} <= set(STOP_SIGNAL_NAMES)
     saved = {n: signal.getsignal(getattr(signal, n)) for n in names}
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -336,7 +332,7 @@ def test_run_one_reports_a_locked_and_a_bad_file(tmp_path):
     """Without Dask: a run another process is writing is "locked", a file at its path that
     is not a run file is "bad-file", each with the line that says what to do."""
     from granclog.store import RunLock
-    from granclog.runner.sweep import failure_line, run_one, unfinished_message
+    from granclog.runner.sweep_records import failure_line, run_one, unfinished_message
 
     runs = plan_sweep(parse_config(SWEEP_TOML), tmp_path, 1)
     runs[0].path.parent.mkdir(parents=True)
@@ -344,8 +340,8 @@ def test_run_one_reports_a_locked_and_a_bad_file(tmp_path):
     runs[1].path.write_bytes(b"junk")
     with RunLock(runs[0].path):
         recs = [run_one(r) for r in runs]
-    assert [r["status"] for r in recs] == ["locked", "bad-file"]
-    assert recs[0]["error"] == f"another process (pid {os.getpid()}) is writing {runs[0].path}"
+    assert [r.status for r in recs] == ["locked", "bad-file"]
+    assert recs[0].error == f"another process (pid {os.getpid()}) is writing {runs[0].path}"
     assert failure_line(recs[0]).startswith("granclog sweep: R=1.0 seed 0: another process")
     line = failure_line(recs[1])
     assert line.startswith(f"granclog sweep: R=1.5 seed 0: {runs[1].path}: not an HDF5 file")
@@ -362,18 +358,18 @@ def test_run_one_checkpoints_and_stops_when_the_sweep_stops(tmp_path):
     import threading
 
     from granclog.runner.experiment import run_experiment
-    from granclog.runner.sweep import run_one
+    from granclog.runner.sweep_records import run_one
     from granclog.store import RunLock
 
     # far more avalanches than can run; no timed checkpoint, so only the stop writes one mid-measurement
     cfg = parse_config(SWEEP_TOML.replace("avalanches = 40", "avalanches = 1000000"))
     run = plan_sweep(cfg, tmp_path, 1)[0]
-    stop, got = threading.Event(), {}
-    worker = threading.Thread(target=lambda: got.update(run_one(run, stop)), daemon=True)
+    stop, result = threading.Event(), []
+    worker = threading.Thread(target=lambda: result.append(run_one(run, stop)), daemon=True)
     t0 = time.monotonic()
     worker.start()
     while True:  # the measurement has begun (its first checkpoint, nothing measured)
-        assert worker.is_alive(), got
+        assert worker.is_alive(), result
         assert time.monotonic() - t0 < 120, "the run never reached its measurement"
         try:
             s = _file_state(run.path)
@@ -386,18 +382,19 @@ def test_run_one_checkpoints_and_stops_when_the_sweep_stops(tmp_path):
     stop.set()
     worker.join(timeout=120)  # generous: it stops at the end of the current avalanche
     assert not worker.is_alive(), "the run did not stop"
-    assert got["status"] == "interrupted" and got["error"] == "" and "traceback" not in got, got
-    assert t_stop - t0 <= got["wall_s"] <= time.monotonic() - t0  # its own time, not 0.0
+    got = result[0]
+    assert got.status == "interrupted" and got.error == "" and got.traceback == "", got
+    assert t_stop - t0 <= got.wall_s <= time.monotonic() - t0  # its own time, not 0.0
     d = load_run(run.path, arrays=False)
-    assert d.stage == "measure" and d.n_measured == got["measured"] >= 1  # the stop's checkpoint
+    assert d.stage == "measure" and d.n_measured == got.measured >= 1  # the stop's checkpoint
     with RunLock(run.path):  # released
         pass
     s = run_experiment(run.cfg, run.path, stop_after=2)  # and it resumes
-    assert s["status"] == "stopped" and s["measured"] == got["measured"] + 2
+    assert s.status == "stopped" and s.measured == got.measured + 2
 
     other = plan_sweep(cfg, tmp_path, 1)[1]
     rec = run_one(other, stop)  # the sweep is stopping: the run does not begin
-    assert rec["status"] == "interrupted" and rec["measured"] == 0 and not other.path.exists()
+    assert rec.status == "interrupted" and rec.measured == 0 and not other.path.exists()
 
 
 # ----------------------------------------------------------------------------- external scheduler
@@ -461,8 +458,8 @@ def test_external_scheduler_and_contained_failure(tmp_path, sweep_config):
         bad.unlink()
         recs = run_sweep(parse_config(SWEEP_TOML), out, seeds=1, scheduler=address, quiet=True,
                          out=io.StringIO())
-        assert [(r["R"], r["status"]) for r in recs] == [(1.0, "skipped"), (1.5, "done")]
-        assert recs[1]["numba_threads"] == 1
+        assert [(r.R, r.status) for r in recs] == [(1.0, "skipped"), (1.5, "done")]
+        assert recs[1].numba_threads == 1
         assert good.stat().st_mtime_ns == mtime
         assert is_complete(bad, plan_sweep(parse_config(SWEEP_TOML), out, 1)[1].cfg)
     finally:
@@ -471,10 +468,12 @@ def test_external_scheduler_and_contained_failure(tmp_path, sweep_config):
 
 
 def test_summary_table_lists_every_run():
-    recs = [dict(R=1.0, index=0, seed=7, path="d/R=1.0/seed=0.h5", status="done", measured=40, avalanches=40,
-                 rho_mean=1.7, wall_s=2.0, error=""),
-            dict(R=1.5, index=1, seed=9, path="d/R=1.5/seed=1.h5", status="failed", measured=0, avalanches=40,
-                 rho_mean=float("nan"), wall_s=0.1, error="EngineError: boom")]
+    from granclog.runner.sweep_records import SweepRecord
+
+    recs = [SweepRecord(R=1.0, index=0, seed=7, path="d/R=1.0/seed=0.h5", status="done", measured=40,
+                        avalanches=40, rho_mean=1.7, wall_s=2.0),
+            SweepRecord(R=1.5, index=1, seed=9, path="d/R=1.5/seed=1.h5", status="failed", measured=0,
+                        avalanches=40, rho_mean=float("nan"), wall_s=0.1, error="EngineError: boom")]
     t = format_summary(recs)
     lines = t.splitlines()
     assert lines[0].split()[:6] == ["R", "seed", "status", "avalanches", "<rho>", "wall"]
@@ -483,9 +482,9 @@ def test_summary_table_lists_every_run():
     assert "2 runs: 1 failed, 1 done" in t
     # why a run failed is reported once, on stderr as it happens, not again under the table
     assert "boom" not in t and len(lines) == 4
-    from granclog.runner.sweep import failure_line, unfinished_message
+    from granclog.runner.sweep_records import failure_line, unfinished_message
 
-    recs[1]["wall_s"] = float("nan")  # not known: "-"
+    recs[1] = dataclasses.replace(recs[1], wall_s=float("nan"))  # not known: "-"
     assert format_summary(recs).splitlines()[2].split()[5] == "-"
     assert failure_line(recs[1]) == ("granclog sweep: R=1.5 seed 1 (seed 9, d/R=1.5/seed=1.h5) failed: "
                                       "EngineError: boom")
@@ -497,7 +496,7 @@ def test_sweep_folder_accepts_what_a_resume_may_change(tmp_path):
     """A sweep folder may gain R values, a higher avalanche target (which extends
     its finished runs) and the invariant checks; any other key is another sweep."""
     from granclog.errors import ConfigError
-    from granclog.runner.sweep import SWEEP_FILE, check_sweep_file, plan_sweep, sweep_toml
+    from granclog.runner.sweep_plan import check_sweep_file
 
     cfg = parse_config(SWEEP_TOML)
     (tmp_path / SWEEP_FILE).write_text(sweep_toml(cfg, plan_sweep(cfg, tmp_path, 2), 2, tmp_path))

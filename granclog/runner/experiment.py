@@ -4,7 +4,8 @@ Public entry points:
 
 * :func:`run_experiment` creates or resumes one run file (used by the CLI and
   by the sweep runner);
-* :func:`is_complete` tells whether a file is a finished run of a config.
+* :func:`granclog.runner.resume.is_complete` tells whether a file is a
+  finished run of a config.
 
 Resumption is exact because the engine's randomness is counter based and its
 whole state is in ``Engine.state_dict()``: a resumed run recomputes the
@@ -12,7 +13,7 @@ avalanches lost since the last checkpoint and produces the same records.
 
 Signals: on SIGINT/SIGTERM/SIGHUP (main thread only) the runner finishes the
 current avalanche (or deposition chunk), writes a checkpoint and raises
-:class:`Interrupted`; the CLI then exits with status 128 + signal number
+:class:`granclog.runner.stop.Interrupted`; the CLI then exits with status 128 + signal number
 (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP: a closed terminal or ssh
 login).  SIGINT's handler is installed even where it was inherited as
 ignored (a background job of a script ignores SIGINT), so ``kill -INT`` still
@@ -33,35 +34,79 @@ Where each part lives: this module holds the entry points and the driver
 (:class:`Runner`: set-up and the order of the stages); the stages themselves in
 :mod:`granclog.runner.stages`; when to checkpoint and the signal handlers in
 :mod:`granclog.runner.checkpoints`; judging and restoring a file found at the
-output path (and :func:`is_complete`) in :mod:`granclog.runner.resume`;
-:class:`Interrupted` and the stop signals in :mod:`granclog.runner.stop`.
-Their public names used from here stay importable from here.
+output path (and ``is_complete``) in :mod:`granclog.runner.resume`;
+``Interrupted`` and the stop signals in :mod:`granclog.runner.stop`.
 """
 
 from __future__ import annotations
 
-import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from granclog.store import Pending, RunLock, remove_stale_tmp
+from granclog.store import RunLock, remove_stale_tmp
 
 from . import resume, stop
 from .checkpoints import CheckpointPolicy, StopRequested
-from .resume import config_mismatch, is_complete
 from .stages import Stages
-from .stop import STOP_SIGNALS, Interrupted
+from .state import RunState
 
-__all__ = ["run_experiment", "is_complete", "config_mismatch", "Interrupted", "UNTIL", "STOP_SIGNALS"]
+__all__ = ["run_experiment", "RunSummary", "Runner", "UNTIL"]
 
 #: how far run_experiment goes: "init" = deposited pile, "burnin" = steady state reached
 #: (measurement begun, none measured), "done" = all measured
 UNTIL = ("init", "burnin", "done")
 
 
+@dataclass(frozen=True)
+class RunSummary:
+    """What :func:`run_experiment` did.
+
+    Attributes
+    ----------
+    path : str
+        The run file.
+    status : str
+        "done", "reached" (``until`` reached before "done"), "already-done"
+        (nothing to do) or "stopped" (``stop_after`` hit).
+    stage : str
+        The run's stage now (the stage in progress or next to run).
+    measured, avalanches : int
+        Avalanches measured, and the config's target.
+    rho_mean : float
+        Mean outflow (NaN without measured avalanches).
+    elapsed_s : float
+        Run time over all calls.
+    seed : int
+    R : float
+    N : int
+    message : str
+        The line the CLI prints.
+
+    ``summary["status"]`` reads ``summary.status`` (the summary was a dict).
+    """
+
+    path: str
+    status: str
+    stage: str
+    measured: int
+    avalanches: int
+    rho_mean: float
+    elapsed_s: float
+    seed: int
+    R: float
+    N: int
+    message: str
+
+    def __getitem__(self, key: str):
+        if key not in self.__dataclass_fields__:
+            raise KeyError(key)
+        return getattr(self, key)
+
+
 def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = None,
-                   until: str = "done", handle_signals: bool = True) -> dict:
+                   until: str = "done", handle_signals: bool = True) -> RunSummary:
     """Create or resume the run ``out`` of ``cfg`` and advance it to ``until``.
 
     Parameters
@@ -82,17 +127,11 @@ def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = Non
         (measurement begun, none measured), or the initial pile deposited.
     handle_signals : bool
         Install SIGINT/SIGTERM/SIGHUP handlers for the call (main thread
-        only), which checkpoint and raise :class:`Interrupted`.
+        only), which checkpoint and raise :class:`granclog.runner.stop.Interrupted`.
 
     Returns
     -------
-    dict
-        A summary: ``path``, ``status``, ``stage``, ``measured``,
-        ``avalanches`` (the config's target), ``rho_mean`` (NaN without
-        measured avalanches), ``elapsed_s`` (run time over all calls),
-        ``seed``, ``R``, ``N``, ``message``.  ``status`` is "done",
-        "reached" (``until`` reached before "done"), "already-done"
-        (nothing to do) or "stopped" (``stop_after`` hit).
+    RunSummary
 
     Raises
     ------
@@ -107,7 +146,7 @@ def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = Non
         :class:`ModelVersionError` when another model version made it.
     RunLockedError
         Another process is writing ``out``.
-    Interrupted
+    granclog.runner.stop.Interrupted
         A signal arrived (with ``handle_signals``); a checkpoint was written.
     EngineError
         The simulation failed; everything measured before the failing
@@ -122,8 +161,15 @@ def run_experiment(cfg, out, *, quiet: bool = True, stop_after: int | None = Non
     return runner.run(until=until, stop_after=stop_after, handle_signals=handle_signals)
 
 
-class Runner(Stages, CheckpointPolicy):
-    """Drives one engine through the protocol and writes the run file."""
+class Runner:
+    """Drives one engine through the protocol and writes the run file.
+
+    The set-up of :meth:`run` makes the run's :class:`~granclog.runner.state.RunState`
+    (new, or restored from the file); :class:`~granclog.runner.stages.Stages` advance
+    it and :attr:`policy` (:class:`~granclog.runner.checkpoints.CheckpointPolicy`)
+    writes it.  :meth:`CheckpointPolicy.request_stop` of :attr:`policy` stops a run
+    of another thread as a signal would.
+    """
 
     def __init__(self, cfg, out: Path, *, quiet: bool = True):
         self.params = cfg.engine_params()  # ConfigError for a list-valued R
@@ -131,25 +177,22 @@ class Runner(Stages, CheckpointPolicy):
         self.cfg = cfg
         self.out = Path(out)
         self.quiet = quiet
-        self._signal = None
-        self._lock: RunLock | None = None
-        self._t_start = time.monotonic()
-        self.cuts = 0  # avalanches cut at max_steps in this call (Stages._cut)
+        self.policy = CheckpointPolicy(cfg.output.checkpoint_every_s)
 
     # ----------------------------------------------------------- summary
-    def _summary(self, status: str, message: str = "") -> dict:
-        c = self.counters
+    def _summary(self, status: str, stage: str, counters: dict, message: str = "") -> RunSummary:
+        c = counters
         measured = int(c.get("measured", 0))
         rho_mean = c["measured_outflow"] / measured if measured else float("nan")
-        return dict(
-            path=str(self.out), status=status, stage=self.stage, measured=measured,
+        return RunSummary(
+            path=str(self.out), status=status, stage=stage, measured=measured,
             avalanches=self.cfg.protocol.avalanches, rho_mean=rho_mean,
             elapsed_s=float(c.get("elapsed_s", 0.0)), seed=self.cfg.seed,
             R=float(self.cfg.hole.R), N=self.cfg.grains.N, message=message,
         )
 
     # ----------------------------------------------------------- main
-    def run(self, until: str = "done", stop_after: int | None = None, handle_signals: bool = True) -> dict:
+    def run(self, until: str = "done", stop_after: int | None = None, handle_signals: bool = True) -> RunSummary:
         """Advance the run to ``until``.
 
         Main loop (pseudocode)::
@@ -195,89 +238,90 @@ class Runner(Stages, CheckpointPolicy):
                 if checkpoint_every_s elapsed since the last checkpoint: checkpoint
 
         Records and snapshots are buffered in memory between checkpoints; a
-        checkpoint commits them and the full state atomically (see store.py).
+        checkpoint commits them and the full state atomically
+        (:mod:`granclog.store.write`; the file: docs/file-format.md).
         The stage stored in the file is the one in progress or next to run:
         "init" (depositing), "burnin" (pile deposited; hole_open tells whether
         the opening flow ran), "measure", "done".
         """
         self.until = until
-        self.stop_after = stop_after
-        self._n_this_call = 0
         data = None
         if self.out.exists():
             data = resume.check_existing(self.cfg, self.out)
             if data is not None and resume.reached(data.stage, data.counters, until,
                                                    self.cfg.protocol.avalanches):
-                self.stage, self.counters = data.stage, data.counters
-                return self._summary("already-done", self._done_message(data.stage))
+                return self._summary("already-done", data.stage, data.counters,
+                                     self._done_message(data.stage))
         self.out.parent.mkdir(parents=True, exist_ok=True)
-        lock = self._lock = RunLock(self.out).acquire()
+        lock = RunLock(self.out).acquire()
         try:
             remove_stale_tmp(self.out)
             if self.out.exists():  # reload under the lock
                 data = resume.check_existing(self.cfg, self.out)
-            self._setup(data)
-            old = self._install_signals() if handle_signals else None
+            st = self._setup(data, lock)
+            self.policy.start(stop_after)
+            stages = Stages(st, self.policy)
+            old = self.policy.install_signals() if handle_signals else None
             try:
-                return self._loop()
+                return self._loop(st, stages)
             except StopRequested:
-                return self._summary("stopped", f"stopped after {self._n_this_call} avalanches")
+                return self._summary("stopped", st.stage, st.counters,
+                                     f"stopped after {self.policy.n_this_call} avalanches")
             finally:
-                self._cut_report()
+                stages.cut_report()
                 if old is not None:
                     stop.restore(old)
         finally:
             lock.release()
-            self._lock = None
 
     def _done_message(self, stage: str) -> str:
         if stage == "done":
             return f"{self.out}: run already finished; nothing to do"
         return f"{self.out}: already at stage {stage!r}; nothing to do for {self.until!r}"
 
-    def _setup(self, data) -> None:
+    def _setup(self, data, lock: RunLock) -> RunState:
+        """The run's state: new (``data`` None), or restored from the checked file ``data``."""
         from granclog.engine import Engine
 
         m = self.cfg.measure_spec()
-        nb = int(round(360.0 / self.cfg.measure.angle_bin_deg))
-        self.pending = Pending()
         if data is None:
-            self.engine = Engine(self.params, self.cfg.seed, m)
-            self.stage = "init"
-            self.counters = dict(
+            engine = Engine(self.params, self.cfg.seed, m)
+            stage = "init"
+            counters = dict(
                 deposited=0, hole_open=0, burnin_avalanches=0, burnin_outflow=0,
                 measured=0, measured_outflow=0, snapshots=0, last_snapshot=-1,
                 elapsed_s=0.0,
             )
-            self.own_hist = dict(angles_initial=np.zeros(nb, np.int64))
+            nb = int(round(360.0 / self.cfg.measure.angle_bin_deg))
+            own_hist = dict(angles_initial=np.zeros(nb, np.int64))
         else:
-            self.engine, self.own_hist, self.stage, self.counters = resume.restore(
-                self.params, self.cfg, self.out, data, m)
-        self._elapsed0 = float(self.counters["elapsed_s"])
-        self._t_start = time.monotonic()
-        self._last_ckpt = time.monotonic()
+            engine, own_hist, stage, counters = resume.restore(self.params, self.cfg, self.out, data, m)
+        return RunState(cfg=self.cfg, params=self.params, out=self.out, quiet=self.quiet, engine=engine,
+                        stage=stage, counters=counters, own_hist=own_hist, lock=lock,
+                        elapsed0=float(counters["elapsed_s"]))
 
     # ----------------------------------------------------------- stages
-    def _loop(self) -> dict:
-        c = self.counters
-        if self.stage == "init":
-            self._deposit()
-            self.stage = "burnin"
-            self.checkpoint()
+    def _loop(self, st: RunState, stages: Stages) -> RunSummary:
+        c = st.counters
+        if st.stage == "init":
+            stages.deposit()
+            st.stage = "burnin"
+            self.policy.checkpoint(st)
         if self.until == "init":
-            return self._summary("reached", f"{self.out}: initial pile of {self.cfg.grains.N} grains deposited")
-        if self.stage == "burnin":
-            self._burnin()
-            self.engine.begin_measurement()
-            self.stage = "measure"
-            self.checkpoint()
+            return self._summary("reached", st.stage, c,
+                                 f"{self.out}: initial pile of {self.cfg.grains.N} grains deposited")
+        if st.stage == "burnin":
+            stages.burnin()
+            st.engine.begin_measurement()
+            st.stage = "measure"
+            self.policy.checkpoint(st)
         if self.until == "burnin":
-            return self._summary("reached", f"{self.out}: burn-in finished after "
+            return self._summary("reached", st.stage, c, f"{self.out}: burn-in finished after "
                                  f"{c['burnin_avalanches']} avalanches, {c['burnin_outflow']} grains out")
-        if self.stage == "measure":
-            self._measure()
-            self.stage = "done"
-            self.checkpoint()
+        if st.stage == "measure":
+            stages.measure()
+            st.stage = "done"
+            self.policy.checkpoint(st)
         mean = (f"<rho> = {c['measured_outflow'] / c['measured']:.4f}" if c["measured"]
                 else "nothing to average")
-        return self._summary("done", f"{self.out}: finished {c['measured']} avalanches, {mean}")
+        return self._summary("done", st.stage, c, f"{self.out}: finished {c['measured']} avalanches, {mean}")
