@@ -54,7 +54,8 @@ def exports(run_file, tmp_path_factory):
 @pytest.fixture(scope="module")
 def replay_file(run_file, tmp_path_factory):
     """Avalanches 23 and 24 replayed from the snapshot at 15, every time step a frame."""
-    from granclog.runner.replay import replay, write_replay
+    from granclog.runner.replay import replay
+    from granclog.store.replay import write_replay
 
     return write_replay(replay(run_file, 23, 2), tmp_path_factory.mktemp("replay") / "r.h5")
 

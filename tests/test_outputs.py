@@ -229,7 +229,8 @@ def test_tradeoff_refuses_a_study_of_another_config(config, tmp_path, run_cli):
 
 
 def test_init_and_run_resume_only_a_granclog_run_file_of_their_config(run_file, config, tmp_path, run_cli):
-    from granclog.runner.replay import replay, write_replay
+    from granclog.runner.replay import replay
+    from granclog.store.replay import write_replay
 
     files = _foreign(tmp_path)
     rep = write_replay(replay(run_file, 16), tmp_path / "rep.h5")

@@ -271,7 +271,7 @@ def test_png_is_a_flag_and_each_avalanche_gets_its_pair(run_file, tmp_path, run_
 
 
 def test_a_region_outside_the_bin_is_refused(run_file, tmp_path, run_cli):
-    from granclog.runner.replay import write_replay
+    from granclog.store.replay import write_replay
 
     good = write_replay(replay(run_file, 24), tmp_path / "r.h5")
     for region in ("21,30,0,5", "-9,-1,0,5", "0,20,41,50", "0,20,-3,0"):    # Lx = 20, Ly = 40
@@ -341,7 +341,8 @@ def _assert_same_replay(a, b):
 
 @pytest.mark.parametrize("every", [1, 3])
 def test_read_replay_rebuilds_the_replay_written(run_file, tmp_path, every):
-    from granclog.runner.replay import read_replay, write_replay
+    from granclog.runner.replay import read_replay
+    from granclog.store.replay import write_replay
 
     k = _quick(run_file, 26, 34, count=3)
     rep = replay(run_file, k, 3, every=every)
@@ -407,7 +408,7 @@ def test_plot_draws_a_replay_file_as_replay_png_does(run_file, tmp_path, run_cli
 
 
 def test_plot_refuses_bad_replay_inputs_in_one_line(run_file, tmp_path, run_cli):
-    from granclog.runner.replay import write_replay
+    from granclog.store.replay import write_replay
 
     rep = replay(run_file, 24)
     good = write_replay(rep, tmp_path / "r.h5")

@@ -42,7 +42,7 @@ def plot(paths, figdir, only, step, color, region):
     """
     from granclog.store import check_file
 
-    replays = [p for p in paths if not Path(p).is_dir() and _module("runner.replay").is_replay_file(p)]
+    replays = [p for p in paths if not Path(p).is_dir() and _module("store.replay").is_replay_file(p)]
     for p in paths:
         if not Path(p).is_dir() and p not in replays:
             check_file(p)
@@ -233,7 +233,7 @@ def _images(stem: Path, first: int, count: int, png: bool, step) -> list[Path]:
 def _write_replay(rep, stem: Path, views, color: str, box) -> list[Path]:
     """Write ``stem.h5`` and the movie, or the PNGs of ``views``, under the writer lock of
     ``stem.h5`` (each file atomically, the replay file first); return them."""
-    outputs, rp = _module("store.outputs"), _module("runner.replay")
+    outputs, rp = _module("store.outputs"), _module("store.replay")
     h5 = Path(f"{stem}.h5")
     pngs = None if views is None else [Path(f"{stem}_{name.removeprefix('replay_')}.png")
                                        for name, _, _ in views]

@@ -211,7 +211,7 @@ def open_frames(path, avalanche: int | None = None) -> Frames:
         (``--avalanche``) given for a run file, or an avalanche the replay
         file does not hold.
     """
-    from granclog.runner.replay import is_replay_file
+    from granclog.store.replay import is_replay_file
 
     if is_replay_file(path):
         return _replay_frames(Path(path), avalanche)

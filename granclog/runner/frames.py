@@ -23,14 +23,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from granclog.store.replay import EVENT_LISTS
+
 if TYPE_CHECKING:
     from granclog.config import Config
 
 __all__ = ["EVENT_LISTS", "periodic_distance", "ReplayedAvalanche", "StepEvents", "Replay", "FrameBuilder", "arch_of",
            "frame_columns"]
-
-#: the per-time-step event lists of a replay: grains that moved, left, were re-deposited
-EVENT_LISTS = ("moved", "left", "redeposited")
 
 
 def arch_of(positions: np.ndarray, cfg) -> np.ndarray | None:

@@ -16,12 +16,13 @@ burn-in's where the file kept them) and every snapshot it passes against the
 stored positions (and replay state): a difference is a :class:`ReplayMismatchError`.
 The avalanches asked for are traced (:class:`granclog.engine.Trace`), and the
 pile is rebuilt after every one of their time steps (:mod:`granclog.runner.frames`).
-:func:`write_replay` writes those frames, what happened in every time step and
-a table of the avalanches as H5MD (:func:`granclog.store.write_h5md_file`
-writes the header); :func:`read_replay` rebuilds the :class:`Replay` from such
-a file, equal to the one written (the arches recomputed from the frames, which
-is exact and takes about a millisecond an arch), so that ``granclog plot``
-draws from the file what ``granclog replay --png`` draws.
+:func:`granclog.store.replay.write_replay` writes those frames, what happened
+in every time step and a table of the avalanches as H5MD (the replay file's
+format is :mod:`granclog.store.replay`); :func:`read_replay` rebuilds the
+:class:`Replay` from such a file, equal to the one written (the arches
+recomputed from the frames, which is exact and takes about a millisecond an
+arch), so that ``granclog plot`` draws from the file what ``granclog replay
+--png`` draws.
 """
 
 from __future__ import annotations
@@ -30,27 +31,18 @@ from pathlib import Path
 
 import numpy as np
 
-from granclog import MODEL_VERSION
-from granclog.errors import ConfigError, EngineError, FileFormatError, GranclogError, ModelVersionError
+from granclog.errors import ConfigError, EngineError, FileFormatError, GranclogError
 from granclog.progress import Progress
-from granclog.records import RECORD_FIELDS, AvalancheRecord
-from granclog.store import load_run, read_snapshot, require_model_version, write_h5md_file
+from granclog.records import AvalancheRecord
+from granclog.store import load_run, read_snapshot, require_model_version
+from granclog.store.replay import ReplayFile, damaged_replay, read_replay_file
 
-from .frames import (EVENT_LISTS, FrameBuilder, Replay, ReplayedAvalanche, StepEvents, arch_of,
-                     frame_columns)
+from .frames import FrameBuilder, Replay, ReplayedAvalanche, StepEvents, arch_of, frame_columns
 
-__all__ = ["ReplayMismatchError", "replay", "write_replay", "read_replay", "is_replay_file", "CHECKED",
-           "FILE_TYPE", "TABLE"]
+__all__ = ["ReplayMismatchError", "replay", "read_replay", "CHECKED"]
 
 #: the series of the run file's records that every replayed avalanche must reproduce
 CHECKED = ("rho", "duration", "moves", "foot")
-
-#: the root attribute ``file_type`` of a replay file (run files have ``"granclog run"``)
-FILE_TYPE = "granclog replay"
-
-#: the columns of a replay file's table of avalanches, ``/replay/avalanches`` (:func:`write_replay`)
-TABLE = ("step", "foot_grain", "foot_xy", "first_frame", "last_frame",
-         *(f"record/{name}" for name in RECORD_FIELDS))
 
 
 class ReplayMismatchError(GranclogError):
@@ -246,104 +238,8 @@ def _check_snapshot(data, step: int, eng) -> None:
                                       f"avalanche {step} differs from its snapshot's; nothing written")
 
 
-def write_replay(rep: Replay, path, *, author: str | None = None) -> Path:
-    """Write the frames and time steps of ``rep`` as H5MD to ``path`` (atomically).
-
-    Layout: ``/h5md``, ``/parameters`` and ``/particles/grains/box`` as in the
-    run file; ``/particles/grains/position/{value,step,time}`` the frames
-    (``[F, N, 2]``; ``step`` the time step counter, ``time`` the same as
-    float64); ``/observables/{avalanche,rho,n_moved,n_left,n_redeposited}``
-    one row per time step (sharing one ``step`` and ``time``);
-    ``/observables/{moved,left,redeposited}`` one row per grain and time step
-    (its ``step`` and ``time``); ``/replay`` attrs ``source``,
-    ``first_avalanche``, ``count``, ``start_snapshot`` (-1: the deposit), ``frames_every``,
-    ``model_version``, and ``/replay/avalanches`` one row per traced
-    avalanche (the columns :data:`TABLE`): ``step``, ``foot_grain`` (the grain deleted at the break),
-    ``foot_xy`` (``[A, 2]``, where it was), ``first_frame`` and
-    ``last_frame`` (the frames of the pile before its break and at its end),
-    and ``record/<name>`` its record (:data:`granclog.records.RECORD_FIELDS`).
-    The arches are not stored: :func:`read_replay` finds them on the frames.
-
-    Parameters
-    ----------
-    rep : Replay
-        What :func:`replay` returned.
-    path : str or Path
-        The file to write (replaced).
-    author : str, optional
-        ``/h5md/author`` (default: the config's ``output.author``, else
-        :func:`granclog.store.default_author`).
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    ev = rep.events
-    times = ev.steps.astype(np.float64)
-
-    def fill(f):
-        pos = f["particles/grains"].create_group("position")
-        pos.create_dataset("value", data=rep.frames, chunks=(1,) + rep.frames.shape[1:])
-        pos.create_dataset("step", data=rep.frame_steps)
-        pos.create_dataset("time", data=rep.frame_steps.astype(np.float64))
-        obs = f.create_group("observables")
-        series = {"avalanche": ev.avalanche, "rho": ev.rho,
-                  **{f"n_{n}": ev.lists[n][1] for n in EVENT_LISTS}}
-        clock = None
-        for name, value in series.items():
-            el = obs.create_group(name)
-            el.create_dataset("value", data=value)
-            if clock is None:
-                clock = (el.create_dataset("step", data=ev.steps), el.create_dataset("time", data=times))
-            else:
-                el["step"], el["time"] = clock
-        for name in EVENT_LISTS:
-            grains, counts = ev.lists[name]
-            el = obs.create_group(name)
-            el.create_dataset("value", data=grains)
-            el.create_dataset("step", data=np.repeat(ev.steps, counts))
-            el.create_dataset("time", data=np.repeat(times, counts))
-        meta = f.create_group("replay")
-        meta.attrs.update(source=str(rep.source), first_avalanche=rep.avalanches[0].step,
-                          count=len(rep.avalanches), start_snapshot=rep.start,
-                          frames_every=rep.every, model_version=MODEL_VERSION)
-        table = meta.create_group("avalanches")
-        for name, column in _table(rep.avalanches).items():
-            table.create_dataset(name, data=column)
-
-    path = Path(path)
-    write_h5md_file(path, rep.cfg, fill, file_type=FILE_TYPE,
-                    author=author or rep.cfg.output.author or None)
-    return path
-
-
-def _table(avalanches) -> dict[str, np.ndarray]:
-    """The columns :data:`TABLE` of the traced ``avalanches``, one row each."""
-    rows = [(a.step, a.foot, a.foot_xy, a.first, a.last, *a.record) for a in avalanches]
-    return {name: np.array(column, np.float64 if name == "foot_xy" else np.int64)
-            for name, column in zip(TABLE, zip(*rows))}
-
-
-def _file_type(f) -> str:
-    value = f.attrs.get("file_type", "")
-    return value.decode() if isinstance(value, bytes) else str(value)
-
-
-def is_replay_file(path) -> bool:
-    """Whether ``path`` is an HDF5 file of :data:`FILE_TYPE` (False for anything else,
-    a file that cannot be opened included).  Judges nothing else of it."""
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as f:
-            return _file_type(f) == FILE_TYPE
-    except Exception:  # noqa: BLE001 - not HDF5, not there, unreadable: not a replay file
-        return False
-
-
 def read_replay(path) -> Replay:
-    """The :class:`Replay` a replay file holds (:func:`write_replay`), rebuilt.
+    """The :class:`Replay` a replay file holds (:func:`granclog.store.replay.write_replay`), rebuilt.
 
     Equal to the replay written: the same frames, time steps, events, traced
     avalanches and their arches (found again with :func:`granclog.runner.frames.arch_of`
@@ -365,50 +261,16 @@ def read_replay(path) -> Replay:
         :class:`granclog.errors.ModelVersionError` for a replay of another
         model version.
     """
-    import h5py
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileFormatError(f"{path}: no such file")
-    try:
-        f = h5py.File(path, "r")
-    except Exception as exc:  # noqa: BLE001 - truncated or not HDF5
-        raise FileFormatError(f"{path}: cannot open as HDF5 (truncated or corrupt file?): {exc}") \
-            from None
-    with f:
-        if _file_type(f) != FILE_TYPE:
-            raise FileFormatError(f"{path}: not a granclog replay file (`granclog replay` writes them)")
-        try:
-            return _read_replay(f, path)
-        except FileFormatError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - a missing element, a bad shape or index
-            raise FileFormatError(f"{path}: damaged granclog replay file: {type(exc).__name__}: "
-                                  f"{exc}") from None
+    stored = read_replay_file(path)
+    with damaged_replay(Path(path)):
+        return _rebuild(stored, Path(path))
 
 
-def _read_replay(f, path: Path) -> Replay:
-    """The replay of the open replay file ``f`` (:func:`read_replay`)."""
-    from granclog.config import parse_config
-
-    meta = f["replay"]
-    version = int(meta.attrs["model_version"])
-    if version != MODEL_VERSION:
-        raise ModelVersionError(f"{path}: a replay made by model version {version}, this granclog runs "
-                                f"model version {MODEL_VERSION}; cannot draw it")
-    if "avalanches" not in meta:
-        raise FileFormatError(f"{path}: a replay file without its table of avalanches (written before "
-                              "granclog plot drew replays); run the same granclog replay again")
-    par = f["parameters"]
-    cfg = parse_config(par.attrs["toml"], origin=f"{path}:/parameters")
-    object.__setattr__(cfg, "source_toml", par.attrs.get("source_toml", par.attrs["toml"]))
-    pos, obs = f["particles/grains/position"], f["observables"]
-    frames, frame_steps = pos["value"][()], pos["step"][()]
-    events = StepEvents(obs["rho/step"][()], obs["avalanche/value"][()], obs["rho/value"][()],
-                        {n: (obs[f"{n}/value"][()], obs[f"n_{n}/value"][()]) for n in EVENT_LISTS})
-    tab = {name: meta["avalanches"][name][()] for name in TABLE}
-    _check_replay(path, cfg, frames, frame_steps, events, tab)
-    owner, rho, out = frame_columns(frame_steps, events, int(cfg.grains.N))
+def _rebuild(stored: ReplayFile, path: Path) -> Replay:
+    """The replay of the replay file ``stored`` (:func:`read_replay`)."""
+    cfg, frames, tab = stored.cfg, stored.frames, stored.table
+    events = StepEvents(stored.steps, stored.avalanche, stored.rho, stored.lists)
+    owner, rho, out = frame_columns(stored.frame_steps, events, int(cfg.grains.N))
     if not np.array_equal(owner[tab["last_frame"]], tab["step"]):
         raise FileFormatError(f"{path}: damaged granclog replay file: the last frames of its avalanches "
                               "belong to other avalanches")
@@ -417,36 +279,6 @@ def _read_replay(f, path: Path) -> Replay:
         avalanches.append(ReplayedAvalanche(int(step), AvalancheRecord(*map(int, record)), int(foot),
                                             xy.copy(), int(a), int(b), arch_of(frames[a], cfg),
                                             arch_of(frames[b], cfg)))
-    return Replay(source=Path(meta.attrs["source"]), cfg=cfg, start=int(meta.attrs["start_snapshot"]),
-                  every=int(meta.attrs["frames_every"]), avalanches=avalanches, frames=frames,
-                  frame_steps=frame_steps, frame_avalanche=owner, frame_rho=rho, frame_out=out,
-                  events=events)
-
-
-def _check_replay(path: Path, cfg, frames, frame_steps, events: StepEvents, tab: dict) -> None:
-    """Refuse a replay file whose parts do not fit together (FileFormatError naming the file)."""
-    def damaged(what: str) -> FileFormatError:
-        return FileFormatError(f"{path}: damaged granclog replay file: {what}")
-
-    if frames.ndim != 3 or frames.shape[1:] != (int(cfg.grains.N), 2) or len(frame_steps) != len(frames):
-        raise damaged(f"frames of shape {frames.shape} with {len(frame_steps)} steps, "
-                      f"for N = {cfg.grains.N}")
-    n = len(tab["step"])
-    if not n or any(len(v) != n for v in tab.values()) or tab["foot_xy"].shape != (n, 2):
-        raise damaged("its table of avalanches is empty or has columns of different lengths")
-    first, last = tab["first_frame"], tab["last_frame"]
-    if not (first[0] == 0 and last[-1] == len(frames) - 1 and (first < last).all()
-            and np.array_equal(first[1:], last[:-1])):
-        raise damaged("the frames of its avalanches do not follow one another")
-    T = len(events.steps)
-    if (len(events.avalanche) != T or len(events.rho) != T
-            or any(len(c) != T or c.sum() != len(g) for g, c in events.lists.values())):
-        raise damaged("the event lists of its time steps do not fit their counts")
-    if (not (np.diff(frame_steps) > 0).all() or not (np.diff(events.steps) > 0).all()
-            or not (np.diff(events.avalanche) >= 0).all()
-            or not np.array_equal(np.unique(events.avalanche), tab["step"])):
-        raise damaged("its frames, time steps and avalanches are out of order")
-    N = int(cfg.grains.N)
-    grains = (tab["foot_grain"], *(g for g, _ in events.lists.values()))
-    if any(((g < 0) | (g >= N)).any() for g in grains):
-        raise damaged(f"a grain index outside 0 .. {N - 1}")
+    return Replay(source=stored.source, cfg=cfg, start=stored.start, every=stored.every,
+                  avalanches=avalanches, frames=frames, frame_steps=stored.frame_steps,
+                  frame_avalanche=owner, frame_rho=rho, frame_out=out, events=events)
