@@ -12,8 +12,9 @@ from matplotlib.patches import Patch
 from granclog.analysis.summary import Snapshot, snapshot
 
 from ._style import new_fig, save, setting_note
+from .discs import floor_and_hole, periodic_discs
 
-_STILL, _MOVED, _HOLE = "#264653", "#e9c46a", "#d62828"
+_STILL, _MOVED = "#264653", "#e9c46a"
 
 
 def steps(numbers) -> list:
@@ -60,27 +61,6 @@ def draw(s: Snapshot, figdir: Path, name: str) -> list[Path]:
     return save(_figure(s, setting_note(name)), figdir, name)
 
 
-def _periodic_discs(s: Snapshot):
-    """Centres of the discs drawn and the grain of each: every grain, and the
-    periodic images of those cut by the x boundaries."""
-    pos, r, Lx = s.positions, s.radius, s.Lx
-    lo, hi = pos[:, 0] < r, pos[:, 0] > Lx - r
-    xy = np.concatenate([pos, pos[lo] + (Lx, 0.0), pos[hi] - (Lx, 0.0)])
-    return xy, np.concatenate([np.arange(len(pos)), np.flatnonzero(lo), np.flatnonzero(hi)])
-
-
-def _floor_and_hole(ax, s: Snapshot):
-    xc, R = s.Lx / 2, s.R
-    ax.plot([0, xc - R], [0, 0], color="k", lw=2, solid_capstyle="butt")
-    ax.plot([xc + R, s.Lx], [0, 0], color="k", lw=2, solid_capstyle="butt")
-    if s.edge == "line":
-        ax.plot([xc - R, xc + R], [0, 0], color=_HOLE, lw=3, ls=":", label=f"hole (2R = {2 * R:g}, line)")
-    else:
-        ax.plot([xc - R, xc + R], [0, 0], color=_HOLE, lw=3, solid_capstyle="butt",
-                label=f"hole (2R = {2 * R:g})")
-        ax.plot([xc - R, xc + R], [0, 0], "o", color=_HOLE, ms=3)
-
-
 def _figure(s: Snapshot, note: str = ""):
     pos, r, Lx = s.positions, s.radius, s.Lx
     ymax = float(pos[:, 1].max() + r) + 2 * r
@@ -88,13 +68,13 @@ def _figure(s: Snapshot, note: str = ""):
     h = min(max(w * ymax / Lx * 0.92 + 0.8, 3.0), 14.0)
     fig = new_fig(w, h)
     ax = fig.add_subplot()
-    xy, grain = _periodic_discs(s)
+    xy, grain = periodic_discs(pos, r, Lx)
     colors = np.where(s.moved[grain], _MOVED, _STILL) if s.measured else np.full(len(grain), _MOVED)
     d = np.full(len(grain), 2 * r)
     ax.add_collection(EllipseCollection(d, d, np.zeros(len(grain)), units="xy", offsets=xy,
                                         offset_transform=ax.transData, facecolors=colors,
                                         edgecolors="k", linewidths=0.25))
-    _floor_and_hole(ax, s)
+    floor_and_hole(ax, Lx, s.R, s.edge)
     if s.profile is not None:
         ax.step(*s.profile, where="mid", color="#2a9d8f", lw=1.0, label="surface h(x)")
     handles, _ = ax.get_legend_handles_labels()

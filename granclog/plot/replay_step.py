@@ -24,7 +24,6 @@ figure of the registry (:data:`granclog.plot.REGISTRY` draws from run files).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -37,22 +36,11 @@ from matplotlib.patches import Circle, Patch
 
 from . import REPLAY_COLORS
 from ._style import new_fig, save
-from .fig1_snapshot import _floor_and_hole, _periodic_discs
+from .discs import floor_and_hole, periodic_discs
 
 __all__ = ["FrameDrawer", "fig_replay_step", "fig_replay_view", "views"]
 
 _OUT, _FOOT, _ARCH = "#bdbdbd", "#d62828", "#f77f00"
-
-
-@dataclass
-class _Scene:
-    """What fig1_snapshot's floor and disc helpers read of a pile."""
-
-    positions: np.ndarray
-    radius: float
-    Lx: float
-    R: float
-    edge: str
 
 
 class FrameDrawer:
@@ -86,16 +74,15 @@ class FrameDrawer:
             raise ValueError(f"color must be one of {', '.join(REPLAY_COLORS)}, got {color!r}")
         self.rep, self.color = rep, color
         cfg = rep.cfg
-        self.r, Lx = float(cfg.grains.radius), float(cfg.bin.Lx)
-        self.scene = _Scene(rep.frames[0], self.r, Lx, float(cfg.hole.R), cfg.hole.edge)
+        self.r, self.Lx = float(cfg.grains.radius), float(cfg.bin.Lx)
         if region is None:
-            region = (0.0, Lx, -1.0, float(rep.frames[:, :, 1].max()) + 3.0 * self.r)
+            region = (0.0, self.Lx, -1.0, float(rep.frames[:, :, 1].max()) + 3.0 * self.r)
         x0, x1, y0, y1 = region
         self.cmap = colormaps["viridis"].with_extremes(bad=_OUT)
         self.norm = Normalize(0.0, self._vmax())
         self.fig = new_fig(width, min(max(width * (y1 - y0) / (x1 - x0) * 0.85 + 1.3, 3.0), 12.0))
         ax = self.ax = self.fig.add_subplot()
-        _floor_and_hole(ax, self.scene)
+        floor_and_hole(ax, self.Lx, float(cfg.hole.R), cfg.hole.edge)
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set_aspect("equal")
@@ -134,8 +121,7 @@ class FrameDrawer:
         aval = rep.avalanche_of(frame) if avalanche is None else avalanche
         before = frame == aval.first
         values = (rep.displacement if self.color == "displacement" else rep.speed)(frame, aval)
-        self.scene.positions = rep.frames[frame]
-        xy, grain = _periodic_discs(self.scene)
+        xy, grain = periodic_discs(rep.frames[frame], self.r, self.Lx)
         d = np.full(len(grain), 2.0 * self.r)
         discs = EllipseCollection(d, d, np.zeros(len(grain)), units="xy", offsets=xy,
                                   offset_transform=ax.transData,
