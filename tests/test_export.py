@@ -156,7 +156,7 @@ def test_a_flagged_grain_that_stays_put_moved_before_the_first_snapshot(run_file
     path = tmp_path / "edited.h5"
     shutil.copy(run_file, path)
     with h5py.File(path, "r+") as f:
-        value, state = f["particles/grains/position/value"], f["granclog/state"]
+        value, state = f["particles/grains/position/value"], f["granclog/state/engine"]
         for g, flag in ((7, 1), (8, 0)):
             value[:, g, :] = state["positions"][g]
             state["moved_since"][g] = flag

@@ -29,6 +29,7 @@ from granclog.records import RECORD_FIELDS
 from granclog.runner.experiment import run_experiment
 from granclog.store import Pending, bad_grain, check_state, load_run, write_checkpoint, write_text_atomic
 from tests.conftest import SMALL_TOML, assert_same_run, granclog_proc
+from tests.test_store import engine_state
 
 R0 = 1 / math.sqrt(2)
 GEOM = dict(Lx=20.0, Ly=40.0, r=R0, R=1.0, edge="corner", epsilon=1e-6)  # SMALL_TOML's bin
@@ -80,8 +81,9 @@ def _checkpoint(path, cfg, n, start=0, pending=None):
         pending.add(dict(zip(RECORD_FIELDS, (i + 1, 2 * i, 3 * i, i, i % 2, 0))), step=i + 1,
                     time=float(i), burnin=False, events={"redeposited": [i % 150]})
         pending.add_snapshot(i + 1, float(i), np.full((N, 2), float(i)))
-    write_checkpoint(path, cfg, stage="measure", counters={"measured": start + n, "elapsed_s": 0.0},
-                     engine_state={}, positions=np.zeros((N, 2)), moved_since=np.zeros(N, bool),
+    write_checkpoint(path, cfg, stage="measure",
+                     counters={"deposited": N, "measured": start + n, "elapsed_s": 0.0},
+                     engine_state=engine_state(N),
                      histograms={"angles_initial": np.zeros(360, np.int64)}, pending=pending)
     return pending
 
@@ -215,51 +217,44 @@ def test_write_text_atomic(tmp_path, monkeypatch):
 
 
 def _tamper(path, edit):
-    """Apply ``edit(engine_positions, state_positions) -> (engine, state)`` to the file."""
+    """Apply ``edit(engine_positions) -> engine_positions`` to the file."""
     with h5py.File(path, "r+") as f:
-        eng, st = f["granclog/state/engine/positions"][()], f["granclog/state/positions"][()]
-        new_eng, new_st = edit(eng.copy(), st.copy())
-        for name, old, new in (("engine/positions", eng, new_eng), ("positions", st, new_st)):
-            if new.shape == old.shape:
-                f[f"granclog/state/{name}"][...] = new
-            else:
-                del f[f"granclog/state/{name}"]
-                f[f"granclog/state/{name}"] = new
+        name = "granclog/state/engine/positions"
+        old = f[name][()]
+        new = edit(old.copy())
+        if new.shape == old.shape:
+            f[name][...] = new
+        else:
+            del f[name]
+            f[name] = new
 
 
-def _both(i, xy):
-    def edit(eng, st):
-        eng[i] = st[i] = xy
-        return eng, st
+def _move(i, xy):
+    def edit(eng):
+        eng[i] = xy
+        return eng
     return edit
 
 
 def _near(i, j, dx):
-    def edit(eng, st):
-        eng[i] = st[i] = ((eng[j, 0] + dx) % 20.0, eng[j, 1])
-        return eng, st
+    def edit(eng):
+        eng[i] = ((eng[j, 0] + dx) % 20.0, eng[j, 1])
+        return eng
     return edit
 
 
-def _drop_last(eng, st):
-    return eng[:-1], st[:-1]
-
-
-def _ghost_in_the_copy(eng, st):
-    st[10] = (1e6, -50.0)  # what info and plot read; the engine's positions are fine
-    return eng, st
+def _drop_last(eng):
+    return eng[:-1]
 
 
 TAMPER = {  # name: (edit, what the one line says)
-    "ghost": (_both(3, (1e6, -50.0)), r"grain 3 at \(1000000\.0, -50\.0\) .*outside the bin"),
-    "nan": (_both(5, (np.nan, 2.0)), r"grain 5 at \(nan, 2\.0\) .*not a finite position"),
-    "in the floor": (_both(2, (1.0, 0.3)), r"grain 2 at \(1\.0, 0\.3\) .*sinks into the floor"),
-    "under the hole": (_both(4, (10.0, -0.1)), r"grain 4 .*below the floor: y must be > 0"),
-    "over the top": (_both(6, (5.0, 39.5)), r"grain 6 .*top of the bin"),
+    "ghost": (_move(3, (1e6, -50.0)), r"grain 3 at \(1000000\.0, -50\.0\) .*outside the bin"),
+    "nan": (_move(5, (np.nan, 2.0)), r"grain 5 at \(nan, 2\.0\) .*not a finite position"),
+    "in the floor": (_move(2, (1.0, 0.3)), r"grain 2 at \(1\.0, 0\.3\) .*sinks into the floor"),
+    "under the hole": (_move(4, (10.0, -0.1)), r"grain 4 .*below the floor: y must be > 0"),
+    "over the top": (_move(6, (5.0, 39.5)), r"grain 6 .*top of the bin"),
     "overlap": (_near(0, 100, 0.5), r"grain 0 at .* overlaps grain \d+ at .*closer than 2r - epsilon"),
     "wrong N": (_drop_last, r"engine/positions holds an array of shape \(149, 2\).*N = 150"),
-    "ghost in the copy": (_ghost_in_the_copy,
-                          r"grain 10 at \(1000000\.0, -50\.0\) in /granclog/state/positions lies outside"),
 }
 
 
@@ -289,7 +284,7 @@ def test_ghost_grain_refused_by_burnin_and_extension(tmp_path, runs, run_cli):
     assert run_experiment(parse_config(SMALL_TOML), init, until="init")["status"] == "reached"
     done = _copy(runs["done"], tmp_path / "done.h5")
     for p in (init, done):
-        _tamper(p, _both(3, (1e6, -50.0)))
+        _tamper(p, _move(3, (1e6, -50.0)))
     for argv in (["burnin", init, "-q"], ["run", cfgp, "-o", done, "--set", "protocol.avalanches=50"]):
         code, _, err = run_cli(argv)
         assert code == 2, (argv, err)

@@ -143,12 +143,10 @@ def test_author_argument_environment_and_default(tmp_path, monkeypatch):
     from granclog.store import Pending, default_author, write_checkpoint
 
     cfg = parse_config(ARCH_TOML)
-    N = cfg.grains.N
 
     def write(path, **kw):
         write_checkpoint(path, cfg, stage="init", counters={"elapsed_s": 0.0}, engine_state={},
-                         positions=np.zeros((0, 2)), moved_since=np.zeros(N, bool), histograms={},
-                         pending=Pending(), **kw)
+                         histograms={}, pending=Pending(), **kw)
         with h5py.File(path, "r") as f:
             return f["h5md/author"].attrs["name"].decode("utf-8")
 

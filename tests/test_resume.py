@@ -371,7 +371,7 @@ def test_schema1_file_resumes_exactly_and_is_rewritten(tmp_path, arch_reference,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"warning: {old}: a run file of schema 1")
     d = load_run(old)
-    assert d.schema_version == 2 and d.migrated == "" and d.n_measured == 18
+    assert d.schema_version == 3 and d.migrated == "" and d.n_measured == 18
     with h5py.File(old, "r") as f:
         assert "arch_size" not in f["granclog/state/engine"]
         assert f["h5md/creator"].attrs["name"] == b"granclog"

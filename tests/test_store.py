@@ -38,16 +38,22 @@ def left(i):
     return {"redeposited": np.arange(i % 3 + 1) + i}
 
 
+def engine_state(N, pos=None):
+    """A made-up engine state of ``N`` deposited grains: what a run file's positions are read from."""
+    pos = np.zeros((N, 2)) if pos is None else pos
+    return {"positions": pos, "moved_since": np.zeros(N, np.uint8), "scalars": np.array([N, 1, 1])}
+
+
 def _write(path, cfg, n_meas, stage="measure", pending=None, start=0):
     N = cfg.grains.N
     pending = Pending() if pending is None else pending
     for i in range(start, start + n_meas):
         pending.add(record(i), step=i + 1, time=10.0 * i, burnin=False, events=left(i))
     pos = np.random.default_rng(0).uniform(1, 10, size=(N, 2))
-    write_checkpoint(path, cfg, stage=stage, counters={"measured": start + n_meas, "elapsed_s": 1.5},
-                     engine_state={"positions": pos, "scalars": np.arange(3)}, positions=pos,
-                     moved_since=np.zeros(N, bool), histograms={"angles_initial": np.ones(360, np.int64)},
-                     pending=pending)
+    write_checkpoint(path, cfg, stage=stage,
+                     counters={"deposited": N, "measured": start + n_meas, "elapsed_s": 1.5},
+                     engine_state=engine_state(N, pos),
+                     histograms={"angles_initial": np.ones(360, np.int64)}, pending=pending)
     return pos
 
 
@@ -62,7 +68,8 @@ def test_layout_is_h5md(tmp_path):
         assert list(f["h5md"].attrs["version"]) == [1, 1]
         assert f["h5md/creator"].attrs["name"] == b"granclog"
         assert "name" in f["h5md/author"].attrs
-        assert f["granclog"].attrs["schema_version"] == SCHEMA_VERSION == 2
+        assert f["granclog"].attrs["schema_version"] == SCHEMA_VERSION == 3
+        assert "positions" not in f["granclog/state"] and "moved_since" not in f["granclog/state"]
         box = f["particles/grains/box"]
         assert box.attrs["dimension"] == 2
         assert [b.decode() if isinstance(b, bytes) else b for b in box.attrs["boundary"]] == ["periodic", "none"]
@@ -128,9 +135,9 @@ def test_failed_checkpoint_leaves_file_untouched(tmp_path, monkeypatch):
     assert not (tmp_path / "run.h5.tmp").exists()
     assert len(pending) == 2  # records not committed are kept for the next try
     monkeypatch.undo()
-    write_checkpoint(out, cfg, stage="measure", counters={"measured": 5, "elapsed_s": 0.0},
-                     engine_state={}, positions=np.zeros((cfg.grains.N, 2)),
-                     moved_since=np.zeros(cfg.grains.N, bool),
+    write_checkpoint(out, cfg, stage="measure",
+                     counters={"deposited": cfg.grains.N, "measured": 5, "elapsed_s": 0.0},
+                     engine_state=engine_state(cfg.grains.N),
                      histograms={"angles_initial": np.zeros(360, np.int64)}, pending=pending)
     np.testing.assert_array_equal(load_run(out).observables["rho"], np.arange(1, 6))
 
@@ -310,18 +317,37 @@ def test_top_level_load_run_is_the_store_one_and_import_stays_light():
 # ------------------------------------------------------------------ schemas
 
 
+def write_schema2(src, dst):
+    """Rewrite ``src`` (a run file of this schema, made by ``run_experiment``) as the
+    granclog of schema 2 (commit e3cbf27) wrote the same run.
+
+    Schema 2 kept a copy of the engine state's positions (of the deposited grains,
+    float64) and ``moved_since`` (bool) as ``/granclog/state/positions`` and
+    ``moved_since``.  Checked against a file made by that code: the same objects,
+    dtypes, shapes, attributes and values (but the wall time).
+    """
+    shutil.copyfile(src, dst)
+    with h5py.File(dst, "r+") as f:
+        f["granclog"].attrs["schema_version"] = 2
+        st = f["granclog/state"]
+        st["positions"] = st["engine/positions"][: int(st["counters"].attrs["deposited"])]
+        st["moved_since"] = st["engine/moved_since"][()].astype(bool)
+    return dst
+
+
 def write_schema1(src, dst):
     """Rewrite ``src`` (a run file of this schema, made by ``run_experiment``) as the
     granclog of schema 1 (0.1.0, commit 3cc24fd) wrote the same run.
 
-    Schema 1 had measured records and frames numbered 1, 2, ... by measured
-    avalanche, one step dataset per series and no time, the arch records in the
+    Schema 1 had the state's copy of schema 2 (:func:`write_schema2`), measured
+    records and frames numbered 1, 2, ... by measured avalanche, one step dataset
+    per series and no time, the arch records in the
     engine state (empty arrays without ``measure.arches``), no re-deposits, no
     provenance, and variable-length strings in ``/h5md``.  Checked against files
     made by that code: the same objects, dtypes, shapes, attributes and values
     (but the wall time).
     """
-    shutil.copyfile(src, dst)
+    write_schema2(src, dst)
     with h5py.File(dst, "r+") as f:
         b = int(f["granclog/state/counters"].attrs["burnin_avalanches"])
         f["granclog"].attrs["schema_version"] = 1
@@ -388,6 +414,24 @@ def test_schema1_file_is_migrated_on_read(arch_run):
     np.testing.assert_array_equal(cheap.observables["arch_size"], now.observables["arch_size"])
 
 
+def test_schema2_file_is_migrated_on_read(arch_run, tmp_path):
+    """Schema 2's copy of the positions and moved_since in /granclog/state is not read: the
+    engine state's are, equal to it."""
+    old_path = write_schema2(arch_run["now"], tmp_path / "v2.h5")
+    now, old = load_run(arch_run["now"]), load_run(old_path)
+    assert old.schema_version == 2 and now.schema_version == SCHEMA_VERSION == 3
+    assert old.migrated == (f"{old_path}: a run file of schema 2, read as schema 3: the positions and "
+                            "moved_since of its engine state read, their copy /granclog/state/positions, "
+                            "moved_since dropped; the next checkpoint writes it in schema 3")
+    with h5py.File(old_path, "r") as f:
+        np.testing.assert_array_equal(old.positions, f["granclog/state/positions"][()])
+        np.testing.assert_array_equal(old.moved_since, f["granclog/state/moved_since"][()])
+    assert old.positions.shape == (150, 2) and old.moved_since.dtype == bool and old.moved_since.any()
+    for attr in ("positions", "moved_since", "observable_steps", "observable_times", "snapshot_steps"):
+        np.testing.assert_array_equal(getattr(old, attr), getattr(now, attr), err_msg=attr)
+    np.testing.assert_array_equal(load_run(old_path, arrays=False).positions, now.positions)
+
+
 def test_schema1_file_without_arches_or_burnin(tmp_path):
     """measure.arches off (empty arch arrays in the state) and no burn-in records kept."""
     from granclog.runner.experiment import run_experiment
@@ -450,8 +494,8 @@ def test_mismatched_elements_are_damaged(tmp_path, arch_run):
         load_run(path)
 
 
-@pytest.mark.parametrize("schema,match", [(3, "schema version 3 \\(written by a newer granclog\\)"),
-                                          (0, "schema version 0, this granclog reads versions 1 to 2")])
+@pytest.mark.parametrize("schema,match", [(4, "schema version 4 \\(written by a newer granclog\\)"),
+                                          (0, "schema version 0, this granclog reads versions 1 to 3")])
 def test_unknown_schemas_are_refused(tmp_path, arch_run, schema, match):
     path = shutil.copyfile(arch_run["now"], tmp_path / "a.h5")
     with h5py.File(path, "r+") as f:
@@ -468,8 +512,7 @@ def test_an_optional_series_begins_with_the_run_or_never(tmp_path):
     p.add({**record(2), "arch_size": 3, "arch_span": 2.5}, step=3, time=1.0, burnin=False, events=left(2))
     with pytest.raises(ValueError, match="cannot begin the series 'arch_size' after 2 records"):
         write_checkpoint(out, cfg, stage="measure", counters={"measured": 3, "elapsed_s": 0.0},
-                         engine_state={}, positions=np.zeros((cfg.grains.N, 2)),
-                         moved_since=np.zeros(cfg.grains.N, bool), histograms={}, pending=p)
+                         engine_state={}, histograms={}, pending=p)
     assert load_run(out).n_measured == 2 and len(p) == 1
 
 
@@ -478,7 +521,7 @@ def test_info_says_how_an_old_file_was_read(arch_run, run_cli):
     code, out, _ = run_cli(["info", str(arch_run["old"])])
     assert code == 0
     line = [ln for ln in out.splitlines() if ln.startswith("  migrated  ")]
-    assert len(line) == 1 and "a run file of schema 1, read as schema 2" in line[0]
+    assert len(line) == 1 and "a run file of schema 1, read as schema 3" in line[0]
     assert str(arch_run["old"]) not in line[0]
     code, out, _ = run_cli(["info", str(arch_run["now"])])
     assert code == 0 and "migrated" not in out

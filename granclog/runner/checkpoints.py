@@ -64,8 +64,7 @@ class CheckpointPolicy:
         hist.update(self.own_hist)
         write_checkpoint(
             self.out, self.cfg, stage=self.stage, counters=counters,
-            engine_state=eng.state_dict(), positions=eng.positions,
-            moved_since=eng.moved_since, histograms=hist, pending=self.pending, lock=self._lock,
+            engine_state=eng.state_dict(), histograms=hist, pending=self.pending, lock=self._lock,
             author=self.cfg.output.author or None,
         )
         self._last_ckpt = time.monotonic()

@@ -26,8 +26,8 @@ Layout (schema :data:`SCHEMA_VERSION` = 2)::
                                    subgroups 0, 1, ...: the earlier versions, oldest first
     /granclog/state                attrs stage ("init" | "burnin" | "measure" | "done")
     /granclog/state/counters       attrs: the runner's counters and the engine's counters (engine_*)
-    /granclog/state/engine/<k>     every array of Engine.state_dict()
-    /granclog/state/positions      (N, 2) current positions;  moved_since (N,) bool
+    /granclog/state/engine/<k>     every array of Engine.state_dict() (the current positions and
+                                   moved_since among them)
     /granclog/state/histograms/<k> Engine.histograms() (displacement histograms, the steady-state
                                    contact-angle sum "angles" over "angles_samples" samples, ...)
                                    plus angles_initial: the deposited pile's contact-angle counts

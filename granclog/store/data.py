@@ -42,9 +42,12 @@ class RunData:
         ``measured_outflow``, ``snapshots``, ``last_snapshot``,
         ``elapsed_s``) and the engine's, prefixed ``engine_``.
     positions : ndarray
-        ``(n_deposited, 2)`` current positions.
+        ``(n_deposited, 2)`` current positions: those of the deposited grains
+        (``counters["deposited"]``) in the engine state,
+        ``/granclog/state/engine/positions``.
     moved_since : ndarray
-        ``(N,)`` bool: grains moved since the measurement began.
+        ``(N,)`` bool: grains moved since the measurement began (the engine
+        state's ``moved_since``).
     snapshots : ndarray
         ``(frames, N, 2)`` stored frames (a property; the constructor takes
         ``_snapshots``, None to read them from ``path`` on first access).

@@ -19,7 +19,7 @@ from granclog.records import EVENTS, SERIES
 
 from .atomic import _commit_image, _memory_file
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 #: the oldest schema that is still read (and migrated)
 OLDEST_SCHEMA = 1
 CREATOR = "granclog"

@@ -1,7 +1,10 @@
 """Run files of an older schema, read in this one.
 
 Older schemas are migrated on read (:attr:`RunData.migrated` says how) and
-rewritten in this schema by the next checkpoint.  Schema 1 numbered the
+rewritten in this schema by the next checkpoint.  Schemas 1 and 2 kept a copy
+of the current positions and ``moved_since`` beside the engine state
+(:data:`V2_STATE_COPY`; now the engine state's own are read, and the copy is
+not rewritten).  Schema 1 also numbered the
 measured records and frames 1, 2, ... by measured avalanche (now B + 1, ...,
 with B the burn-in avalanches), stored no record times (rebuilt exactly: an
 avalanche runs ``duration + 1 - truncated`` time steps, back from the engine's
@@ -25,6 +28,8 @@ from .rows import _Columns
 
 #: where schema 1 kept the arch records: the engine state
 _V1_ARCH = ("arch_size", "arch_span")
+#: the copy of the engine state's positions and moved_since that schemas 1 and 2 kept
+V2_STATE_COPY = ("/granclog/state/positions", "/granclog/state/moved_since")
 
 
 def _read_groups_v1(f, path: Path, counters: dict) -> dict[str, _Columns]:
@@ -80,9 +85,14 @@ def _migration_note(path: Path, schema: int, counters: dict, arch: bool) -> str:
     """What reading a file of ``schema`` changed, in one sentence ("" for this schema)."""
     if schema == SCHEMA_VERSION:
         return ""
-    b = int(counters.get("burnin_avalanches", 0))
-    moved = ", its arch records moved from the state to /observables" if arch else ""
-    return (f"{path}: a run file of schema {schema}, read as schema {SCHEMA_VERSION}: steps on the "
-            f"global avalanche clock (measured avalanche k is step {b} + k), record times rebuilt"
-            f"{moved}; its avalanches' re-deposits were not recorded (redeposits = {NOT_RECORDED}); "
-            f"the next checkpoint writes it in schema {SCHEMA_VERSION}")
+    changes = []
+    if schema == 1:
+        b = int(counters.get("burnin_avalanches", 0))
+        moved = ", its arch records moved from the state to /observables" if arch else ""
+        changes.append(f"steps on the global avalanche clock (measured avalanche k is step {b} + k), "
+                       f"record times rebuilt{moved}; its avalanches' re-deposits were not recorded "
+                       f"(redeposits = {NOT_RECORDED})")
+    changes.append("the positions and moved_since of its engine state read, their copy "
+                   "/granclog/state/positions, moved_since dropped")
+    return (f"{path}: a run file of schema {schema}, read as schema {SCHEMA_VERSION}: "
+            f"{'; '.join(changes)}; the next checkpoint writes it in schema {SCHEMA_VERSION}")

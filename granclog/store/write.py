@@ -37,6 +37,7 @@ from .layout import (
     _write_parameters,
 )
 from .lock import RunLock
+from .migrate import V2_STATE_COPY
 from .read import _frame_clock, _read_groups, _schema
 from .rows import _Columns, Pending
 from .versions import _write_provenance
@@ -51,8 +52,6 @@ def write_checkpoint(
     stage: str,
     counters: dict,
     engine_state: dict,
-    positions: np.ndarray,
-    moved_since: np.ndarray,
     histograms: dict,
     pending: Pending,
     lock: RunLock | None = None,
@@ -78,11 +77,8 @@ def write_checkpoint(
     counters : dict
         Written as the attributes of ``/granclog/state/counters``.
     engine_state : dict
-        :meth:`granclog.engine.Engine.state_dict`.
-    positions : ndarray
-        ``(n, 2)`` current positions.
-    moved_since : ndarray
-        ``(N,)`` moved-since flags.
+        :meth:`granclog.engine.Engine.state_dict` (the positions and
+        ``moved_since`` of the file are its own: :attr:`RunData.positions`).
     histograms : dict
         Arrays for ``/granclog/state/histograms``.
     pending : Pending
@@ -111,8 +107,7 @@ def write_checkpoint(
     if stage not in STAGES:  # pragma: no cover
         raise ValueError(stage)
     path = Path(path)
-    image = _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved_since,
-                              histograms, pending, author)
+    image = _checkpoint_image(path, cfg, stage, counters, engine_state, histograms, pending, author)
     if lock is not None:
         lock.verify()
     _commit_image(path, image, "the checkpoint", f"{path.name} holds its last checkpoint")
@@ -125,8 +120,7 @@ def _engine_avalanches(f) -> int:
     return int(cg.attrs.get("engine_avalanches", 0)) if cg is not None else 0
 
 
-def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved_since, histograms,
-                      pending, author) -> bytes:
+def _checkpoint_image(path, cfg, stage, counters, engine_state, histograms, pending, author) -> bytes:
     """The new run file as bytes, built in memory (HDF5 never writes to the disk)."""
     import h5py
 
@@ -140,15 +134,12 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved
                 since = 0
             else:
                 since = _engine_avalanches(old)
-                if _schema(old, path) == SCHEMA_VERSION:
+                if _schema(old, path) > 1:
                     # object-level copy (not a byte copy): the new file is compact, so repeated
                     # checkpoints never accumulate freed space; hard links within a copied
                     # group (the shared step and time of /observables) stay hard links
-                    for k, v in old.attrs.items():
-                        f.attrs[k] = v
-                    for name in old:
-                        if name != "parameters":
-                            old.copy(old[name], f, name=name)
+                    _copy_group(old, f, skip={"/parameters", *V2_STATE_COPY})
+                    f["granclog"].attrs["schema_version"] = SCHEMA_VERSION
                     _write_parameters(f, cfg)
                 else:
                     _write_migrated(old, f, cfg, path)
@@ -165,7 +156,7 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved
             for group, rows in ((MEASURED, pending.measured), (BURNIN, pending.burnin)):
                 if len(rows):
                     _write_rows(f[group], rows.columns())
-            _write_state(f["granclog"], stage, counters, engine_state, positions, moved_since, histograms)
+            _write_state(f["granclog"], stage, counters, engine_state, histograms)
             f.flush()
             return f.id.get_file_image()
         finally:
@@ -175,8 +166,22 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved
             old.close()
 
 
+def _copy_group(src, dst, skip: set) -> None:
+    """Copy the attributes and members of the group ``src`` into the group ``dst``, but the
+    members whose paths are in ``skip`` (a group holding one of them is copied member by member)."""
+    for k, v in src.attrs.items():
+        dst.attrs[k] = v
+    for name, obj in src.items():
+        if obj.name in skip:
+            continue
+        if any(s.startswith(obj.name + "/") for s in skip):
+            _copy_group(obj, dst.require_group(name), skip)
+        else:
+            src.copy(obj, dst, name=name)
+
+
 def _write_migrated(old, f, cfg, path: Path) -> None:
-    """Write ``old``, a run file of an older schema, into the empty file ``f`` in this
+    """Write ``old``, a run file of schema 1, into the empty file ``f`` in this
     schema (the state is written afterwards, as for every checkpoint)."""
     schema = _schema(old, path)
     counters = _read_attrs(old["granclog/state/counters"])
@@ -270,7 +275,7 @@ def _put(g, name: str, value) -> None:
     g.create_dataset(name, data=value)
 
 
-def _write_state(gg, stage, counters, engine_state, positions, moved_since, histograms) -> None:
+def _write_state(gg, stage, counters, engine_state, histograms) -> None:
     st = gg.require_group("state")
     st.attrs["stage"] = stage
     cg = st.require_group("counters")
@@ -286,5 +291,3 @@ def _write_state(gg, stage, counters, engine_state, positions, moved_since, hist
                 del g[k]
         for k, v in arrays.items():
             _put(g, k, v)
-    _put(st, "positions", np.asarray(positions, dtype=np.float64))
-    _put(st, "moved_since", np.asarray(moved_since, dtype=bool))
