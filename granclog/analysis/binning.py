@@ -16,7 +16,7 @@ import numpy as np
 __all__ = ["log_binned_density", "density_from_histogram", "histogram_quantile", "rebin"]
 
 
-def _is_integer_valued(x: np.ndarray) -> bool:
+def is_integer_valued(x: np.ndarray) -> bool:
     return bool(np.all(np.isfinite(x)) and np.all(x == np.round(x)))
 
 
@@ -72,7 +72,7 @@ def log_binned_density(samples, bins_per_decade: int = 10, xmin=None,
     if pos.size == 0:
         raise ValueError("no positive samples to bin")
     if discrete is None:
-        discrete = _is_integer_valued(pos)
+        discrete = is_integer_valued(pos)
     lo = float(pos.min()) if xmin is None else float(xmin)
     if lo <= 0:
         raise ValueError("xmin must be positive")

@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .binning import _is_integer_valued
+from .binning import is_integer_valued
 
 __all__ = ["TailFit", "fit_tail", "tail_alpha_jackknife", "ALPHA_RANGE"]
 
@@ -148,7 +148,7 @@ def _fit_samples(samples, discrete, xmax):
         x = x[x <= xmax]
     if x.size < 10:
         raise ValueError(f"too few positive samples for a tail fit ({x.size})")
-    if discrete and not _is_integer_valued(x):
+    if discrete and not is_integer_valued(x):
         raise ValueError("discrete=True but the samples are not integers")
     return x
 

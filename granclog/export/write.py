@@ -9,7 +9,7 @@ from pathlib import Path
 
 from granclog.errors import ConfigError
 from granclog.progress import Progress
-from granclog.store.atomic import _fsync_dir, _unlink
+from granclog.store.atomic import fsync_dir, unlink_quietly
 
 from .formats import WRITERS, written_by_export
 from .frames import Frames, open_frames, pick
@@ -109,6 +109,6 @@ def _stream(src: Frames, picked, out: Path, fmt: str, quiet: bool) -> None:
             os.close(fd)
         os.replace(tmp, out)
     except BaseException:       # an error, a full disk, Ctrl-C: no half-written file stays
-        _unlink(tmp)
+        unlink_quietly(tmp)
         raise
-    _fsync_dir(out)
+    fsync_dir(out)

@@ -1,7 +1,7 @@
 """Whole files written atomically and durably, and a full disk said in one line.
 
 Atomicity: a file is never modified in place.  A checkpoint builds the new
-run file in memory (:func:`_memory_file`: HDF5's ``core`` driver without a
+run file in memory (:func:`memory_file`: HDF5's ``core`` driver without a
 backing store): an object-level copy of the committed file, the records
 buffered since the last checkpoint and the new state.  It then writes that
 image to ``OUT.tmp`` with plain ``os.write``, fsyncs it and ``os.replace``-s it
@@ -61,7 +61,7 @@ def _disk_full(path: Path, need: int, what: str, keeps: str) -> DiskFullError:
                          f"({keeps})")
 
 
-def _unlink(path: Path) -> None:
+def unlink_quietly(path: Path) -> None:
     try:
         os.unlink(path)
     except OSError:
@@ -85,11 +85,11 @@ def _write_bytes_atomic(path: Path, data, tmp: Path, *, what: str, keeps: str) -
             os.close(fd)
         os.replace(tmp, path)
     except BaseException as exc:
-        _unlink(tmp)
+        unlink_quietly(tmp)
         if isinstance(exc, OSError) and exc.errno in _DISK_FULL:
             raise _disk_full(path, _space_needed(memoryview(data).nbytes), what, keeps) from None
         raise
-    _fsync_dir(path)
+    fsync_dir(path)
 
 
 def write_text_atomic(path: str | Path, text: str, *, encoding: str = "utf-8") -> None:
@@ -122,7 +122,7 @@ def write_text_atomic(path: str | Path, text: str, *, encoding: str = "utf-8") -
                         keeps=f"{path.name} is unchanged")
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
     try:
         fd = os.open(path.parent if str(path.parent) else ".", os.O_RDONLY)
     except OSError:  # pragma: no cover
@@ -140,13 +140,13 @@ def _tmp_path(path: Path) -> Path:
     return path.with_name(path.name + ".tmp")
 
 
-def _commit_image(path: Path, image: bytes, what: str, keeps_old: str) -> None:
+def commit_image(path: Path, image: bytes, what: str, keeps_old: str) -> None:
     """Write the file image to ``path`` atomically (through ``path.tmp``), refusing at once
     when the free space is short (:class:`DiskFullError`; ``keeps_old`` says what stays
     when ``path`` exists)."""
     tmp = _tmp_path(path)
     keeps = keeps_old if path.exists() else "nothing was written"
-    _unlink(tmp)  # a left-over .tmp is garbage; its space counts as free
+    unlink_quietly(tmp)  # a left-over .tmp is garbage; its space counts as free
     free, need = _free_bytes(path.parent if str(path.parent) else Path(".")), _space_needed(len(image))
     if free is not None and free < need:
         raise _disk_full(path, need, what, keeps)
@@ -162,7 +162,7 @@ def remove_stale_tmp(path: Path) -> None:
         pass
 
 
-def _memory_file(path: Path):
+def memory_file(path: Path):
     """A new HDF5 file in memory (core driver, no backing store), file format version 2
     (libver >= 1.8) as H5MD recommends; its image is ``f.id.get_file_image()``.
 

@@ -17,7 +17,7 @@ import numpy as np
 from granclog import MODEL_VERSION, __version__
 from granclog.records import EVENTS, SERIES
 
-from .atomic import _commit_image, _memory_file
+from .atomic import commit_image, memory_file
 
 SCHEMA_VERSION = 3
 #: the oldest schema that is still read (and migrated)
@@ -29,10 +29,10 @@ STAGES = ("init", "burnin", "measure", "done")
 #: the observables group of the measured avalanches and of the burn-in
 MEASURED, BURNIN = "observables", "observables/burnin"
 _OBS_CHUNK = 1024
-_SERIES = {s.name: s for s in SERIES}
+SERIES_BY_NAME = {s.name: s for s in SERIES}
 
 
-def _series(g, name, dtype, chunk: int = _OBS_CHUNK):
+def create_series(g, name, dtype, chunk: int = _OBS_CHUNK):
     return g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(chunk,))
 
 
@@ -44,14 +44,14 @@ def _fixed(text: str) -> np.ndarray:
     return np.array(raw, dtype=h5py.string_dtype("utf-8", max(len(raw), 1)))
 
 
-def _text(value) -> str:
+def text_attr(value) -> str:
     """An HDF5 string attribute as str (fixed-length ones read as bytes)."""
     if isinstance(value, np.ndarray) and value.shape == ():
         value = value[()]
     return value.decode("utf-8") if isinstance(value, bytes) else str(value)
 
 
-def _read_attrs(g) -> dict[str, Any]:
+def read_attrs(g) -> dict[str, Any]:
     out = {}
     for k, v in g.attrs.items():
         if isinstance(v, np.generic):
@@ -86,7 +86,7 @@ def _user_name() -> str:
         return ""
 
 
-def _write_parameters(f, cfg) -> None:
+def write_parameters(f, cfg) -> None:
     """/parameters from ``cfg`` (replacing any there: a resume may change the
     keys of config.RESUME_EXEMPT, and the file then says what it was run for)."""
     if "parameters" in f:
@@ -102,14 +102,14 @@ def _write_parameters(f, cfg) -> None:
             sg.attrs[k] = np.asarray(v) if isinstance(v, list) else v
 
 
-def _element(g, name: str, dtype, shared=None):
+def create_element(g, name: str, dtype, shared=None):
     """The empty H5MD element ``g/name``: ``value`` of ``dtype``, and ``step`` and
     ``time`` of its own, or hard links to those of the element ``shared``."""
     el = g.create_group(name)
-    _series(el, "value", dtype)
+    create_series(el, "value", dtype)
     if shared is None:
-        _series(el, "step", np.int64)
-        _series(el, "time", np.float64)
+        create_series(el, "step", np.int64)
+        create_series(el, "time", np.float64)
     else:
         el["step"], el["time"] = shared["step"], shared["time"]
     return el
@@ -121,10 +121,10 @@ def _create_observables(g) -> None:
     first = None
     for s in SERIES:
         if s.required:
-            el = _element(g, s.name, s.dtype, first)
+            el = create_element(g, s.name, s.dtype, first)
             first = el if first is None else first
     for e in EVENTS:
-        _element(g, e.name, e.dtype)
+        create_element(g, e.name, e.dtype)
 
 
 def _write_header(f, cfg, file_type: str, *, author: str | None, creator_version: str):
@@ -140,7 +140,7 @@ def _write_header(f, cfg, file_type: str, *, author: str | None, creator_version
     cr.attrs["version"] = _fixed(creator_version)
     h.create_group("author").attrs["name"] = _fixed(author or default_author())
 
-    _write_parameters(f, cfg)
+    write_parameters(f, cfg)
 
     grains = f.create_group("particles/grains")
     box = grains.create_group("box")
@@ -150,12 +150,12 @@ def _write_header(f, cfg, file_type: str, *, author: str | None, creator_version
     return grains
 
 
-def _create_layout(f, cfg, N: int, *, author: str | None, creator_version: str = __version__) -> None:
+def create_layout(f, cfg, N: int, *, author: str | None, creator_version: str = __version__) -> None:
     grains = _write_header(f, cfg, "granclog run", author=author, creator_version=creator_version)
     pos = grains.create_group("position")
     pos.create_dataset("value", shape=(0, N, 2), maxshape=(None, N, 2), dtype=np.float64, chunks=(1, N, 2))
-    _series(pos, "step", np.int64)
-    _series(pos, "time", np.float64)
+    create_series(pos, "step", np.int64)
+    create_series(pos, "time", np.float64)
 
     _create_observables(f.create_group(MEASURED))
     _create_observables(f.create_group(BURNIN))
@@ -195,7 +195,7 @@ def write_h5md_file(path: str | Path, cfg, fill, *, file_type: str, author: str 
         Any other failure to write.
     """
     path = Path(path)
-    f = _memory_file(path)
+    f = memory_file(path)
     try:
         _write_header(f, cfg, file_type, author=author, creator_version=__version__)
         fill(f)
@@ -203,4 +203,4 @@ def write_h5md_file(path: str | Path, cfg, fill, *, file_type: str, author: str 
         image = f.id.get_file_image()
     finally:
         f.close()
-    _commit_image(path, image, "the file", f"{path.name} is unchanged")
+    commit_image(path, image, "the file", f"{path.name} is unchanged")

@@ -23,16 +23,16 @@ import numpy as np
 from granclog.errors import FileFormatError
 from granclog.records import EVENTS, NOT_RECORDED, SERIES, required_names
 
-from .layout import _SERIES, BURNIN, MEASURED, SCHEMA_VERSION
-from .rows import _Columns
+from .layout import BURNIN, MEASURED, SCHEMA_VERSION, SERIES_BY_NAME
+from .rows import Columns
 
 #: where schema 1 kept the arch records: the engine state
-_V1_ARCH = ("arch_size", "arch_span")
+V1_ARCH = ("arch_size", "arch_span")
 #: the copy of the engine state's positions and moved_since that schemas 1 and 2 kept
 V2_STATE_COPY = ("/granclog/state/positions", "/granclog/state/moved_since")
 
 
-def _read_groups_v1(f, path: Path, counters: dict) -> dict[str, _Columns]:
+def read_groups_v1(f, path: Path, counters: dict) -> dict[str, Columns]:
     """The records of a schema-1 file, migrated (see the module docstring)."""
     burnin_avalanches = int(counters.get("burnin_avalanches", 0))
     out = {}
@@ -48,21 +48,21 @@ def _read_groups_v1(f, path: Path, counters: dict) -> dict[str, _Columns]:
             raise FileFormatError(f"{path}: damaged run file: {g.name} series of unequal lengths")
         values["redeposits"] = np.full(len(steps), NOT_RECORDED, np.int64)
         events = {e.name: (np.zeros(0, e.dtype), np.zeros(0, np.int64), np.zeros(0)) for e in EVENTS}
-        out[group] = _Columns(steps, np.zeros(len(steps)), values, events)
+        out[group] = Columns(steps, np.zeros(len(steps)), values, events)
     eng, meas = f["granclog/state/engine"], out[MEASURED]
-    arch = [eng[k][()] if k in eng else np.zeros(0) for k in _V1_ARCH]
+    arch = [eng[k][()] if k in eng else np.zeros(0) for k in V1_ARCH]
     if any(len(a) for a in arch):
         if {len(a) for a in arch} != {len(meas.steps)}:
             raise FileFormatError(f"{path}: damaged run file: {len(arch[0])} arch sizes and "
                                   f"{len(arch[1])} spans in /granclog/state/engine for "
                                   f"{len(meas.steps)} measured avalanches")
-        for s, a in zip(_V1_ARCH, arch):
-            meas.values[s] = a.astype(_SERIES[s].dtype)
+        for s, a in zip(V1_ARCH, arch):
+            meas.values[s] = a.astype(SERIES_BY_NAME[s].dtype)
     _rebuild_times(out, counters, path)
     return out
 
 
-def _rebuild_times(groups: dict[str, _Columns], counters: dict, path: Path) -> None:
+def _rebuild_times(groups: dict[str, Columns], counters: dict, path: Path) -> None:
     """Fill the record times of a schema-1 file: back from the engine's time step
     counter, avalanche ``s`` ran ``duration + 1 - truncated`` time steps."""
     cols = [groups[BURNIN], groups[MEASURED]]
@@ -81,7 +81,7 @@ def _rebuild_times(groups: dict[str, _Columns], counters: dict, path: Path) -> N
     cols[0].times, cols[1].times = times[:n], times[n:]
 
 
-def _migration_note(path: Path, schema: int, counters: dict, arch: bool) -> str:
+def migration_note(path: Path, schema: int, counters: dict, arch: bool) -> str:
     """What reading a file of ``schema`` changed, in one sentence ("" for this schema)."""
     if schema == SCHEMA_VERSION:
         return ""

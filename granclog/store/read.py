@@ -17,9 +17,9 @@ from granclog.errors import FileFormatError
 from granclog.records import EVENTS, SERIES, required_names
 
 from .data import RunData, SnapshotStates
-from .layout import BURNIN, CREATOR, MEASURED, OLDEST_SCHEMA, SCHEMA_VERSION, STAGES, _read_attrs, _text
-from .migrate import _V1_ARCH, _migration_note, _read_groups_v1
-from .rows import _Columns
+from .layout import BURNIN, CREATOR, MEASURED, OLDEST_SCHEMA, SCHEMA_VERSION, STAGES, read_attrs, text_attr
+from .migrate import V1_ARCH, migration_note, read_groups_v1
+from .rows import Columns
 
 
 def load_run(path: str | Path, *, arrays: bool = True, lazy_snapshots: bool | None = None) -> RunData:
@@ -81,7 +81,7 @@ def load_run(path: str | Path, *, arrays: bool = True, lazy_snapshots: bool | No
         raise FileFormatError(f"{path}: damaged granclog run file: {type(exc).__name__}: {exc}") from None
 
 
-def _schema(f, path: Path) -> int:
+def schema_of(f, path: Path) -> int:
     """The schema version of the granclog run file ``f``, if this granclog reads it."""
     schema = int(f["granclog"].attrs.get("schema_version", -1))
     if not OLDEST_SCHEMA <= schema <= SCHEMA_VERSION:
@@ -95,14 +95,14 @@ def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
     creator = f.get("h5md/creator")
     name = creator.attrs.get("name") if creator is not None else None
     if name is not None:
-        name = _text(name)
+        name = text_attr(name)
     if name == CREATOR and "granclog" not in f and "replay" in f:
         raise FileFormatError(f"{path}: a granclog replay file, not a run file "
                               "(`granclog plot` draws its frames)")
     if name != CREATOR or "granclog" not in f:
         who = f" (written by {name!r})" if name else ""
         raise FileFormatError(f"{path}: an HDF5 file that is not a granclog run file{who}")
-    schema = _schema(f, path)
+    schema = schema_of(f, path)
     if "granclog/state" not in f:
         raise FileFormatError(f"{path}: incomplete granclog run file: no /granclog/state")
     par = f["parameters"]
@@ -112,11 +112,11 @@ def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
 
     config = parse_toml_text(toml_text, f"{path}:/parameters")
     st = f["granclog/state"]
-    stage = _text(st.attrs["stage"])
+    stage = text_attr(st.attrs["stage"])
     if stage not in STAGES:
         raise FileFormatError(f"{path}: unknown stage {stage!r}")
-    counters = _read_attrs(st["counters"])
-    groups = _read_groups(f, path, schema, counters)
+    counters = read_attrs(st["counters"])
+    groups = read_groups(f, path, schema, counters)
     meas, bur = groups[MEASURED], groups[BURNIN]
     n_meas = len(meas.steps)
     if "measured" in counters and int(counters["measured"]) != n_meas:
@@ -124,12 +124,12 @@ def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
             f"{path}: damaged run file: counters say {counters['measured']} measured avalanches, "
             f"/observables holds {n_meas}"
         )
-    snap_steps, snap_times = _frame_clock(f, schema, counters)
+    snap_steps, snap_times = frame_clock(f, schema, counters)
     snaps = None if lazy_snapshots else f["particles/grains/position/value"][: len(snap_steps)]
     states = _read_replay_states(f, path, snap_steps)
     if arrays:
         engine_state = {k: v[()] for k, v in st["engine"].items()
-                        if schema > 1 or k not in _V1_ARCH}
+                        if schema > 1 or k not in V1_ARCH}
         hist = {k: v[()] for k, v in st["histograms"].items()}
     else:
         engine_state, hist = {}, {}
@@ -159,19 +159,19 @@ def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
         engine_state=engine_state,
         schema_version=schema,
         model_version=int(f["granclog"].attrs.get("model_version", 1)),
-        provenance=_read_attrs(prov) if prov is not None else {},
-        migrated=_migration_note(path, schema, counters, "arch_size" in meas.values),
+        provenance=read_attrs(prov) if prov is not None else {},
+        migrated=migration_note(path, schema, counters, "arch_size" in meas.values),
     )
 
 
-def _read_groups(f, path: Path, schema: int, counters: dict) -> dict[str, _Columns]:
+def read_groups(f, path: Path, schema: int, counters: dict) -> dict[str, Columns]:
     """The records of the measured and of the burn-in avalanches, in this schema."""
     if schema == 1:
-        return _read_groups_v1(f, path, counters)
+        return read_groups_v1(f, path, counters)
     return {group: _read_columns(f[group], path, schema) for group in (MEASURED, BURNIN)}
 
 
-def _read_columns(g, path: Path, schema: int) -> _Columns:
+def _read_columns(g, path: Path, schema: int) -> Columns:
     """The records of the observables group ``g`` of a file of ``schema`` >= 2."""
     for name in required_names(schema):
         if name not in g:
@@ -196,10 +196,10 @@ def _read_columns(g, path: Path, schema: int) -> _Columns:
             raise FileFormatError(f"{path}: damaged run file: {g.name}/{e.name} does not hold the "
                                   f"rows that {g.name}/{e.count} counts")
         events[e.name] = cols
-    return _Columns(steps, times, values, events)
+    return Columns(steps, times, values, events)
 
 
-def _frame_clock(f, schema: int, counters: dict) -> tuple[np.ndarray, np.ndarray]:
+def frame_clock(f, schema: int, counters: dict) -> tuple[np.ndarray, np.ndarray]:
     """``step`` and ``time`` of the stored frames, in this schema."""
     pos = f["particles/grains/position"]
     steps = pos["step"][()]
@@ -252,8 +252,8 @@ def read_snapshot(path: str | Path, step: int) -> np.ndarray:
     path = Path(path)
     try:
         with h5py.File(path, "r") as f:
-            counters = _read_attrs(f["granclog/state/counters"])
-            steps, _ = _frame_clock(f, _schema(f, path), counters)
+            counters = read_attrs(f["granclog/state/counters"])
+            steps, _ = frame_clock(f, schema_of(f, path), counters)
             hit = np.flatnonzero(steps == step)
             if not hit.size:
                 raise FileFormatError(f"{path}: holds no snapshot of avalanche {step}")

@@ -10,11 +10,11 @@ import numpy as np
 
 from granclog.records import EVENTS, required_names
 
-from .layout import _SERIES, SCHEMA_VERSION
+from .layout import SCHEMA_VERSION, SERIES_BY_NAME
 
 
 @dataclass
-class _Columns:
+class Columns:
     """The rows of one observables group, as arrays: what is read or appended.
 
     ``values`` maps series names to one value per row; ``events`` maps each
@@ -44,9 +44,9 @@ class _Rows:
         evs = {e.name: np.array(events[e.name], dtype=e.dtype).ravel() for e in EVENTS}
         row = dict(values, **{e.count: evs[e.name].size for e in EVENTS})
         # the counts of the event lists are derived, never given
-        unknown = sorted((set(values) - set(_SERIES)) | {e.count for e in EVENTS if e.count in values}
+        unknown = sorted((set(values) - set(SERIES_BY_NAME)) | {e.count for e in EVENTS if e.count in values}
                          | (set(events) - lists))
-        missing = [n for n in required_names(SCHEMA_VERSION) if n in _SERIES and n not in row]
+        missing = [n for n in required_names(SCHEMA_VERSION) if n in SERIES_BY_NAME and n not in row]
         if unknown or missing:
             raise ValueError(f"the record of avalanche {step}: unknown series {unknown}, "
                              f"missing required series {missing}")
@@ -61,7 +61,7 @@ class _Rows:
         self.steps.append(int(step))
         self.times.append(float(time))
 
-    def columns(self) -> _Columns:
+    def columns(self) -> Columns:
         steps, times = np.array(self.steps, np.int64), np.array(self.times, np.float64)
         events = {}
         for e in EVENTS:
@@ -69,8 +69,8 @@ class _Rows:
             vals = (np.concatenate(self.events[e.name]) if self.events[e.name]
                     else np.zeros(0, e.dtype))
             events[e.name] = (vals, np.repeat(steps, counts), np.repeat(times, counts))
-        values = {n: np.array(v, dtype=_SERIES[n].dtype) for n, v in self.values.items()}
-        return _Columns(steps, times, values, events)
+        values = {n: np.array(v, dtype=SERIES_BY_NAME[n].dtype) for n, v in self.values.items()}
+        return Columns(steps, times, values, events)
 
     def __len__(self) -> int:
         return len(self.steps)

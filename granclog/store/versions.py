@@ -5,7 +5,7 @@ from __future__ import annotations
 from granclog import MODEL_VERSION, __version__
 
 from .data import RunData
-from .layout import _read_attrs
+from .layout import read_attrs
 
 #: the packages whose versions /granclog/provenance records (beside granclog and python)
 PROVENANCE_PACKAGES = ("numpy", "numba", "h5py", "scipy")
@@ -54,13 +54,13 @@ def provenance_changes(data: RunData) -> str:
                      if str(data.provenance.get(k)) != v)
 
 
-def _write_provenance(gg, since_avalanche: int) -> None:
+def write_provenance(gg, since_avalanche: int) -> None:
     """This process's :func:`provenance` in ``gg/provenance``; other versions found
     there move to the next numbered subgroup (``since_avalanche``: the
     avalanches the file's engine had run when this writer took over)."""
     now = provenance()
     pv = gg.require_group("provenance")
-    before = _read_attrs(pv)
+    before = read_attrs(pv)
     if {k: v for k, v in before.items() if k != "since_avalanche"} == now:
         return
     if before:

@@ -23,24 +23,24 @@ import numpy as np
 
 from granclog.records import EVENTS, SERIES
 
-from .atomic import _commit_image, _memory_file
+from .atomic import commit_image, memory_file
 from .layout import (
     BURNIN,
     MEASURED,
     SCHEMA_VERSION,
     STAGES,
-    _create_layout,
-    _element,
-    _read_attrs,
-    _series,
-    _text,
-    _write_parameters,
+    create_element,
+    create_layout,
+    create_series,
+    read_attrs,
+    text_attr,
+    write_parameters,
 )
 from .lock import RunLock
 from .migrate import V2_STATE_COPY
-from .read import _frame_clock, _read_groups, _schema
-from .rows import _Columns, Pending
-from .versions import _write_provenance
+from .read import frame_clock, read_groups, schema_of
+from .rows import Columns, Pending
+from .versions import write_provenance
 
 _REPLAY_CHUNK = 16  # rows of the /granclog/replay chunks: frames are few, a chunk is stored whole
 
@@ -110,7 +110,7 @@ def write_checkpoint(
     image = _checkpoint_image(path, cfg, stage, counters, engine_state, histograms, pending, author)
     if lock is not None:
         lock.verify()
-    _commit_image(path, image, "the checkpoint", f"{path.name} holds its last checkpoint")
+    commit_image(path, image, "the checkpoint", f"{path.name} holds its last checkpoint")
     pending.__init__()
 
 
@@ -127,25 +127,25 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, histograms, pend
     N = int(cfg.grains.N)
     old = h5py.File(path, "r") if path.exists() else None
     try:
-        f = _memory_file(path)
+        f = memory_file(path)
         try:
             if old is None:
-                _create_layout(f, cfg, N, author=author)
+                create_layout(f, cfg, N, author=author)
                 since = 0
             else:
                 since = _engine_avalanches(old)
-                if _schema(old, path) > 1:
+                if schema_of(old, path) > 1:
                     # object-level copy (not a byte copy): the new file is compact, so repeated
                     # checkpoints never accumulate freed space; hard links within a copied
                     # group (the shared step and time of /observables) stay hard links
                     _copy_group(old, f, skip={"/parameters", *V2_STATE_COPY})
                     f["granclog"].attrs["schema_version"] = SCHEMA_VERSION
-                    _write_parameters(f, cfg)
+                    write_parameters(f, cfg)
                 else:
                     _write_migrated(old, f, cfg, path)
                 old.close()
                 old = None
-            _write_provenance(f["granclog"], since)
+            write_provenance(f["granclog"], since)
             pos = f["particles/grains/position"]
             if pending.snapshots:
                 steps, times, frames, states = zip(*pending.snapshots)
@@ -183,19 +183,19 @@ def _copy_group(src, dst, skip: set) -> None:
 def _write_migrated(old, f, cfg, path: Path) -> None:
     """Write ``old``, a run file of schema 1, into the empty file ``f`` in this
     schema (the state is written afterwards, as for every checkpoint)."""
-    schema = _schema(old, path)
-    counters = _read_attrs(old["granclog/state/counters"])
-    _create_layout(f, cfg, int(cfg.grains.N), author=_text(old["h5md/author"].attrs["name"]),
-                   creator_version=_text(old["h5md/creator"].attrs["version"]))
+    schema = schema_of(old, path)
+    counters = read_attrs(old["granclog/state/counters"])
+    create_layout(f, cfg, int(cfg.grains.N), author=text_attr(old["h5md/author"].attrs["name"]),
+                   creator_version=text_attr(old["h5md/creator"].attrs["version"]))
     for k, v in old["granclog"].attrs.items():
         if k != "schema_version":
             f["granclog"].attrs[k] = v
     pos = f["particles/grains/position"]
-    steps, times = _frame_clock(old, schema, counters)
+    steps, times = frame_clock(old, schema, counters)
     _append(pos["value"], old["particles/grains/position/value"][: len(steps)])
     _append(pos["step"], steps)
     _append(pos["time"], times)
-    for group, cols in _read_groups(old, path, schema, counters).items():
+    for group, cols in read_groups(old, path, schema, counters).items():
         _write_rows(f[group], cols)
 
 
@@ -208,7 +208,7 @@ def _append(ds, values) -> None:
     ds[n:] = values
 
 
-def _write_rows(g, cols: _Columns) -> None:
+def _write_rows(g, cols: Columns) -> None:
     """Append the records ``cols`` to the observables group ``g``.
 
     Raises
@@ -230,7 +230,7 @@ def _write_rows(g, cols: _Columns) -> None:
         if s.name not in g:
             if held:
                 raise ValueError(f"{g.name}: cannot begin the series {s.name!r} after {held} records")
-            _element(g, s.name, s.dtype, first)
+            create_element(g, s.name, s.dtype, first)
         _append(g[s.name]["value"], value)
     _append(first["step"], cols.steps)
     _append(first["time"], cols.times)
@@ -252,7 +252,7 @@ def _write_replay_states(gg, steps, states) -> None:
         g = gg.create_group("replay")
         for name, dtype in (("step", np.int64), ("opened", np.int8), ("n_candidates", np.int64),
                             ("candidates", np.int64)):
-            _series(g, name, dtype, _REPLAY_CHUNK)
+            create_series(g, name, dtype, _REPLAY_CHUNK)
         g.create_dataset("counters", shape=(0, n_counters), maxshape=(None, n_counters),
                          dtype=np.int64, chunks=(_REPLAY_CHUNK, n_counters))
     _append(g["step"], np.array([step for step, _ in rows], np.int64))
