@@ -1,8 +1,10 @@
 """Runs grouped by their setting, and families of groups.
 
 Pure data: reading run files (:func:`collect_runs`), combining the runs that
-differ only in the seed (:func:`group_runs`, :class:`RunGroup`: runs that
-differ in any key of :data:`MODEL_KEYS` are never combined) and sorting
+agree on every key of :data:`MODEL_KEYS`, whatever else differs (the seed, the
+run length, the measure and output options, ...: :func:`group_runs`,
+:class:`RunGroup`; runs that differ in a key of :data:`MODEL_KEYS` are never
+combined) and sorting
 groups into the families that one figure compares (:func:`outflow_families`:
 the hole sizes of one setting; :func:`size_families`: the bin sizes of one
 setting), and the names that tell groups and families apart
@@ -63,7 +65,7 @@ def _complete_rho(run):
 
 @dataclass
 class RunGroup:
-    """Runs of one setting (they differ only in the seed).
+    """Runs of one setting (they agree on every key of :data:`MODEL_KEYS`).
 
     Attributes
     ----------
@@ -268,11 +270,12 @@ def families(groups, vary) -> list[list[RunGroup]]:
 
 
 def group_runs(runs) -> list[RunGroup]:
-    """Group the runs that differ only in the seed.
+    """Group the runs of one setting: those that agree on every key of :data:`MODEL_KEYS`.
 
     Runs go together when they agree on every key of :data:`MODEL_KEYS` (the
-    model, the bin, the hole and the burn-in); the scheduler, the run length
-    and the measure and output options may differ. Groups that N, Lx and R do
+    model, the bin, the hole and the burn-in); any other key may differ: the
+    seed, the run length, the schedule and the checks of the dynamics, the
+    measure and output options. Groups that N, Lx and R do
     not tell apart carry the keys that do in their :attr:`RunGroup.tag`
     (:func:`distinct_suffixes`), so that no two share a name.
 

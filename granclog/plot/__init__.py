@@ -9,13 +9,14 @@ with the object-oriented API on Agg canvases (no pyplot, no GUI backend, no
 global state), and write every figure as PNG and PDF.
 
 Entry point: :func:`plot_paths` (used by ``granclog plot``). Run files that
-differ only in the seed (and in the scheduler, the run length, the measure and
-output options) are combined: their avalanche records are concatenated and
-their histograms summed. Runs that differ in any key of the model, the bin,
-the hole or the burn-in (:data:`granclog.analysis.groups.MODEL_KEYS`: N, Lx,
-Ly, radius, R, edge, delta, epsilon, eta, max_steps, burnin_avalanches,
-burnin_outflow) are never combined
-(:func:`granclog.analysis.groups.group_runs`): R becomes the axis of Fig. 4,
+agree on every key of the model, the bin, the hole and the burn-in
+(:data:`granclog.analysis.groups.MODEL_KEYS`: N, Lx, Ly, radius, R, edge,
+delta, epsilon, eta, max_steps, burnin_avalanches, burnin_outflow) are
+combined, whatever else differs (the seed, the run length, the schedule and
+the checks of the dynamics, the measure and output options): their avalanche
+records are concatenated and their histograms summed
+(:func:`granclog.analysis.groups.group_runs`). Runs that differ in a key of
+``MODEL_KEYS`` are never combined: R becomes the axis of Fig. 4,
 the laws and the arch figure, N and Lx (with Ly and the burn-in) that of
 Fig. 3, and any other difference splits a figure into figures of their own.
 ``summary.json`` lists every run file read under its group. A sweep folder

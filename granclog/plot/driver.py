@@ -213,8 +213,9 @@ def plot_paths(paths, figdir: Path, loader=None, only=None, quiet: bool = True) 
 
     Each path is a run file or a folder searched recursively for ``*.h5`` run
     files (e.g. a sweep folder ``DIR/R=1.25/seed=3.h5``); a folder without any
-    is a :class:`granclog.errors.FileFormatError`. Runs that differ only in the
-    seed are combined. ``loader`` (default :func:`granclog.store.load_run`)
+    is a :class:`granclog.errors.FileFormatError`. Runs that agree on every key
+    of :data:`granclog.analysis.groups.MODEL_KEYS` are combined
+    (:func:`granclog.analysis.groups.group_runs`). ``loader`` (default :func:`granclog.store.load_run`)
     reads one file. The figures it owns in ``figdir`` are replaced (see
     :func:`plot_runs`), after the data have been read and checked. With
     ``quiet=False``, progress (loading files, drawing figures) goes to stderr:

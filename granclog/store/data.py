@@ -22,7 +22,7 @@ class RunData:
     :func:`load_run` was asked for lazy snapshots (the frames the file held when
     it was loaded: a later checkpoint only appends frames).  Every ``*_steps``
     array is on the file's one step clock (the engine's global avalanche
-    counter, see :mod:`granclog.store`), every ``*_times`` array is the
+    counter, see docs/file-format.md), every ``*_times`` array is the
     engine's time step counter at those steps.
 
     Attributes

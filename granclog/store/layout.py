@@ -1,4 +1,4 @@
-"""The H5MD layout of granclog's files (described in :mod:`granclog.store`).
+"""The H5MD layout of granclog's files (the run file's is described in docs/file-format.md).
 
 Its constants, the header every granclog H5MD file shares (``/h5md``,
 ``/parameters``, ``/particles/grains/box``), the empty elements of a new run

@@ -14,7 +14,8 @@ only draws them):
 - :func:`arches`: grains per arch and span against R/r (:func:`arch_families`:
   the points of one figure each).
 
-Groups of one setting (runs that differ only in the seed,
+Groups of one setting (runs that agree on every key of
+:data:`granclog.analysis.groups.MODEL_KEYS`,
 :func:`granclog.analysis.groups.group_runs`) are keyed by their tag, families
 by their name: both carry N, Lx and R, and, where those do not tell them apart,
 the keys that do (``N150_Lx20_R1_edge=line``).
