@@ -77,8 +77,8 @@ def write_checkpoint(
     counters : dict
         Written as the attributes of ``/granclog/state/counters``.
     engine_state : dict
-        :meth:`granclog.engine.Engine.state_dict` (the positions and
-        ``moved_since`` of the file are its own: :attr:`RunData.positions`).
+        :meth:`granclog.engine.Engine.state_dict`: the file's only copy of the
+        current positions and ``moved_since`` (:attr:`RunData.positions`).
     histograms : dict
         Arrays for ``/granclog/state/histograms``.
     pending : Pending
@@ -137,7 +137,8 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, histograms, pend
                 if schema_of(old, path) > 1:
                     # object-level copy (not a byte copy): the new file is compact, so repeated
                     # checkpoints never accumulate freed space; hard links within a copied
-                    # group (the shared step and time of /observables) stay hard links
+                    # group (the shared step and time of /observables) stay hard links; the
+                    # copy of the engine state's positions that schema 2 kept is left behind
                     _copy_group(old, f, skip={"/parameters", *V2_STATE_COPY})
                     f["granclog"].attrs["schema_version"] = SCHEMA_VERSION
                     write_parameters(f, cfg)
