@@ -54,7 +54,8 @@ def exports(run_file, tmp_path_factory):
 @pytest.fixture(scope="module")
 def replay_file(run_file, tmp_path_factory):
     """Avalanches 23 and 24 replayed from the snapshot at 15, every time step a frame."""
-    from granclog.runner.replay import replay, write_replay
+    from granclog.runner.replay import replay
+    from granclog.store.replay import write_replay
 
     return write_replay(replay(run_file, 23, 2), tmp_path_factory.mktemp("replay") / "r.h5")
 
@@ -155,7 +156,7 @@ def test_a_flagged_grain_that_stays_put_moved_before_the_first_snapshot(run_file
     path = tmp_path / "edited.h5"
     shutil.copy(run_file, path)
     with h5py.File(path, "r+") as f:
-        value, state = f["particles/grains/position/value"], f["granclog/state"]
+        value, state = f["particles/grains/position/value"], f["granclog/state/engine"]
         for g, flag in ((7, 1), (8, 0)):
             value[:, g, :] = state["positions"][g]
             state["moved_since"][g] = flag

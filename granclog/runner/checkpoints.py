@@ -93,8 +93,7 @@ class CheckpointPolicy:
         hist.update(st.own_hist)
         write_checkpoint(
             st.out, st.cfg, stage=st.stage, counters=counters,
-            engine_state=eng.state_dict(), positions=eng.positions,
-            moved_since=eng.moved_since, histograms=hist, pending=st.pending, lock=st.lock,
+            engine_state=eng.state_dict(), histograms=hist, pending=st.pending, lock=st.lock,
             author=st.cfg.output.author or None,
         )
         self._last = time.monotonic()

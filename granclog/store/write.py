@@ -23,23 +23,24 @@ import numpy as np
 
 from granclog.records import EVENTS, SERIES
 
-from .atomic import _commit_image, _memory_file
+from .atomic import commit_image, memory_file
 from .layout import (
     BURNIN,
     MEASURED,
     SCHEMA_VERSION,
     STAGES,
-    _create_layout,
-    _element,
-    _read_attrs,
-    _series,
-    _text,
-    _write_parameters,
+    create_element,
+    create_layout,
+    create_series,
+    read_attrs,
+    text_attr,
+    write_parameters,
 )
 from .lock import RunLock
-from .read import _frame_clock, _read_groups, _schema
-from .rows import _Columns, Pending
-from .versions import _write_provenance
+from .migrate import V2_STATE_COPY
+from .read import frame_clock, read_groups, schema_of
+from .rows import Columns, Pending
+from .versions import write_provenance
 
 _REPLAY_CHUNK = 16  # rows of the /granclog/replay chunks: frames are few, a chunk is stored whole
 
@@ -51,8 +52,6 @@ def write_checkpoint(
     stage: str,
     counters: dict,
     engine_state: dict,
-    positions: np.ndarray,
-    moved_since: np.ndarray,
     histograms: dict,
     pending: Pending,
     lock: RunLock | None = None,
@@ -78,11 +77,8 @@ def write_checkpoint(
     counters : dict
         Written as the attributes of ``/granclog/state/counters``.
     engine_state : dict
-        :meth:`granclog.engine.Engine.state_dict`.
-    positions : ndarray
-        ``(n, 2)`` current positions.
-    moved_since : ndarray
-        ``(N,)`` moved-since flags.
+        :meth:`granclog.engine.Engine.state_dict`: the file's only copy of the
+        current positions and ``moved_since`` (:attr:`RunData.positions`).
     histograms : dict
         Arrays for ``/granclog/state/histograms``.
     pending : Pending
@@ -111,11 +107,10 @@ def write_checkpoint(
     if stage not in STAGES:  # pragma: no cover
         raise ValueError(stage)
     path = Path(path)
-    image = _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved_since,
-                              histograms, pending, author)
+    image = _checkpoint_image(path, cfg, stage, counters, engine_state, histograms, pending, author)
     if lock is not None:
         lock.verify()
-    _commit_image(path, image, "the checkpoint", f"{path.name} holds its last checkpoint")
+    commit_image(path, image, "the checkpoint", f"{path.name} holds its last checkpoint")
     pending.__init__()
 
 
@@ -125,36 +120,33 @@ def _engine_avalanches(f) -> int:
     return int(cg.attrs.get("engine_avalanches", 0)) if cg is not None else 0
 
 
-def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved_since, histograms,
-                      pending, author) -> bytes:
+def _checkpoint_image(path, cfg, stage, counters, engine_state, histograms, pending, author) -> bytes:
     """The new run file as bytes, built in memory (HDF5 never writes to the disk)."""
     import h5py
 
     N = int(cfg.grains.N)
     old = h5py.File(path, "r") if path.exists() else None
     try:
-        f = _memory_file(path)
+        f = memory_file(path)
         try:
             if old is None:
-                _create_layout(f, cfg, N, author=author)
+                create_layout(f, cfg, N, author=author)
                 since = 0
             else:
                 since = _engine_avalanches(old)
-                if _schema(old, path) == SCHEMA_VERSION:
+                if schema_of(old, path) > 1:
                     # object-level copy (not a byte copy): the new file is compact, so repeated
                     # checkpoints never accumulate freed space; hard links within a copied
-                    # group (the shared step and time of /observables) stay hard links
-                    for k, v in old.attrs.items():
-                        f.attrs[k] = v
-                    for name in old:
-                        if name != "parameters":
-                            old.copy(old[name], f, name=name)
-                    _write_parameters(f, cfg)
+                    # group (the shared step and time of /observables) stay hard links; the
+                    # copy of the engine state's positions that schema 2 kept is left behind
+                    _copy_group(old, f, skip={"/parameters", *V2_STATE_COPY})
+                    f["granclog"].attrs["schema_version"] = SCHEMA_VERSION
+                    write_parameters(f, cfg)
                 else:
                     _write_migrated(old, f, cfg, path)
                 old.close()
                 old = None
-            _write_provenance(f["granclog"], since)
+            write_provenance(f["granclog"], since)
             pos = f["particles/grains/position"]
             if pending.snapshots:
                 steps, times, frames, states = zip(*pending.snapshots)
@@ -165,7 +157,7 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved
             for group, rows in ((MEASURED, pending.measured), (BURNIN, pending.burnin)):
                 if len(rows):
                     _write_rows(f[group], rows.columns())
-            _write_state(f["granclog"], stage, counters, engine_state, positions, moved_since, histograms)
+            _write_state(f["granclog"], stage, counters, engine_state, histograms)
             f.flush()
             return f.id.get_file_image()
         finally:
@@ -175,22 +167,36 @@ def _checkpoint_image(path, cfg, stage, counters, engine_state, positions, moved
             old.close()
 
 
+def _copy_group(src, dst, skip: set) -> None:
+    """Copy the attributes and members of the group ``src`` into the group ``dst``, but the
+    members whose paths are in ``skip`` (a group holding one of them is copied member by member)."""
+    for k, v in src.attrs.items():
+        dst.attrs[k] = v
+    for name, obj in src.items():
+        if obj.name in skip:
+            continue
+        if any(s.startswith(obj.name + "/") for s in skip):
+            _copy_group(obj, dst.require_group(name), skip)
+        else:
+            src.copy(obj, dst, name=name)
+
+
 def _write_migrated(old, f, cfg, path: Path) -> None:
-    """Write ``old``, a run file of an older schema, into the empty file ``f`` in this
+    """Write ``old``, a run file of schema 1, into the empty file ``f`` in this
     schema (the state is written afterwards, as for every checkpoint)."""
-    schema = _schema(old, path)
-    counters = _read_attrs(old["granclog/state/counters"])
-    _create_layout(f, cfg, int(cfg.grains.N), author=_text(old["h5md/author"].attrs["name"]),
-                   creator_version=_text(old["h5md/creator"].attrs["version"]))
+    schema = schema_of(old, path)
+    counters = read_attrs(old["granclog/state/counters"])
+    create_layout(f, cfg, int(cfg.grains.N), author=text_attr(old["h5md/author"].attrs["name"]),
+                   creator_version=text_attr(old["h5md/creator"].attrs["version"]))
     for k, v in old["granclog"].attrs.items():
         if k != "schema_version":
             f["granclog"].attrs[k] = v
     pos = f["particles/grains/position"]
-    steps, times = _frame_clock(old, schema, counters)
+    steps, times = frame_clock(old, schema, counters)
     _append(pos["value"], old["particles/grains/position/value"][: len(steps)])
     _append(pos["step"], steps)
     _append(pos["time"], times)
-    for group, cols in _read_groups(old, path, schema, counters).items():
+    for group, cols in read_groups(old, path, schema, counters).items():
         _write_rows(f[group], cols)
 
 
@@ -203,7 +209,7 @@ def _append(ds, values) -> None:
     ds[n:] = values
 
 
-def _write_rows(g, cols: _Columns) -> None:
+def _write_rows(g, cols: Columns) -> None:
     """Append the records ``cols`` to the observables group ``g``.
 
     Raises
@@ -225,7 +231,7 @@ def _write_rows(g, cols: _Columns) -> None:
         if s.name not in g:
             if held:
                 raise ValueError(f"{g.name}: cannot begin the series {s.name!r} after {held} records")
-            _element(g, s.name, s.dtype, first)
+            create_element(g, s.name, s.dtype, first)
         _append(g[s.name]["value"], value)
     _append(first["step"], cols.steps)
     _append(first["time"], cols.times)
@@ -247,7 +253,7 @@ def _write_replay_states(gg, steps, states) -> None:
         g = gg.create_group("replay")
         for name, dtype in (("step", np.int64), ("opened", np.int8), ("n_candidates", np.int64),
                             ("candidates", np.int64)):
-            _series(g, name, dtype, _REPLAY_CHUNK)
+            create_series(g, name, dtype, _REPLAY_CHUNK)
         g.create_dataset("counters", shape=(0, n_counters), maxshape=(None, n_counters),
                          dtype=np.int64, chunks=(_REPLAY_CHUNK, n_counters))
     _append(g["step"], np.array([step for step, _ in rows], np.int64))
@@ -270,7 +276,7 @@ def _put(g, name: str, value) -> None:
     g.create_dataset(name, data=value)
 
 
-def _write_state(gg, stage, counters, engine_state, positions, moved_since, histograms) -> None:
+def _write_state(gg, stage, counters, engine_state, histograms) -> None:
     st = gg.require_group("state")
     st.attrs["stage"] = stage
     cg = st.require_group("counters")
@@ -286,5 +292,3 @@ def _write_state(gg, stage, counters, engine_state, positions, moved_since, hist
                 del g[k]
         for k, v in arrays.items():
             _put(g, k, v)
-    _put(st, "positions", np.asarray(positions, dtype=np.float64))
-    _put(st, "moved_since", np.asarray(moved_since, dtype=bool))
