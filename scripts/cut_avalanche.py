@@ -45,6 +45,8 @@ if "--tree" in sys.argv:                      # before granclog is imported
     sys.path.insert(0, sys.argv[sys.argv.index("--tree") + 1])
 
 from granclog.engine import Engine, EngineParams, MeasureSpec  # noqa: E402
+from granclog.engine.invariants import hanging_grains  # noqa: E402
+from granclog.engine.space_np import min_image  # noqa: E402
 from granclog.errors import EngineError  # noqa: E402
 
 try:
@@ -117,7 +119,7 @@ def per_step(p: EngineParams, st: dict, tr: Trace):
         gm = g[mv]
         if len(np.unique(g)) == len(g):          # every grain once: vectorised
             d = w[mv] - pos[gm]
-            d[:, 0] -= Lx * np.round(d[:, 0] / Lx)
+            d[:, 0] = min_image(d[:, 0], Lx)
             lens = np.hypot(d[:, 0], d[:, 1])
             pos[gm] = w[mv]
             rd = kd == Trace.REDEPOSIT
@@ -126,8 +128,7 @@ def per_step(p: EngineParams, st: dict, tr: Trace):
             lens = []
             for gi, ki, wi in zip(g, kd, w):
                 if ki == Trace.MOVE:
-                    dx = wi[0] - pos[gi, 0]
-                    dx -= Lx * round(dx / Lx)
+                    dx = float(min_image(wi[0] - pos[gi, 0], Lx))
                     lens.append(math.hypot(dx, wi[1] - pos[gi, 1]))
                     pos[gi] = wi
                 elif ki == Trace.REDEPOSIT:
@@ -186,7 +187,7 @@ def per_step_stepping(p: EngineParams, seed: int, meas, st: dict, nsteps: int):
         rec = e.avalanche() if s == 1 else e._run(break_arch=False, all_candidates=False)
         new = e.positions
         d = new - pos
-        d[:, 0] -= p.Lx * np.round(d[:, 0] / p.Lx)
+        d[:, 0] = min_image(d[:, 0], p.Lx)
         dl = np.hypot(d[:, 0], d[:, 1])
         moving = np.flatnonzero((dl > 0) & (dl <= big))
         lens = dl[moving]
@@ -221,26 +222,6 @@ def window_summary(o, a, b, eta, eps):
     print(line)
 
 
-def hanging(pos, Lx, r, R, eps, eta):
-    """Grains that nothing holds from below (corner model), by brute force over all pairs.
-
-    Off the floor (or over the hole), no grain more than ``eta`` below within
-    ``2r + eps``, no hole edge overhung and touched: the "no grain hangs"
-    invariant of docs/model.md, written without the engine's rule.
-    """
-    x, y = pos[:, 0], pos[:, 1]
-    xc = Lx / 2
-    held = (y - r <= eps) & (np.abs(x - xc) >= R)
-    dx = x[None, :] - x[:, None]
-    dx -= Lx * np.round(dx / Lx)
-    dy = y[None, :] - y[:, None]
-    held |= ((dy < -eta) & (dx * dx + dy * dy <= (2 * r + eps) ** 2)).any(axis=1)
-    for ex in (xc - R, xc + R):
-        d = ex - x
-        held |= (y > eta) & (np.abs(d) < r) & (np.hypot(d, y) <= r + eps)
-    return np.flatnonzero(~held)
-
-
 def analyse(p, meas, seed, st, rec, label, args) -> None:
     """Re-run the avalanche of ``st`` with a trace and print its classification."""
     e2 = Engine.from_state(p, seed, meas, st)
@@ -264,7 +245,7 @@ def analyse(p, meas, seed, st, rec, label, args) -> None:
     print(f"  {'identical record, ' if rec is not None else ''}replay ends at the engine's positions; "
           f"{how}, {ns} time steps (0 = arch break)")
     r = p.radius
-    h0 = hanging(np.asarray(st["positions"]), p.Lx, r, p.R, p.epsilon, eta)
+    h0 = hanging_grains(np.asarray(st["positions"]), p.Lx, r, p.R, p.edge, p.epsilon, eta)
     print(f"  grains hanging in the saved state (brute force): {h0.tolist()}")
 
     ev = np.flatnonzero(o["left"][1:]) + 1
@@ -300,11 +281,10 @@ def analyse(p, meas, seed, st, rec, label, args) -> None:
           f"{o['height'].min():.3f}..{o['height'].max():.3f}")
     if rec2.truncated:
         still = np.setdiff1d(np.arange(p.N), moved_tail)
-        hs = np.intersect1d(hanging(pos_end, p.Lx, r, p.R, p.epsilon, eta), still)
+        hs = np.intersect1d(hanging_grains(pos_end, p.Lx, r, p.R, p.edge, p.epsilon, eta), still)
         print(f"  at the cut, grains that did not move in the last 1000 steps yet hang: {hs.tolist()}")
         for g in hs:                          # what a version-1 fall took for an obstacle
-            dx = pos_end[:, 0] - pos_end[g, 0]
-            dx -= p.Lx * np.round(dx / p.Lx)
+            dx = min_image(pos_end[:, 0] - pos_end[g, 0], p.Lx)
             dy = pos_end[:, 1] - pos_end[g, 1]
             side = np.flatnonzero((np.abs(dy) <= eta) & (np.abs(np.hypot(dx, dy) - 2 * r) <= p.epsilon))
             side = side[side != g]

@@ -1,12 +1,15 @@
 """Brute-force, obviously-correct references for the engine's geometry.
 
+Independent on purpose: do not replace anything here by the engine's rule (its
+minimum image, floor or edge tests); the engine is checked against it.
+
 Everything here is O(N) or O(N^2) plain numpy over *all* grains (with the
 periodic image taken by minimum image), without cells, stencils or analytic
 shortcuts: the roll is found by sampling the arc finely and bisecting.  The
 twins of whole kernels build on the ones of the geometry: :func:`deposit`
 (``engine.deposit.redeposit``, with the random numbers of :func:`uniform`, the
 twin of ``engine.rng``) and :func:`contact_angle_counts`
-(``measure.kernels.contact_angle_counts``).
+(``engine.contacts.contact_angle_counts``).
 """
 import math
 from dataclasses import dataclass
@@ -43,6 +46,9 @@ class Scene:
 
 
 def mi(dx, Lx):
+    """Minimum image of ``dx`` in a bin of width ``Lx``, by modulo. Independent on
+    purpose: do not replace by the engine's rule (``space.min_image``,
+    ``space_np.min_image``); this module is the reference it is checked against."""
     return (np.asarray(dx) + Lx / 2) % Lx - Lx / 2
 
 

@@ -117,11 +117,12 @@ def _find_arch_dense(pos, Lx, r, R, eps, edge="corner"):
     grain heights. Kept verbatim as the reference for find_arch."""
     from collections import deque
 
-    from granclog.measure.arch import WINDOW_DIAMETERS, _min_image
+    from granclog.engine.space_np import min_image
+    from granclog.measure.arch import WINDOW_DIAMETERS
 
     xc = 0.5 * Lx
     d = 2.0 * r
-    rel = _min_image(pos[:, 0] - xc, Lx)
+    rel = min_image(pos[:, 0] - xc, Lx)
     win = np.flatnonzero((np.abs(rel) <= R + WINDOW_DIAMETERS * d) & (pos[:, 1] <= WINDOW_DIAMETERS * d))
     if win.size == 0:
         return None

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from . import geometry as geo
+from . import space_np
 from ._jit import jit
 from .kparams import DELTA, EDGE, EDGE_CORNER, EPS, ETA, HOLE_R, LX, LY, N, RAD, REACH, XC
 
@@ -39,7 +40,12 @@ TEXT = {
 
 @jit
 def _held_from_below(x, y, bdx, by, cnt, fp, ip):
-    """Does anything below hold a grain at (x, y)? Distances only, no rule."""
+    """Does anything below hold a grain at (x, y)? Distances only, no rule.
+
+    Independent on purpose: do not replace by the engine's rule. Its floor and
+    edge tests are written out here, apart from ``space.floor_state`` and
+    ``space.touches_edge``, so that the invariant check and the dynamics cannot
+    share a blind spot."""
     r = fp[RAD]
     eps = fp[EPS]
     eta = fp[ETA]
@@ -112,40 +118,6 @@ def check_grains(pos, cells, fp, ip, bj, bdx, by):
     return OK, -1
 
 
-#: rows of the all-pairs overlap test per numpy block
-_PAIR_CHUNK = 128
-
-
-def first_overlap(pos: np.ndarray, Lx: float, dmin: float):
-    """(i, j, distance) of the overlapping pair with the lowest (i, j), i < j; or None.
-
-    All pairs, minimum image in x; grains sorted by height so that each block
-    of rows is compared only with the grains less than ``dmin`` above it."""
-    n = len(pos)
-    order = np.argsort(pos[:, 1], kind="stable")
-    xs, ys = pos[order, 0], pos[order, 1]
-    lo2 = dmin * dmin
-    best = None
-    for a in range(0, n, _PAIR_CHUNK):
-        b = min(n, a + _PAIR_CHUNK)
-        hi = int(np.searchsorted(ys, ys[b - 1] + dmin, side="right"))
-        dx = xs[None, a:hi] - xs[a:b, None]
-        dx -= Lx * np.round(dx / Lx)
-        dy = ys[None, a:hi] - ys[a:b, None]
-        close = dx * dx + dy * dy < lo2
-        close &= np.arange(a, hi)[None, :] > np.arange(a, b)[:, None]  # each pair once, no self
-        if not close.any():
-            continue
-        rows, cols = np.nonzero(close)
-        gi, gj = order[a + rows], order[a + cols]
-        lo, hi_ = np.minimum(gi, gj), np.maximum(gi, gj)
-        k = int(np.lexsort((hi_, lo))[0])
-        cand = (int(lo[k]), int(hi_[k]), float(np.hypot(dx[rows[k], cols[k]], dy[rows[k], cols[k]])))
-        if best is None or cand[:2] < best[:2]:
-            best = cand
-    return best
-
-
 def brute_force(pos, Lx, r, R, edge, eps, eta):
     """(status, grain) over all pairs, without the grid: overlaps and hanging grains.
 
@@ -180,21 +152,36 @@ def brute_force(pos, Lx, r, R, edge, eps, eta):
         The lowest index of a grain that fails that test, -1 for ``OK``.
     """
     pos = np.asarray(pos, dtype=np.float64)
-    pair = first_overlap(pos, Lx, 2 * r - eps)
+    pair = space_np.first_overlap(pos, Lx, 2 * r - eps)
     if pair is not None:
         return OVERLAP, pair[0]
+    bad = hanging_grains(pos, Lx, r, R, edge, eps, eta)
+    return (HANGS, int(bad[0])) if bad.size else (OK, -1)
+
+
+def hanging_grains(pos, Lx, r, R, edge, eps, eta) -> np.ndarray:
+    """The grains that nothing holds from below, by brute force over all pairs (numpy).
+
+    Held is a grain on the floor (``space_np.floor_state`` is not ``FLOOR_NONE``),
+    one with a grain more than ``eta`` below it within ``2r + eps``, or one that
+    overhangs a hole edge it touches (``|dx| < r``, the edge within ``r + eps``,
+    ``y > eta``). Parameters as for :func:`brute_force`.
+
+    Returns
+    -------
+    ndarray of int
+        Their indices, ascending.
+    """
+    pos = np.asarray(pos, dtype=np.float64)
     x, y = pos[:, 0], pos[:, 1]
-    on_floor = (y - r <= eps) & ((edge != "corner") | (np.abs(x - Lx / 2) >= R))
-    held = on_floor.copy()
+    held = space_np.floor_state(x, y, Lx, r, R, edge, eps) != space_np.FLOOR_NONE
     for i0 in range(0, len(pos), 256):
-        dx = x[None, :] - x[i0:i0 + 256, None]
-        dx -= Lx * np.round(dx / Lx)
+        dx = space_np.min_image(x[None, :] - x[i0:i0 + 256, None], Lx)
         dy = y[None, :] - y[i0:i0 + 256, None]
         # the grain itself has dy = 0, so it never holds itself
         held[i0:i0 + 256] |= ((dy < -eta) & (dx * dx + dy * dy <= (2 * r + eps) ** 2)).any(axis=1)
-    if edge == "corner" and R > 0:
-        for ex in (Lx / 2 - R, Lx / 2 + R):
-            d = ex - x
+    if space_np.has_edges(R, edge):
+        for side in (0, 1):
+            d = space_np.edge_dx(x, side, Lx, R)
             held |= (y > eta) & (np.abs(d) < r) & (np.hypot(d, y) <= r + eps)
-    bad = np.flatnonzero(~held)
-    return (HANGS, int(bad[0])) if bad.size else (OK, -1)
+    return np.flatnonzero(~held)

@@ -47,11 +47,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from granclog.engine.space_np import min_image
+
 WINDOW_DIAMETERS = 12.0
-
-
-def _min_image(dx, Lx):
-    return (dx + 0.5 * Lx) % Lx - 0.5 * Lx
 
 
 def find_arch(pos, Lx, r, R, eps, edge="corner"):
@@ -88,7 +86,7 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
     periodic seam opposite the hole. Needs scipy.
     """
     d = 2.0 * r
-    rel = _min_image(pos[:, 0] - 0.5 * Lx, Lx)
+    rel = min_image(pos[:, 0] - 0.5 * Lx, Lx)
     win = np.flatnonzero((np.abs(rel) <= R + WINDOW_DIAMETERS * d) & (pos[:, 1] <= WINDOW_DIAMETERS * d))
     if win.size == 0:
         return None
@@ -216,6 +214,6 @@ def arch_stats(pos, Lx, r, R, eps, edge="corner"):
         return 0, float("nan")
     if len(chain) == 1:
         return 1, 0.0
-    ends = _min_image(pos[[chain[0], chain[-1]], 0] - 0.5 * Lx, Lx)   # across the hole, not the seam
+    ends = min_image(pos[[chain[0], chain[-1]], 0] - 0.5 * Lx, Lx)   # across the hole, not the seam
     span = abs(float(ends[1] - ends[0]))
     return len(chain), span

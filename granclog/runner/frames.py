@@ -46,7 +46,9 @@ def arch_of(positions: np.ndarray, cfg) -> np.ndarray | None:
 def periodic_distance(a: np.ndarray, b: np.ndarray, Lx: float) -> np.ndarray:
     """``(N,)`` distances from the centres ``b`` to ``a`` (``(N, 2)`` each), minimum image
     in x (a bin of width ``Lx``); the replay's and the export's displacements."""
-    dx = (a[:, 0] - b[:, 0] + 0.5 * Lx) % Lx - 0.5 * Lx
+    from granclog.engine.space_np import min_image
+
+    dx = min_image(a[:, 0] - b[:, 0], Lx)
     return np.hypot(dx, a[:, 1] - b[:, 1])
 
 @dataclass

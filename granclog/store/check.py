@@ -137,7 +137,7 @@ def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
     if bad_any.any():
         i = int(np.argmax(bad_any))
         return i, next(text for mask, text in tests if mask[i])
-    from granclog.engine.invariants import first_overlap
+    from granclog.engine.space_np import first_overlap
 
     pair = first_overlap(pos, Lx, 2.0 * r - epsilon)
     if pair is None:
