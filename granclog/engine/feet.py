@@ -4,15 +4,7 @@ import numpy as np
 from . import geometry as geo
 from ._jit import jit
 from .kparams import CELL, EPS, NCX, NCY, RAD, XC
-
-
-@jit
-def touches_edge(x, y, side, fp, ip):
-    if not geo.has_edges(fp, ip):
-        return False
-    ex = geo.edge_dx(x, side, fp)
-    r = fp[RAD] + fp[EPS]
-    return ex * ex + y * y <= r * r
+from .space import touches_edge
 
 
 @jit

@@ -3,16 +3,15 @@ neighbour search, and the floor and hole edges under a centre.
 
 ``gather`` fills the *neighbour buffer* on which the contact geometry of one
 move (:mod:`granclog.engine.geometry`, which re-exports these names) works.
-Nothing here moves a grain.
+Nothing here moves a grain. Every rule here that numpy code needs as well (the
+minimum image, the floor and edge tests) has its numpy twin, operation for
+operation, in :mod:`granclog.engine.space_np`.
 """
 import numpy as np
 
 from ._jit import jit
 from .kparams import CELL, EDGE, EDGE_CORNER, EPS, HOLE_R, LX, NCX, NCY, RAD, XC
-
-FLOOR_NONE = 0
-FLOOR_REST = 1
-FLOOR_LEAVE = 2
+from .space_np import FLOOR_LEAVE, FLOOR_NONE, FLOOR_REST  # noqa: F401 (the codes are defined once, there)
 
 U1 = np.uint64(1)
 
@@ -118,6 +117,17 @@ def edge_dx(x, side, fp):
 @jit
 def has_edges(fp, ip):
     return ip[EDGE] == EDGE_CORNER and fp[HOLE_R] > 0.0
+
+
+@jit
+def touches_edge(x, y, side, fp, ip):
+    """Does a grain at (x, y) touch the left (side 0) or right (side 1) hole
+    edge, within r + eps? (False without edges.)"""
+    if not has_edges(fp, ip):
+        return False
+    ex = edge_dx(x, side, fp)
+    r = fp[RAD] + fp[EPS]
+    return ex * ex + y * y <= r * r
 
 
 @jit

@@ -19,7 +19,8 @@ horizontal distance between the centres of its two end grains (0 for one
 grain).
 
 "Rests on the floor" and "touches an edge" are the engine's own tests
-(``engine.space.floor_state`` is ``FLOOR_REST``; ``engine.feet.touches_edge``),
+(``engine.space.floor_state`` is ``FLOOR_REST``; ``engine.space.touches_edge``;
+their numpy twins in ``engine.space_np``),
 the very ones from which the dynamics picks the arch's two *feet*, the grains it
 may delete (``engine.feet.find_feet``): the left foot is the left base nearest
 the hole, the right foot the right base nearest it.  Bases and feet differ in one
@@ -30,8 +31,8 @@ the one-grain arch.  The feet need not belong to the chain.
 
 The search runs on a window around the hole (grains within 12 diameters of
 the hole centre), once per avalanche when ``measure.arches`` is on, with
-scipy (imported by the search's steps, as is the engine, which imports numba
-and with it scipy: importing this module stays cheap): the contacts come from
+scipy (imported by the search's steps: importing this module stays cheap, and
+it loads no numba): the contacts come from
 a k-d tree (``scipy.spatial.cKDTree``); the lowest height limit is the bottleneck of a minimum spanning tree
 (``scipy.sparse.csgraph``), which equals the smallest grain height at which
 the grains below it join a left base to a right base; the chain is a
@@ -47,6 +48,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from granclog.engine import space_np
 from granclog.engine.space_np import min_image
 
 WINDOW_DIAMETERS = 12.0
@@ -104,19 +106,11 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
 
 def _bases(x, y, rel, Lx, r, R, eps, edge):
     """The left and the right base grains (masks) among grains at ``(x, y)``, ``rel``
-    their offset from the hole centre: the engine's floor and edge tests, sides by ``rel``."""
-    from granclog.engine import feet, kparams as kp     # (numba imports scipy)
-    from granclog.engine import space
-
-    # only what the floor and edge tests read matters (Ly, N, delta, max_steps do not)
-    fp, ip = kp.pack(Lx, 0.0, 0, r, R, edge, 0.0, eps, 0)
-    left = np.zeros(x.size, dtype=bool)
-    right = np.zeros(x.size, dtype=bool)
-    for i in np.flatnonzero(y < 2.0 * r):   # higher up no grain touches the floor or an edge
-        xi, yi = float(x[i]), float(y[i])
-        on_floor = space.floor_state(xi, yi, fp, ip) == space.FLOOR_REST
-        left[i] = (on_floor and rel[i] <= 0.0) or feet.touches_edge(xi, yi, 0, fp, ip)
-        right[i] = (on_floor and rel[i] > 0.0) or feet.touches_edge(xi, yi, 1, fp, ip)
+    their offset from the hole centre: the engine's floor and edge tests (their numpy
+    twins), sides by ``rel``."""
+    on_floor = space_np.floor_state(x, y, Lx, r, R, edge, eps) == space_np.FLOOR_REST
+    left = (on_floor & (rel <= 0.0)) | space_np.touches_edge(x, y, 0, Lx, r, R, edge, eps)
+    right = (on_floor & (rel > 0.0)) | space_np.touches_edge(x, y, 1, Lx, r, R, edge, eps)
     return left, right
 
 

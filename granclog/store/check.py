@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granclog.engine.space_np import first_overlap, floor_under
 from granclog.errors import FileFormatError
 
 from .data import RunData
@@ -118,11 +119,10 @@ def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
     """
     pos = np.asarray(positions, dtype=np.float64)
     x, y = pos[:, 0], pos[:, 1]
-    xc = 0.5 * Lx
     floor_text = ("(the line model has floor everywhere)" if edge == "line"
                   else f"(there is floor where |x - Lx/2| >= R = {R:g})")
     with np.errstate(invalid="ignore"):
-        floor_here = np.ones(len(x), bool) if edge == "line" else ~(np.abs(x - xc) < R)
+        floor_here = floor_under(x, Lx, R, edge)
         tests = [
             (~(np.isfinite(x) & np.isfinite(y)), "is not a finite position"),
             (~((x >= 0.0) & (x < Lx)), f"lies outside the bin: x must be in [0, Lx = {Lx:g})"),
@@ -137,8 +137,6 @@ def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
     if bad_any.any():
         i = int(np.argmax(bad_any))
         return i, next(text for mask, text in tests if mask[i])
-    from granclog.engine.space_np import first_overlap
-
     pair = first_overlap(pos, Lx, 2.0 * r - epsilon)
     if pair is None:
         return None
