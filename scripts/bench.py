@@ -41,8 +41,9 @@ from dataclasses import replace
 import numba
 import numpy as np
 
-from granclog.engine import avalanche, grid
+from granclog.engine import grid
 from granclog.engine import geometry as geo
+from granclog.engine import kparams as kp
 from granclog.engine import Engine, EngineParams
 from granclog.runner import protocol
 
@@ -229,7 +230,7 @@ def breakdown(e, n_snap=40, seed=7):
     state = e.state_dict()
     p = e.params
     pts, skip, bufs = [], [], []
-    reach_g, _ = avalanche.gather_radius(e.fp, e.ip)
+    reach_g = float(e.fp[kp.GATHER])
     for _ in range(n_snap):
         nxt = Engine.from_state(p, e.seed, e.measure, state)
         duration = nxt.avalanche().duration

@@ -317,7 +317,7 @@ def rest_position(sc: Scene, pos, x0, step, eta=None, samples=20001):
     each side hold it; without support it falls to the next contact (a fall shorter than
     eta is not made: it rests); with one it rolls about that support (:func:`roll`, the arc
     sampled) until the horizontal through the pivot or a contact, but by an arc of at most
-    ``step`` at a time (``engine.deposit.deposit_step``, docs/model.md, "Deposition"), its
+    ``step`` at a time (``kparams.DEP_STEP``, docs/model.md, "Deposition"), its
     supports judged anew after each; a roll shorter than eta (not ending on the
     horizontal) is not made.
     """

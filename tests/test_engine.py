@@ -71,7 +71,7 @@ def test_active_scheduler_equals_full_sweep(N, Lx, R, edge):
                          ids=["largest-delta", "large-eps", "small-delta-smallest-eps"])
 def test_active_equals_sweep_at_the_extremes(delta, eps):
     """A move wakes only the grains within 2r + 2 eps + eta
-    (avalanche.wake_radius), not the whole reach 2r + delta + eps: exact at the
+    (kparams.WAKE, params.wake_of), not the whole reach 2r + delta + eps: exact at the
     widest shell (largest delta), the widest contact band (largest eps), and
     at the smallest eps, where eta = eps = 1e-12."""
     def run(schedule):

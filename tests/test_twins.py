@@ -11,7 +11,7 @@
   count).  Only grain-grain contacts count: the floor and the hole edges are no
   contacts of ``P(phi)`` (docs/model.md, "What is measured").
 * ``engine.deposit.redeposit`` (drops on grid columns, analytic rolls in chunks
-  of ``deposit_step``) against ``reference.deposit`` (the draws of the same
+  of ``kparams.DEP_STEP``) against ``reference.deposit`` (the draws of the same
   counter-based random numbers, re-derived in plain Python; all grains, falls
   by the brute-force fall target, rolls by sampling the arc and bisecting).
   The twin rolls in the same chunks, as docs/model.md ("Deposition") says the
@@ -33,6 +33,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from granclog.engine import Engine, EngineParams, MeasureSpec, deposit, grid, layout
+from granclog.engine import kparams as kp
 from granclog.measure.kernels import contact_angle_counts
 from tests import reference as ref
 from tests.test_geometry import EPS, R0, build
@@ -142,7 +143,7 @@ def kernel_deposit(pile, Lx, R, edge, seed, counter):
     assert st_ == layout.OK
     draws = int(counters[layout.C_DEPOSITS]) - counter
     assert extra == draws - 1 == counters[layout.C_OUTFLOW]    # each fell straight through
-    return pos[n, 0], pos[n, 1], draws, deposit.deposit_step(fp, ip)
+    return pos[n, 0], pos[n, 1], draws, fp[kp.DEP_STEP]
 
 
 def ill_conditioned(pile, sc, at):

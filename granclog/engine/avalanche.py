@@ -12,7 +12,7 @@ One avalanche (``run_avalanche``), with the kernel of each part::
         t = global step counter; t += 1; order the candidates     _active_begin/_sweep_begin
         visit them in increasing key(seed, t, i):          _time_step, _active_next/_sweep_next
             move = grain_update(i)           # geometry.grain_update, delta   _visit
-            if it moved: apply it; wake the grains within wake_radius of the   _move
+            if it moved: apply it; wake the grains within the wake radius of the _move
                          old and new position (this step if their key is larger
                          than i's, else the next); i stays a candidate
             if it left:  rho += 1; re-deposit it at once (BDRM); wake likewise  _leave
@@ -23,7 +23,7 @@ The *sweep* scheduler visits every grain in every step (``_sweep_begin``,
 ``_sweep_next``: all grains sorted by key); the *active* scheduler visits
 only woken grains (``_active_begin``, ``_active_next``: the bucket queue of
 ``queue.py``, and ``_active_wake``). A stationary grain stays so until a
-grain within ``wake_radius`` of it moves, so both produce the same trajectory
+grain within the wake radius (``kparams.WAKE``) of it moves, so both produce the same trajectory
 from the same keys.
 
 The arrays travel in tuples, which every kernel unpacks under these names::
@@ -52,8 +52,8 @@ from ._jit import jit, jit_alloc, jit_inline
 from .deposit import redeposit
 from .displacements import accumulate_displacements
 from .feet import find_feet
-from .grid import NBUF, grid_insert, grid_remove, stencil_reach
-from .kparams import DELTA, EPS, ETA, LX, MAX_STEPS, N, RAD, REACH
+from .grid import NBUF, grid_insert, grid_remove
+from .kparams import DELTA, FUSED, GATHER, LX, MAX_STEPS, N, WAKE
 from .queue import bq_pop, bq_push, bq_shift, less
 from .rng import STREAM_FOOT, STREAM_ORDER, mix, stream_base, uniform
 from .tally import tally_move, tally_step
@@ -62,32 +62,6 @@ from .layout import (C_AVALANCHES, C_MOVES, C_NEXT, C_OUTFLOW, C_STEP, C_VISITS,
                      R_MOVES, R_RHO, R_TRUNC, T_VISITS, TR_GRAIN, TR_KIND, TR_LEAVE, TR_MOVE,
                      TR_REDEPOSIT, TR_STEP, W_INNEXT, W_INQ, W_LEFT, W_MOVED, W_NEXT, W_QNEXT,
                      W_STAMP)
-
-
-@jit
-def wake_radius(fp):
-    """A grain that is not a candidate is stationary: at rest (two supports or
-    the floor) or blocked. Only a grain within 2r + eps + eta of it can be one
-    of its supports, its pivot, or what blocks it; a move farther away can
-    only add an obstacle, which keeps it stationary. So a move wakes the
-    grains within 2r + 2 eps + eta of the old or the new position
-    (docs/model.md), with a relative margin far above rounding."""
-    return (2.0 * fp[RAD] + 2.0 * fp[EPS] + fp[ETA]) * (1.0 + 1e-9)
-
-
-@jit
-def gather_radius(fp, ip):
-    """The radius of a visited grain's neighbour search, and whether it is
-    fused with waking. With a radius of wake radius + delta (at least the
-    reach) the mover's own neighbour buffer holds every grain to wake around
-    its old *and* new position, so waking needs no grid scan. Grains beyond
-    reach never change a move (see params.reach_of), so a wider buffer
-    leaves every result unchanged. Where the stencil cannot cover that
-    radius: the reach, not fused."""
-    reach_g = max(fp[REACH], (wake_radius(fp) + fp[DELTA]) * (1.0 + 1e-9))
-    if reach_g <= stencil_reach(fp, ip):
-        return reach_g, True
-    return fp[REACH], False
 
 
 # ------------------------------------------------------------ candidates and waking
@@ -131,10 +105,10 @@ def _wake_one(j, mover, in_step, base, cur_key, shift, queue):
 
 @jit
 def _wake(px, py, mover, in_step, base, cur_key, shift, queue, cells, fp, ip, nbuf):
-    """Make every grain within wake_radius of (px, py) a candidate (see _wake_one).
+    """Make every grain within the wake radius of (px, py) a candidate (see _wake_one).
     Uses the neighbour buffer as scratch."""
     bj, bdx, by = nbuf
-    cnt = geo.gather(mover, px, py, cells, fp, ip, wake_radius(fp), bj, bdx, by)
+    cnt = geo.gather(mover, px, py, cells, fp, ip, fp[WAKE], bj, bdx, by)
     for q in range(cnt):
         _wake_one(bj[q], mover, in_step, base, cur_key, shift, queue)
 
@@ -142,11 +116,11 @@ def _wake(px, py, mover, in_step, base, cur_key, shift, queue, cells, fp, ip, nb
 @jit_inline
 def _active_wake(g, x, y, nx, ny, cnt, kg, base, shift, fused, queue, cells, fp, ip, nbuf):
     """Grain g (key kg) moved from (x, y) to (nx, ny) in this step: wake the
-    grains within wake_radius of either centre, and g stays a candidate.
-    Fused (gather_radius): they are all in g's own buffer of cnt neighbours."""
+    grains within the wake radius of either centre, and g stays a candidate.
+    Fused (``kparams.FUSED``, ``params.gather_of``): they are all in g's own buffer of cnt neighbours."""
     if fused:
         bj, bdx, by = nbuf
-        rw = wake_radius(fp)
+        rw = fp[WAKE]
         r2 = rw * rw
         for q in range(cnt):
             dy = by[q] - y
@@ -402,7 +376,7 @@ def run_avalanche(grid, fp, ip, seed, queue, meas, tbuf, break_arch, all_candida
     nbuf = (np.empty(NBUF, dtype=np.int64), np.empty(NBUF), np.empty(NBUF))
     ns = 0 if active else n
     sweep = (np.empty(ns, dtype=np.uint64), np.empty(ns, dtype=np.int64))
-    reach_g, fused = gather_radius(fp, ip)
+    reach_g, fused = fp[GATHER], ip[FUSED] != 0
     if all_candidates:
         for j in range(n):
             _add_next(j, queue)

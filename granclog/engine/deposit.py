@@ -6,19 +6,13 @@ import numpy as np
 
 from . import geometry as geo
 from ._jit import jit, jit_alloc
-from .grid import NBUF, grid_insert, stencil_reach
-from .kparams import CELL, EPS, ETA, LX, LY, NCX, RAD
+from .grid import NBUF, grid_insert
+from .kparams import CELL, COVER, DEP_STEP, EPS, ETA, LX, LY, NCX, RAD
 from .rng import STREAM_DEPOSIT, uniform
 from .layout import C_DEPOSITS, C_OUTFLOW, DEP_LEFT, DEP_OK, ERR_DEPOSIT, ERR_OVERFLOW, OK
 
 MAX_DEPOSIT_EVENTS = 100000
 MAX_REDEPOSITS = 1000000
-
-
-@jit
-def deposit_step(fp, ip):
-    """Longest roll chunk in deposition that the stencil still covers."""
-    return stencil_reach(fp, ip) / (1.0 + 1e-9) - 2.0 * fp[RAD] - fp[EPS]
 
 
 @jit
@@ -84,8 +78,8 @@ def deposit_grain(g, x0, pos, cells, gcell, coltop, fp, ip, bj, bdx, by):
     Returns (status, left): left is 1 when it fell through the hole (it is
     then not in the grid), 0 when it came to rest and was inserted.
     """
-    reach = stencil_reach(fp, ip)
-    step = deposit_step(fp, ip)
+    reach = fp[COVER]
+    step = fp[DEP_STEP]
     x = x0
     y = drop_height(x, np.inf, pos, cells, coltop, fp, ip)
     if y == -np.inf:

@@ -7,7 +7,7 @@ import numpy as np
 
 from . import geometry as geo
 from ._jit import jit
-from .kparams import CELL, K, NCX, NCY
+from .kparams import CELL, NCX, NCY
 from .layout import ERR_COLLISION, ERR_NAN, ERR_OVERFLOW, OK
 
 
@@ -81,9 +81,3 @@ def grid_build(pos, n, cells, gcell, coltop, fp, ip):
             return st
     return OK
 
-
-@jit
-def stencil_reach(fp, ip):
-    """Largest distance the (2k+1)^2 stencil covers: grains m cells apart are
-    more than (m-1) cells apart, so k cells cover k * cell (less a rounding margin)."""
-    return ip[K] * fp[CELL] * (1.0 - 1e-12)

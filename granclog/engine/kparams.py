@@ -5,12 +5,14 @@ lists; the index names below are the only way to read them.
 """
 import numpy as np
 
-from .params import eta_of, grid_shape, reach_of, stencil_of
+from .params import cover_of, deposit_step_of, eta_of, gather_of, grid_shape, reach_of, stencil_of, wake_of
 
 # float parameters
-LX, LY, RAD, HOLE_R, XC, DELTA, EPS, ETA, CELL, REACH, NFP = range(11)
-# int parameters
-N, NCX, NCY, K, EDGE, MAX_STEPS, NIP = range(7)
+# (the radii, REACH .. DEP_STEP, and their margins are computed here only, by the
+# functions of granclog.engine.params: the kernels read them)
+LX, LY, RAD, HOLE_R, XC, DELTA, EPS, ETA, CELL, REACH, WAKE, COVER, GATHER, DEP_STEP, NFP = range(15)
+# int parameters (FUSED: the visited grain's search of radius GATHER also serves waking)
+N, NCX, NCY, K, EDGE, MAX_STEPS, FUSED, NIP = range(8)
 
 EDGE_CORNER = 0
 EDGE_LINE = 1
@@ -30,9 +32,13 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0):
     Returns
     -------
     fp : ndarray of float64
-        Indexed by ``LX`` .. ``REACH``.
+        Indexed by ``LX`` .. ``DEP_STEP``: ``REACH`` (:func:`~granclog.engine.params.reach_of`),
+        ``WAKE`` (the wake radius, :func:`~granclog.engine.params.wake_of`), ``COVER``
+        (what the stencil covers, :func:`~granclog.engine.params.cover_of`), ``GATHER``
+        (a visited grain's search radius, :func:`~granclog.engine.params.gather_of`) and
+        ``DEP_STEP`` (the deposition roll chunk, :func:`~granclog.engine.params.deposit_step_of`).
     ip : ndarray of int64
-        Indexed by ``N`` .. ``MAX_STEPS``.
+        Indexed by ``N`` .. ``FUSED``.
 
     Raises
     ------
@@ -48,10 +54,16 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0):
     fp[CELL], fp[REACH] = cell, reach
     ip = np.zeros(NIP, dtype=np.int64)
     ip[N], ip[NCX], ip[NCY] = n_grains, ncx, ncy
-    ip[K] = stencil_of(reach, cell)
-    if ip[K] != 2:
+    k = stencil_of(reach, cell)
+    if k != 2:
         # reach > 2r > sqrt(2) * cell gives k >= 2; EngineParams.validate refuses k > 2
-        raise ValueError(f"the neighbour stencil must be 5 x 5 (k = 2), got k = {ip[K]}")
+        raise ValueError(f"the neighbour stencil must be 5 x 5 (k = 2), got k = {k}")
+    ip[K] = k
+    fp[WAKE] = wake_of(radius, epsilon, fp[ETA])
+    fp[COVER] = cover_of(k, cell)
+    fp[GATHER], fused = gather_of(reach, fp[WAKE], delta, fp[COVER])
+    ip[FUSED] = fused
+    fp[DEP_STEP] = deposit_step_of(fp[COVER], radius, epsilon)
     ip[EDGE] = EDGE_CORNER if edge == "corner" else EDGE_LINE
     ip[MAX_STEPS] = max_steps
     return fp, ip

@@ -27,8 +27,16 @@ MAX_EPSILON_FRACTION = 0.1
 #: shorter than eta could rest in a gap wider than epsilon, touching nothing
 #: (measured: hanging grains at epsilon = 1e-13 and 3e-14, docs/model.md).
 MIN_EPSILON = 1e-12
-#: Relative margin on a distance that must stay covered by the stencil (rounding).
+#: Relative margin on a distance that must stay covered by the stencil (rounding):
+#: the reach, the wake radius and the fused gather radius are taken this much
+#: larger, and the deposition step is the stencil's cover shrunk by it
+#: (``kparams.pack`` computes them all).
 STENCIL_MARGIN = 1e-9
+#: Relative margin by which the stencil's cover, ``k`` cells, is taken short of
+#: them (rounding). Smaller than :data:`STENCIL_MARGIN` and kept apart from it
+#: on purpose: the deposition step derives from the cover, so another value
+#: would change the trajectories.
+COVER_MARGIN = 1e-12
 #: Relative tolerance of "the angle bin divides 360".
 ANGLE_BIN_TOLERANCE = 1e-9
 EDGES = ("corner", "line")
@@ -63,8 +71,37 @@ def eta_of(epsilon: float, eta: float = ETA_DERIVED) -> float:
 def wake_of(radius: float, epsilon: float, eta: float) -> float:
     """Distance within which a move can set a stationary grain moving:
     ``2r + 2 epsilon + eta`` (docs/model.md, the active scheduler), with the
-    relative margin of the reach."""
+    relative margin of the reach.
+
+    A grain that is not a candidate is stationary: at rest (two supports or the
+    floor) or blocked. Only a grain within ``2r + eps + eta`` of it can be one of
+    its supports, its pivot, or what blocks it; a move farther away can only add
+    an obstacle, which keeps it stationary. So a move wakes the grains within
+    ``2r + 2 eps + eta`` of the old or the new position."""
     return (2.0 * radius + 2.0 * epsilon + eta) * (1.0 + STENCIL_MARGIN)
+
+
+def cover_of(k: int, cell: float) -> float:
+    """Largest distance the (2k+1)^2 stencil covers: grains m cells apart are more
+    than (m-1) cells apart, so k cells cover k * cell (less :data:`COVER_MARGIN`)."""
+    return k * cell * (1.0 - COVER_MARGIN)
+
+
+def deposit_step_of(cover: float, radius: float, epsilon: float) -> float:
+    """Longest roll chunk in deposition that a stencil covering ``cover`` still
+    serves: the largest step whose reach (:func:`reach_of`) is within ``cover``."""
+    return cover / (1.0 + STENCIL_MARGIN) - 2.0 * radius - epsilon
+
+
+def gather_of(reach: float, wake: float, delta: float, cover: float):
+    """The radius of a visited grain's neighbour search, and whether it is fused
+    with waking. With a radius of wake radius + delta (at least the reach) the
+    mover's own neighbour buffer holds every grain to wake around its old *and*
+    new position, so waking needs no grid scan. Grains beyond reach never change
+    a move (:func:`reach_of`), so a wider buffer leaves every result unchanged.
+    Where the stencil cannot cover that radius: the reach, not fused."""
+    fused = max(reach, (wake + delta) * (1.0 + STENCIL_MARGIN))
+    return (fused, True) if fused <= cover else (reach, False)
 
 
 def grid_shape(Lx: float, Ly: float, radius: float, epsilon: float):
