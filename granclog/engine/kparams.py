@@ -5,7 +5,7 @@ lists; the index names below are the only way to read them.
 """
 import numpy as np
 
-from .params import cover_of, deposit_step_of, eta_of, gather_of, grid_shape, reach_of, stencil_of, wake_of
+from .params import cover_of, eta_of, gather_of, grid_shape, largest_step_of, reach_of, stencil_of, wake_of
 
 # float parameters
 # (the radii, REACH .. DEP_STEP, and their margins are computed here only, by the
@@ -36,7 +36,7 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0):
         ``WAKE`` (the wake radius, :func:`~granclog.engine.params.wake_of`), ``COVER``
         (what the stencil covers, :func:`~granclog.engine.params.cover_of`), ``GATHER``
         (a visited grain's search radius, :func:`~granclog.engine.params.gather_of`) and
-        ``DEP_STEP`` (the deposition roll chunk, :func:`~granclog.engine.params.deposit_step_of`).
+        ``DEP_STEP`` (the deposition roll chunk, :func:`~granclog.engine.params.largest_step_of`).
     ip : ndarray of int64
         Indexed by ``N`` .. ``FUSED``.
 
@@ -63,7 +63,7 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0):
     fp[COVER] = cover_of(k, cell)
     fp[GATHER], fused = gather_of(reach, fp[WAKE], delta, fp[COVER])
     ip[FUSED] = fused
-    fp[DEP_STEP] = deposit_step_of(fp[COVER], radius, epsilon)
+    fp[DEP_STEP] = largest_step_of(fp[COVER], radius, epsilon)
     ip[EDGE] = EDGE_CORNER if edge == "corner" else EDGE_LINE
     ip[MAX_STEPS] = max_steps
     return fp, ip

@@ -87,9 +87,10 @@ def cover_of(k: int, cell: float) -> float:
     return k * cell * (1.0 - COVER_MARGIN)
 
 
-def deposit_step_of(cover: float, radius: float, epsilon: float) -> float:
-    """Longest roll chunk in deposition that a stencil covering ``cover`` still
-    serves: the largest step whose reach (:func:`reach_of`) is within ``cover``."""
+def largest_step_of(cover: float, radius: float, epsilon: float) -> float:
+    """The largest step (a delta) whose reach (:func:`reach_of`) is within ``cover``:
+    of the 5 x 5 stencil, the largest delta (:meth:`EngineParams.max_delta`) and,
+    with the stencil's cover (:func:`cover_of`), the deposition's roll chunk."""
     return cover / (1.0 + STENCIL_MARGIN) - 2.0 * radius - epsilon
 
 
@@ -247,7 +248,7 @@ class EngineParams:
             ``radius`` and ``epsilon``, not on ``delta``).
         """
         _, _, cell, _ = self.grid()
-        return MAX_STENCIL * cell / (1 + STENCIL_MARGIN) - 2 * self.radius - self.epsilon
+        return largest_step_of(MAX_STENCIL * cell, self.radius, self.epsilon)
 
     def validate(self) -> "EngineParams":
         """Check that the engine can run these parameters.
@@ -357,7 +358,7 @@ class EngineParams:
         narrowest = self.narrowest_Lx()
         if narrowest == math.inf:
             col = (2.0 * self.radius - self.epsilon) / math.sqrt(2.0)
-            limit = MAX_STENCIL * col / (1 + STENCIL_MARGIN) - 2 * self.radius - self.epsilon
+            limit = largest_step_of(MAX_STENCIL * col, self.radius, self.epsilon)
             here = (f", and < {self.max_delta():.6g} in a bin {self.Lx:g} wide"
                     if replace(self, delta=0.0)._holds_stencil(self.Lx) else "")
             raise ParamError("delta", f"{self.delta:g} is too large for the 5 x 5 neighbour stencil of "
