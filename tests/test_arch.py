@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from granclog.measure.arch import arch_stats, find_arch
+from granclog.engine.arch import arch_stats, find_arch
 from granclog.engine import Engine, EngineParams, MeasureSpec
 
 r = 1 / math.sqrt(2)
@@ -118,7 +118,7 @@ def _find_arch_dense(pos, Lx, r, R, eps, edge="corner"):
     from collections import deque
 
     from granclog.engine.space_np import min_image
-    from granclog.measure.arch import WINDOW_DIAMETERS
+    from granclog.engine.arch import WINDOW_DIAMETERS
 
     xc = 0.5 * Lx
     d = 2.0 * r
@@ -255,11 +255,12 @@ def test_find_arch_matches_the_dense_search_at_the_contact_threshold():
 
 
 def test_arch_module_imports_scipy_lazily():
-    """scipy is imported by find_arch, not by importing granclog.measure.arch."""
+    """scipy is imported by find_arch, not by importing granclog.engine.arch, which
+    loads no numba either."""
     import subprocess
     import sys
 
-    code = ("import sys, granclog.measure.arch; "
-            "print(any(m == 'scipy' or m.startswith('scipy.') for m in sys.modules))")
+    code = ("import sys, granclog.engine.arch; "
+            "print(any(m.partition('.')[0] in ('scipy', 'numba') for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -2,9 +2,11 @@
 
 - the engine imports nothing of the runner, the store, plot, the CLI or config;
   its kernel modules import nothing outside the engine (and the errors);
-- measure never imports the runner, store, plot or CLI;
-- analysis never imports the engine, the numba measurements, numba or matplotlib
-  (the numpy ones, measure.configuration, it may);
+- the engine never imports granclog.measure: its measurements (the contact
+  angles, the arch, the surface) are its own modules, so nothing below the
+  engine depends on a layer above it;
+- analysis never imports the engine, numba or matplotlib (the engine's numpy
+  measurements, engine.configuration, it may);
 - config imports only the engine's parameters (numba-free) and the errors;
 - plot is the only importer of matplotlib.
 """
@@ -63,14 +65,15 @@ def _offenders(layer: str, forbidden, allow=()):
 
 
 def test_the_layers_are_found():
-    for layer in ("granclog.engine.avalanche", "granclog.engine.params", "granclog.measure.kernels",
+    for layer in ("granclog.engine.avalanche", "granclog.engine.params", "granclog.engine.contacts",
                   "granclog.runner.experiment", "granclog.analysis", "granclog.plot",
                   "granclog.config.schema", "granclog.store", "granclog.cli"):
         assert layer in MODULES
-    # the parser sees relative and lazy imports: the engine core uses the kernels and,
-    # lazily inside a method, the measurement kernels
+    # the parser sees relative and lazy imports: the engine core uses the kernels and
+    # the measurements; the runner's frames, lazily inside a function, the arch
     assert "granclog.engine.avalanche" in MODULES["granclog.engine.core"]
-    assert "granclog.measure.kernels" in MODULES["granclog.engine.core"]
+    assert "granclog.engine.contacts" in MODULES["granclog.engine.core"]
+    assert "granclog.engine.arch" in MODULES["granclog.runner.frames"]
 
 
 def test_engine_imports_no_runner_store_plot_cli_or_config():
@@ -91,15 +94,16 @@ def test_kernel_modules_import_only_the_engine():
     assert bad == []
 
 
-def test_measure_imports_no_runner_store_plot_or_cli():
-    assert _offenders("granclog.measure", ["granclog.runner", "granclog.store", "granclog.plot",
-                                           "granclog.cli", "granclog.engine.core"]) == []
+def test_engine_never_imports_measure():
+    """The engine never imports granclog.measure (which is gone: the engine's own
+    measurement modules replaced it), so no cycle runs from the engine up and back."""
+    assert _offenders("granclog.engine", ["granclog.measure"]) == []
 
 
 def test_analysis_never_imports_the_engine():
     assert _offenders("granclog.analysis", ["granclog.engine", "granclog.measure", "granclog.runner",
                                             "granclog.plot", "granclog.cli", "numba", "matplotlib"],
-                      allow=["granclog.measure.configuration"]) == []
+                      allow=["granclog.engine.configuration"]) == []
 
 
 def test_config_imports_only_the_engine_parameters():
@@ -113,3 +117,13 @@ def test_only_plot_imports_matplotlib(library):
     bad = [f"{m} imports {i}" for m, imps in MODULES.items() if not _under(m, "granclog.plot")
            for i in imps if _under(i, library)]
     assert bad == []
+
+
+def test_the_numpy_modules_of_the_engine_load_no_numba():
+    """engine.configuration (which analysis imports) and engine.space_np load no numba."""
+    import subprocess
+    import sys
+
+    code = ("import sys, granclog.engine.configuration, granclog.engine.space_np; "
+            "assert 'numba' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)

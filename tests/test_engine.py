@@ -122,7 +122,7 @@ def test_truncated_avalanche_is_flagged_and_resumes_exactly():
 def test_deposit_is_at_rest_and_dense():
     e = make(N=500, R=0.0)
     ref.check_invariants(e)
-    from granclog.measure.configuration import packing_fraction
+    from granclog.engine.configuration import packing_fraction
     phi = packing_fraction(e.positions, e.params.Lx, e.params.radius)
     assert 0.7 < phi < 0.9069
 

@@ -125,7 +125,7 @@ def test_left_grains_against_the_positions():
 
 def test_the_engine_gives_one_arch_per_measured_avalanche():
     from granclog.engine import Engine
-    from granclog.measure.arch import arch_stats
+    from granclog.engine.arch import arch_stats
 
     e = _engine(arches=True)
     e.open_hole()

@@ -11,7 +11,7 @@ import pytest
 
 from granclog import plot as gp
 from granclog.analysis import summary as S
-from granclog.measure.configuration import surface_profile
+from granclog.engine.configuration import surface_profile
 from granclog.analysis.groups import collect_runs, group_runs
 from tests.conftest import cli_env
 from tests.test_plot import _families_sweep, fake_run

@@ -1,6 +1,6 @@
 """Whole kernels against their brute-force twins (tests/reference.py).
 
-* ``measure.kernels.contact_angle_counts`` (the cell grid's 5 x 5 stencil, its
+* ``engine.contacts.contact_angle_counts`` (the cell grid's 5 x 5 stencil, its
   ghost columns across the seam) against ``reference.contact_angle_counts`` (all
   pairs): the counts must be *equal*.  Both take a pair's offset with the same
   floating-point operations (``geometry.min_image``: one ``Lx`` added or
@@ -34,7 +34,7 @@ from hypothesis import strategies as st
 
 from granclog.engine import Engine, EngineParams, MeasureSpec, deposit, grid, layout
 from granclog.engine import kparams as kp
-from granclog.measure.kernels import contact_angle_counts
+from granclog.engine.contacts import contact_angle_counts
 from tests import reference as ref
 from tests.test_geometry import EPS, R0, build
 

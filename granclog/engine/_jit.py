@@ -29,10 +29,8 @@ from pathlib import Path
 import numba
 
 def kernel_sources() -> list[Path]:
-    """Every source file that holds numba kernels: the engine package and the
-    measurement kernels."""
-    here = Path(__file__).resolve().parent
-    return sorted(here.glob("*.py")) + [here.parent / "measure" / "kernels.py"]
+    """Every source file that holds numba kernels: those of the engine package."""
+    return sorted(Path(__file__).resolve().parent.glob("*.py"))
 
 
 def _cache_dir() -> str:

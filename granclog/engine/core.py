@@ -17,6 +17,9 @@ from . import avalanche, deposit, displacements, grid, layout, queue
 from . import kparams as kp
 from ..errors import EngineError, ParamError
 from ..records import RECORD_FIELDS, AvalancheRecord
+from .arch import arch_stats
+from .configuration import surface_profile
+from .contacts import contact_angle_counts
 from .params import EngineParams, MeasureSpec
 from .state import EngineState
 from .tally import new_tally, truncation_text
@@ -60,7 +63,7 @@ class Engine(EngineViews, EngineState):
         :meth:`begin_measurement`.
     last_arch : (int, float) or None
         With ``measure.arches``: the size and span of the arch that the last
-        measured avalanche broke (:func:`granclog.measure.arch.arch_stats`
+        measured avalanche broke (:func:`granclog.engine.arch.arch_stats`
         of the pile before it); None before the first measured avalanche
         (of this object: also after :meth:`from_state`) and without arches.
 
@@ -236,7 +239,6 @@ class Engine(EngineViews, EngineState):
         return rec
 
     def _record_arch(self):
-        from ..measure.arch import arch_stats
         p = self.params
         size, span = arch_stats(self.positions, p.Lx, p.radius, p.R, p.epsilon, p.edge)
         self.last_arch = (int(size), float(span))
@@ -309,7 +311,6 @@ class Engine(EngineViews, EngineState):
             ``b * angle_bin_deg``. Every grain-grain contact (centre distance
             <= ``2r + epsilon``) counts both directions, phi and phi + 180.
         """
-        from ..measure.kernels import contact_angle_counts
         return contact_angle_counts(self.positions, self._cells, self.fp, self.ip,
                                     float(self.measure.angle_bin_deg))
 
@@ -327,5 +328,4 @@ class Engine(EngineViews, EngineState):
         x_centres, h : ndarray
             Column centres and heights (0 where a column holds no grain).
         """
-        from ..measure.configuration import surface_profile
         return surface_profile(self.positions, self.params.Lx, self.params.radius, nbins)

@@ -411,7 +411,7 @@ class MeasureSpec:
         Measured avalanches between two contact-angle samples (>= 1).
     arches : bool
         Record the size and span of the arch over the hole
-        (:func:`granclog.measure.arch.arch_stats`) before each measured avalanche.
+        (:func:`granclog.engine.arch.arch_stats`) before each measured avalanche.
     """
 
     displacements: bool = False

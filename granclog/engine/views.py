@@ -2,8 +2,8 @@
 histograms, the feet, the invariants, the grid and the work tally.
 
 ``EngineViews`` is a base of :class:`granclog.engine.Engine`, on whose arrays
-it reads; the views computed by :mod:`granclog.measure` (contact angles, the
-surface profile) are in ``core``.
+it reads; the measured views (contact angles, the surface profile: the
+engine's :mod:`.contacts` and :mod:`.configuration`) are in ``core``.
 """
 from __future__ import annotations
 

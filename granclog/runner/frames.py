@@ -35,8 +35,8 @@ EVENT_LISTS = ("moved", "left", "redeposited")
 
 def arch_of(positions: np.ndarray, cfg) -> np.ndarray | None:
     """The arch over the hole of the pile ``positions`` in the bin of ``cfg``
-    (:func:`granclog.measure.arch.find_arch`): its grains, None without one."""
-    from granclog.measure.arch import find_arch
+    (:func:`granclog.engine.arch.find_arch`): its grains, None without one."""
+    from granclog.engine.arch import find_arch
 
     return find_arch(positions, float(cfg.bin.Lx), float(cfg.grains.radius), float(cfg.hole.R),
                      float(cfg.dynamics.epsilon), cfg.hole.edge)

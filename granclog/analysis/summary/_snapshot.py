@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granclog.measure.configuration import surface_profile
+from granclog.engine.configuration import surface_profile
 from ..groups import config_value, observable
 
 __all__ = ["Snapshot", "snapshot"]
@@ -34,7 +34,7 @@ class Snapshot:
     n_avalanches : int
         Measured avalanche records.
     profile : tuple of ndarray or None
-        The surface profile ``(x, h)`` (:func:`granclog.measure.configuration.surface_profile`).
+        The surface profile ``(x, h)`` (:func:`granclog.engine.configuration.surface_profile`).
     """
 
     positions: np.ndarray

@@ -175,7 +175,7 @@ def _structure(group, run) -> dict:
     median of P(phi)), at 5 deg where the bin width allows it, and the mean packing
     fraction of the run's stored piles."""
     from granclog.analysis.summary import angles
-    from granclog.measure.configuration import packing_fraction
+    from granclog.engine.configuration import packing_fraction
 
     nan = float("nan")
     out = {"peak60": nan, "peak120": nan, "background": nan}

@@ -2,7 +2,8 @@
 
 :func:`surface_profile` serves Fig. 1 (:mod:`granclog.analysis.summary`) and the
 engine (``Engine.surface_profile``); :func:`packing_fraction` the trade-off study.
-Importing this module loads no numba, so analysis may use it.
+Importing this module loads no numba (nor does ``granclog.engine``), so analysis
+may use it: the one module of the engine that analysis imports.
 """
 
 from __future__ import annotations

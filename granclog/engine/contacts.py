@@ -1,6 +1,6 @@
-"""The measurement kernels (numba): the contact angles of a configuration.
+"""The measurement kernel (numba): the contact angles of a configuration.
 The numpy measurements (surface profile, packing fraction) are in
-:mod:`granclog.measure.configuration`.
+:mod:`granclog.engine.configuration`, the arch in :mod:`granclog.engine.arch`.
 
 The per-avalanche records and the displacement histograms are accumulated
 inside the avalanche kernel (``engine.avalanche.run_avalanche``), since they need the
@@ -10,10 +10,10 @@ import math
 
 import numpy as np
 
-from ..engine import geometry as geo
-from ..engine._jit import jit_alloc
-from ..engine.grid import NBUF
-from ..engine.kparams import EPS, RAD
+from . import geometry as geo
+from ._jit import jit_alloc
+from .grid import NBUF
+from .kparams import EPS, RAD
 
 
 @jit_alloc

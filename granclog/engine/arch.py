@@ -48,8 +48,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from granclog.engine import space_np
-from granclog.engine.space_np import min_image
+from . import space_np
+from .space_np import min_image
 
 WINDOW_DIAMETERS = 12.0
 

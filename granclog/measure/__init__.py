@@ -1,1 +1,0 @@
-"""Measurements of a configuration: contact angles, the surface, the packing, the arch."""
