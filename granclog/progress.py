@@ -13,10 +13,26 @@ import os
 import sys
 import time
 
-__all__ = ["Progress", "COMPILE_MESSAGE", "kernels_cached", "compile_notice"]
+__all__ = ["Progress", "COMPILE_MESSAGE", "engine_cache_folder", "kernels_cached", "compile_notice"]
 
 #: printed (on stderr) before a run that has to compile the numba kernels first
 COMPILE_MESSAGE = "granclog: compiling the numba kernels (once, about 30 s)..."
+
+
+def engine_cache_folder() -> str | None:
+    """The folder of numba's on-disk cache that holds the engine's kernels, or None
+    when numba compiles nothing (``NUMBA_DISABLE_JIT=1``).
+
+    numba keeps the kernels of each source folder in a subfolder of its own, named
+    by a hash of that folder's path, and has no public function that names it; a
+    kernel's dispatcher shows it as ``stats.cache_path`` (a public property, no
+    underscore name of numba is used). ``tests/test_numba_cache.py`` fails if numba
+    moves the kernels elsewhere or drops the property.
+    """
+    from granclog.engine import avalanche  # sets numba.config.CACHE_DIR (engine._jit)
+
+    stats = getattr(avalanche.run_avalanche, "stats", None)
+    return None if stats is None else stats.cache_path
 
 
 def kernels_cached(cache_dir: str | None = None) -> bool:
@@ -34,27 +50,21 @@ def kernels_cached(cache_dir: str | None = None) -> bool:
     bool
         True if the folder holds numba index files (``*.nbi``) of the engine's
         kernels (the modules of ``granclog/engine/``) for this installation's
-        source folder; False for a missing or empty folder, where the first run
-        compiles them.
+        source folder (:func:`engine_cache_folder`; the whole cache folder where
+        numba compiles nothing); False for a missing or empty folder, where the
+        first run compiles them.
     """
+    import numba
+
+    sub = engine_cache_folder()
     if cache_dir is None:
-        import numba
-
-        import granclog.engine._jit  # noqa: F401 - sets numba.config.CACHE_DIR
-
         cache_dir = numba.config.CACHE_DIR
     if not cache_dir or not os.path.isdir(cache_dir):
         return False
+    folder = cache_dir if sub is None else os.path.join(cache_dir, os.path.basename(sub))
     import granclog.engine
 
     here = os.path.dirname(os.path.abspath(granclog.engine.__file__))
-    try:  # numba keeps the kernels of each source folder in a subfolder of its own
-        from numba.core.caching import _CacheLocator
-
-        folder = os.path.join(cache_dir, _CacheLocator.get_suitable_cache_subpath(
-            os.path.join(here, "avalanche.py")))
-    except Exception:  # noqa: BLE001 - another numba layout: look through the whole cache
-        folder = cache_dir
     kernels = {name[:-3] for name in os.listdir(here) if name.endswith(".py")}
     for _root, _dirs, files in os.walk(folder):
         # index files of the engine's kernel modules mean a compiled engine
