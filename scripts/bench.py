@@ -245,11 +245,11 @@ def breakdown(e, n_snap=40, seed=7):
             bj = np.empty((m, grid.NBUF), dtype=np.int64)
             bdx, by = np.empty((m, grid.NBUF)), np.empty((m, grid.NBUF))
             cnt = np.empty(m, dtype=np.int64)
-            _snapshot_buffers(cand, cut.positions, cut._cells, cut.fp, cut.ip, reach_g, bj, bdx, by, cnt)
+            _snapshot_buffers(cand, cut.positions, cut.arrays.cells, cut.fp, cut.ip, reach_g, bj, bdx, by, cnt)
             # the gathers are timed on this snapshot's own grid
             pts.append(cut.positions[cand])
             skip.append(cand)
-            bufs.append((bdx, by, cnt, cut._cells.copy()))
+            bufs.append((bdx, by, cnt, cut.arrays.cells.copy()))
         state = nxt.state_dict()
     n = sum(len(c) for c in skip)
     if n == 0:

@@ -4,8 +4,9 @@
 ``granclog.engine`` modules; it does no IO and prints nothing. Its whole future is
 determined by ``state_dict()`` (positions, counters, candidates, histograms),
 since every random number is a function of (seed, stream, counters). Its
-read-only views are in :mod:`.views`, its state in :mod:`.state`, the trace of
-an avalanche in :mod:`.trace`.
+arrays are one :class:`~.arrays.EngineArrays` (``Engine.arrays``), against which
+its read-only views (:mod:`.views`) and its state (:mod:`.state`) are written; the
+trace of an avalanche is in :mod:`.trace`.
 """
 from __future__ import annotations
 
@@ -13,23 +14,24 @@ import warnings
 
 import numpy as np
 
-from . import avalanche, deposit, displacements, grid, layout, queue
+from . import avalanche, deposit, grid, layout
 from . import kparams as kp
+from . import state as engine_state
+from . import views
 from ..errors import EngineError, ParamError
 from ..records import RECORD_FIELDS, AvalancheRecord
 from .arch import arch_stats
 from .configuration import surface_profile
 from .contacts import contact_angle_counts
+from .arrays import EngineArrays
 from .params import EngineParams, MeasureSpec
-from .state import EngineState
-from .tally import new_tally, truncation_text
+from .tally import truncation_text
 from .trace import NO_TRACE, Trace
-from .views import EngineViews
 
 __all__ = ["RECORD_FIELDS", "AvalancheRecord", "Engine", "Trace"]
 
 
-class Engine(EngineViews, EngineState):
+class Engine:
     """One bin of grains and its dynamics.
 
     Call order: ``deposit(n)`` until ``n_deposited == N``, ``open_hole()``,
@@ -50,6 +52,10 @@ class Engine(EngineViews, EngineState):
     params : EngineParams
     measure : MeasureSpec
     seed : int
+    arrays : EngineArrays
+        Every array of the bin and its dynamics, written in place only.
+    fp, ip : ndarray
+        The packed parameters the kernels read (``kparams.pack``).
     n_deposited : int
         Grains deposited so far (``params.N`` once the fill is complete).
     opened : bool
@@ -91,33 +97,8 @@ class Engine(EngineViews, EngineState):
         p = params
         self.fp, self.ip = kp.pack(p.Lx, p.Ly, p.N, p.radius, 0.0, p.edge, p.delta, p.epsilon,
                                    p.max_steps, eta=p.eta)
-        n = p.N
-        ncx, ncy = int(self.ip[kp.NCX]), int(self.ip[kp.NCY])
-        self._pos = np.zeros((n, 2))
-        self._cells = grid.new_grid(ncx, ncy)
-        self._gcell = np.full(n, -1, dtype=np.int64)
-        self._coltop = np.full(ncx, -1, dtype=np.int64)
-        self._counters = np.zeros(layout.NCOUNTERS, dtype=np.int64)
-        self._work = np.zeros((layout.NWORK, n), dtype=np.int64)
-        self._work[layout.W_STAMP] = -1
-        self._work[layout.W_LEFT] = -1
-        self._qkey = np.zeros(n, dtype=np.uint64)
-        self._bq = queue.new_bucket_queue(n)
-        self._bqbits = queue.new_bucket_bits(self._bq.size)
-        self._orig = np.zeros((n, 2))
-        self._moved_since = np.zeros(n, dtype=np.uint8)
-        self._mflags = np.zeros(layout.NMFLAGS, dtype=np.int64)
-        self._hist = np.zeros((3, displacements.DISP_NB), dtype=np.int64)
-        self._hzero = np.zeros(3, dtype=np.int64)
-        self._rec = np.zeros(layout.NREC, dtype=np.int64)
         nang = int(round(360.0 / self.measure.angle_bin_deg))
-        self._angles = np.zeros(nang, dtype=np.int64)
-        self._tally, self._tallyx = new_tally()
-        # the kernels' tuples of these arrays (engine.avalanche), which are only written in place
-        self._grid = (self._pos, self._cells, self._gcell, self._coltop)
-        self._queue = (self._counters, self._work, self._qkey, self._bq, self._bqbits)
-        self._meas = (self._orig, self._moved_since, self._mflags, self._hist, self._hzero,
-                      self._rec, self._tally, self._tallyx)
+        self.arrays = EngineArrays.new(p.N, int(self.ip[kp.NCX]), int(self.ip[kp.NCY]), nang)
         self.last_arch = None
         self.n_deposited = 0
         self.opened = False
@@ -148,9 +129,9 @@ class Engine(EngineViews, EngineState):
         if self.opened:
             raise EngineError("the hole is open: the initial filling is over")
         hi = min(self.params.N, self.n_deposited + int(n))
-        st, done = deposit.deposit_many(self.n_deposited, hi, np.uint64(self.seed), self._pos,
-                                    self._cells, self._gcell, self._coltop, self.fp, self.ip,
-                                    self._counters)
+        a = self.arrays
+        st, done = deposit.deposit_many(self.n_deposited, hi, np.uint64(self.seed), a.pos, a.cells,
+                                        a.gcell, a.coltop, self.fp, self.ip, a.counters)
         added = done - self.n_deposited
         self.n_deposited = int(done)
         self._check(st)
@@ -234,7 +215,7 @@ class Engine(EngineViews, EngineState):
             self.measured += 1
             m = self.measure
             if m.contact_angles and self.measured % m.contact_angles_every == 0:
-                self._angles += self.contact_angle_counts()
+                self.arrays.angles[:] += self.contact_angle_counts()
                 self.angles_samples += 1
         return rec
 
@@ -255,50 +236,259 @@ class Engine(EngineViews, EngineState):
         self.measuring = True
         self.measured = 0
         self.angles_samples = 0
-        self._moved_since[:] = 0
-        self._hist[:] = 0
-        self._hzero[:] = 0
-        self._angles[:] = 0
+        a = self.arrays
+        a.moved_since[:] = 0
+        a.hist[:] = 0
+        a.hzero[:] = 0
+        a.angles[:] = 0
         self.last_arch = None
         self._measure_flags()
 
     def _measure_flags(self):
         """Tell the kernel to keep the moved-since flags and, with
         ``measure.displacements``, the displacement histograms."""
-        self._mflags[layout.M_MOVED_SINCE] = 1
-        self._mflags[layout.M_DISP] = int(self.measure.displacements)
-
-    def _kernel_arrays(self) -> tuple:
-        """Every array the avalanche kernel writes."""
-        return self._grid + self._queue + self._meas
+        self.arrays.mflags[layout.M_MOVED_SINCE] = 1
+        self.arrays.mflags[layout.M_DISP] = int(self.measure.displacements)
 
     def _run(self, break_arch, all_candidates, trace: Trace | None = None) -> AvalancheRecord:
-        saved = None if trace is None else [a.copy() for a in self._kernel_arrays()]
+        arrays = self.arrays
+        saved = None if trace is None else [a.copy() for a in arrays.kernel_arrays()]
         if trace is not None:
             trace.reruns = 0
         while True:
             tbuf = NO_TRACE if trace is None else trace._buffers()
-            st = avalanche.run_avalanche(self._grid, self.fp, self.ip, np.uint64(self.seed),
-                                         self._queue, self._meas, tbuf, break_arch,
+            st = avalanche.run_avalanche(arrays.grid, self.fp, self.ip, np.uint64(self.seed),
+                                         arrays.queue, arrays.meas, tbuf, break_arch,
                                          all_candidates, self.params.schedule == "active")
             if st != layout.ERR_TRACE_FULL:
                 break
-            for a, copy in zip(self._kernel_arrays(), saved):   # rerun from the state before it
+            for a, copy in zip(arrays.kernel_arrays(), saved):   # rerun from the state before it
                 a[...] = copy
             trace._alloc(2 * trace.capacity)
             trace.reruns += 1
         self._check(st)
-        rec = AvalancheRecord(*(int(v) for v in self._rec[:len(RECORD_FIELDS)]))
+        rec = AvalancheRecord(*(int(v) for v in arrays.rec[:len(RECORD_FIELDS)]))
         if rec.truncated:
-            warnings.warn(f"avalanche {int(self._counters[layout.C_AVALANCHES]) - 1} cut at "
+            warnings.warn(f"avalanche {int(arrays.counters[layout.C_AVALANCHES]) - 1} cut at "
                           f"max_steps = {self.params.max_steps}: "
-                          + truncation_text(rec.moves, rec.rho, self._tally, self._tallyx),
+                          + truncation_text(rec.moves, rec.rho, arrays.tally, arrays.tallyx),
                           RuntimeWarning, stacklevel=3)
         return rec
 
     def _check(self, st):
         if st != layout.OK:
             raise EngineError(layout.ERROR_TEXT.get(int(st), f"kernel status {st}"))
+
+    # ------------------------------------------------------------ views of the bin (engine.views)
+    @property
+    def positions(self) -> np.ndarray:
+        """Centres of the deposited grains, ``(n_deposited, 2)`` float64.
+
+        A view of the engine's own array (copy it to keep it); x in
+        ``[0, Lx)``, y > 0.
+        """
+        return self.arrays.pos[:self.n_deposited]
+
+    @property
+    def moved_since(self) -> np.ndarray:
+        """``(N,)`` bool (a copy): the grains that moved, left or were deleted
+        since :meth:`begin_measurement` (all False before it)."""
+        return self.arrays.moved_since.astype(bool)
+
+    @property
+    def counters(self) -> dict:
+        """The engine's global counters, as a new dict of ints.
+
+        Returns
+        -------
+        dict
+            ``step`` (time steps run, over all avalanches), ``deposits``
+            (BDRM deposits, re-deposits included), ``avalanches`` (the
+            opening flow included), ``outflow`` (grains that left, in all),
+            ``visits`` (grain updates evaluated) and ``moves`` (moves made).
+        """
+        return views.counters(self.arrays)
+
+    def histograms(self) -> dict:
+        """The measurement histograms accumulated since :meth:`begin_measurement`.
+
+        Returns
+        -------
+        dict of str to ndarray
+            Copies: ``disp_edges`` (float64, the log-spaced bin edges from
+            1e-15 to 1e3, 10 per decade); ``disp_s``, ``disp_x``, ``disp_y``
+            (int64 counts of ``|Delta s|``, ``|Delta x|``, ``|Delta y|`` of
+            the grains that moved and stayed in the bin, one entry per grain
+            and avalanche, out-of-range values in the end bins); ``disp_zero``
+            (int64 (3,), the zero displacements of each kind, grains that did
+            not move included); ``angles`` (int64, the summed steady-state
+            contact-angle counts) and ``angles_samples`` (int64, how many
+            samples that sum holds).
+        """
+        return views.histograms(self.arrays, self.angles_samples)
+
+    def feet(self):
+        """The feet of the current arch, as ``feet.find_feet`` finds them.
+
+        Returns
+        -------
+        (int, int)
+            Indices of the left and right foot, -1 where a side has none.
+        """
+        return views.feet(self.arrays, self.fp, self.ip)
+
+    def violation(self, brute_force: bool = False) -> str | None:
+        """The first broken invariant of the resting pile (:mod:`granclog.engine.invariants`).
+
+        Parameters
+        ----------
+        brute_force : bool
+            When the grid check passes, also run the all-pairs check
+            (:func:`granclog.engine.invariants.brute_force`).
+
+        Returns
+        -------
+        str or None
+            A sentence naming the avalanche, the grain and its position and
+            what is wrong; None when every invariant holds.
+        """
+        return views.violation(self.arrays, self.fp, self.ip, self.params, self.n_deposited, brute_force)
+
+    def grid_info(self) -> dict:
+        """The engine's cell grid and tolerances.
+
+        Returns
+        -------
+        dict
+            ``ncx``, ``ncy`` (cell columns and rows), ``cell`` (cell side),
+            ``stencil`` (stencil half-width k), ``reach`` and ``eta`` (the
+            shortest move made).
+        """
+        return views.grid_info(self.fp, self.ip)
+
+    def left_grains(self) -> np.ndarray:
+        """The grains that left in the last avalanche (or the opening flow) and were re-deposited.
+
+        Returns
+        -------
+        ndarray of int64
+            Their indices, sorted, each once (a grain keeps its index when it
+            is re-deposited; the deleted foot is one of them).  Empty before
+            this object ran an avalanche (also after :meth:`from_state`).
+
+        Notes
+        -----
+        Read from the kernel's work rows, no kernel call: a grain ``g`` among
+        the avalanche's touched grains ``W_MOVED[:rec[R_MOVED]]`` left in it
+        when ``W_LEFT[g]`` holds the avalanche's index.
+        """
+        return views.left_grains(self.arrays)
+
+    def tally(self) -> dict:
+        """Where the work went: the kernel's visits by outcome and moves by length.
+
+        Counted since the engine was built or since :meth:`reset_tally` (an
+        engine made by :meth:`from_state` starts at zero); kept by the kernel
+        at the cost of an increment per visit and a length per fall or roll,
+        never stored in a state or a run file.
+
+        Returns
+        -------
+        dict
+            ``visits``: dict from outcome to count, the result of each visited
+            grain's move rule (``geometry.ST_*``): ``rest``, ``blocked``,
+            ``fall``, ``roll``, ``leave``. Over the same avalanches they sum to
+            the growth of ``counters["visits"]``, and ``fall + roll + leave`` to
+            that of ``counters["moves"]``. ``moves_by_length``: list of 5 ints,
+            the falls and rolls (not the exits) by the length of the move (the
+            distance from the old to the new centre, minimum image in x, in
+            grid units) in the bins ``< 1e-9``, ``[1e-9, 1e-6)``, ``[1e-6,
+            1e-4)``, ``[1e-4, 1e-2)``, ``>= 1e-2``; they sum to ``fall +
+            roll``. ``length_edges``: the four bin edges.
+        """
+        return views.tally(self.arrays)
+
+    def reset_tally(self) -> None:
+        """Zero the work tally (:meth:`tally`)."""
+        self.arrays.tally[:] = 0
+
+    # ------------------------------------------------------------ state (engine.state)
+    def state_dict(self) -> dict:
+        """Everything needed to resume this engine bit for bit.
+
+        Returns
+        -------
+        dict of str to ndarray
+            Copies: ``positions`` (all N), ``counters``, ``candidates`` (the
+            grains of the next step), ``moved_since``, ``disp_hist``,
+            ``disp_zero``, ``angles`` and ``scalars`` (n_deposited, opened,
+            measuring, measured, angles_samples). Pass it to :meth:`from_state` with the same
+            parameters, seed and measurement options.
+        """
+        return engine_state.state_dict(self.arrays, [self.n_deposited, int(self.opened), int(self.measuring),
+                                              self.measured, self.angles_samples])
+
+    @classmethod
+    def from_state(cls, params: EngineParams, seed: int, measure: MeasureSpec | None,
+                   state: dict) -> "Engine":
+        """An engine that continues exactly where the one of ``state`` stood.
+
+        Parameters
+        ----------
+        params : EngineParams
+            The parameters of the saved engine.
+        seed : int
+            Its seed.
+        measure : MeasureSpec or None
+            Its measurement options (None: the default).
+        state : dict
+            :meth:`state_dict` of that engine (other keys, such as the
+            ``arch_size`` and ``arch_span`` of older states, are ignored).
+
+        Returns
+        -------
+        Engine
+
+        Raises
+        ------
+        ParamError
+            Bad ``params``, ``measure`` or ``seed``, as for :class:`Engine`.
+        EngineError
+            ``state`` holds another number of grains than ``params.N``, or
+            its positions cannot be put into the cell grid (two centres in
+            one cell).
+        KeyError, ValueError, IndexError
+            A missing key, or arrays of the wrong shape or content.
+        """
+        eng = cls(params, seed, measure)
+        sc = np.asarray(state["scalars"])
+        eng.n_deposited, opened, measuring, eng.measured, eng.angles_samples = (int(v) for v in sc)
+        eng.opened, eng.measuring = bool(opened), bool(measuring)
+        engine_state.load_state(eng.arrays, state)
+        if eng.opened:
+            eng.fp[kp.HOLE_R] = params.R
+        if eng.measuring:
+            eng._measure_flags()
+        a = eng.arrays
+        eng._check(grid.grid_build(a.pos, eng.n_deposited, a.cells, a.gcell, a.coltop, eng.fp, eng.ip))
+        return eng
+
+    @classmethod
+    def from_snapshot(cls, params: EngineParams, seed: int, measure: MeasureSpec | None, positions,
+                      counters, candidates, opened: bool) -> "Engine":
+        """An engine that continues from a stored pile of all N grains and the engine's
+        counters and candidates at that moment (what a run file's snapshot holds for
+        replay), measuring nothing: the avalanches that follow are those the saved
+        engine made, bit for bit, while its histograms start empty.
+
+        Raises
+        ------
+        As :meth:`from_state`.
+        """
+        state = cls(params, seed, measure).state_dict()
+        state.update(positions=positions, counters=counters, candidates=candidates)
+        state["scalars"][:2] = (params.N, int(opened))   # n_deposited, opened
+        return cls.from_state(params, seed, measure, state)
 
     # ------------------------------------------------------------ measurements of the pile
     def contact_angle_counts(self) -> np.ndarray:
@@ -311,7 +501,7 @@ class Engine(EngineViews, EngineState):
             ``b * angle_bin_deg``. Every grain-grain contact (centre distance
             <= ``2r + epsilon``) counts both directions, phi and phi + 180.
         """
-        return contact_angle_counts(self.positions, self._cells, self.fp, self.ip,
+        return contact_angle_counts(self.positions, self.arrays.cells, self.fp, self.ip,
                                     float(self.measure.angle_bin_deg))
 
     def surface_profile(self, nbins=None):
