@@ -7,7 +7,8 @@
   engine depends on a layer above it;
 - analysis never imports the engine, numba or matplotlib (the engine's numpy
   measurements, engine.configuration, it may);
-- config imports only the engine's parameters (numba-free) and the errors;
+- config imports only the engine's parameters and the numpy twins of its floor
+  and edge tests (both numba-free), and the errors;
 - plot is the only importer of matplotlib.
 """
 import ast
@@ -109,7 +110,7 @@ def test_analysis_never_imports_the_engine():
 def test_config_imports_only_the_engine_parameters():
     assert _offenders("granclog.config", ["granclog.engine", "granclog.measure", "granclog.runner",
                                           "granclog.store", "granclog.plot", "granclog.cli", "numba"],
-                      allow=["granclog.engine.params"]) == []
+                      allow=["granclog.engine.params", "granclog.engine.space_np"]) == []
 
 
 @pytest.mark.parametrize("library", ["matplotlib"])

@@ -191,7 +191,8 @@ class Config:
     def blocked_R(self) -> tuple[float, ...]:
         """The hole sizes of this config through which no grain can pass.
 
-        The kernels' own rule, in floating point (:mod:`granclog.config.hole`):
+        The kernels' own rule, in floating point (:mod:`granclog.config.hole`, on
+        the numpy twins of the engine's floor and edge tests, ``engine.space_np``):
         in the ``corner`` edge model a grain passes between the edges, at
         ``xc -+ R``, when they are at least ``2r`` apart, or rolls past one it
         overlaps by less than eta; so ``R`` a rounding step below ``r`` lets

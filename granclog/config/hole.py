@@ -1,7 +1,8 @@
 """Whether any grain can pass the hole: the kernels' rule, in floating point.
 
 The kernels (numba, which this module does not import) decide where a grain
-leaves; :func:`hole_passes` repeats their expressions operation for operation,
+leaves; :func:`hole_passes` asks their floor and edge tests (the numpy twins of
+``granclog.engine.space_np``) and repeats their other expressions operation for operation,
 so that the warning "no grain can pass the hole" holds exactly where they let
 no grain out (``tests/test_hole_passage.py`` drops grains at the float where
 passage starts and checks it against the engine).
@@ -23,6 +24,8 @@ passage starts and checks it against the engine).
 
 from __future__ import annotations
 
+from granclog.engine.space_np import FLOOR_LEAVE, floor_state, has_edges
+
 
 def edge_gap(Lx: float, R: float) -> float:
     """The distance between the hole's edges as the kernels place them, at ``xc -+ R``."""
@@ -41,9 +44,11 @@ def hole_passes(p) -> bool:
     the other edge holds it in between, and the first few sizes it allows may
     still let grains out only by a coincidence of positions, or not at all.
     """
-    if p.edge == "line":
-        return p.R > 0.0
-    if not p.R > 0.0:       # space.has_edges: no edges, and the floor covers the hole
+    if p.edge == "line":    # the grain resting on the floor line under the hole's centre leaves
+        xc = 0.5 * p.Lx
+        return bool(floor_state(xc, p.radius, p.Lx, p.radius, p.R, p.edge, p.epsilon)
+                    == FLOOR_LEAVE)
+    if not has_edges(p.R, p.edge):   # no edges, and the floor covers the hole
         return False
     r, D = p.radius, edge_gap(p.Lx, p.R)
     return D >= 2.0 * r or (D > r and r - abs(D - r) < p.shortest_move())
