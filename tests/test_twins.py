@@ -131,7 +131,7 @@ def test_contact_angles_match_all_pairs_on_engine_piles(Lx, R, edge, bin_deg):
 
 def kernel_deposit(pile, Lx, R, edge, seed, counter):
     """``engine.deposit.redeposit`` of one more grain into ``pile`` (hole open at R), its
-    draws starting at the deposit counter ``counter``: (x, y, draws, deposit_step)."""
+    draws starting at the deposit counter ``counter``: (x, y, draws, the deposition step)."""
     pos, cells, coltop, fp, ip = kernel_grid(pile, Lx, R, edge)
     n = len(pos)
     pos = np.vstack([pos, np.zeros((1, 2))])
