@@ -1,6 +1,6 @@
 """Whole kernels against their brute-force twins (tests/reference.py).
 
-* ``measure.kernels.contact_angle_counts`` (the cell grid's 5 x 5 stencil, its
+* ``engine.contacts.contact_angle_counts`` (the cell grid's 5 x 5 stencil, its
   ghost columns across the seam) against ``reference.contact_angle_counts`` (all
   pairs): the counts must be *equal*.  Both take a pair's offset with the same
   floating-point operations (``geometry.min_image``: one ``Lx`` added or
@@ -11,7 +11,7 @@
   count).  Only grain-grain contacts count: the floor and the hole edges are no
   contacts of ``P(phi)`` (docs/model.md, "What is measured").
 * ``engine.deposit.redeposit`` (drops on grid columns, analytic rolls in chunks
-  of ``deposit_step``) against ``reference.deposit`` (the draws of the same
+  of ``kparams.DEP_STEP``) against ``reference.deposit`` (the draws of the same
   counter-based random numbers, re-derived in plain Python; all grains, falls
   by the brute-force fall target, rolls by sampling the arc and bisecting).
   The twin rolls in the same chunks, as docs/model.md ("Deposition") says the
@@ -33,7 +33,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from granclog.engine import Engine, EngineParams, MeasureSpec, deposit, grid, layout
-from granclog.measure.kernels import contact_angle_counts
+from granclog.engine import kparams as kp
+from granclog.engine.contacts import contact_angle_counts
 from tests import reference as ref
 from tests.test_geometry import EPS, R0, build
 
@@ -130,7 +131,7 @@ def test_contact_angles_match_all_pairs_on_engine_piles(Lx, R, edge, bin_deg):
 
 def kernel_deposit(pile, Lx, R, edge, seed, counter):
     """``engine.deposit.redeposit`` of one more grain into ``pile`` (hole open at R), its
-    draws starting at the deposit counter ``counter``: (x, y, draws, deposit_step)."""
+    draws starting at the deposit counter ``counter``: (x, y, draws, the deposition step)."""
     pos, cells, coltop, fp, ip = kernel_grid(pile, Lx, R, edge)
     n = len(pos)
     pos = np.vstack([pos, np.zeros((1, 2))])
@@ -142,7 +143,7 @@ def kernel_deposit(pile, Lx, R, edge, seed, counter):
     assert st_ == layout.OK
     draws = int(counters[layout.C_DEPOSITS]) - counter
     assert extra == draws - 1 == counters[layout.C_OUTFLOW]    # each fell straight through
-    return pos[n, 0], pos[n, 1], draws, deposit.deposit_step(fp, ip)
+    return pos[n, 0], pos[n, 1], draws, fp[kp.DEP_STEP]
 
 
 def ill_conditioned(pile, sc, at):

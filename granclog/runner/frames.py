@@ -34,8 +34,8 @@ __all__ = ["EVENT_LISTS", "periodic_distance", "ReplayedAvalanche", "StepEvents"
 
 def arch_of(positions: np.ndarray, cfg) -> np.ndarray | None:
     """The arch over the hole of the pile ``positions`` in the bin of ``cfg``
-    (:func:`granclog.measure.arch.find_arch`): its grains, None without one."""
-    from granclog.measure.arch import find_arch
+    (:func:`granclog.engine.arch.find_arch`): its grains, None without one."""
+    from granclog.engine.arch import find_arch
 
     return find_arch(positions, float(cfg.bin.Lx), float(cfg.grains.radius), float(cfg.hole.R),
                      float(cfg.dynamics.epsilon), cfg.hole.edge)
@@ -45,7 +45,9 @@ def arch_of(positions: np.ndarray, cfg) -> np.ndarray | None:
 def periodic_distance(a: np.ndarray, b: np.ndarray, Lx: float) -> np.ndarray:
     """``(N,)`` distances from the centres ``b`` to ``a`` (``(N, 2)`` each), minimum image
     in x (a bin of width ``Lx``); the replay's and the export's displacements."""
-    dx = (a[:, 0] - b[:, 0] + 0.5 * Lx) % Lx - 0.5 * Lx
+    from granclog.engine.space_np import min_image
+
+    dx = min_image(a[:, 0] - b[:, 0], Lx)
     return np.hypot(dx, a[:, 1] - b[:, 1])
 
 @dataclass
