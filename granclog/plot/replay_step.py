@@ -13,7 +13,7 @@ frame before (``color="speed"``, in units of length per time step, at most
 ``delta``), with a colour bar; the grains that left in the avalanche so far
 and were re-deposited in grey; the foot deleted at the break (outlined where
 it was); the arch over the hole before the first break and at the end of
-every avalanche (:func:`granclog.measure.arch.find_arch`, a line through the
+every avalanche (:func:`granclog.engine.arch.find_arch`, a line through the
 centres of its grains); and a title with the avalanche, the time step within
 it and on the engine's counter, and ``rho`` so far.  The first frame of an
 avalanche is also the last of the one before: it is drawn as the one it is
