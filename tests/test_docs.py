@@ -7,7 +7,7 @@ Read from README.md and docs/*.md, inside code (inline spans and fenced blocks):
   of its options or the group's;
 - ``section.key`` (``dynamics.delta``) and ``[section]`` / ``key = value`` in TOML
   blocks: a key of ``granclog/config/schema.py`` (a dotted name that is a module,
-  ``measure.arch``, is not a key);
+  ``engine.arch``, is not a key);
 - ``configs/...``, ``scripts/...``, ``docs/...``, ``granclog/...``, ``tests/...``,
   ``.ci/...``: the path exists in the repository;
 
@@ -219,7 +219,7 @@ def test_a_planted_mistake_is_found(planted, found):
     "`granclog run fig2_quick -o fig2.h5 && granclog plot fig2.h5 -o figs/fig2`",
     "```bash\ngranclog info runs/x --json | grep -c rho  # --not-an-option\n```\n",
     "`granclog.store.load_run` and `granclog: compiling` and `python -m granclog`",
-    "`granclog.measure.arch.find_arch`, `measure.configuration`, `hole.R=[1,2]`",
+    "`granclog.engine.arch.find_arch`, `engine.configuration`, `hole.R=[1,2]`",
     "`granclog run --no-plot -q`, `granclog --version`",
     "`tests/reference.is_at_rest`, `docs/figures/*.png`, `granclog plot x -o docs/figures/new`",
     "with `granclog/tradeoff.py` as of `018141e`",
