@@ -9,7 +9,9 @@
   measurements, engine.configuration, it may);
 - config imports only the engine's parameters and the numpy twins of its floor
   and edge tests (both numba-free), and the errors;
-- plot is the only importer of matplotlib.
+- plot is the only importer of matplotlib;
+- no two modules import each other, directly or round a loop (a package's
+  ``__init__`` and its own modules aside).
 """
 import ast
 from pathlib import Path
@@ -128,3 +130,53 @@ def test_the_numpy_modules_of_the_engine_load_no_numba():
     code = ("import sys, granclog.engine.configuration, granclog.engine.space_np; "
             "assert 'numba' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def _cycles(graph):
+    """The strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, found = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return found
+
+
+PACKAGES = {_module_name(p) for p in PKG.rglob("__init__.py")}
+
+
+def _edges_between_modules(mod):
+    """The granclog modules ``mod`` imports, leaving out a package and its own submodules
+    (a package's ``__init__`` re-exports its modules, which may name the package)."""
+    return {i for i in MODULES[mod] if i in MODULES and i != mod
+            and not (i in PACKAGES and mod.startswith(i + ".")) and not (mod in PACKAGES and i.startswith(mod + "."))}
+
+
+def test_no_import_cycles_between_modules():
+    """No two modules import each other, directly or round a loop (lazy imports count)."""
+    assert _cycles({m: _edges_between_modules(m) for m in MODULES}) == []
+
+
+def test_a_planted_cycle_is_found():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]

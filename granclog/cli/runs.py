@@ -65,7 +65,7 @@ def init(config, out, overrides):
     """Deposit the initial pile of CONFIG (default: built-in scene) into OUT."""
     cfg = load(config, overrides)
     if cfg.is_sweep:
-        cfg._single_R()
+        cfg.single_R()
     _print_summary(_run(cfg, Path(out), "init"))
 
 

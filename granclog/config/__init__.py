@@ -1,14 +1,13 @@
 """Run configuration: the parameter schema, the validated ``Config`` and config files.
 
 - :mod:`~granclog.config.schema`: every key with its type, default, check and doc;
-- :mod:`~granclog.config.core`: the frozen :class:`Config` and its validation;
-- :mod:`~granclog.config.files`: shipped configs, TOML reading and writing, ``--set``.
+- :mod:`~granclog.config.core`: the frozen :class:`Config`, its validation and its TOML text;
+- :mod:`~granclog.config.files`: shipped configs, TOML reading, ``--set``.
 """
-from .core import Config
+from .core import Config, dump_toml
 from .files import (
     DEFAULT_CONFIG_NAME,
     default_config_text,
-    dump_toml,
     load_config,
     parse_config,
     parse_set,

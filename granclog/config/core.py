@@ -115,7 +115,6 @@ class Config:
             Every key, written by :func:`dump_toml` (``tomli-w``), so that
             ``parse_config(cfg.to_toml()) == cfg``.
         """
-        from .files import dump_toml
 
         return dump_toml(self.to_dict())
 
@@ -142,7 +141,7 @@ class Config:
         """
         data = self.to_dict()
         for key, value in dotted.items():
-            _set_dotted(data, key, value)
+            set_dotted(data, key, value)
         return build(data, self.source_toml)
 
     def replace_seed(self, seed: int) -> "Config":
@@ -162,7 +161,8 @@ class Config:
             return [self]
         return [replace(self, hole=replace(self.hole, R=float(R))) for R in self.hole.R]
 
-    def _single_R(self) -> float:
+    def single_R(self) -> float:
+        """``hole.R`` of a single run; a ConfigError naming ``hole.R`` for a sweep's list."""
         if self.is_sweep:
             raise ConfigError(
                 "hole.R",
@@ -179,7 +179,7 @@ class Config:
         ConfigError
             Keyed ``hole.R`` when it is a list (a sweep).
         """
-        return EngineParams(**self._params(EngineParams), R=self._single_R())
+        return EngineParams(**self._params(EngineParams), R=self.single_R())
 
     def measure_spec(self) -> MeasureSpec:
         """The engine's :class:`~granclog.engine.MeasureSpec` (section ``measure``; not validated)."""
@@ -276,7 +276,7 @@ def unknown_key_message(key: str) -> str:
     return "unknown key" + hint
 
 
-def _set_dotted(data: dict, key: str, value: Any) -> None:
+def set_dotted(data: dict, key: str, value: Any) -> None:
     if key not in KEYS:
         raise ConfigError(key, unknown_key_message(key))
     parts = key.split(".")
@@ -325,3 +325,24 @@ def build(data: dict, source: str) -> Config:
     except ParamError as exc:
         raise ConfigError(PARAM_KEYS[exc.param], exc.message) from None
     return cfg
+
+
+def dump_toml(data: dict) -> str:
+    """TOML text of a nested dict of TOML values, written by ``tomli-w``.
+
+    Any string is escaped as TOML requires (newlines, quotes, control
+    characters), so ``tomllib.loads(dump_toml(d)) == d`` for every dict of
+    strings, booleans, integers, finite floats, lists and tables.
+
+    Parameters
+    ----------
+    data : dict
+        Top-level keys first, tables (dicts) after them, as TOML orders them.
+
+    Returns
+    -------
+    str
+    """
+    import tomli_w
+
+    return tomli_w.dumps(data)

@@ -1,4 +1,4 @@
-"""Config text: the shipped configs, TOML parsing and writing, ``--set`` overrides."""
+"""Config text: the shipped configs, TOML parsing, ``--set`` overrides (the TOML writer, ``dump_toml``, is in :mod:`granclog.config.core`)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ else:  # pragma: no cover
 
 from granclog.errors import ConfigError
 
-from .core import Config, _set_dotted, build, unknown_key_message
+from .core import Config, build, set_dotted, unknown_key_message
 from .schema import KEYS
 
 DEFAULT_CONFIG_NAME = "default.toml"
@@ -189,7 +189,7 @@ def parse_config(text: str, overrides: list[str] | tuple[str, ...] = (), origin:
     data = parse_toml_text(text, origin)
     for item in overrides:
         key, value = parse_set(item)
-        _set_dotted(data, key, value)
+        set_dotted(data, key, value)
     return build(data, text)
 
 
@@ -235,23 +235,3 @@ def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] 
             origin = str(path)
     return parse_config(text, overrides, origin)
 
-
-def dump_toml(data: dict) -> str:
-    """TOML text of a nested dict of TOML values, written by ``tomli-w``.
-
-    Any string is escaped as TOML requires (newlines, quotes, control
-    characters), so ``tomllib.loads(dump_toml(d)) == d`` for every dict of
-    strings, booleans, integers, finite floats, lists and tables.
-
-    Parameters
-    ----------
-    data : dict
-        Top-level keys first, tables (dicts) after them, as TOML orders them.
-
-    Returns
-    -------
-    str
-    """
-    import tomli_w
-
-    return tomli_w.dumps(data)
