@@ -166,7 +166,7 @@ def test_round_trip_property(Lx, N, R, seed, delta, eps, edge, ca):
 
 #: the shipped configs: package data (the repository's top-level configs/ links to this folder)
 CONFIGS = __import__("pathlib").Path(__file__).resolve().parent.parent / "granclog" / "configs"
-PAPER = ["fig1", "fig2", "fig3_N300", "fig3_N625", "fig3_N2500", "fig3_N10000", "fig4", "fig4_wide", "arches"]
+PAPER = ["fig1", "fig2", "fig3_N300", "fig3_N625", "fig3_N2500", "fig3_N10000", "fig4", "fig4_wide", "fig4_fast", "arches"]
 
 
 @pytest.mark.parametrize("path", sorted(p for p in CONFIGS.glob("*.toml") if p.stem != "default"),
