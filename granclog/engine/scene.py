@@ -33,8 +33,11 @@ from .params import WALLS
 
 
 def _wall(Lx, Ly, r):
-    ys = np.arange(r, Ly - 3.0 * r + 1e-12 * Ly, 2.0 * r)
-    return np.column_stack([np.zeros(ys.size), ys])
+    n = max(0, int(math.floor((Ly - 4.0 * r) / (2.0 * r))) + 1)
+    while n > 0 and r + 2.0 * r * (n - 1) > Ly - 3.0 * r:     # rounding
+        n -= 1
+    ys = r + 2.0 * r * np.arange(n)
+    return np.column_stack([np.zeros(n), ys])
 
 
 def _ring(Lx, r, height, diameter):
@@ -126,7 +129,8 @@ def scene_error(p):
     pos = fixed_grains(p)
     if p.walls == "rough":
         from .params import PACKING_BOUND
-        top = float(_wall(Lx, Ly, r)[-1, 1]) + r if Ly > 4 * r else 0.0
+        w = _wall(Lx, Ly, r)
+        top = float(w[-1, 1]) + r if len(w) else 0.0
         height = p.N * math.pi * r * r / (PACKING_BOUND * Lx) + 2 * r
         if height > top:
             return "Ly", (f"the rough wall reaches {top:.4g}, lower than the pile of N = {p.N} "
@@ -142,8 +146,10 @@ def scene_error(p):
             return _blame(p, i), f"the fixed grain at ({xi:g}, {yi:g}) is outside the bin [0, {Lx:g}) x (0, {Ly:g}]"
         if yi < r - eps:
             return _blame(p, i), f"the fixed grain at ({xi:g}, {yi:g}) overlaps the floor (y < r = {r:.6g})"
-        if p.R > 0 and abs(xi - 0.5 * Lx) < p.R + r - eps and yi < 3.0 * r:
-            return _blame(p, i), (f"the fixed grain at ({xi:g}, {yi:g}) closes the hole: it "
+        if p.R > 0 and abs(xi - 0.5 * Lx) < p.R + r - eps and yi < 3.0 * r - eps:
+            key = _blame(p, i)
+            return ("obstacle_height" if key == "obstacle_diameter" else key), (
+                f"the fixed grain at ({xi:g}, {yi:g}) closes the hole: it "
                                   f"overhangs the opening less than a grain's diameter above it")
     pair = space_np.first_overlap(pos, Lx, 2.0 * r - eps)
     if pair is not None:
