@@ -343,9 +343,14 @@ def test_one_schema_makes_the_dataclasses_the_default_scene_and_the_key_list():
     from granclog.engine import EngineParams, MeasureSpec
 
     data = tomllib.loads(default_config_text())
-    in_default = {"seed"} | {f"{s}.{k}" for s, t in data.items() if isinstance(t, dict) for k in t}
+    def dotted(prefix, table):   # sub-tables ([scene.obstacle]) opened
+        for k, v in table.items():
+            yield from dotted(f"{prefix}.{k}", v) if isinstance(v, dict) else [f"{prefix}.{k}"]
+
+    in_default = {"seed"} | {k for s, t in data.items() if isinstance(t, dict) for k in dotted(s, t)}
     assert in_default == {k.dotted for k in SCHEMA}          # the built-in scene writes every key
-    assert Config().flat() == {k.dotted: k.default for k in SCHEMA}
+    assert Config().flat() == {k.dotted: list(k.default) if k.kind == "points" else k.default
+                               for k in SCHEMA}   # flat() holds TOML values: a list of tables
     listing = describe_keys().splitlines()
     assert [ln.split()[0] for ln in listing] == [k.dotted for k in SCHEMA]
     assert all(k.doc for k in SCHEMA)

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from granclog.config import parse_config
 from granclog.engine import Engine, EngineParams, Trace, layout
 from granclog.engine import kparams as kp
+from granclog.engine.params import PACKING_BOUND
 from granclog.engine.scene import fixed_grains, scene_error
 from granclog.errors import ConfigError
 from granclog.runner.experiment import run_experiment
@@ -70,7 +71,7 @@ def test_rough_wall_is_a_touching_column_on_the_seam(Lx, Ly, r):
 @given(st.floats(4.0, 20.0), st.floats(0.0, 10.0), st.floats(0.0, 1.0))
 def test_obstacle_is_a_closed_ring_above_the_hole(D, h, R):
     p = params(Lx=40.0, Ly=60.0, N=1, R=R, obstacle_height=2 * R0 + h, obstacle_diameter=D * R0)
-    assert scene_error(p) is None
+    assert scene_error(p, PACKING_BOUND) is None
     pos = fixed_grains(p)
     _assert_valid(p, pos)
     rho = D * R0 / 2 - R0
@@ -85,7 +86,7 @@ def test_obstacle_is_a_closed_ring_above_the_hole(D, h, R):
 @given(st.floats(5.0, 85.0), st.floats(0.8, 3.0), st.sampled_from(["periodic", "rough"]))
 def test_hopper_rows_rise_from_the_hole_edges(angle, R, walls):
     p = params(Lx=30.0, Ly=60.0, N=1, R=R, hopper_angle_deg=angle, walls=walls)
-    assert scene_error(p) is None
+    assert scene_error(p, PACKING_BOUND) is None
     pos = fixed_grains(p)
     _assert_valid(p, pos)
     hop = pos[len(fixed_grains(params(Lx=30.0, Ly=60.0, N=1, R=R, walls=walls))):]

@@ -12,6 +12,7 @@ import numbers
 from dataclasses import dataclass, replace
 
 from ..errors import ParamError
+from .scene import WALLS, fixed_grains, scene_error
 
 #: Half-width k of the paper's 5 x 5 cell stencil: the largest the kernels serve.
 MAX_STENCIL = 2
@@ -41,8 +42,7 @@ COVER_MARGIN = 1e-12
 ANGLE_BIN_TOLERANCE = 1e-9
 EDGES = ("corner", "line")
 SCHEDULES = ("active", "sweep")
-#: the bin's side (``EngineParams.walls``; the fixed grains: :mod:`granclog.engine.scene`)
-WALLS = ("periodic", "rough")
+
 
 
 #: ``EngineParams.eta`` of a scene whose eta is derived from epsilon (:func:`eta_of`).
@@ -239,7 +239,6 @@ class EngineParams:
     def fixed_grains(self):
         """The centres of the scene's fixed grains, ``(F, 2)`` float64
         (:func:`granclog.engine.scene.fixed_grains`; ``(0, 2)`` for the paper's bin)."""
-        from .scene import fixed_grains
         return fixed_grains(self)
 
     def grid(self):
@@ -343,8 +342,7 @@ class EngineParams:
         if height > self.Ly:
             raise ParamError("Ly", f"{self.Ly:g} is too low for N = {self.N} grains "
                              f"(the pile needs about {height:.4g})")
-        from .scene import scene_error
-        bad = scene_error(self)
+        bad = scene_error(self, PACKING_BOUND)
         if bad is not None:
             raise ParamError(*bad)
         return self

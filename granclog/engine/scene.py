@@ -29,7 +29,9 @@ import math
 import numpy as np
 
 from . import space_np
-from .params import WALLS
+
+#: the bin's side (``EngineParams.walls``)
+WALLS = ("periodic", "rough")
 
 
 def _wall(Lx, Ly, r):
@@ -85,7 +87,7 @@ def has_fixed(p) -> bool:
     return bool(p.fixed) or p.walls == "rough" or p.obstacle_diameter > 0 or p.hopper_angle_deg > 0
 
 
-def scene_error(p):
+def scene_error(p, packing_bound: float):
     """Why the scene ``p`` cannot be run: ``(param, message)``, or None.
 
     Refused: an unknown ``walls``; a negative obstacle height, a diameter other
@@ -97,7 +99,8 @@ def scene_error(p):
     opening (``|x - Lx/2| < R + r - epsilon``) lower than ``3r``, which leaves
     no grain room to pass under it (a scene whose outlet is closed); with
     ``walls = "rough"``, a pile (estimated as ``EngineParams.validate``
-    estimates it) that would reach over the wall's top.
+    estimates it, at the packing fraction ``packing_bound``) that would reach
+    over the wall's top.
     """
     r, eps, Lx, Ly = p.radius, p.epsilon, p.Lx, p.Ly
     if p.walls not in WALLS:
@@ -128,10 +131,9 @@ def scene_error(p):
         return "fixed", "must be a list of (x, y) centres"
     pos = fixed_grains(p)
     if p.walls == "rough":
-        from .params import PACKING_BOUND
         w = _wall(Lx, Ly, r)
         top = float(w[-1, 1]) + r if len(w) else 0.0
-        height = p.N * math.pi * r * r / (PACKING_BOUND * Lx) + 2 * r
+        height = p.N * math.pi * r * r / (packing_bound * Lx) + 2 * r
         if height > top:
             return "Ly", (f"the rough wall reaches {top:.4g}, lower than the pile of N = {p.N} "
                           f"grains (about {height:.4g}): grains would spill across the seam")
