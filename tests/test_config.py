@@ -349,8 +349,7 @@ def test_one_schema_makes_the_dataclasses_the_default_scene_and_the_key_list():
 
     in_default = {"seed"} | {k for s, t in data.items() if isinstance(t, dict) for k in dotted(s, t)}
     assert in_default == {k.dotted for k in SCHEMA}          # the built-in scene writes every key
-    assert Config().flat() == {k.dotted: list(k.default) if k.kind == "points" else k.default
-                               for k in SCHEMA}   # flat() holds TOML values: a list of tables
+    assert Config().flat() == {k.dotted: k.toml_default for k in SCHEMA}   # TOML values
     listing = describe_keys().splitlines()
     assert [ln.split()[0] for ln in listing] == [k.dotted for k in SCHEMA]
     assert all(k.doc for k in SCHEMA)

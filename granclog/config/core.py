@@ -115,7 +115,7 @@ class Config:
         d = self.to_dict()
         out: dict[str, Any] = {"seed": d.pop("seed")}
         for sec, vals in d.items():
-            out.update(_flatten(sec, vals))
+            out.update(flatten_table(sec, vals))
         return out
 
     def to_toml(self) -> str:
@@ -270,14 +270,14 @@ class Config:
         return [k for k in a if k not in exempt and a[k] != b.get(k)]
 
 
-def _flatten(prefix: str, table: dict) -> dict[str, Any]:
+def flatten_table(prefix: str, table: dict) -> dict[str, Any]:
     """The dotted keys of a section's table, its sub-tables (``[scene.obstacle]``)
     opened; a value that is a key of its own (``scene.fixed``) is kept whole."""
     out: dict[str, Any] = {}
     for k, v in table.items():
         key = f"{prefix}.{k}"
         if isinstance(v, dict) and key not in KEYS:
-            out.update(_flatten(key, v))
+            out.update(flatten_table(key, v))
         else:
             out[key] = v
     return out
@@ -336,7 +336,7 @@ def build(data: dict, source: str) -> Config:
         if not isinstance(value, dict):
             raise ConfigError(top, f"must be a table [{top}], got {type_name(value)}")
         sec_kwargs = {}
-        for key, v in _flatten(top, value).items():
+        for key, v in flatten_table(top, value).items():
             if key not in KEYS:
                 raise ConfigError(key, unknown_key_message(key))
             sec_kwargs[KEYS[key].name] = coerce(KEYS[key], v)

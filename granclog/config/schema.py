@@ -58,6 +58,14 @@ class Key:
         return self.dotted.split(".")[0] if "." in self.dotted else None
 
     @property
+    def toml_default(self) -> Any:
+        """The default as a TOML value, as :meth:`Config.flat` gives it (a list of
+        ``{x, y}`` tables for ``"points"``)."""
+        if self.kind == "points":
+            return [{"x": x, "y": y} for x, y in self.default]
+        return self.default
+
+    @property
     def name(self) -> str:
         """The field of the section's dataclass: the dotted name after the section,
         dots as underscores (``scene.obstacle.height``: ``obstacle_height``)."""
