@@ -344,6 +344,11 @@ def test_run_file_stores_the_fixed_grains_and_resumes_exactly(tmp_path, run_cli)
     code, out, err = run_cli(["info", str(whole)])
     assert code == 0, err
     assert "walls=rough" in out and f"fixed     {len(want)} fixed grains: a rough wall on the seam" in out
+    code, out, err = run_cli(["info", str(whole), "--json"])
+    assert code == 0, err
+    import json
+    info = json.loads(out)
+    assert info["fixed_grains"] == len(want) and info["config"]["scene"]["walls"] == "rough"
 
 
 def test_the_papers_bin_writes_no_fixed_group(tmp_path):

@@ -74,7 +74,8 @@ def info_record(d) -> dict:
         ``ci_method``), the integrated autocorrelation time ``tau_int``, the
         effective sample size ``ess``, the batches ``n_batches`` of
         ``batch_len`` avalanches = ``batch_tau`` tau_int, and ``batches_short``:
-        batches under 5 tau_int or a run under 50 tau_int), ``burnin_records``,
+        batches under 5 tau_int or a run under 50 tau_int), ``fixed_grains`` (how many
+        the file holds in ``/particles/fixed``), ``burnin_records``,
         ``snapshots`` (count), ``snapshot_steps``, ``wall_time_s``.  NaN is
         written as null.
     """
@@ -94,6 +95,7 @@ def info_record(d) -> dict:
         "model_current": d.model_version == MODEL_VERSION, "stage": d.stage,
         "counters": dict(d.counters), "config": d.config,
         "avalanches": d.config["protocol"]["avalanches"], "n_measured": d.n_measured, "rho": rho,
+        "fixed_grains": len(d.fixed),
         "burnin_records": len(d.burnin_steps), "snapshots": len(d.snapshot_steps),
         "snapshot_steps": [int(x) for x in d.snapshot_steps],
         "wall_time_s": float(d.counters.get("elapsed_s", 0.0)),
