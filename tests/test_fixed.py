@@ -349,6 +349,10 @@ def test_run_file_stores_the_fixed_grains_and_resumes_exactly(tmp_path, run_cli)
     import json
     info = json.loads(out)
     assert info["fixed_grains"] == len(want) and info["config"]["scene"]["walls"] == "rough"
+    # a replay rebuilds the fixed grains from the config and checks every record it recomputes
+    from granclog.runner.replay import replay
+    rep = replay(whole, 22, 3)                   # from the snapshot at avalanche 15
+    assert len(rep.frames) and rep.frames[-1].shape == (cfg.grains.N, 2)
 
 
 def test_the_papers_bin_writes_no_fixed_group(tmp_path):
