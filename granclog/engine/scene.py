@@ -82,11 +82,6 @@ def fixed_grains(p) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate(parts), dtype=np.float64)
 
 
-def has_fixed(p) -> bool:
-    """Does the scene ``p`` hold fixed grains? (False: the paper's bin.)"""
-    return bool(p.fixed) or p.walls == "rough" or p.obstacle_diameter > 0 or p.hopper_angle_deg > 0
-
-
 def scene_error(p, packing_bound: float):
     """Why the scene ``p`` cannot be run: ``(param, message)``, or None.
 
@@ -96,7 +91,7 @@ def scene_error(p, packing_bound: float):
     rows hold no grain; fixed grains that are not finite, outside ``0 <= x <
     Lx``, below the floor (``y < r - epsilon``), above ``Ly - r``, closer to
     each other than ``2r - epsilon`` (minimum image), or overhanging the hole's
-    opening (``|x - Lx/2| < R + r - epsilon``) lower than ``3r``, which leaves
+    opening (``|x - Lx/2| < R + r - epsilon``) lower than ``3r - epsilon``, which leaves
     no grain room to pass under it (a scene whose outlet is closed); with
     ``walls = "rough"``, a pile (estimated as ``EngineParams.validate``
     estimates it, at the packing fraction ``packing_bound``) that would reach
@@ -124,10 +119,8 @@ def scene_error(p, packing_bound: float):
     if not 0 <= p.hopper_angle_deg < 90:
         return "hopper_angle_deg", f"must be in [0, 90) degrees (0: no hopper), got {p.hopper_angle_deg:g}"
     try:
-        pts = [(float(a), float(b)) for a, b in p.fixed]
+        [(float(a), float(b)) for a, b in p.fixed]
     except (TypeError, ValueError):
-        return "fixed", "must be a list of (x, y) centres"
-    if len(pts) != len(p.fixed):  # pragma: no cover
         return "fixed", "must be a list of (x, y) centres"
     pos = fixed_grains(p)
     if p.walls == "rough":
