@@ -24,7 +24,6 @@ area law exp(C (R/r)^2) and the divergence A (xc - R/r)^(-gamma)).
 from __future__ import annotations
 
 import argparse
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -32,16 +31,15 @@ from scipy import stats
 
 from granclog import analysis as an
 from granclog.analysis.summary import arch_records
-from granclog.store import load_run
+from granclog.runner.tradeoff import numbers
+from scenes import scene_name, scene_runs   # scripts/scenes.py, beside this script
 
 
 def seed_interval(values, ci=0.95):
-    """Mean of per-seed values with its t interval between seeds (mean, half-width)."""
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
-    if v.size < 2:
-        return float(np.mean(v)) if v.size else float("nan"), float("nan")
-    return float(v.mean()), float(stats.t.ppf(0.5 + ci / 2, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size))
+    """Mean of per-seed values with the half-width of its t interval between seeds
+    (:func:`granclog.runner.tradeoff.numbers.seed_interval`): (mean, half-width)."""
+    m, lo, hi = numbers.seed_interval(values, ci)
+    return m, (hi - lo) / 2
 
 
 def welch_summary(m1, h1, k1, m2, h2, k2, ci=0.95):
@@ -53,16 +51,6 @@ def welch_summary(m1, h1, k1, m2, h2, k2, ci=0.95):
     return m1 - m2, float(stats.t.ppf(0.5 + ci / 2, dof) * np.sqrt(v1 + v2))
 
 
-def folder_runs(folder):
-    """{R: [run, ...]} of a sweep folder's finished runs."""
-    by_r = defaultdict(list)
-    for f in sorted(Path(folder).rglob("*.h5")):
-        run = load_run(f, arrays=False)
-        if run.stage == "done":
-            by_r[float(run.config["hole"]["R"])].append(run)
-    return by_r
-
-
 def hole_stats(runs):
     rho = [np.asarray(r.observables["rho"]) for r in runs]
     c = runs[0].config
@@ -72,7 +60,7 @@ def hole_stats(runs):
         size = None if rec is None else np.asarray(rec[0], float)
         sizes.append(np.nan if size is None or not (size > 0).any() else size[size > 0].mean())
     return dict(
-        scene=f"N={c['grains']['N']} Lx={c['bin']['Lx']:g}", r=float(c["grains"]["radius"]),
+        scene=scene_name(runs[0]), r=float(c["grains"]["radius"]),
         delta=float(c["dynamics"]["delta"]), seeds=len(runs), aval=int(np.median([x.size for x in rho])),
         rho=seed_interval([x.mean() for x in rho]), p1=seed_interval([np.mean(x == 1) for x in rho]),
         tau=float(np.median([an.integrated_autocorr_time([x]) for x in rho])),
@@ -95,7 +83,7 @@ def main(argv=None):
     use = {float(k): v for k, v in (u.split("=", 1) for u in a.use)}
     table = []  # (folder name, R, stats)
     for f in a.folders:
-        for R, runs in sorted(folder_runs(f).items()):
+        for R, runs in sorted(scene_runs(f).items()):
             table.append((Path(f).name, R, hole_stats(runs)))
     print("| folder | scene | delta | R (R/r) | seeds x aval | `<rho>` | ± % | tau_int | `P(1)` | grains/arch "
           "| wall s/seed |")
