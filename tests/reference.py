@@ -230,27 +230,67 @@ def is_at_rest(sc: Scene, pos, i, delta, eta):
 
 
 def check_invariants(eng, at_rest=True, check_rest_of=None, overlaps=True):
-    """The invariants of docs/model.md after an avalanche, by brute force."""
+    """The invariants of docs/model.md after an avalanche, by brute force.
+
+    Fixed grains (``eng.fixed_positions``) are obstacles like any grain: no mobile
+    grain may overlap one, and they hold a grain from below; they themselves are
+    not judged (an obstacle's ring floats, by design)."""
     p = eng.params
     pos = eng.positions
+    fixed = np.asarray(eng.fixed_positions, dtype=float).reshape(-1, 2)
+    n = len(pos)
+    allpos = np.vstack([pos, fixed])
     assert pos.shape == (p.N, 2), "N not conserved"
     assert np.all(np.isfinite(pos)), "NaN position"
     assert np.all((pos[:, 0] >= 0) & (pos[:, 0] < p.Lx)), "grain outside the bin in x"
     assert np.all((pos[:, 1] > 0) & (pos[:, 1] + p.radius <= p.Ly)), "grain outside the bin in y"
     if overlaps:
-        dmin = pair_min_distance(pos, p.Lx)
+        dmin = pair_min_distance(allpos, p.Lx)
         assert dmin >= 2 * p.radius - p.epsilon, f"overlap: min distance {dmin!r}"
     sc = Scene(p.Lx, p.radius, p.R if eng.opened else 0.0, p.edge, p.epsilon)
     # nothing below the floor line where the floor exists
-    over_floor = np.array([sc.floor_under(x) for x in pos[:, 0]])
+    over_floor = np.array([sc.floor_under(x) for x in pos[:, 0]], dtype=bool)
     assert np.all(pos[over_floor, 1] >= p.radius - p.epsilon), "grain sunk into the floor"
     if at_rest:
         eta = eng.grid_info()["eta"]
-        hang = hanging(pos, p.Lx, p.radius, sc.R, p.edge, p.epsilon, eta)
+        hang = hanging(allpos, p.Lx, p.radius, sc.R, p.edge, p.epsilon, eta)
+        hang = hang[hang < n]
         assert not len(hang), f"grains {hang[:5].tolist()} hang in the air"
         idx = range(p.N) if check_rest_of is None else check_rest_of
         for i in idx:
-            assert is_at_rest(sc, pos, i, p.delta, eta), f"grain {i} at {pos[i]} is not at rest"
+            assert is_at_rest(sc, allpos, i, p.delta, eta), f"grain {i} at {pos[i]} is not at rest"
+
+
+def feet(sc: Scene, pos, fixed, eta):
+    """The feet of the arch by brute force (docs/model.md, "Fixed grains"), mobile
+    grains (``pos``) only; sides by x <= xc (left) and x > xc.
+
+    Without fixed grains: on each side, the grain nearest the hole in x (ties: the
+    lower index) among those that rest on the floor or touch that side's hole edge
+    from above. With fixed grains (``fixed`` not empty) a grain resting on a fixed
+    grain (within ``2r + eps`` of it, its centre more than ``eta`` below) is a
+    candidate too, and the foot is the candidate nearest the hole's centre
+    ``(xc, 0)`` (squared distance; ties: the lower index). Returns (left, right),
+    -1 for none. All grains, no cells."""
+    pos = np.asarray(pos, dtype=float).reshape(-1, 2)
+    fixed = np.asarray(fixed, dtype=float).reshape(-1, 2)
+    best = [(math.inf, -1), (math.inf, -1)]      # (distance key, index) per side
+    for i, (x, y) in enumerate(pos):
+        side = 0 if x <= sc.xc else 1
+        ok = y - sc.r <= sc.eps and sc.floor_under(x)
+        for s, ex in sc.edges():
+            dx = float(mi(ex - x, sc.Lx))
+            if s == side and abs(dx) < sc.r and math.hypot(dx, y) <= sc.r + sc.eps:
+                ok = True
+        if len(fixed):
+            d = np.hypot(mi(fixed[:, 0] - x, sc.Lx), fixed[:, 1] - y)
+            ok = ok or bool(np.any((d <= 2 * sc.r + sc.eps) & (fixed[:, 1] < y - eta)))
+        if not ok:
+            continue
+        key = (x - sc.xc) ** 2 + y * y if len(fixed) else abs(x - sc.xc)
+        if key < best[side][0] or (key == best[side][0] and i < best[side][1]):
+            best[side] = (key, i)
+    return best[0][1], best[1][1]
 
 
 def hanging(pos, Lx, r, R, edge, eps, eta):

@@ -123,11 +123,12 @@ def test_only_plot_imports_matplotlib(library):
 
 
 def test_the_numpy_modules_of_the_engine_load_no_numba():
-    """engine.configuration (which analysis imports) and engine.space_np load no numba."""
+    """engine.configuration (which analysis imports), engine.space_np and engine.scene (the
+    fixed grains, which engine.params and so the config check) load no numba."""
     import subprocess
     import sys
 
-    code = ("import sys, granclog.engine.configuration, granclog.engine.space_np; "
+    code = ("import sys, granclog.engine.configuration, granclog.engine.space_np, granclog.engine.scene; "
             "assert 'numba' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
 

@@ -167,6 +167,8 @@ def test_round_trip_property(Lx, N, R, seed, delta, eps, edge, ca):
 #: the shipped configs: package data (the repository's top-level configs/ links to this folder)
 CONFIGS = __import__("pathlib").Path(__file__).resolve().parent.parent / "granclog" / "configs"
 PAPER = ["fig1", "fig2", "fig3_N300", "fig3_N625", "fig3_N2500", "fig3_N10000", "fig4", "fig4_wide", "fig4_fast", "arches"]
+#: the shipped scenes beyond the paper's bin (fixed grains, docs/model.md)
+SCENES = ["silo_rough"]
 
 
 @pytest.mark.parametrize("path", sorted(p for p in CONFIGS.glob("*.toml") if p.stem != "default"),
@@ -188,7 +190,7 @@ def test_shipped_configs_are_package_data_and_load_by_name(tmp_path, monkeypatch
     """The paper's configs ship inside the package (so a wheel has them); a bare name
     that is not a file loads one; the repository's configs/ is the same folder."""
     names = shipped_configs()
-    assert set(names) == {"default"} | set(PAPER) | {n + "_quick" for n in PAPER}
+    assert set(names) == {"default"} | set(PAPER + SCENES) | {n + "_quick" for n in PAPER + SCENES}
     assert names["fig2_quick"].startswith("Fig. 2, quick")
     monkeypatch.chdir(tmp_path)  # no file of that name here
     for name in ("fig2_quick", "fig2_quick.toml"):
@@ -341,9 +343,13 @@ def test_one_schema_makes_the_dataclasses_the_default_scene_and_the_key_list():
     from granclog.engine import EngineParams, MeasureSpec
 
     data = tomllib.loads(default_config_text())
-    in_default = {"seed"} | {f"{s}.{k}" for s, t in data.items() if isinstance(t, dict) for k in t}
+    def dotted(prefix, table):   # sub-tables ([scene.obstacle]) opened
+        for k, v in table.items():
+            yield from dotted(f"{prefix}.{k}", v) if isinstance(v, dict) else [f"{prefix}.{k}"]
+
+    in_default = {"seed"} | {k for s, t in data.items() if isinstance(t, dict) for k in dotted(s, t)}
     assert in_default == {k.dotted for k in SCHEMA}          # the built-in scene writes every key
-    assert Config().flat() == {k.dotted: k.default for k in SCHEMA}
+    assert Config().flat() == {k.dotted: k.toml_default for k in SCHEMA}   # TOML values
     listing = describe_keys().splitlines()
     assert [ln.split()[0] for ln in listing] == [k.dotted for k in SCHEMA]
     assert all(k.doc for k in SCHEMA)

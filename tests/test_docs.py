@@ -94,6 +94,11 @@ def _config_keys():
 
 
 KEYS, SECTIONS = _config_keys()
+#: the sub-tables of a section (``scene.obstacle``: the keys ``scene.obstacle.*``)
+SUBTABLES = {k.rsplit(".", 1)[0] for k in KEYS if k.count(".") > 1}
+#: the keys that are arrays of tables (``[[scene.fixed]]``, entries of x and y)
+POINT_KEYS = {k for k, v in __import__("granclog.config.schema", fromlist=["KEYS"]).KEYS.items()
+              if v.kind == "points"}
 DOTTED = re.compile(r"(?<![\w./-])(" + "|".join(sorted(SECTIONS)) + r")\.([A-Za-z_]\w*)")
 
 
@@ -102,18 +107,28 @@ def key_mistakes(kind: str, code: str) -> list[str]:
     bad = []
     for section, key in DOTTED.findall(code):
         module = REPO / "granclog" / section / key
-        if f"{section}.{key}" not in KEYS and not (module.with_suffix(".py").exists() or module.is_dir()):
+        if f"{section}.{key}" not in KEYS and f"{section}.{key}" not in SUBTABLES and not (
+                module.with_suffix(".py").exists() or module.is_dir()):
             bad.append(f"{section}.{key}: no such config key")
     if kind == "toml":
         section = None
         for line in code.splitlines():
             head = re.match(r"\s*\[([\w.]+)\]\s*(#.*)?$", line)
+            array = re.match(r"\s*\[\[([\w.]+)\]\]\s*(#.*)?$", line)
             item = re.match(r"\s*([A-Za-z_]\w*)\s*=", line)
-            if head:
+            if array:
+                section = array.group(1)
+                if section not in POINT_KEYS:
+                    bad.append(f"[[{section}]]: no such array of tables")
+            elif head:
                 section = head.group(1)
-                if section not in SECTIONS:
+                if section not in SECTIONS and section not in SUBTABLES:
                     bad.append(f"[{section}]: no such config section")
             elif item:
+                if section in POINT_KEYS:
+                    if item.group(1) not in ("x", "y"):
+                        bad.append(f"{section}: an entry has x and y only, not {item.group(1)}")
+                    continue
                 key = f"{section}.{item.group(1)}" if section else item.group(1)
                 if key not in KEYS:
                     bad.append(f"{key}: no such config key")

@@ -46,10 +46,18 @@ def engine_lets_out(p) -> bool:
     return False
 
 
+def _toml(v) -> str:
+    """A parameter's value as a TOML value for --set (fixed grains: an array of tables)."""
+    if isinstance(v, str):
+        return f"'{v}'"
+    if isinstance(v, tuple):
+        return "[" + ", ".join(f"{{x = {x!r}, y = {y!r}}}" for x, y in v) + "]"
+    return repr(v)
+
+
 def config_of(p):
     """The config of these engine parameters."""
-    cfg = parse_config("", [f"{PARAM_KEYS[k]}={v!r}" if not isinstance(v, str) else f"{PARAM_KEYS[k]}='{v}'"
-                            for k, v in vars(p).items()])
+    cfg = parse_config("", [f"{PARAM_KEYS[k]}={_toml(v)}" for k, v in vars(p).items()])
     assert cfg.engine_params() == p
     return cfg
 

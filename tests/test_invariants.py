@@ -131,6 +131,10 @@ SCENES = [
     ("eps=1e-12", {"hole.R": 2.0, "dynamics.epsilon": 1e-12}),
     ("eps=1e-3", {"hole.R": 2.0, "dynamics.epsilon": 1e-3}),
     ("line-eps=1e-3", {"hole.R": 2.0, "hole.edge": "line", "dynamics.epsilon": 1e-3}),
+    # fixed grains (docs/model.md, "Fixed grains"): a rough wall, a hopper, an obstacle
+    ("rough", {"hole.R": 1.5, "scene.walls": "rough"}),
+    ("hopper", {"hole.R": 1.2, "scene.hopper.angle_deg": 55.0}),
+    ("obstacle", {"hole.R": 1.5, "scene.obstacle.height": 4.0, "scene.obstacle.diameter": 4.0}),
 ]
 
 FRAMES_TOML = """\
@@ -165,15 +169,21 @@ def check_stored_frames(path, rest_sample=1, seed=0):
     base = Engine.from_state(cfg.engine_params(), cfg.seed, cfg.measure_spec(), d.engine_state)
     rng = np.random.default_rng(seed)
     sc = ref.Scene(Lx, r, R, edge, eps)
+    fixed = d.fixed                            # the fixed grains: obstacles, never judged
+    np.testing.assert_array_equal(fixed, cfg.engine_params().fixed_grains())
     for k, frame in enumerate(d.snapshots):
         where = f"{path} frame {k} (avalanche {int(d.snapshot_steps[k])})"
         assert frame.shape == (c["grains"]["N"], 2), f"{where}: N not conserved"
         assert with_positions(base, frame).violation() is None, where
-        assert inv.brute_force(frame, Lx, r, R, edge, eps, eta) == (inv.OK, -1), where
-        hang = ref.hanging(frame, Lx, r, R, edge, eps, eta)
+        assert inv.brute_force(frame, Lx, r, R, edge, eps, eta, fixed=fixed) == (inv.OK, -1), where
+        allpos = np.vstack([frame, fixed])
+        hang = ref.hanging(allpos, Lx, r, R, edge, eps, eta)
+        hang = hang[hang < len(frame)]
         assert not len(hang), f"{where}: grains {hang.tolist()} hang"
+        if len(fixed):
+            assert ref.pair_min_distance(allpos, Lx) >= 2 * r - eps, f"{where}: overlaps a fixed grain"
         for i in rng.choice(len(frame), rest_sample, replace=False):
-            assert ref.is_at_rest(sc, frame, int(i), c["dynamics"]["delta"], eta), f"{where}: grain {i}"
+            assert ref.is_at_rest(sc, allpos, int(i), c["dynamics"]["delta"], eta), f"{where}: grain {i}"
     return len(d.snapshots)
 
 

@@ -18,7 +18,11 @@ from tests.test_plot import fake_run
 #: a value of each model key other than fake_run's
 _OTHER = {"grains.N": 400, "bin.Lx": 30.0, "bin.Ly": 90.0, "grains.radius": 0.6, "hole.R": 1.5,
           "hole.edge": "line", "dynamics.delta": 0.05, "dynamics.epsilon": 1e-7, "dynamics.eta": 1e-9,
-          "dynamics.max_steps": 5000, "protocol.burnin_avalanches": 7, "protocol.burnin_outflow": 9}
+          "dynamics.max_steps": 5000, "protocol.burnin_avalanches": 7, "protocol.burnin_outflow": 9,
+          "scene.walls": "rough", "scene.fixed": [{"x": 3.0, "y": 0.7071067811865476}],
+          "scene.obstacle.height": 4.0, "scene.obstacle.diameter": 4.0, "scene.hopper.angle_deg": 50.0}
+#: the short name of each model key, as the tags write it
+_SHORT = {v: k for k, v in MODEL_KEYS.items()}
 
 
 def _run(path="a.h5", keys=(), **kw):
@@ -26,8 +30,11 @@ def _run(path="a.h5", keys=(), **kw):
     kw = {"N": 300, "Lx": 20.0, "R": 1.25, "n_aval": 300, "displacements": False, "angles": False, **kw}
     run = fake_run(path=str(path), **kw)
     for dotted, v in dict(keys).items():
-        sect, name = dotted.split(".")
-        run.config[sect][name] = v
+        *tables, name = dotted.split(".")
+        d = run.config
+        for t in tables:          # [scene.obstacle]: a sub-table
+            d = d.setdefault(t, {})
+        d[name] = v
     return run
 
 
@@ -60,7 +67,7 @@ def test_runs_that_differ_in_a_model_key_are_never_pooled(dotted):
     assert sorted(len(g.runs) for g in groups) == [1, 3]
     tags = [g.tag for g in groups]
     assert len(set(tags)) == 2
-    name = dotted.split(".")[1]
+    name = _SHORT[dotted]
     if name not in ("N", "Lx", "R"):
         assert all(f"_{name}=" in t for t in tags), tags
     assert all("=" not in g.tag for g in group_runs(base))      # one setting: the plain name

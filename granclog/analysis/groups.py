@@ -184,7 +184,12 @@ MODEL_KEYS = {"N": "grains.N", "Lx": "bin.Lx", "Ly": "bin.Ly", "radius": "grains
               "R": "hole.R", "edge": "hole.edge", "delta": "dynamics.delta",
               "epsilon": "dynamics.epsilon", "eta": "dynamics.eta", "max_steps": "dynamics.max_steps",
               "burnin_avalanches": "protocol.burnin_avalanches",
-              "burnin_outflow": "protocol.burnin_outflow"}
+              "burnin_outflow": "protocol.burnin_outflow",
+              # the fixed grains (docs/model.md, "Fixed grains"): a rough wall, a hopper, an
+              # obstacle or listed grains make another scene
+              "walls": "scene.walls", "fixed": "scene.fixed",
+              "obstacle_height": "scene.obstacle.height", "obstacle_diameter": "scene.obstacle.diameter",
+              "hopper_angle_deg": "scene.hopper.angle_deg"}
 
 #: The keys that every name carries when they have one value over what it names,
 #: written ``N<N>_Lx<Lx>_R<R>``, in this order.
@@ -199,13 +204,21 @@ def setting_of(run) -> dict:
         v = config_value(run, *dotted.split("."))
         if v is None:
             v = len(run.positions) if name == "N" else KEYS[dotted].default
+        if KEYS[dotted].kind == "points":     # hashable, and () for files before the key
+            v = tuple((float(t["x"]), float(t["y"])) if isinstance(t, dict) else tuple(t) for t in v)
         out[name] = v
     return out
 
 
 def value_text(v) -> str:
     """A key's value in a name: ``0.05``, ``1e-06``, ``line``; a float that
-    ``{:g}`` would round is written in full."""
+    ``{:g}`` would round is written in full; a list of fixed grains by its count
+    and a short hash of its centres (``3grains-1a2b3c``)."""
+    if isinstance(v, tuple):
+        import hashlib
+
+        digest = hashlib.sha256(repr(v).encode()).hexdigest()[:6]
+        return f"{len(v)}grains-{digest}"
     if isinstance(v, float) and float(f"{v:g}") != v:
         return repr(v)
     return f"{v:g}" if isinstance(v, float) else str(v)

@@ -74,7 +74,8 @@ def info_record(d) -> dict:
         ``ci_method``), the integrated autocorrelation time ``tau_int``, the
         effective sample size ``ess``, the batches ``n_batches`` of
         ``batch_len`` avalanches = ``batch_tau`` tau_int, and ``batches_short``:
-        batches under 5 tau_int or a run under 50 tau_int), ``burnin_records``,
+        batches under 5 tau_int or a run under 50 tau_int), ``fixed_grains`` (how many
+        the file holds in ``/particles/fixed``), ``burnin_records``,
         ``snapshots`` (count), ``snapshot_steps``, ``wall_time_s``.  NaN is
         written as null.
     """
@@ -94,6 +95,7 @@ def info_record(d) -> dict:
         "model_current": d.model_version == MODEL_VERSION, "stage": d.stage,
         "counters": dict(d.counters), "config": d.config,
         "avalanches": d.config["protocol"]["avalanches"], "n_measured": d.n_measured, "rho": rho,
+        "fixed_grains": len(d.fixed),
         "burnin_records": len(d.burnin_steps), "snapshots": len(d.snapshot_steps),
         "snapshot_steps": [int(x) for x in d.snapshot_steps],
         "wall_time_s": float(d.counters.get("elapsed_s", 0.0)),
@@ -175,7 +177,8 @@ def _info_lines(d) -> list[str]:
         f"  scene     N={cfg['grains']['N']} Lx={cfg['bin']['Lx']:g} Ly={cfg['bin']['Ly']:g} "
         f"r={cfg['grains']['radius']:.6g} R={cfg['hole']['R']} edge={cfg['hole']['edge']} "
         f"seed={cfg['seed']} delta={cfg['dynamics']['delta']:g} epsilon={cfg['dynamics']['epsilon']:g} "
-        f"schedule={cfg['dynamics']['schedule']}",
+        f"schedule={cfg['dynamics']['schedule']} walls={cfg.get('scene', {}).get('walls', 'periodic')}",
+        *_fixed_lines(d),
         f"  stage     {d.stage}" + {
             "init": f" (deposited {c.get('deposited', 0)}/{cfg['grains']['N']})",
             "burnin": (f" (hole {'open' if c.get('hole_open') else 'closed'}, "
@@ -195,6 +198,25 @@ def _info_lines(d) -> list[str]:
         lines.append("  engine    " + " ".join(f"{k}={v}" for k, v in eng.items()))
     lines.append(f"  wall time {float(c.get('elapsed_s', 0.0)):.1f} s")
     return lines
+
+
+def _fixed_lines(d) -> list[str]:
+    """The line of the fixed grains (none in the paper's bin): how many the file
+    holds and what made them."""
+    if not len(d.fixed):
+        return []
+    sc = d.config.get("scene", {})
+    what = []
+    if sc.get("walls") == "rough":
+        what.append("a rough wall on the seam")
+    ob, hop = sc.get("obstacle", {}), sc.get("hopper", {})
+    if ob.get("diameter", 0):
+        what.append(f"an obstacle ring of diameter {ob['diameter']:g} at height {ob.get('height', 0):g}")
+    if hop.get("angle_deg", 0):
+        what.append(f"a hopper at {hop['angle_deg']:g} deg")
+    if sc.get("fixed"):
+        what.append(f"{len(sc['fixed'])} listed")
+    return [f"  fixed     {len(d.fixed)} fixed grains: " + ", ".join(what)]
 
 
 def _rho_lines(d) -> list[str]:

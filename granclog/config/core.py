@@ -24,8 +24,8 @@ from granclog.errors import ConfigError, ParamError
 from .hole import edge_gap, hole_passes
 from .schema import KEYS, PARAM_KEYS, RESUME_EXEMPT, SCHEMA, SECTIONS, coerce, type_name
 
-BinConfig, GrainsConfig, HoleConfig, DynamicsConfig, ProtocolConfig, MeasureConfig, OutputConfig = (
-    SECTIONS[s] for s in ("bin", "grains", "hole", "dynamics", "protocol", "measure", "output"))
+BinConfig, GrainsConfig, HoleConfig, SceneConfig, DynamicsConfig, ProtocolConfig, MeasureConfig, OutputConfig = (
+    SECTIONS[s] for s in ("bin", "grains", "hole", "scene", "dynamics", "protocol", "measure", "output"))
 
 
 @dataclass(frozen=True)
@@ -36,9 +36,12 @@ class Config:
     ----------
     seed : int
         Root seed of the run, in ``[0, 2**63)``.
-    bin, grains, hole, dynamics, protocol, measure, output
+    bin, grains, hole, scene, dynamics, protocol, measure, output
         One frozen dataclass per TOML section (:data:`SECTIONS`), one field
-        per key; ``hole.R`` is a float, or a tuple of floats for a sweep.
+        per key; ``hole.R`` is a float, or a tuple of floats for a sweep;
+        ``scene.fixed`` a tuple of ``(x, y)`` pairs, and the keys of the
+        sub-tables ``[scene.obstacle]`` and ``[scene.hopper]`` are the fields
+        ``obstacle_height``, ``obstacle_diameter`` and ``hopper_angle_deg``.
     source_toml : str
         The TOML text the config was read from (before ``--set``); not
         compared.
@@ -53,6 +56,7 @@ class Config:
     bin: BinConfig = field(default_factory=BinConfig)
     grains: GrainsConfig = field(default_factory=GrainsConfig)
     hole: HoleConfig = field(default_factory=HoleConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
     measure: MeasureConfig = field(default_factory=MeasureConfig)
@@ -83,10 +87,19 @@ class Config:
         out: dict[str, Any] = {"seed": self.seed}
         for name in SECTIONS:
             sec = getattr(self, name)
-            d = {}
-            for f in fields(sec):
-                v = getattr(sec, f.name)
-                d[f.name] = list(v) if isinstance(v, tuple) else v
+            d: dict[str, Any] = {}
+            for k in SCHEMA:
+                if k.section != name:
+                    continue
+                v = getattr(sec, k.name)
+                if k.kind == "points":
+                    v = [{"x": x, "y": y} for x, y in v]
+                elif isinstance(v, tuple):
+                    v = list(v)
+                sub = d
+                for part in k.dotted.split(".")[1:-1]:   # a sub-table: [scene.obstacle]
+                    sub = sub.setdefault(part, {})
+                sub[k.dotted.split(".")[-1]] = v
             out[name] = d
         return out
 
@@ -102,8 +115,7 @@ class Config:
         d = self.to_dict()
         out: dict[str, Any] = {"seed": d.pop("seed")}
         for sec, vals in d.items():
-            for k, v in vals.items():
-                out[f"{sec}.{k}"] = v
+            out.update(flatten_table(sec, vals))
         return out
 
     def to_toml(self) -> str:
@@ -258,6 +270,19 @@ class Config:
         return [k for k in a if k not in exempt and a[k] != b.get(k)]
 
 
+def flatten_table(prefix: str, table: dict) -> dict[str, Any]:
+    """The dotted keys of a section's table, its sub-tables (``[scene.obstacle]``)
+    opened; a value that is a key of its own (``scene.fixed``) is kept whole."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        key = f"{prefix}.{k}"
+        if isinstance(v, dict) and key not in KEYS:
+            out.update(flatten_table(key, v))
+        else:
+            out[key] = v
+    return out
+
+
 def _distinct(*values: float) -> list[str]:
     """The values with 6 significant digits, or as many more as tell unequal ones apart."""
     for digits in range(6, 18):
@@ -311,11 +336,10 @@ def build(data: dict, source: str) -> Config:
         if not isinstance(value, dict):
             raise ConfigError(top, f"must be a table [{top}], got {type_name(value)}")
         sec_kwargs = {}
-        for k, v in value.items():
-            key = f"{top}.{k}"
+        for key, v in flatten_table(top, value).items():
             if key not in KEYS:
                 raise ConfigError(key, unknown_key_message(key))
-            sec_kwargs[k] = coerce(KEYS[key], v)
+            sec_kwargs[KEYS[key].name] = coerce(KEYS[key], v)
         kwargs[top] = SECTIONS[top](**sec_kwargs)
     cfg = Config(**kwargs, source_toml=source)
     try:  # the engine's own checks, for every hole size, under the key that feeds the parameter

@@ -13,10 +13,11 @@ import math
 from dataclasses import dataclass, field, fields, make_dataclass
 from typing import Any
 
-from granclog.engine.params import EDGES, SCHEDULES, EngineParams, MeasureSpec
+from granclog.engine.params import EDGES, SCHEDULES, WALLS, EngineParams, MeasureSpec
 from granclog.errors import ConfigError
 
-_TYPES = {"int": int, "float": float, "bool": bool, "str": str, "R": "float | tuple[float, ...]"}
+_TYPES = {"int": int, "float": float, "bool": bool, "str": str, "R": "float | tuple[float, ...]",
+          "points": "tuple[tuple[float, float], ...]"}
 
 
 @dataclass(frozen=True)
@@ -27,8 +28,9 @@ class Key:
     ----------
     dotted : str
         ``"section.name"`` (``"seed"`` for the one top-level key).
-    kind : {"int", "float", "bool", "str", "R"}
-        The TOML type; ``"R"`` is a float or a non-empty list of floats (a sweep).
+    kind : {"int", "float", "bool", "str", "R", "points"}
+        The TOML type; ``"R"`` is a float or a non-empty list of floats (a sweep);
+        ``"points"`` an array of tables ``{x = ..., y = ...}`` (``[[scene.fixed]]``).
     default : object
         The value of the built-in default scene.
     doc : str
@@ -56,8 +58,18 @@ class Key:
         return self.dotted.split(".")[0] if "." in self.dotted else None
 
     @property
+    def toml_default(self) -> Any:
+        """The default as a TOML value, as :meth:`Config.flat` gives it (a list of
+        ``{x, y}`` tables for ``"points"``)."""
+        if self.kind == "points":
+            return [{"x": x, "y": y} for x, y in self.default]
+        return self.default
+
+    @property
     def name(self) -> str:
-        return self.dotted.split(".")[-1]
+        """The field of the section's dataclass: the dotted name after the section,
+        dots as underscores (``scene.obstacle.height``: ``obstacle_height``)."""
+        return "_".join(self.dotted.split(".")[1:]) if "." in self.dotted else self.dotted
 
 
 #: the defaults of the keys that feed the engine are the engine's own
@@ -76,6 +88,18 @@ SCHEMA: tuple[Key, ...] = (
     _engine_key("grains.radius", "float", "radius", "grain radius r"),
     _engine_key("hole.R", "R", "R", "half-width of the hole, centred at Lx/2; a list of values makes a sweep"),
     _engine_key("hole.edge", "str", "edge", "model of the hole's edges", choices=EDGES),
+    _engine_key("scene.walls", "str", "walls",
+                "the bin's side: the paper's periodic bin, or a rough wall (a column of touching "
+                "fixed grains on the seam, x = 0)", choices=WALLS),
+    _engine_key("scene.fixed", "points", "fixed",
+                "fixed grains listed one by one: [[scene.fixed]] tables of x = ..., y = ..."),
+    _engine_key("scene.obstacle.height", "float", "obstacle_height",
+                "height of the obstacle's lowest point above the floor"),
+    _engine_key("scene.obstacle.diameter", "float", "obstacle_diameter",
+                "outer diameter of a ring of touching fixed grains centred above the hole (0: no obstacle)"),
+    _engine_key("scene.hopper.angle_deg", "float", "hopper_angle_deg",
+                "angle to the horizontal of two rows of touching fixed grains rising from the hole's edges "
+                "(0: no hopper)"),
     _engine_key("dynamics.delta", "float", "delta", "length of one move"),
     _engine_key("dynamics.epsilon", "float", "epsilon", "contact tolerance"),
     _engine_key("dynamics.eta", "float", "eta",
@@ -136,7 +160,7 @@ def describe_keys() -> str:
     w = max(len(k.dotted) for k in SCHEMA)
     lines = []
     for k in SCHEMA:
-        kind = "|".join(map(repr, k.choices)) if k.choices else ("float or list" if k.kind == "R" else k.kind)
+        kind = "|".join(map(repr, k.choices)) if k.choices else {"R": "float or list", "points": "array of {x, y}"}.get(k.kind, k.kind)
         default = str(k.default).lower() if k.kind == "bool" else repr(k.default)
         lines.append(f"{k.dotted:<{w}}  {kind:<16} {default:<20} {k.doc}")
     return "\n".join(lines)
@@ -188,6 +212,15 @@ def coerce(key: Key, v: Any) -> Any:
     elif key.kind == "str":
         if not isinstance(v, str):
             raise ConfigError(d, f"expected a string, got {type_name(v)} {v!r}")
+    elif key.kind == "points":
+        if not isinstance(v, (list, tuple)):
+            raise ConfigError(d, f"expected an array of tables {{x = ..., y = ...}}, got {type_name(v)} {v!r}")
+        pts = []
+        for i, t in enumerate(v):
+            if not isinstance(t, dict) or set(t) != {"x", "y"}:
+                raise ConfigError(d, f"entry {i}: expected a table {{x = ..., y = ...}}, got {t!r}")
+            pts.append((_check_float(d, t["x"]), _check_float(d, t["y"])))
+        v = tuple(pts)
     elif isinstance(v, list):  # "R": a sweep over values
         if not v:
             raise ConfigError(d, "an empty list of values")

@@ -24,7 +24,8 @@ class EngineArrays:
     Attributes
     ----------
     pos, cells, gcell, coltop : ndarray
-        The grain centres ``(N, 2)``, the cell grid (``grid.new_grid``), each
+        The grain centres ``(N + F, 2)`` (the F fixed grains after the N mobile
+        ones), the cell grid (``grid.new_grid``), each
         grain's cell and each column's top row.
     counters, work, qkey, bq, bqbits : ndarray
         The global counters (``layout.C_*``), the work rows (``layout.W_*``),
@@ -70,16 +71,27 @@ class EngineArrays:
                             self.rec, self.tally, self.tallyx))
 
     @classmethod
-    def new(cls, n: int, ncx: int, ncy: int, n_angles: int) -> "EngineArrays":
+    def new(cls, n: int, ncx: int, ncy: int, n_angles: int, n_fixed: int = 0) -> "EngineArrays":
         """The arrays of an empty bin of ``n`` grains on a grid of ``ncx`` x ``ncy``
-        cells, with ``n_angles`` contact-angle bins."""
-        work = np.zeros((layout.NWORK, n), dtype=np.int64)
+        cells, with ``n_angles`` contact-angle bins, and room for ``n_fixed`` fixed
+        grains after the mobile ones (indices ``n`` .. ``n + n_fixed - 1`` of
+        ``pos``, ``gcell`` and ``work``).
+
+        A fixed grain is marked queued in this step and candidate of the next
+        (``W_INQ = W_INNEXT = 1``) for good, without being in either list, so
+        the waking of ``engine.avalanche`` passes it over: it is never visited,
+        and the kernels' loops over the ``n`` mobile grains never reach it.
+        """
+        m = n + n_fixed
+        work = np.zeros((layout.NWORK, m), dtype=np.int64)
         work[layout.W_STAMP] = -1
         work[layout.W_LEFT] = -1
+        work[layout.W_INQ, n:] = 1
+        work[layout.W_INNEXT, n:] = 1
         bq = queue.new_bucket_queue(n)
         tally, tallyx = new_tally()
-        return cls(pos=np.zeros((n, 2)), cells=grid.new_grid(ncx, ncy),
-                   gcell=np.full(n, -1, dtype=np.int64), coltop=np.full(ncx, -1, dtype=np.int64),
+        return cls(pos=np.zeros((m, 2)), cells=grid.new_grid(ncx, ncy),
+                   gcell=np.full(m, -1, dtype=np.int64), coltop=np.full(ncx, -1, dtype=np.int64),
                    counters=np.zeros(layout.NCOUNTERS, dtype=np.int64), work=work,
                    qkey=np.zeros(n, dtype=np.uint64), bq=bq, bqbits=queue.new_bucket_bits(bq.size),
                    orig=np.zeros((n, 2)), moved_since=np.zeros(n, dtype=np.uint8),

@@ -95,10 +95,18 @@ class Engine:
             raise ParamError("seed", f"must be an integer in [0, 2^63), got {seed!r}")
         self.seed = int(seed)
         p = params
+        fixed = p.fixed_grains()
         self.fp, self.ip = kp.pack(p.Lx, p.Ly, p.N, p.radius, 0.0, p.edge, p.delta, p.epsilon,
-                                   p.max_steps, eta=p.eta)
+                                   p.max_steps, eta=p.eta, n_fixed=len(fixed))
         nang = int(round(360.0 / self.measure.angle_bin_deg))
-        self.arrays = EngineArrays.new(p.N, int(self.ip[kp.NCX]), int(self.ip[kp.NCY]), nang)
+        self.arrays = EngineArrays.new(p.N, int(self.ip[kp.NCX]), int(self.ip[kp.NCY]), nang,
+                                       n_fixed=len(fixed))
+        self._fixed = fixed            # what the fixed grains must stay (the invariants compare)
+        self._fixed.setflags(write=False)
+        if len(fixed):
+            a = self.arrays
+            a.pos[p.N:] = fixed
+            self._check(grid.grid_build(a.pos, 0, a.cells, a.gcell, a.coltop, self.fp, self.ip))
         self.last_arch = None
         self.n_deposited = 0
         self.opened = False
@@ -221,7 +229,7 @@ class Engine:
 
     def _record_arch(self):
         p = self.params
-        size, span = arch_stats(self.positions, p.Lx, p.radius, p.R, p.epsilon, p.edge)
+        size, span = arch_stats(self.positions, p.Lx, p.radius, p.R, p.epsilon, p.edge)   # mobile grains only
         self.last_arch = (int(size), float(span))
 
     def begin_measurement(self):
@@ -290,6 +298,15 @@ class Engine:
         return self.arrays.pos[:self.n_deposited]
 
     @property
+    def fixed_positions(self) -> np.ndarray:
+        """Centres of the fixed grains, ``(F, 2)`` float64, a read-only view of the
+        engine's array (rows ``N`` .. ``N + F - 1``); ``(0, 2)`` in the paper's bin."""
+        v = self.arrays.pos[self.params.N:]
+        v = v.view()
+        v.setflags(write=False)
+        return v
+
+    @property
     def moved_since(self) -> np.ndarray:
         """``(N,)`` bool (a copy): the grains that moved, left or were deleted
         since :meth:`begin_measurement` (all False before it)."""
@@ -352,7 +369,8 @@ class Engine:
             A sentence naming the avalanche, the grain and its position and
             what is wrong; None when every invariant holds.
         """
-        return views.violation(self.arrays, self.fp, self.ip, self.params, self.n_deposited, brute_force)
+        return views.violation(self.arrays, self.fp, self.ip, self.params, self.n_deposited, brute_force,
+                               self._fixed)
 
     def grid_info(self) -> dict:
         """The engine's cell grid and tolerances.

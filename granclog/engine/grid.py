@@ -7,7 +7,7 @@ import numpy as np
 
 from . import geometry as geo
 from ._jit import jit
-from .kparams import CELL, NCX, NCY
+from .kparams import CELL, N, NCX, NCY, NFIX
 from .layout import ERR_COLLISION, ERR_NAN, ERR_OVERFLOW, OK
 
 
@@ -69,12 +69,17 @@ def grid_remove(i, cells, gcell, ip):
 
 @jit
 def grid_build(pos, n, cells, gcell, coltop, fp, ip):
-    """(Re)build the grid from the first n positions."""
+    """(Re)build the grid from the first n positions and the fixed grains (rows
+    ``ip[N]`` .. ``ip[N] + ip[NFIX] - 1``, inserted first)."""
     cells[:, 0] = EMPTY
     cells[:, 1] = EMPTY
     cells[:, 2] = -1.0
     gcell[:] = -1
     coltop[:] = -1
+    for i in range(ip[N], ip[N] + ip[NFIX]):
+        st = grid_insert(i, pos[i, 0], pos[i, 1], pos, cells, gcell, coltop, fp, ip)
+        if st != OK:
+            return st
     for i in range(n):
         st = grid_insert(i, pos[i, 0], pos[i, 1], pos, cells, gcell, coltop, fp, ip)
         if st != OK:

@@ -118,7 +118,7 @@ def check_grains(pos, cells, fp, ip, bj, bdx, by):
     return OK, -1
 
 
-def brute_force(pos, Lx, r, R, edge, eps, eta):
+def brute_force(pos, Lx, r, R, edge, eps, eta, fixed=None):
     """(status, grain) over all pairs, without the grid: overlaps and hanging grains.
 
     Plain numpy, independent of the cell grid and of the rule; positions and
@@ -140,6 +140,9 @@ def brute_force(pos, Lx, r, R, edge, eps, eta):
         Contact tolerance epsilon.
     eta : float
         Shortest move (``params.eta_of(eps)``).
+    fixed : array_like, optional
+        (F, 2) centres of fixed grains: a mobile grain must not overlap them
+        and they hold it like any grain; they themselves are not checked.
 
     Returns
     -------
@@ -152,10 +155,14 @@ def brute_force(pos, Lx, r, R, edge, eps, eta):
         The lowest index of a grain that fails that test, -1 for ``OK``.
     """
     pos = np.asarray(pos, dtype=np.float64)
+    n = len(pos)
+    if fixed is not None and len(fixed):
+        pos = np.concatenate([pos, np.asarray(fixed, dtype=np.float64).reshape(-1, 2)])
     pair = space_np.first_overlap(pos, Lx, 2 * r - eps)
     if pair is not None:
         return OVERLAP, pair[0]
     bad = hanging_grains(pos, Lx, r, R, edge, eps, eta)
+    bad = bad[bad < n]
     return (HANGS, int(bad[0])) if bad.size else (OK, -1)
 
 

@@ -11,13 +11,14 @@ from .params import cover_of, eta_of, gather_of, grid_shape, largest_step_of, re
 # (the radii, REACH .. DEP_STEP, and their margins are computed here only, by the
 # functions of granclog.engine.params: the kernels read them)
 LX, LY, RAD, HOLE_R, XC, DELTA, EPS, ETA, CELL, REACH, WAKE, COVER, GATHER, DEP_STEP, NFP = range(15)
-# int parameters (FUSED: the visited grain's search of radius GATHER also serves waking)
-N, NCX, NCY, K, EDGE, MAX_STEPS, FUSED, NIP = range(8)
+# int parameters (FUSED: the visited grain's search of radius GATHER also serves waking;
+# N: the mobile grains, indices 0 .. N-1; NFIX: the fixed grains, indices N .. N+NFIX-1)
+N, NCX, NCY, K, EDGE, MAX_STEPS, FUSED, NFIX, NIP = range(9)
 
 EDGE_CORNER = 0
 EDGE_LINE = 1
 
-def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0):
+def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0, n_fixed=0):
     """The float and int parameter arrays of a scene.
 
     Parameters
@@ -28,6 +29,8 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0):
     eta : float
         ``EngineParams.eta``: 0 derives the shortest move from epsilon
         (:func:`~granclog.engine.params.eta_of`).
+    n_fixed : int
+        The fixed grains, stored after the ``n_grains`` mobile ones.
 
     Returns
     -------
@@ -38,7 +41,7 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0):
         (a visited grain's search radius, :func:`~granclog.engine.params.gather_of`) and
         ``DEP_STEP`` (the deposition roll chunk, :func:`~granclog.engine.params.largest_step_of`).
     ip : ndarray of int64
-        Indexed by ``N`` .. ``FUSED``.
+        Indexed by ``N`` .. ``NFIX``.
 
     Raises
     ------
@@ -54,6 +57,7 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0):
     fp[CELL], fp[REACH] = cell, reach
     ip = np.zeros(NIP, dtype=np.int64)
     ip[N], ip[NCX], ip[NCY] = n_grains, ncx, ncy
+    ip[NFIX] = n_fixed
     k = stencil_of(reach, cell)
     if k != 2:
         # reach > 2r > sqrt(2) * cell gives k >= 2; EngineParams.validate refuses k > 2

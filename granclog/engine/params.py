@@ -12,6 +12,7 @@ import numbers
 from dataclasses import dataclass, replace
 
 from ..errors import ParamError
+from .scene import WALLS, fixed_grains, scene_error
 
 #: Half-width k of the paper's 5 x 5 cell stencil: the largest the kernels serve.
 MAX_STENCIL = 2
@@ -41,6 +42,7 @@ COVER_MARGIN = 1e-12
 ANGLE_BIN_TOLERANCE = 1e-9
 EDGES = ("corner", "line")
 SCHEDULES = ("active", "sweep")
+
 
 
 #: ``EngineParams.eta`` of a scene whose eta is derived from epsilon (:func:`eta_of`).
@@ -199,6 +201,17 @@ class EngineParams:
     schedule : {"active", "sweep"}
         Scheduler: visit only woken grains, or every grain in every step;
         both give the same trajectory.
+    walls : {"periodic", "rough"}
+        The bin's side: the paper's periodic bin, or a column of touching
+        fixed grains on the seam (:mod:`granclog.engine.scene`).
+    fixed : tuple of (float, float)
+        Centres of fixed grains listed one by one.
+    obstacle_height, obstacle_diameter : float
+        A ring of touching fixed grains of that outer diameter above the hole,
+        its lowest point that high above the floor (diameter 0: none).
+    hopper_angle_deg : float
+        Two rows of touching fixed grains rising from the hole's edges at this
+        angle to the horizontal (0: none).
 
     Notes
     -----
@@ -217,6 +230,16 @@ class EngineParams:
     eta: float = ETA_DERIVED
     max_steps: int = 1_000_000
     schedule: str = "active"
+    walls: str = "periodic"
+    fixed: tuple = ()
+    obstacle_height: float = 0.0
+    obstacle_diameter: float = 0.0
+    hopper_angle_deg: float = 0.0
+
+    def fixed_grains(self):
+        """The centres of the scene's fixed grains, ``(F, 2)`` float64
+        (:func:`granclog.engine.scene.fixed_grains`; ``(0, 2)`` for the paper's bin)."""
+        return fixed_grains(self)
 
     def grid(self):
         """The cell grid of these parameters (no validation).
@@ -319,6 +342,9 @@ class EngineParams:
         if height > self.Ly:
             raise ParamError("Ly", f"{self.Ly:g} is too low for N = {self.N} grains "
                              f"(the pile needs about {height:.4g})")
+        bad = scene_error(self, PACKING_BOUND)
+        if bad is not None:
+            raise ParamError(*bad)
         return self
 
     def _holds_stencil(self, Lx: float) -> bool:

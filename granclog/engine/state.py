@@ -14,11 +14,13 @@ from .arrays import EngineArrays
 
 
 def state_dict(a: EngineArrays, scalars) -> dict:
-    """Copies of the arrays of the state, and ``scalars`` (n_deposited, opened,
+    """Copies of the arrays of the state (the positions of the mobile grains only:
+    the fixed ones follow from the parameters), and ``scalars`` (n_deposited, opened,
     measuring, measured, angles_samples) as int64 (``Engine.state_dict``)."""
     c = int(a.counters[layout.C_NEXT])
+    n = a.moved_since.size
     return {
-        "positions": a.pos.copy(),
+        "positions": a.pos[:n].copy(),
         "counters": a.counters.copy(),
         "candidates": a.work[layout.W_NEXT, :c].copy(),
         "moved_since": a.moved_since.copy(),
@@ -41,9 +43,10 @@ def load_state(a: EngineArrays, state: dict) -> None:
         A missing key, or arrays of the wrong shape or content.
     """
     pos = np.asarray(state["positions"], dtype=np.float64)
-    if pos.shape != a.pos.shape:
-        raise EngineError(f"state holds {pos.shape[0]} grains, the parameters say {a.pos.shape[0]}")
-    a.pos[:] = pos
+    n = a.moved_since.size     # the mobile grains; the fixed ones come from the parameters
+    if pos.shape != (n, 2):
+        raise EngineError(f"state holds {pos.shape[0]} grains, the parameters say {n}")
+    a.pos[:n] = pos
     a.counters[:] = state["counters"]
     cand = np.asarray(state["candidates"], dtype=np.int64)
     a.work[layout.W_NEXT, :cand.size] = cand

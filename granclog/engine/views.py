@@ -37,16 +37,26 @@ def feet(a: EngineArrays, fp, ip) -> tuple[int, int]:
     return tuple(int(v) for v in feet_.find_feet(a.pos, a.cells, fp, ip))
 
 
-def violation(a: EngineArrays, fp, ip, params, n_deposited: int, brute_force: bool) -> str | None:
-    """The first broken invariant of the resting pile, as a sentence (``Engine.violation``)."""
+def violation(a: EngineArrays, fp, ip, params, n_deposited: int, brute_force: bool,
+              fixed=None) -> str | None:
+    """The first broken invariant of the resting pile, as a sentence (``Engine.violation``);
+    ``fixed``: where the fixed grains must be (they never move)."""
     from . import invariants as inv
 
     p = params
+    n = int(ip[kp.N])
+    if fixed is not None and len(fixed):
+        moved = np.flatnonzero(np.any(a.pos[n:] != fixed, axis=1))
+        if moved.size:
+            k = int(moved[0])
+            return (f"after avalanche {int(a.counters[layout.C_AVALANCHES]) - 1}: fixed grain {k} "
+                    f"moved from {tuple(float(v) for v in fixed[k])} to "
+                    f"{tuple(float(v) for v in a.pos[n + k])}")
     bj = np.empty(grid.NBUF, dtype=np.int64)
     st, i = inv.check_grains(a.pos, a.cells, fp, ip, bj, np.empty(bj.size), np.empty(bj.size))
     if st == inv.OK and brute_force:
         st, i = inv.brute_force(a.pos[:n_deposited], p.Lx, p.radius, float(fp[kp.HOLE_R]), p.edge,
-                                p.epsilon, float(fp[kp.ETA]))
+                                p.epsilon, float(fp[kp.ETA]), fixed=a.pos[n:])
     if st == inv.OK:
         return None
     x, y = (float(v) for v in a.pos[i])

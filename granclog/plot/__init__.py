@@ -11,7 +11,8 @@ global state), and write every figure as PNG and PDF.
 Entry point: :func:`plot_paths` (used by ``granclog plot``). Run files that
 agree on every key of the model, the bin, the hole and the burn-in
 (:data:`granclog.analysis.groups.MODEL_KEYS`: N, Lx, Ly, radius, R, edge,
-delta, epsilon, eta, max_steps, burnin_avalanches, burnin_outflow) are
+delta, epsilon, eta, max_steps, burnin_avalanches, burnin_outflow, and the
+scene's walls and fixed grains) are
 combined, whatever else differs (the seed, the run length, the schedule and
 the checks of the dynamics, the measure and output options): their avalanche
 records are concatenated and their histograms summed

@@ -258,6 +258,7 @@ def check_sweep_file(cfg, outdir: Path, *, name: str = SWEEP_FILE, exempt=_SWEEP
         value differs.
     """
     from granclog.config import tomllib
+    from granclog.config.core import flatten_table
     from granclog.config.schema import KEYS
 
     p = Path(outdir) / name
@@ -270,14 +271,13 @@ def check_sweep_file(cfg, outdir: Path, *, name: str = SWEEP_FILE, exempt=_SWEEP
     flat_stored = {"seed": stored.get("seed")}
     for sec, vals in stored.items():
         if isinstance(vals, dict):
-            for k, v in vals.items():
-                flat_stored[f"{sec}.{k}"] = v
+            flat_stored.update(flatten_table(sec, vals))
     mine = cfg.flat()
     for key in list(mine) + [k for k in flat_stored if k not in mine]:
         if key in exempt:
             continue
         a = mine.get(key)
-        b = flat_stored.get(key, KEYS[key].default if key in KEYS else None)
+        b = flat_stored.get(key, KEYS[key].toml_default if key in KEYS else None)
         if a != b:
             raise ConfigError(key, f"{a!r} differs from {b!r} in {p}: that folder holds another "
                               f"{what}; rerun with the same config, or use a new -o DIR")

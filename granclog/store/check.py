@@ -40,7 +40,9 @@ def check_state(data: RunData) -> None:
     ``"init"``), each finite and inside the bin (``0 <= x < Lx``, ``y > 0``,
     ``y + r <= Ly``, and ``y >= r - epsilon`` wherever there is floor under
     the centre, i.e. everywhere but over the hole of the ``corner`` model), no
-    two centres closer than ``2r - epsilon`` (all pairs, minimum image in x).
+    two centres closer than ``2r - epsilon`` (all pairs, minimum image in x);
+    ``/particles/fixed`` holding the fixed grains of the config, none of which
+    a stored grain overlaps.
     It does not judge whether the pile is at rest (``dynamics.check`` does
     that as the run goes on).  :func:`load_run` does not call it, so that
     ``granclog info`` can still read a damaged file.
@@ -91,6 +93,25 @@ def check_state(data: RunData) -> None:
         if bad is not None:
             i, what = bad
             raise FileFormatError(f"{p}: grain {i} at {_xy(xy[i])} in {name} {what}")
+    _check_fixed(data, pos[:n_dep].astype(np.float64), geom)
+
+
+def _check_fixed(data: RunData, pos: np.ndarray, geom: dict) -> None:
+    """The fixed grains of a run file: ``/particles/fixed/position`` holds those of
+    its config (the engine rebuilds them from it), and no stored grain overlaps one."""
+    p = data.path
+    want = data.config_obj().engine_params().fixed_grains()
+    got = np.asarray(data.fixed, dtype=np.float64).reshape(-1, 2)
+    if not np.array_equal(got, want):
+        raise FileFormatError(f"{p}: /particles/fixed holds {len(got)} fixed grains, not the "
+                              f"{len(want)} of the file's config")
+    if not len(want):
+        return
+    pair = first_overlap(np.vstack([pos, want]), geom["Lx"], 2.0 * geom["r"] - geom["epsilon"])
+    if pair is not None and pair[0] < len(pos):
+        i, j, d = pair
+        raise FileFormatError(f"{p}: grain {i} at {_xy(pos[i])} overlaps fixed grain {j - len(pos)}: "
+                              f"centres {d:.9g} apart, closer than 2r - epsilon")
 
 
 def _xy(v) -> str:

@@ -94,6 +94,9 @@ class RunData:
     migrated : str
         Empty for a file of this schema; else one sentence saying what was
         migrated on read (the next checkpoint writes the file in this schema).
+    fixed : ndarray
+        ``(F, 2)``: the centres of the fixed grains (``/particles/fixed/position``);
+        ``(0, 2)`` in the paper's bin and in files written before fixed grains.
     """
 
     path: Path
@@ -122,6 +125,8 @@ class RunData:
     model_version: int = MODEL_VERSION
     provenance: dict = field(default_factory=dict)
     migrated: str = ""
+    #: the fixed grains' centres, /particles/fixed/position ((0, 2): none, and files before them)
+    fixed: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @property
     def engine_counters(self) -> dict:

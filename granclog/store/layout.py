@@ -97,9 +97,20 @@ def write_parameters(f, cfg) -> None:
     d = cfg.to_dict()
     par.attrs["seed"] = d.pop("seed")
     for sec, vals in d.items():
-        sg = par.create_group(sec)
-        for k, v in vals.items():
-            sg.attrs[k] = np.asarray(v) if isinstance(v, list) else v
+        _write_table(par.create_group(sec), vals)
+
+
+def _write_table(g, vals: dict) -> None:
+    """The keys of one config table as attributes of ``g``: a sub-table
+    (``[scene.obstacle]``) as a subgroup, a list of ``{x, y}`` tables
+    (``scene.fixed``) as an ``(n, 2)`` float64 array."""
+    for k, v in vals.items():
+        if isinstance(v, dict):
+            _write_table(g.create_group(k), v)
+        elif isinstance(v, list) and (not v or isinstance(v[0], dict)) and k == "fixed":
+            g.attrs[k] = np.array([[t["x"], t["y"]] for t in v], dtype=np.float64).reshape(-1, 2)
+        else:
+            g.attrs[k] = np.asarray(v) if isinstance(v, list) else v
 
 
 def create_element(g, name: str, dtype, shared=None):
@@ -150,8 +161,22 @@ def _write_header(f, cfg, file_type: str, *, author: str | None, creator_version
     return grains
 
 
+def write_fixed(f, cfg, box) -> None:
+    """``/particles/fixed`` of a scene with fixed grains: their box (a hard link
+    to that of ``/particles/grains``) and their centres ``position``, a
+    time-independent H5MD element ``(F, 2)`` (they never move). Nothing for the
+    paper's bin, whose files stay as they were."""
+    fixed = cfg.engine_params().fixed_grains()
+    if not len(fixed):
+        return
+    g = f.create_group("particles/fixed")
+    g["box"] = box
+    g.create_dataset("position", data=fixed)
+
+
 def create_layout(f, cfg, N: int, *, author: str | None, creator_version: str = __version__) -> None:
     grains = _write_header(f, cfg, "granclog run", author=author, creator_version=creator_version)
+    write_fixed(f, cfg, grains["box"])
     pos = grains.create_group("position")
     pos.create_dataset("value", shape=(0, N, 2), maxshape=(None, N, 2), dtype=np.float64, chunks=(1, N, 2))
     create_series(pos, "step", np.int64)

@@ -161,6 +161,8 @@ def _read(f, path: Path, arrays: bool, lazy_snapshots: bool) -> RunData:
         model_version=int(f["granclog"].attrs.get("model_version", 1)),
         provenance=read_attrs(prov) if prov is not None else {},
         migrated=migration_note(path, schema, counters, "arch_size" in meas.values),
+        fixed=(f["particles/fixed/position"][()] if "particles/fixed/position" in f
+               else np.zeros((0, 2))),
     )
 
 
