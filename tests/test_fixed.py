@@ -57,14 +57,18 @@ def _assert_valid(p, pos):
 
 @SETTINGS
 @given(st.floats(8.0, 60.0), st.floats(20.0, 150.0), st.floats(0.3, 1.5))
-def test_rough_wall_is_a_touching_column_on_the_seam(Lx, Ly, r):
+def test_rough_wall_is_a_touching_zigzag_column_on_the_seam(Lx, Ly, r):
     p = EngineParams(Lx=Lx, Ly=Ly, N=1, radius=r, R=min(1.0, Lx / 4), epsilon=1e-3 * r, walls="rough")
     pos = fixed_grains(p)
     _assert_valid(p, pos)
-    assert np.all(pos[:, 0] == 0.0)
+    side = ref.mi(pos[:, 0], Lx)                  # signed offset from the seam
+    np.testing.assert_allclose(side, r / 2 * (-1.0) ** np.arange(len(pos)), rtol=1e-12, atol=1e-12 * Lx)
     assert pos[0, 1] == r
     np.testing.assert_allclose(_consecutive(pos, Lx), 2 * r, rtol=1e-12)
-    assert pos[-1, 1] <= Ly - 3 * r < pos[-1, 1] + 2 * r + 1e-9 * Ly   # as high as a drop onto it stays in the bin
+    # the pockets of one side are 2 sqrt(3) r > 2r apart: grains in them never touch
+    assert np.all(np.diff(pos[::2, 1]) > 2 * r + 1.4 * r)
+    h = math.sqrt(3) * r
+    assert pos[-1, 1] <= Ly - 3 * r < pos[-1, 1] + h + 1e-9 * Ly   # as high as a drop onto it stays in the bin
 
 
 @SETTINGS

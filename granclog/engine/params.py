@@ -202,7 +202,7 @@ class EngineParams:
         Scheduler: visit only woken grains, or every grain in every step;
         both give the same trajectory.
     walls : {"periodic", "rough"}
-        The bin's side: the paper's periodic bin, or a column of touching
+        The bin's side: the paper's periodic bin, or a zigzag column of touching
         fixed grains on the seam (:mod:`granclog.engine.scene`).
     fixed : tuple of (float, float)
         Centres of fixed grains listed one by one.

@@ -6,11 +6,15 @@ move (docs/model.md, "Fixed grains"); a scene's fixed grains are, in this
 order,
 
 * the user's list (``EngineParams.fixed``, the config's ``[[scene.fixed]]``);
-* ``walls = "rough"``: one column of touching grains centred on the seam,
-  ``x = 0``, from the floor, ``y = r, 3r, 5r, ...``, up to a top centre at most
+* ``walls = "rough"``: one zigzag column of touching grains on the seam, from
+  the floor up, centre ``k`` at ``x = +-WALL_OFFSET r`` (alternately right and
+  left of ``x = 0``), ``y = r + k sqrt(3) r``, up to a top centre at most
   ``Ly - 3r`` (so that a grain dropped onto the column lands inside the bin and
   rolls off). Under the periodic boundary that one column is a wall on both
-  sides of the bin: the bin is closed at the seam below the column's top;
+  sides of the bin: the bin is closed at the seam below the column's top. The
+  zigzag keeps the wall's pockets apart: a straight column's pockets lie
+  exactly ``2r`` above each other, so grains stacked in them would hold each
+  other up the wall without end;
 * an obstacle (``obstacle_diameter > 0``): a ring of touching grains whose
   outer diameter is ``obstacle_diameter``, centred above the hole with its
   lowest point ``obstacle_height`` above the floor: ``n = floor(pi / asin(r / rho))``
@@ -19,8 +23,8 @@ order,
   from the hole's edges at that angle to the horizontal, mirror images of each
   other about ``x = Lx/2``; the lowest grain of each row rests on the floor
   beside the hole, its centre at ``(Lx/2 -+ (R + r), r)``, so that the outlet
-  stays ``2R`` wide; each row goes on while its next centre stays ``2r`` or more
-  from the seam (clear of a rough wall's column) and at most ``Ly - 3r`` high.
+  stays ``2R`` wide; each row goes on while its next centre stays ``(2 + WALL_OFFSET) r``
+  or more from the seam (clear of a rough wall's column) and at most ``Ly - 3r`` high.
 """
 from __future__ import annotations
 
@@ -34,12 +38,20 @@ from . import space_np
 WALLS = ("periodic", "rough")
 
 
+#: the rough wall's zigzag: consecutive centres sit ``WALL_OFFSET r`` either
+#: side of the seam (docs/model.md, "Fixed grains")
+WALL_OFFSET = 0.5
+
+
 def _wall(Lx, Ly, r):
-    n = max(0, int(math.floor((Ly - 4.0 * r) / (2.0 * r))) + 1)
-    while n > 0 and r + 2.0 * r * (n - 1) > Ly - 3.0 * r:     # rounding
+    s = WALL_OFFSET * r
+    h = math.sqrt(4.0 * r * r - 4.0 * s * s)       # touching neighbours
+    n = max(0, int(math.floor((Ly - 4.0 * r) / h)) + 1)
+    while n > 0 and r + h * (n - 1) > Ly - 3.0 * r:     # rounding
         n -= 1
-    ys = r + 2.0 * r * np.arange(n)
-    return np.column_stack([np.zeros(n), ys])
+    k = np.arange(n)
+    xs = np.where(k % 2 == 0, s, Lx - s)
+    return np.column_stack([xs, r + h * k])
 
 
 def _ring(Lx, r, height, diameter):
@@ -58,7 +70,7 @@ def _hopper(Lx, Ly, r, R, angle_deg):
     while True:
         dx = R + r + 2.0 * r * k * math.cos(t)
         y = r + 2.0 * r * k * math.sin(t)
-        if dx > 0.5 * Lx - 2.0 * r or y > Ly - 3.0 * r:
+        if dx > 0.5 * Lx - (2.0 + WALL_OFFSET) * r or y > Ly - 3.0 * r:
             break
         left.append((xc - dx, y))
         k += 1
