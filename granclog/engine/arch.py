@@ -2,14 +2,18 @@
 definition to us; docs/model.md).
 
 Definition (docs/model.md): at rest, the *arch* is the lowest chain of
-mutually touching grains that connects a *left base* grain to a *right base*
-grain, where
+mutually touching mobile grains that connects a *left base* grain to a
+*right base* grain, where
 
-* a left base grain rests on the floor left of the hole (x <= xc) or touches
-  the left edge;
-* a right base grain rests on the floor right of the hole (x > xc) or
-  touches the right edge;
+* a left base grain is a mobile grain that rests on the floor left of the
+  hole (x <= xc), touches the left edge, or (in a scene with fixed grains)
+  rests on a fixed grain and lies left of the hole (x <= xc);
+* a right base grain is the same right of the hole (x > xc), with the right
+  edge;
 * "touching" is a centre distance <= 2r + epsilon;
+* "rests on a fixed grain" is the feet's test (``engine.feet``): a fixed grain
+  within 2r + epsilon whose centre lies more than eta below the grain's own
+  (minimum image in x; every fixed grain is tested, in the window or not);
 * "lowest" minimises the height of the highest grain of the chain; among the
   lowest chains the one with the fewest grains is taken.
 
@@ -18,19 +22,30 @@ A grain that touches both edges (possible for R < r) is an arch of one grain.
 horizontal distance between the centres of its two end grains (0 for one
 grain).
 
+The chain's links are contacts between mobile grains only: a fixed grain may
+touch the arch's grains (it holds a base, or the chain passes beside it), but
+it is never a link of the chain nor a base, and it is not counted in ``size``.
+In the paper's bin (no fixed grains) nothing of this applies and the search is
+the one it always was, bit for bit.
+
 "Rests on the floor" and "touches an edge" are the engine's own tests
 (``engine.space.floor_state`` is ``FLOOR_REST``; ``engine.space.touches_edge``;
-their numpy twins in ``engine.space_np``),
-the very ones from which the dynamics picks the arch's two *feet*, the grains it
-may delete (``engine.feet.find_feet``): the left foot is the left base nearest
-the hole, the right foot the right base nearest it.  Bases and feet differ in one
-point only, and on purpose: a foot's side is the side of its centre, so that no
-grain is a foot on both sides (one foot per side is deleted), while a grain that
-touches both edges (only possible for ``R < r + eps``) is a base on both sides,
-the one-grain arch.  The feet need not belong to the chain.
+their numpy twins in ``engine.space_np``), and "rests on a fixed grain" is the
+numpy twin of ``engine.feet._on_fixed``: the very tests from which the dynamics
+picks the arch's two *feet*, the grains it may delete (``engine.feet.find_feet``).
+A base of a side is a candidate foot of that side, and the foot is one of them
+(in the paper's bin the one nearest the hole in x, with fixed grains the one
+nearest the hole's centre).  Bases and feet differ in one point only, and on
+purpose: a foot's side is the side of its centre, so that no grain is a foot on
+both sides (one foot per side is deleted), while a grain that touches both
+edges (only possible for ``R < r + eps``) is a base on both sides, the one-grain
+arch.  The feet need not belong to the chain.
 
-The search runs on a window around the hole (grains within 12 diameters of
-the hole centre), once per avalanche when ``measure.arches`` is on, with
+The search runs on a window around the hole (grains within ``R`` + 12 diameters
+of the hole centre in x and at most 12 diameters above the floor; with fixed
+grains, at most 12 diameters above the top of the highest fixed grain in that x
+range, so that it reaches the bases on a hopper's rows or on top of an
+obstacle), once per avalanche when ``measure.arches`` is on, with
 scipy (imported by the search's steps: importing this module stays cheap, and
 it loads no numba): the contacts come from
 a k-d tree (``scipy.spatial.cKDTree``); the lowest height limit is the bottleneck of a minimum spanning tree
@@ -54,14 +69,14 @@ from .space_np import min_image
 WINDOW_DIAMETERS = 12.0
 
 
-def find_arch(pos, Lx, r, R, eps, edge="corner"):
-    """The arch over the hole: the lowest chain of touching grains from a left
-    base grain to a right base grain (module docstring).
+def find_arch(pos, Lx, r, R, eps, edge="corner", fixed=None, eta=None):
+    """The arch over the hole: the lowest chain of touching mobile grains from a
+    left base grain to a right base grain (module docstring).
 
     Parameters
     ----------
     pos : ndarray
-        (N, 2) grain centres of a pile at rest, x in ``[0, Lx)``.
+        (N, 2) centres of the mobile grains of a pile at rest, x in ``[0, Lx)``.
     Lx : float
         Bin width; the hole is centred at ``Lx/2``.
     r : float
@@ -73,28 +88,47 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
         lies within ``eps`` of the floor or of an edge.
     edge : {"corner", "line"}
         Edge model; only the ``corner`` model has edges that hold grains.
+    fixed : ndarray, optional
+        (F, 2) centres of the scene's fixed grains (``Engine.fixed_positions``,
+        ``EngineParams.fixed_grains()``), x in ``[0, Lx)``. A mobile grain
+        resting on one is a base of its side. None or (0, 2): the paper's bin.
+    eta : float, optional
+        The engine's shortest move (``EngineParams.shortest_move()``): a fixed
+        grain holds a base whose centre lies more than ``eta`` above its own.
+        None: derived from ``eps`` (``params.eta_of``). Unused without fixed grains.
 
     Returns
     -------
     ndarray of int or None
         Indices into ``pos`` of the chain's grains in order, from the left
         base to the right base (one index for a grain that touches both
-        edges); None when no chain spans the hole.
+        edges); None when no chain spans the hole.  Every link of the chain is
+        a contact of two mobile grains; fixed grains are never in it.
 
     Notes
     -----
     Only grains with ``|x - Lx/2| <= R + 12 * 2r`` (minimum image) and
-    ``y <= 12 * 2r`` are searched, and no contact is taken across the
-    periodic seam opposite the hole. Needs scipy.
+    ``y <= 12 * 2r`` are searched (with fixed grains, ``y <= top + 12 * 2r``,
+    ``top`` the highest ``y + r`` of the fixed grains within that x range), and
+    no contact is taken across the periodic seam opposite the hole. Needs scipy.
     """
     d = 2.0 * r
+    fixed = _fixed_array(fixed)
     rel = min_image(pos[:, 0] - 0.5 * Lx, Lx)
-    win = np.flatnonzero((np.abs(rel) <= R + WINDOW_DIAMETERS * d) & (pos[:, 1] <= WINDOW_DIAMETERS * d))
+    near = np.abs(rel) <= R + WINDOW_DIAMETERS * d
+    if len(fixed):
+        win = np.flatnonzero(near & (pos[:, 1] <= WINDOW_DIAMETERS * d + _fixed_top(fixed, Lx, r, R)))
+    else:
+        win = np.flatnonzero(near & (pos[:, 1] <= WINDOW_DIAMETERS * d))
     if win.size == 0:
         return None
     x = rel[win]
     y = pos[win, 1]
     left, right = _bases(pos[win, 0], y, x, Lx, r, R, eps, edge)
+    if len(fixed):
+        held = _on_fixed(pos[win, 0], y, fixed, Lx, r, eps, _eta(eps, eta))
+        left = left | (held & (x <= 0.0))
+        right = right | (held & (x > 0.0))
     if not left.any() or not right.any():
         return None
     pi, pj = _contacts(x, y, d + eps)
@@ -102,6 +136,29 @@ def find_arch(pos, Lx, r, R, eps, edge="corner"):
     if limit is None:
         return None                                   # no chain at any height
     return win[_fewest_grain_chain(pi, pj, y <= limit, left, right)]
+
+
+def _fixed_array(fixed):
+    """``fixed`` as an (F, 2) float64 array; (0, 2) for None."""
+    if fixed is None:
+        return np.zeros((0, 2))
+    return np.asarray(fixed, dtype=np.float64).reshape(-1, 2)
+
+
+def _eta(eps, eta):
+    if eta is not None:
+        return float(eta)
+    from .params import eta_of
+
+    return eta_of(eps)
+
+
+def _fixed_top(fixed, Lx, r, R):
+    """How far the window reaches up beyond ``12 * 2r``: the top (``y + r``) of the
+    highest fixed grain within the window's x range, 0 without one."""
+    rel = min_image(fixed[:, 0] - 0.5 * Lx, Lx)
+    inside = np.abs(rel) <= R + WINDOW_DIAMETERS * 2.0 * r
+    return float(fixed[inside, 1].max()) + r if inside.any() else 0.0
 
 
 def _bases(x, y, rel, Lx, r, R, eps, edge):
@@ -112,6 +169,30 @@ def _bases(x, y, rel, Lx, r, R, eps, edge):
     left = (on_floor & (rel <= 0.0)) | space_np.touches_edge(x, y, 0, Lx, r, R, edge, eps)
     right = (on_floor & (rel > 0.0)) | space_np.touches_edge(x, y, 1, Lx, r, R, edge, eps)
     return left, right
+
+
+def _on_fixed(x, y, fixed, Lx, r, eps, eta):
+    """Which grains at ``(x, y)`` (x in ``[0, Lx)``) rest on a fixed grain of ``fixed``:
+    one within ``2r + eps`` (minimum image in x) whose centre lies more than ``eta``
+    below the grain's, as ``engine.feet._on_fixed`` tests it (mask)."""
+    from scipy.spatial import cKDTree
+
+    F = len(fixed)
+    reach = 2.0 * r + eps
+    # the fixed grains and their images one bin to either side: a plain k-d tree then finds
+    # every minimum-image neighbour; the exact test is the kernel's, on the minimum image
+    fx = fixed[:, 0]
+    images = np.column_stack([np.concatenate([fx - Lx, fx, fx + Lx]), np.tile(fixed[:, 1], 3)])
+    near = cKDTree(np.column_stack([x, y])).sparse_distance_matrix(
+        cKDTree(images), reach * (1.0 + 1e-9), output_type="ndarray")
+    i = near["i"].astype(np.int64)
+    j = near["j"].astype(np.int64) % F
+    dx = min_image(fixed[j, 0] - x[i], Lx)
+    dy = fixed[j, 1] - y[i]
+    hit = (dy < -eta) & (dx * dx + dy * dy <= reach * reach)
+    held = np.zeros(x.size, dtype=bool)
+    held[i[hit]] = True
+    return held
 
 
 def _contacts(x, y, reach):
@@ -187,23 +268,23 @@ def _fewest_grain_chain(pi, pj, ok, left, right):
     return np.array(path[::-1])
 
 
-def arch_stats(pos, Lx, r, R, eps, edge="corner"):
+def arch_stats(pos, Lx, r, R, eps, edge="corner", fixed=None, eta=None):
     """Size and span of the arch over the hole (:func:`find_arch`).
 
     Parameters
     ----------
-    pos, Lx, r, R, eps, edge
+    pos, Lx, r, R, eps, edge, fixed, eta
         As for :func:`find_arch`.
 
     Returns
     -------
     size : int
-        Grains in the chain, both bases included; 0 when no chain spans the hole.
+        Mobile grains in the chain, both bases included; 0 when no chain spans the hole.
     span : float
         Horizontal distance between the centres of the two end grains,
         measured across the hole; 0.0 for a one-grain arch, nan without an arch.
     """
-    chain = find_arch(pos, Lx, r, R, eps, edge)
+    chain = find_arch(pos, Lx, r, R, eps, edge, fixed, eta)
     if chain is None:
         return 0, float("nan")
     if len(chain) == 1:
