@@ -14,6 +14,9 @@ The run file (H5MD) stays the record; an export is a view of it, made by
   :mod:`granclog.export.gsdfile`), 2-d positions written with ``z = 0``; the
   floor (``y = 0``) and the hole (``Lx/2 - R < x < Lx/2 + R``) are properties
   of each frame, not particles, so that every frame holds exactly the N grains;
+- a scene's fixed grains, if it has any, in every frame after the N grains, as
+  a second particle type ``fixed`` (LAMMPS type 2), the same in every frame
+  (:mod:`granclog.export.frames`); without them the files are as before;
 - streamed frame by frame (a run file's snapshots are read one at a time)
   into ``OUT.tmp<pid>`` and renamed onto ``OUT``; each format carries a mark
   (:func:`granclog.export.formats.written_by_export`), and an export replaces

@@ -26,11 +26,20 @@ What every grain gets (:mod:`granclog.export` says how each format writes it):
 - ``redeposited``: 1 if it left through the hole and was re-deposited since
   the frame before, 0 if not, -1 where the file does not know (the file's
   first frame; a run file of schema 1, which kept no re-deposits).
+
+A scene with fixed grains (docs/model.md, "Fixed grains") has them in every
+frame as a second particle type, ``fixed`` (:data:`TYPES`), after the ``N``
+mobile grains: rows ``N .. N + F - 1``, the index the engine gives them, at
+the same place in every frame (:attr:`Scene.fixed`: a run file's
+``/particles/fixed``, a replay's rebuilt from its config), with ``dr = 0``,
+``moved = 0`` and ``redeposited = 0`` in every frame (they never move, leave or
+are re-deposited, which every frame knows). :func:`particles` joins them to a
+frame's grains; in the paper's bin it returns the frame's own arrays.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -39,7 +48,10 @@ import numpy as np
 from granclog.errors import ConfigError, FileFormatError
 from granclog.runner.frames import periodic_distance
 
-__all__ = ["Scene", "Frame", "Frames", "open_frames", "pick"]
+__all__ = ["TYPES", "Scene", "Frame", "Frames", "Particles", "open_frames", "particles", "pick"]
+
+#: the particle types of an export, by type id: the mobile grains (0), the fixed grains (1)
+TYPES = ("grain", "fixed")
 
 
 @dataclass(frozen=True)
@@ -66,6 +78,9 @@ class Scene:
         ``(x0, x1)``: the hole in the floor, ``Lx/2 -+ R``.
     edge : str
         ``hole.edge`` (``"corner"`` or ``"line"``).
+    fixed : ndarray
+        ``(F, 2)`` float64: the centres of the fixed grains, written after the
+        ``N`` grains in every frame; ``(0, 2)`` in the paper's bin.
     """
 
     source: Path
@@ -77,13 +92,28 @@ class Scene:
     Ly: float
     hole: tuple
     edge: str
+    fixed: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), compare=False)
 
     @classmethod
-    def of(cls, source, file_type: str, clock: str, cfg) -> "Scene":
-        """The scene of a file of ``file_type`` made with the config ``cfg``."""
+    def of(cls, source, file_type: str, clock: str, cfg, fixed=None) -> "Scene":
+        """The scene of a file of ``file_type`` made with the config ``cfg``; ``fixed``: its
+        fixed grains (``(F, 2)``), by default the config's (``EngineParams.fixed_grains``)."""
         Lx, R = float(cfg.bin.Lx), float(cfg.hole.R)
+        if fixed is None:
+            fixed = cfg.engine_params().fixed_grains()
+        fixed = np.ascontiguousarray(np.asarray(fixed, dtype=np.float64).reshape(-1, 2))
         return cls(Path(source), file_type, clock, int(cfg.grains.N), float(cfg.grains.radius), Lx,
-                   float(cfg.bin.Ly), (0.5 * Lx - R, 0.5 * Lx + R), str(cfg.hole.edge))
+                   float(cfg.bin.Ly), (0.5 * Lx - R, 0.5 * Lx + R), str(cfg.hole.edge), fixed)
+
+    @property
+    def F(self) -> int:
+        """Fixed grains."""
+        return len(self.fixed)
+
+    @property
+    def count(self) -> int:
+        """Particles of every frame: the ``N`` grains and the ``F`` fixed grains."""
+        return self.N + self.F
 
 
 @dataclass(frozen=True)
@@ -135,6 +165,43 @@ class Frames:
     steps: np.ndarray
     work: Callable[[np.ndarray], int]
     iterate: Callable[[np.ndarray, Callable[[], None]], Iterator[Frame]]
+
+
+@dataclass(frozen=True)
+class Particles:
+    """The particles a format writes for one frame: the ``N`` grains, then the ``F`` fixed grains.
+
+    Attributes
+    ----------
+    positions : ndarray
+        ``(N + F, 2)`` float64.
+    dr : ndarray
+        ``(N + F,)`` float64 (0 for a fixed grain).
+    moved, redeposited : ndarray
+        ``(N + F,)`` int8 (0 for a fixed grain).
+    typeid : ndarray
+        ``(N + F,)`` int64: 0 for a grain, 1 for a fixed grain (:data:`TYPES`).
+    """
+
+    positions: np.ndarray
+    dr: np.ndarray
+    moved: np.ndarray
+    redeposited: np.ndarray
+    typeid: np.ndarray
+
+
+def particles(scene: Scene, frame: Frame) -> Particles:
+    """The frame's grains and the scene's fixed grains after them (the module docstring);
+    without fixed grains, the frame's own arrays."""
+    F = scene.F
+    if not F:
+        return Particles(frame.positions, frame.dr, frame.moved, frame.redeposited,
+                         np.zeros(len(frame.positions), np.int64))
+    zeros = np.zeros(F, np.int8)
+    return Particles(np.concatenate([frame.positions, scene.fixed]),
+                     np.concatenate([frame.dr, np.zeros(F)]),
+                     np.concatenate([frame.moved, zeros]), np.concatenate([frame.redeposited, zeros]),
+                     np.concatenate([np.zeros(len(frame.positions), np.int64), np.ones(F, np.int64)]))
 
 
 def _flags(N: int, grains) -> np.ndarray:
@@ -231,7 +298,7 @@ def _run_frames(path: Path) -> Frames:
     steps = np.asarray(data.snapshot_steps, np.int64)
     if not len(steps):
         raise FileFormatError(f"{path}: holds no snapshots (stage {data.stage}): nothing to export")
-    scene = Scene.of(path, "granclog run", "avalanche", data.config_obj())
+    scene = Scene.of(path, "granclog run", "avalanche", data.config_obj(), data.fixed)
     return Frames(scene, steps, lambda picked: len(steps) + len(picked),
                   lambda picked, tick: _run_iter(data, scene, picked, tick))
 

@@ -13,6 +13,10 @@ particles are in the order of their index in every frame.  Per frame:
 ``log/granclog/time``, ``log/granclog/floor_y``, ``log/granclog/hole``
 (``[x0, x1]``, shifted as the positions).  The GSD header's ``application``
 is ``granclog export <version>``, the mark of :func:`written_by_export`.
+With fixed grains every frame holds ``N + F`` particles: ``particles.types``
+is ``["grain", "fixed"]`` and the fixed grains come last with ``typeid`` 1
+(and ``grain`` their index ``N .. N + F - 1``, ``dr``, ``moved``,
+``redeposited`` 0); without them ``particles.types`` is ``["grain"]``.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import numpy as np
 from granclog import __version__
 from granclog.errors import ConfigError
 
-from .frames import Frame, Scene
+from .frames import TYPES, Frame, Scene, particles
 from .text import MARK
 
 __all__ = ["GsdWriter", "require_gsd", "GSD_MAGIC"]
@@ -69,18 +73,19 @@ class GsdWriter:
         self.hoomd = gsd.hoomd
 
     def write(self, frame: Frame) -> None:
-        s, N = self.scene, self.scene.N
+        s, N = self.scene, self.scene.count
+        p = particles(s, frame)
         f = self.hoomd.Frame()
         f.configuration.step = frame.step
         f.configuration.dimensions = 2
         f.configuration.box = [s.Lx, s.Ly, 0, 0, 0, 0]
         f.particles.N = N
-        f.particles.types = ["grain"]
-        f.particles.typeid = np.zeros(N, np.uint32)
-        f.particles.position = np.column_stack([frame.positions - self.shift, np.zeros(N)])
+        f.particles.types = list(TYPES if s.F else TYPES[:1])
+        f.particles.typeid = p.typeid.astype(np.uint32)
+        f.particles.position = np.column_stack([p.positions - self.shift, np.zeros(N)])
         f.particles.diameter = np.full(N, 2 * s.radius)
-        f.log.update({"particles/grain": np.arange(N, dtype=np.int64), "particles/dr": frame.dr,
-                      "particles/moved": frame.moved, "particles/redeposited": frame.redeposited,
+        f.log.update({"particles/grain": np.arange(N, dtype=np.int64), "particles/dr": p.dr,
+                      "particles/moved": p.moved, "particles/redeposited": p.redeposited,
                       "granclog/time": np.array([frame.time]),
                       "granclog/floor_y": np.array([-self.shift[1]]),
                       "granclog/hole": np.array(s.hole) - self.shift[0],
