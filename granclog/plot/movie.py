@@ -1,5 +1,6 @@
 """The movie of a replay: every frame of a :class:`granclog.runner.frames.Replay`
-drawn by :class:`granclog.plot.replay_step.FrameDrawer`, written with
+drawn by :class:`granclog.plot.replay_step.FrameDrawer` (the scene's fixed grains in
+grey and its smooth walls in every frame, drawn once), written with
 :mod:`matplotlib.animation`: an MP4 (``FFMpegWriter``) when ffmpeg is on the
 PATH, else a GIF (``PillowWriter``; Pillow comes with matplotlib).
 """

@@ -6,8 +6,10 @@ them); :func:`fig_replay_step` writes one frame as a PNG (``granclog replay
 --png``), :func:`fig_replay_view` as a PNG and a PDF (``granclog plot
 REPLAY.h5``, the views of :func:`views`: for every avalanche the frame before
 its arch breaks and the one where it clogs again).  Every frame shows
-the floor and the hole, the grains (with their periodic images at the x
-boundaries) coloured by their displacement since the frame's avalanche began
+the floor and the hole, the scene's fixed grains in grey and its smooth walls,
+if any (:func:`granclog.plot.discs.draw_scene`, from the replay's config), the
+grains (with their periodic images at the x boundaries, none across smooth
+walls) coloured by their displacement since the frame's avalanche began
 (``color="displacement"``) or by their speed over the time steps since the
 frame before (``color="speed"``, in units of length per time step, at most
 ``delta``), with a colour bar; the grains that left in the avalanche so far
@@ -36,7 +38,7 @@ from matplotlib.patches import Circle, Patch
 
 from . import REPLAY_COLORS
 from ._style import new_fig, save
-from .discs import floor_and_hole, periodic_discs
+from .discs import draw_scene, floor_and_hole, periodic_discs, scene_of_config, view_top
 
 __all__ = ["FrameDrawer", "fig_replay_step", "fig_replay_view", "views"]
 
@@ -62,6 +64,8 @@ class FrameDrawer:
     ----------
     fig : matplotlib.figure.Figure
         The figure (Agg canvas).
+    scene : granclog.plot.discs.Scene
+        The walls and fixed grains of the replay's config, drawn once (they never move).
 
     Raises
     ------
@@ -75,8 +79,10 @@ class FrameDrawer:
         self.rep, self.color = rep, color
         cfg = rep.cfg
         self.r, self.Lx = float(cfg.grains.radius), float(cfg.bin.Lx)
+        self.scene = scene_of_config(cfg)
         if region is None:
-            region = (0.0, self.Lx, -1.0, float(rep.frames[:, :, 1].max()) + 3.0 * self.r)
+            top = max(float(rep.frames[:, :, 1].max()) + self.r, view_top(self.scene, self.r, self.Lx))
+            region = (0.0, self.Lx, -1.0, top + 2.0 * self.r)
         x0, x1, y0, y1 = region
         self.cmap = colormaps["viridis"].with_extremes(bad=_OUT)
         self.norm = Normalize(0.0, self._vmax())
@@ -91,9 +97,10 @@ class FrameDrawer:
         self.fig.colorbar(ScalarMappable(self.norm, self.cmap), ax=ax, label=REPLAY_COLORS[color],
                           shrink=0.8, extend="max" if color == "displacement" else "neither")
         handles, _ = ax.get_legend_handles_labels()
+        fixed = draw_scene(ax, self.scene, self.r, self.Lx, y0, y1, linewidths=0.2)
         handles += [Patch(fc=_OUT, ec="k", lw=0.3, label="left, re-deposited"),
                     Line2D([], [], color=_FOOT, ls="--", label="broken foot"),
-                    Line2D([], [], color=_ARCH, marker="o", ms=3, label="arch")]
+                    Line2D([], [], color=_ARCH, marker="o", ms=3, label="arch")] + fixed
         ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4,
                   fontsize=7, frameon=False)
         self.title = ax.set_title("", fontsize=8)
@@ -121,7 +128,7 @@ class FrameDrawer:
         aval = rep.avalanche_of(frame) if avalanche is None else avalanche
         before = frame == aval.first
         values = (rep.displacement if self.color == "displacement" else rep.speed)(frame, aval)
-        xy, grain = periodic_discs(rep.frames[frame], self.r, self.Lx)
+        xy, grain = periodic_discs(rep.frames[frame], self.r, self.Lx, self.scene.walls)
         d = np.full(len(grain), 2.0 * self.r)
         discs = EllipseCollection(d, d, np.zeros(len(grain)), units="xy", offsets=xy,
                                   offset_transform=ax.transData,
