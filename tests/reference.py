@@ -24,6 +24,28 @@ class Scene:
     R: float
     edge: str
     eps: float
+    walls: str = "periodic"
+
+    @property
+    def period(self):
+        """The period of x: none (inf) between smooth walls."""
+        return math.inf if self.walls == "smooth" else self.Lx
+
+    def inside(self, x):
+        """Is a centre at x inside the bin in x: ``[0, Lx)``, and with smooth walls no
+        nearer a wall than ``r - eps``?"""
+        x = np.asarray(x)
+        ok = (x >= 0) & (x < self.Lx)
+        if self.walls == "smooth":
+            ok &= (x >= self.r - self.eps) & (x <= self.Lx - self.r + self.eps)
+        return ok
+
+    def deposit_x(self, u):
+        """Where a deposit with the uniform number u in [0, 1) is dropped: ``u Lx``, or
+        uniform over the free width ``[r, Lx - r)`` between smooth walls."""
+        if self.walls == "smooth":
+            return self.r + u * (self.Lx - 2 * self.r)
+        return u * self.Lx
 
     @property
     def xc(self):
@@ -49,6 +71,8 @@ def mi(dx, Lx):
     """Minimum image of ``dx`` in a bin of width ``Lx``, by modulo. Independent on
     purpose: do not replace by the engine's rule (``space.min_image``,
     ``space_np.min_image``); this module is the reference it is checked against."""
+    if Lx == math.inf:                       # smooth walls: no image
+        return np.asarray(dx)
     return (np.asarray(dx) + Lx / 2) % Lx - Lx / 2
 
 
@@ -67,13 +91,13 @@ def supports(sc: Scene, x, y, others, eta=None):
     eta = max(1e-3 * sc.eps, 1e-12) if eta is None else eta   # "strictly below": by more than eta
     cands = []  # (side, score, kind, ref)
     for j, (xj, yj) in enumerate(others):
-        dx = float(mi(xj - x, sc.Lx))
+        dx = float(mi(xj - x, sc.period))
         dy = yj - y
         d = math.hypot(dx, dy)
         if abs(d - 2 * sc.r) <= sc.eps and dy < -eta:
             cands.append(("L" if dx <= 0 else "R", -dy / d, "grain", j))
     for side, ex in sc.edges():
-        dx = float(mi(ex - x, sc.Lx))
+        dx = float(mi(ex - x, sc.period))
         d = math.hypot(dx, y)
         if abs(d - sc.r) <= sc.eps and y > eta and abs(dx) < sc.r:   # the grain overhangs the edge
             cands.append(("L" if dx <= 0 else "R", y / d, "edge", side))
@@ -91,13 +115,13 @@ def fall_target(sc: Scene, x, y, others, eta=None):
     eta = max(1e-3 * sc.eps, 1e-12) if eta is None else eta
     h = -math.inf
     for xj, yj in others:
-        dx = float(mi(xj - x, sc.Lx))
+        dx = float(mi(xj - x, sc.period))
         if abs(dx) < 2 * sc.r and yj < y - eta:
             h = max(h, yj + math.sqrt(4 * sc.r**2 - dx * dx))
     if sc.floor_under(x):
         h = max(h, sc.r)
     for _, ex in sc.edges():
-        dx = float(mi(ex - x, sc.Lx))
+        dx = float(mi(ex - x, sc.period))
         if abs(dx) < sc.r:
             h = max(h, math.sqrt(sc.r**2 - dx * dx))
     return h
@@ -109,11 +133,11 @@ def _obstacles(sc, x, y, others, pivot):
     for j, (xj, yj) in enumerate(others):
         if pivot == ("grain", j):
             continue
-        out.append((float(mi(xj - x, sc.Lx)), yj, 2 * sc.r))
+        out.append((float(mi(xj - x, sc.period)), yj, 2 * sc.r))
     for side, ex in sc.edges():
         if pivot == ("edge", side):
             continue
-        out.append((float(mi(ex - x, sc.Lx)), 0.0, sc.r))
+        out.append((float(mi(ex - x, sc.period)), 0.0, sc.r))
     return out
 
 
@@ -122,8 +146,8 @@ def pivot_circle(sc: Scene, x, y, others, pivot):
     the radius of the roll about it (2r about a grain, r about a hole edge)."""
     kind, ref = pivot
     if kind == "grain":
-        return float(mi(others[ref][0] - x, sc.Lx)), others[ref][1], 2 * sc.r
-    return float(mi(dict(sc.edges())[ref] - x, sc.Lx)), 0.0, sc.r
+        return float(mi(others[ref][0] - x, sc.period)), others[ref][1], 2 * sc.r
+    return float(mi(dict(sc.edges())[ref] - x, sc.period)), 0.0, sc.r
 
 
 def roll(sc: Scene, x, y, others, pivot, sigma, tmax, samples=20001):
@@ -151,6 +175,11 @@ def roll(sc: Scene, x, y, others, pivot, sigma, tmax, samples=20001):
     # obstacles touched at the start: blocking if the roll moves into them, else ignored.
     # "Touched" is judged at the grain's actual centre (0, y), which may sit up to
     # eps off the roll circle; the direction is the roll's initial tangent.
+    if sc.walls == "smooth":
+        # a smooth wall touched at the start blocks a roll towards it (a roll moving
+        # right for sigma < 0, left for sigma > 0)
+        if (sigma < 0 and x >= sc.Lx - sc.r - sc.eps) or (sigma > 0 and x <= sc.r + sc.eps):
+            return 0.0, "obstacle"
     d0 = np.hypot(obs[:, 0], obs[:, 1] - y) - obs[:, 2]
     touching = d0 <= sc.eps
     if touching.any():
@@ -176,6 +205,8 @@ def roll(sc: Scene, x, y, others, pivot, sigma, tmax, samples=20001):
         xa = (x + cx) % sc.Lx
         fl = np.array([sc.floor_under(v) for v in xa])
         over |= fl & (cy < sc.r)
+        if sc.walls == "smooth":
+            over |= ((x + cx) < sc.r) | ((x + cx) > sc.Lx - sc.r)
         return over
 
     ts = np.linspace(0.0, T, samples)
@@ -242,18 +273,18 @@ def check_invariants(eng, at_rest=True, check_rest_of=None, overlaps=True):
     allpos = np.vstack([pos, fixed])
     assert pos.shape == (p.N, 2), "N not conserved"
     assert np.all(np.isfinite(pos)), "NaN position"
-    assert np.all((pos[:, 0] >= 0) & (pos[:, 0] < p.Lx)), "grain outside the bin in x"
+    sc = Scene(p.Lx, p.radius, p.R if eng.opened else 0.0, p.edge, p.epsilon, p.walls)
+    assert np.all(sc.inside(pos[:, 0])), "grain outside the bin in x"
     assert np.all((pos[:, 1] > 0) & (pos[:, 1] + p.radius <= p.Ly)), "grain outside the bin in y"
     if overlaps:
-        dmin = pair_min_distance(allpos, p.Lx)
+        dmin = pair_min_distance(allpos, sc.period)
         assert dmin >= 2 * p.radius - p.epsilon, f"overlap: min distance {dmin!r}"
-    sc = Scene(p.Lx, p.radius, p.R if eng.opened else 0.0, p.edge, p.epsilon)
     # nothing below the floor line where the floor exists
     over_floor = np.array([sc.floor_under(x) for x in pos[:, 0]], dtype=bool)
     assert np.all(pos[over_floor, 1] >= p.radius - p.epsilon), "grain sunk into the floor"
     if at_rest:
         eta = eng.grid_info()["eta"]
-        hang = hanging(allpos, p.Lx, p.radius, sc.R, p.edge, p.epsilon, eta)
+        hang = hanging(allpos, p.Lx, p.radius, sc.R, p.edge, p.epsilon, eta, period=sc.period)
         hang = hang[hang < n]
         assert not len(hang), f"grains {hang[:5].tolist()} hang in the air"
         idx = range(p.N) if check_rest_of is None else check_rest_of
@@ -279,11 +310,11 @@ def feet(sc: Scene, pos, fixed, eta):
         side = 0 if x <= sc.xc else 1
         ok = y - sc.r <= sc.eps and sc.floor_under(x)
         for s, ex in sc.edges():
-            dx = float(mi(ex - x, sc.Lx))
+            dx = float(mi(ex - x, sc.period))
             if s == side and abs(dx) < sc.r and math.hypot(dx, y) <= sc.r + sc.eps:
                 ok = True
         if len(fixed):
-            d = np.hypot(mi(fixed[:, 0] - x, sc.Lx), fixed[:, 1] - y)
+            d = np.hypot(mi(fixed[:, 0] - x, sc.period), fixed[:, 1] - y)
             ok = ok or bool(np.any((d <= 2 * sc.r + sc.eps) & (fixed[:, 1] < y - eta)))
         if not ok:
             continue
@@ -293,7 +324,7 @@ def feet(sc: Scene, pos, fixed, eta):
     return best[0][1], best[1][1]
 
 
-def hanging(pos, Lx, r, R, edge, eps, eta):
+def hanging(pos, Lx, r, R, edge, eps, eta, period=None):
     """Indices of grains that hang in the air, judged without the engine's rule.
 
     A grain hangs when nothing below holds it: it is off the floor (or over the
@@ -306,18 +337,19 @@ def hanging(pos, Lx, r, R, edge, eps, eta):
     pos = np.asarray(pos, dtype=float)
     x, y = pos[:, 0], pos[:, 1]
     xc = Lx / 2
+    per = Lx if period is None else period      # inf between smooth walls
     floor = (y - r <= eps) & ((edge != "corner") | (np.abs(x - xc) >= R))
     held = floor.copy()
     n = len(pos)
     for i0 in range(0, n, 512):
         sl = slice(i0, i0 + 512)
-        dx = mi(x[None, :] - x[sl, None], Lx)
+        dx = mi(x[None, :] - x[sl, None], per)
         dy = y[None, :] - y[sl, None]
         below = (dy < -eta) & (dx * dx + dy * dy <= (2 * r + eps) ** 2)
         held[sl] |= below.any(axis=1)
     if edge == "corner" and R > 0:
         for ex in (xc - R, xc + R):
-            dx = mi(ex - x, Lx)
+            dx = mi(ex - x, per)
             held |= (y > eta) & (np.abs(dx) < r) & (np.hypot(dx, y) <= r + eps)
     return np.flatnonzero(~held)
 
@@ -398,13 +430,13 @@ def rest_position(sc: Scene, pos, x0, step, eta=None, samples=20001):
 
 def deposit(sc: Scene, pos, seed, counter, step, eta=None, samples=20001):
     """The BDRM deposit of one grain, drawn as the engine draws it: the k-th draw of the
-    deposit stream (k = counter, counter + 1, ...) gives x = u * Lx, until a grain stays.
+    deposit stream (k = counter, counter + 1, ...) gives x = ``sc.deposit_x(u)``, until a grain stays.
 
     Returns (x, y, draws): where it rests and how many draws it took (draws - 1 grains
     fell straight through the hole).
     """
     for k in range(1000):
-        at = rest_position(sc, pos, uniform(seed, DEPOSIT, counter + k, 0) * sc.Lx, step, eta, samples)
+        at = rest_position(sc, pos, sc.deposit_x(uniform(seed, DEPOSIT, counter + k, 0)), step, eta, samples)
         if at is not None:
             return at[0], at[1], k + 1
     raise AssertionError("no deposited grain stays in the bin")

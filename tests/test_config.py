@@ -168,7 +168,7 @@ def test_round_trip_property(Lx, N, R, seed, delta, eps, edge, ca):
 CONFIGS = __import__("pathlib").Path(__file__).resolve().parent.parent / "granclog" / "configs"
 PAPER = ["fig1", "fig2", "fig3_N300", "fig3_N625", "fig3_N2500", "fig3_N10000", "fig4", "fig4_wide", "fig4_fast", "arches"]
 #: the shipped scenes beyond the paper's bin (fixed grains, docs/model.md)
-SCENES = ["silo_rough", "silo_obstacle", "hopper"]
+SCENES = ["silo_rough", "silo_smooth", "silo_obstacle", "hopper"]
 
 
 @pytest.mark.parametrize("path", sorted(p for p in CONFIGS.glob("*.toml") if p.stem != "default"),

@@ -30,7 +30,11 @@ ROUGH = dict(Lx=16.0, Ly=50.0, N=160, R=1.5, walls="rough")
 HOPPER = dict(Lx=16.0, Ly=50.0, N=160, R=1.2, hopper_angle_deg=50.0)
 OBSTACLE = dict(Lx=16.0, Ly=50.0, N=160, R=1.5, obstacle_height=4.0, obstacle_diameter=4.0)
 LISTED = dict(Lx=16.0, Ly=50.0, N=160, R=1.5, fixed=((3.0, R0), (12.0, 6.0)))
-KINDS = {"rough": ROUGH, "hopper": HOPPER, "obstacle": OBSTACLE, "listed": LISTED}
+#: smooth walls (no fixed grains), and a hopper between them
+SMOOTH = dict(Lx=16.0, Ly=50.0, N=160, R=1.5, walls="smooth")
+SMOOTH_HOPPER = dict(HOPPER, walls="smooth")
+KINDS = {"rough": ROUGH, "hopper": HOPPER, "obstacle": OBSTACLE, "listed": LISTED, "smooth": SMOOTH,
+         "smooth-hopper": SMOOTH_HOPPER}
 
 
 def params(**kw):
@@ -112,7 +116,8 @@ def test_the_papers_bin_has_no_fixed_grains():
 
 
 @pytest.mark.parametrize("toml, key, words", [
-    ('[scene]\nwalls = "smooth"', "scene.walls", "must be one of 'periodic', 'rough'"),
+    ('[scene]\nwalls = "glass"', "scene.walls", "must be one of 'periodic', 'rough', 'smooth'"),
+    ('[scene]\nwalls = "smooth"\n[[scene.fixed]]\nx = 0.3\ny = 5.0', "scene.fixed", "outside the bin"),
     ("[[scene.fixed]]\nx = 10.0\ny = 0.2", "scene.fixed", "overlaps the floor"),
     ("[[scene.fixed]]\nx = 10.0\ny = 5.0\n[[scene.fixed]]\nx = 10.5\ny = 5.0", "scene.fixed", "overlap"),
     ("[[scene.fixed]]\nx = 60.0\ny = 5.0", "scene.fixed", "outside the bin"),
@@ -156,7 +161,7 @@ def _engine(kind, seed=3, **kw):
 
 def _scene(e):
     p = e.params
-    return ref.Scene(p.Lx, p.radius, float(e.fp[kp.HOLE_R]), p.edge, p.epsilon)
+    return ref.Scene(p.Lx, p.radius, float(e.fp[kp.HOLE_R]), p.edge, p.epsilon, p.walls)
 
 
 @pytest.mark.parametrize("kind", sorted(KINDS))
@@ -176,8 +181,9 @@ def test_deposit_matches_the_twin_among_fixed_grains(kind):
         x, y = e.positions[-1]
         assert draws == 1
         tx, ty = landing_tol(frozen, sc, (x, y), (rx, ry))
-        assert abs(float(ref.mi(x - rx, sc.Lx))) <= tx and abs(y - ry) <= ty
-        assert ref.pair_min_distance(np.vstack([e.positions, fixed]), sc.Lx) >= 2 * R0 - EPS
+        assert abs(float(ref.mi(x - rx, sc.period))) <= tx and abs(y - ry) <= ty
+        assert ref.pair_min_distance(np.vstack([e.positions, fixed]), sc.period) >= 2 * R0 - EPS
+        assert sc.inside(x)
 
 
 def _twin_feet(e):
@@ -271,7 +277,7 @@ def test_the_invariant_check_sees_a_moved_fixed_grain():
     assert "fixed grain 0 moved" in e.violation()
 
 
-@pytest.mark.parametrize("kind", ["rough", "hopper"])
+@pytest.mark.parametrize("kind", ["rough", "hopper", "smooth", "smooth-hopper"])
 def test_sweep_and_active_make_the_same_trajectory_among_fixed_grains(kind):
     runs = []
     for schedule in ("active", "sweep"):
@@ -283,8 +289,9 @@ def test_sweep_and_active_make_the_same_trajectory_among_fixed_grains(kind):
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
 
 
-def test_from_state_continues_bit_for_bit_among_fixed_grains():
-    e = _engine("obstacle", N=120)
+@pytest.mark.parametrize("kind", ["obstacle", "smooth"])
+def test_from_state_continues_bit_for_bit_among_fixed_grains(kind):
+    e = _engine(kind, N=120)
     e.deposit(120)
     e.open_hole()
     for _ in range(5):

@@ -135,6 +135,10 @@ SCENES = [
     ("rough", {"hole.R": 1.5, "scene.walls": "rough"}),
     ("hopper", {"hole.R": 1.2, "scene.hopper.angle_deg": 55.0}),
     ("obstacle", {"hole.R": 1.5, "scene.obstacle.height": 4.0, "scene.obstacle.diameter": 4.0}),
+    # smooth walls (docs/model.md, "Smooth walls"), alone, with a wide outlet and with a hopper
+    ("smooth", {"hole.R": 1.5, "scene.walls": "smooth"}),
+    ("smooth-R2.5", {"hole.R": 2.5, "scene.walls": "smooth"}),
+    ("smooth-hopper", {"hole.R": 1.2, "scene.walls": "smooth", "scene.hopper.angle_deg": 55.0}),
 ]
 
 FRAMES_TOML = """\
@@ -168,20 +172,22 @@ def check_stored_frames(path, rest_sample=1, seed=0):
     cfg = d.config_obj()
     base = Engine.from_state(cfg.engine_params(), cfg.seed, cfg.measure_spec(), d.engine_state)
     rng = np.random.default_rng(seed)
-    sc = ref.Scene(Lx, r, R, edge, eps)
+    sc = ref.Scene(Lx, r, R, edge, eps, c["scene"]["walls"])
+    per = sc.period                            # inf between smooth walls: no image
     fixed = d.fixed                            # the fixed grains: obstacles, never judged
     np.testing.assert_array_equal(fixed, cfg.engine_params().fixed_grains())
     for k, frame in enumerate(d.snapshots):
         where = f"{path} frame {k} (avalanche {int(d.snapshot_steps[k])})"
         assert frame.shape == (c["grains"]["N"], 2), f"{where}: N not conserved"
         assert with_positions(base, frame).violation() is None, where
-        assert inv.brute_force(frame, Lx, r, R, edge, eps, eta, fixed=fixed) == (inv.OK, -1), where
+        assert inv.brute_force(frame, Lx, r, R, edge, eps, eta, fixed=fixed, period=per) == (inv.OK, -1), where
+        assert np.all(sc.inside(frame[:, 0])), f"{where}: a grain outside the bin in x"
         allpos = np.vstack([frame, fixed])
-        hang = ref.hanging(allpos, Lx, r, R, edge, eps, eta)
+        hang = ref.hanging(allpos, Lx, r, R, edge, eps, eta, period=per)
         hang = hang[hang < len(frame)]
         assert not len(hang), f"{where}: grains {hang.tolist()} hang"
         if len(fixed):
-            assert ref.pair_min_distance(allpos, Lx) >= 2 * r - eps, f"{where}: overlaps a fixed grain"
+            assert ref.pair_min_distance(allpos, per) >= 2 * r - eps, f"{where}: overlaps a fixed grain"
         for i in rng.choice(len(frame), rest_sample, replace=False):
             assert ref.is_at_rest(sc, allpos, int(i), c["dynamics"]["delta"], eta), f"{where}: grain {i}"
     return len(d.snapshots)

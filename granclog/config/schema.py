@@ -89,8 +89,9 @@ SCHEMA: tuple[Key, ...] = (
     _engine_key("hole.R", "R", "R", "half-width of the hole, centred at Lx/2; a list of values makes a sweep"),
     _engine_key("hole.edge", "str", "edge", "model of the hole's edges", choices=EDGES),
     _engine_key("scene.walls", "str", "walls",
-                "the bin's side: the paper's periodic bin, or a rough wall (a zigzag column of touching "
-                "fixed grains on the seam, x = 0)", choices=WALLS),
+                "the bin's side: the paper's periodic bin, a rough wall (a zigzag column of touching "
+                "fixed grains on the seam, x = 0), or smooth walls (frictionless lines at x = 0 and "
+                "x = Lx)", choices=WALLS),
     _engine_key("scene.fixed", "points", "fixed",
                 "fixed grains listed one by one: [[scene.fixed]] tables of x = ..., y = ..."),
     _engine_key("scene.obstacle.height", "float", "obstacle_height",

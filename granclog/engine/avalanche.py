@@ -53,7 +53,7 @@ from .deposit import redeposit
 from .displacements import accumulate_displacements
 from .feet import find_feet
 from .grid import NBUF, grid_insert, grid_remove
-from .kparams import DELTA, FUSED, GATHER, LX, MAX_STEPS, N, WAKE
+from .kparams import DELTA, FUSED, GATHER, MAX_STEPS, N, WAKE, XPER
 from .queue import bq_pop, bq_push, bq_shift, less
 from .rng import STREAM_FOOT, STREAM_ORDER, mix, stream_base, uniform
 from .tally import tally_move, tally_step
@@ -125,7 +125,7 @@ def _active_wake(g, x, y, nx, ny, cnt, kg, base, shift, fused, queue, cells, fp,
         for q in range(cnt):
             dy = by[q] - y
             if bdx[q] * bdx[q] + dy * dy > r2:
-                dxn = geo.min_image(bdx[q] + x - nx, fp[LX])
+                dxn = geo.min_image(bdx[q] + x - nx, fp[XPER])
                 dyn = by[q] - ny
                 if dxn * dxn + dyn * dyn > r2:
                     continue
@@ -266,7 +266,7 @@ def _move(g, x, y, nx, ny, cnt, kg, base, shift, active, fused, tstep, grid, que
     st = grid_insert(g, nx, ny, pos, cells, gcell, coltop, fp, ip)
     if st != OK:
         return st
-    tally_move(x, y, nx, ny, fp[LX], tally, tallyx)
+    tally_move(x, y, nx, ny, fp[XPER], tally, tallyx)
     if _tracing(tbuf) and not _trace(tstep, g, TR_MOVE, nx, ny, tbuf):
         return ERR_TRACE_FULL
     if active:

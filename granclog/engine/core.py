@@ -97,7 +97,7 @@ class Engine:
         p = params
         fixed = p.fixed_grains()
         self.fp, self.ip = kp.pack(p.Lx, p.Ly, p.N, p.radius, 0.0, p.edge, p.delta, p.epsilon,
-                                   p.max_steps, eta=p.eta, n_fixed=len(fixed))
+                                   p.max_steps, eta=p.eta, n_fixed=len(fixed), walls=p.walls)
         nang = int(round(360.0 / self.measure.angle_bin_deg))
         self.arrays = EngineArrays.new(p.N, int(self.ip[kp.NCX]), int(self.ip[kp.NCY]), nang,
                                        n_fixed=len(fixed))

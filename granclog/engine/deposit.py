@@ -7,7 +7,7 @@ import numpy as np
 from . import geometry as geo
 from ._jit import jit, jit_alloc
 from .grid import NBUF, grid_insert
-from .kparams import CELL, COVER, DEP_STEP, EPS, ETA, LX, LY, NCX, RAD
+from .kparams import CELL, COVER, DEP_STEP, DEP_W, DEP_X0, EPS, ETA, LY, NCX, RAD, XPER
 from .rng import STREAM_DEPOSIT, uniform
 from .layout import C_DEPOSITS, C_OUTFLOW, DEP_LEFT, DEP_OK, ERR_DEPOSIT, ERR_OVERFLOW, OK
 
@@ -28,7 +28,7 @@ def drop_height(x, ytop, pos, cells, coltop, fp, ip):
     d = 2.0 * r
     s = fp[CELL]
     ncx = ip[NCX]
-    Lx = fp[LX]
+    Lx = fp[XPER]
     kc = int(math.ceil(d / s))
     cx, cy = geo.cell_of(x, min(ytop, fp[LY]), fp, ip)
     h = -np.inf
@@ -114,7 +114,7 @@ def redeposit(g, seed, pos, cells, gcell, coltop, fp, ip, counters, bj, bdx, by)
     """
     extra = 0
     for _ in range(MAX_REDEPOSITS):
-        x0 = uniform(seed, STREAM_DEPOSIT, counters[C_DEPOSITS], 0) * fp[LX]
+        x0 = fp[DEP_X0] + uniform(seed, STREAM_DEPOSIT, counters[C_DEPOSITS], 0) * fp[DEP_W]
         counters[C_DEPOSITS] += 1
         st, left = deposit_grain(g, x0, pos, cells, gcell, coltop, fp, ip, bj, bdx, by)
         if st != OK:

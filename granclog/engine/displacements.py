@@ -5,7 +5,7 @@ import numpy as np
 
 from . import geometry as geo
 from ._jit import jit
-from .kparams import LX, N
+from .kparams import N, XPER
 from .layout import R_MOVED, W_LEFT, W_MOVED
 
 # displacement histograms: log10-spaced bins from 1e-15 to 1e3
@@ -31,7 +31,7 @@ def _bin(v):
 
 @jit
 def accumulate_displacements(av, pos, orig, work, rec, hist, hzero, fp, ip):
-    Lx = fp[LX]
+    Lx = fp[XPER]
     n_left = 0
     nz0 = 0
     nz1 = 0

@@ -3,7 +3,7 @@ import numpy as np
 
 from . import geometry as geo
 from ._jit import jit
-from .kparams import CELL, EPS, ETA, LX, N, NCX, NCY, NFIX, RAD, XC
+from .kparams import CELL, EPS, ETA, N, NCX, NCY, NFIX, RAD, XC, XPER
 from .space import touches_edge
 
 
@@ -26,7 +26,7 @@ def _on_fixed(x, y, cells, fp, ip):
             dy = cells[c, 1] - y
             if dy >= -fp[ETA]:
                 continue
-            dx = geo.min_image(cells[c, 0] - x, fp[LX])
+            dx = geo.min_image(cells[c, 0] - x, fp[XPER])
             if dx * dx + dy * dy <= reach2:
                 return True
     return False

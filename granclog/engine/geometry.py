@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from ._jit import jit, jit_inline
-from .kparams import EPS, ETA, LX, RAD
+from .kparams import EPS, ETA, LX, RAD, WALLS, WALLS_SMOOTH, XPER
 # the bin's coordinates, also read as geometry.* by the neighbour search's users
 from .space import (FLOOR_LEAVE, FLOOR_NONE, FLOOR_REST, cell_index, cell_of,  # noqa: F401
                     edge_dx, floor_state, floor_under, gather, has_edges, leaves_after_move,
@@ -217,6 +217,36 @@ def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps, eta, tlim):
 
 
 @jit_inline
+def wall_angle(x, pdx, a, theta0, sigma, fp):
+    """Rotation t >= 0 after which a centre at x rolling on the circle about its
+    pivot (relative x pdx, radius a) from angle theta0, with sign sigma, reaches a
+    smooth wall: the line ``x = Lx - r`` for sigma < 0 (the roll moves right),
+    ``x = r`` for sigma > 0; inf if it never does.
+
+    A wall the grain touches (within eps) blocks at once: the roll moves into it
+    (x moves monotonically along a roll, which never passes the top of its
+    circle). A wall contact is horizontal, so it is never a support.
+    """
+    r = fp[RAD]
+    eps = fp[EPS]
+    if sigma < 0.0:
+        xw = fp[LX] - r
+        if x >= xw - eps:
+            return 0.0
+    else:
+        xw = r
+        if x <= xw + eps:
+            return 0.0
+    c = (xw - (x + pdx)) / a
+    if c >= 1.0 or c <= -1.0:
+        return INF
+    tw = sigma * (math.acos(c) - theta0)
+    if tw < 0.0:
+        return 0.0
+    return tw
+
+
+@jit_inline
 def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax):
     """How far a grain at (x, y) rolls on its pivot (relative x pdx, absolute
     y py, radius a) in direction sigma (-1: over a left support, turning
@@ -224,8 +254,8 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
 
     Returns (t, lim, theta0): the rotation angle, what limited it (LIM_DELTA: the
     step tmax = delta / a; LIM_HORIZON: the centre reaches the horizontal
-    through the pivot; LIM_OBSTACLE: first contact with a grain, an edge or
-    the floor), and the starting angle of the centre about the pivot. The
+    through the pivot; LIM_OBSTACLE: first contact with a grain, an edge,
+    the floor or a smooth wall), and the starting angle of the centre about the pivot. The
     pivot itself (pkind, pref) is not an obstacle.
     """
     r = fp[RAD]
@@ -268,6 +298,11 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
             if te < t:
                 t = te
                 lim = LIM_OBSTACLE
+    if ip[WALLS] == WALLS_SMOOTH:
+        tw = wall_angle(x, pdx, a, theta0, sigma, fp)
+        if tw < t:
+            t = tw
+            lim = LIM_OBSTACLE
     # a roll about an edge away from the hole would go under the floor at once
     if pkind == KIND_EDGE and ((pref == 1 and sigma < 0.0) or (pref == 0 and sigma > 0.0)):
         return 0.0, LIM_OBSTACLE, theta0
@@ -284,7 +319,7 @@ def roll_limit(x, y, pdx, py, a, sigma, pkind, pref, bdx, by, cnt, fp, ip, tmax)
                 thf = math.pi - ts
             if tf >= 0.0 and tf < t:
                 xf = x + pdx + a * math.cos(thf)
-                if floor_under(wrap_x(xf, fp[LX]), fp, ip):
+                if floor_under(wrap_x(xf, fp[XPER]), fp, ip):
                     t = tf
                     lim = LIM_OBSTACLE
     return t, lim, theta0
@@ -300,7 +335,7 @@ def grain_update(x, y, bdx, by, cnt, fp, ip, delta):
     """
     r = fp[RAD]
     eta = fp[ETA]
-    Lx = fp[LX]
+    Lx = fp[XPER]
     fs = floor_state(x, y, fp, ip)
     if fs == FLOOR_REST:
         return ST_REST, x, y

@@ -22,7 +22,7 @@ import numpy as np
 from . import geometry as geo
 from . import space_np
 from ._jit import jit
-from .kparams import DELTA, EDGE, EDGE_CORNER, EPS, ETA, HOLE_R, LX, LY, N, RAD, REACH, XC
+from .kparams import DELTA, EDGE, EDGE_CORNER, EPS, ETA, HOLE_R, LY, N, RAD, REACH, X_HI, X_LO, XC
 
 OK = 0
 BAD_POSITION = 1    # NaN, or outside the bin
@@ -87,7 +87,8 @@ def check_grains(pos, cells, fp, ip, bj, bdx, by):
     Returns
     -------
     status : int
-        ``OK``; ``BAD_POSITION`` (not finite, or outside ``0 <= x < Lx``,
+        ``OK``; ``BAD_POSITION`` (not finite, or outside ``0 <= x < Lx``
+        -- with smooth walls ``r - eps <= x < Lx - r + eps`` --,
         ``y > 0``, ``y + r <= Ly``); ``OVERLAP`` (a neighbour closer than
         ``2r - epsilon``); ``NOT_AT_REST`` (``geometry.grain_update`` would
         move it); ``HANGS`` (no floor, grain more than ``eta`` below within
@@ -102,7 +103,7 @@ def check_grains(pos, cells, fp, ip, bj, bdx, by):
     for i in range(n):
         x = pos[i, 0]
         y = pos[i, 1]
-        if not (math.isfinite(x) and math.isfinite(y) and 0.0 <= x < fp[LX]
+        if not (math.isfinite(x) and math.isfinite(y) and fp[X_LO] <= x < fp[X_HI]
                 and y > 0.0 and y + r <= fp[LY]):
             return BAD_POSITION, i
         cnt = geo.gather(i, x, y, cells, fp, ip, reach, bj, bdx, by)
@@ -118,7 +119,7 @@ def check_grains(pos, cells, fp, ip, bj, bdx, by):
     return OK, -1
 
 
-def brute_force(pos, Lx, r, R, edge, eps, eta, fixed=None):
+def brute_force(pos, Lx, r, R, edge, eps, eta, fixed=None, period=None):
     """(status, grain) over all pairs, without the grid: overlaps and hanging grains.
 
     Plain numpy, independent of the cell grid and of the rule; positions and
@@ -129,7 +130,7 @@ def brute_force(pos, Lx, r, R, edge, eps, eta, fixed=None):
     pos : array_like
         (n, 2) grain centres.
     Lx : float
-        Bin width (minimum image in x).
+        Bin width (the hole is centred at ``Lx/2``).
     r : float
         Grain radius.
     R : float
@@ -143,6 +144,9 @@ def brute_force(pos, Lx, r, R, edge, eps, eta, fixed=None):
     fixed : array_like, optional
         (F, 2) centres of fixed grains: a mobile grain must not overlap them
         and they hold it like any grain; they themselves are not checked.
+    period : float, optional
+        The period of x for the minimum image: ``Lx`` (the default), or ``inf``
+        between smooth walls (``EngineParams.x_period``).
 
     Returns
     -------
@@ -158,15 +162,16 @@ def brute_force(pos, Lx, r, R, edge, eps, eta, fixed=None):
     n = len(pos)
     if fixed is not None and len(fixed):
         pos = np.concatenate([pos, np.asarray(fixed, dtype=np.float64).reshape(-1, 2)])
-    pair = space_np.first_overlap(pos, Lx, 2 * r - eps)
+    per = Lx if period is None else period
+    pair = space_np.first_overlap(pos, per, 2 * r - eps)
     if pair is not None:
         return OVERLAP, pair[0]
-    bad = hanging_grains(pos, Lx, r, R, edge, eps, eta)
+    bad = hanging_grains(pos, Lx, r, R, edge, eps, eta, period=per)
     bad = bad[bad < n]
     return (HANGS, int(bad[0])) if bad.size else (OK, -1)
 
 
-def hanging_grains(pos, Lx, r, R, edge, eps, eta) -> np.ndarray:
+def hanging_grains(pos, Lx, r, R, edge, eps, eta, period=None) -> np.ndarray:
     """The grains that nothing holds from below, by brute force over all pairs (numpy).
 
     Held is a grain on the floor (``space_np.floor_state`` is not ``FLOOR_NONE``),
@@ -180,10 +185,11 @@ def hanging_grains(pos, Lx, r, R, edge, eps, eta) -> np.ndarray:
         Their indices, ascending.
     """
     pos = np.asarray(pos, dtype=np.float64)
+    per = Lx if period is None else period
     x, y = pos[:, 0], pos[:, 1]
     held = space_np.floor_state(x, y, Lx, r, R, edge, eps) != space_np.FLOOR_NONE
     for i0 in range(0, len(pos), 256):
-        dx = space_np.min_image(x[None, :] - x[i0:i0 + 256, None], Lx)
+        dx = space_np.min_image(x[None, :] - x[i0:i0 + 256, None], per)
         dy = y[None, :] - y[i0:i0 + 256, None]
         # the grain itself has dy = 0, so it never holds itself
         held[i0:i0 + 256] |= ((dy < -eta) & (dx * dx + dy * dy <= (2 * r + eps) ** 2)).any(axis=1)

@@ -10,15 +10,23 @@ from .params import cover_of, eta_of, gather_of, grid_shape, largest_step_of, re
 # float parameters
 # (the radii, REACH .. DEP_STEP, and their margins are computed here only, by the
 # functions of granclog.engine.params: the kernels read them)
-LX, LY, RAD, HOLE_R, XC, DELTA, EPS, ETA, CELL, REACH, WAKE, COVER, GATHER, DEP_STEP, NFP = range(15)
+# (XPER: the period of x, Lx, or infinite with smooth walls, where no image exists;
+# X_LO <= x < X_HI: where a centre may lie; DEP_X0 + u DEP_W: a deposited grain's x, u in [0, 1))
+LX, LY, RAD, HOLE_R, XC, DELTA, EPS, ETA, CELL, REACH, WAKE, COVER, GATHER, DEP_STEP, \
+    XPER, X_LO, X_HI, DEP_X0, DEP_W, NFP = range(20)
 # int parameters (FUSED: the visited grain's search of radius GATHER also serves waking;
 # N: the mobile grains, indices 0 .. N-1; NFIX: the fixed grains, indices N .. N+NFIX-1)
-N, NCX, NCY, K, EDGE, MAX_STEPS, FUSED, NFIX, NIP = range(9)
+# WALLS: WALLS_PERIODIC (the paper's bin, and a rough wall, which is fixed grains) or WALLS_SMOOTH)
+N, NCX, NCY, K, EDGE, MAX_STEPS, FUSED, NFIX, WALLS, NIP = range(10)
 
 EDGE_CORNER = 0
 EDGE_LINE = 1
 
-def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0, n_fixed=0):
+WALLS_PERIODIC = 0
+WALLS_SMOOTH = 1
+
+def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0, n_fixed=0,
+         walls="periodic"):
     """The float and int parameter arrays of a scene.
 
     Parameters
@@ -31,6 +39,11 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0, 
         (:func:`~granclog.engine.params.eta_of`).
     n_fixed : int
         The fixed grains, stored after the ``n_grains`` mobile ones.
+    walls : str
+        ``EngineParams.walls``: ``"smooth"`` puts frictionless walls at ``x = 0``
+        and ``x = Lx`` (``XPER`` infinite: nothing wraps; centres in
+        ``[r - epsilon, Lx - r + epsilon)``; deposits over ``[r, Lx - r)``);
+        any other value is the periodic bin (a rough wall is fixed grains).
 
     Returns
     -------
@@ -69,5 +82,15 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0, 
     ip[FUSED] = fused
     fp[DEP_STEP] = largest_step_of(fp[COVER], radius, epsilon)
     ip[EDGE] = EDGE_CORNER if edge == "corner" else EDGE_LINE
+    if walls == "smooth":
+        ip[WALLS] = WALLS_SMOOTH
+        fp[XPER] = np.inf
+        fp[X_LO], fp[X_HI] = radius - epsilon, Lx - radius + epsilon
+        fp[DEP_X0], fp[DEP_W] = radius, Lx - 2.0 * radius
+    else:
+        ip[WALLS] = WALLS_PERIODIC
+        fp[XPER] = Lx
+        fp[X_LO], fp[X_HI] = 0.0, Lx
+        fp[DEP_X0], fp[DEP_W] = 0.0, Lx      # 0 + u Lx is u Lx, bit for bit
     ip[MAX_STEPS] = max_steps
     return fp, ip

@@ -201,9 +201,10 @@ class EngineParams:
     schedule : {"active", "sweep"}
         Scheduler: visit only woken grains, or every grain in every step;
         both give the same trajectory.
-    walls : {"periodic", "rough"}
-        The bin's side: the paper's periodic bin, or a zigzag column of touching
-        fixed grains on the seam (:mod:`granclog.engine.scene`).
+    walls : {"periodic", "rough", "smooth"}
+        The bin's side: the paper's periodic bin, a zigzag column of touching
+        fixed grains on the seam (:mod:`granclog.engine.scene`), or smooth
+        walls: frictionless vertical lines at ``x = 0`` and ``x = Lx``.
     fixed : tuple of (float, float)
         Centres of fixed grains listed one by one.
     obstacle_height, obstacle_diameter : float
@@ -235,6 +236,12 @@ class EngineParams:
     obstacle_height: float = 0.0
     obstacle_diameter: float = 0.0
     hopper_angle_deg: float = 0.0
+
+    @property
+    def x_period(self) -> float:
+        """The period of x for the minimum image: ``Lx``, or ``inf`` with smooth
+        walls, where a grain has no periodic image (``kparams.XPER``)."""
+        return math.inf if self.walls == "smooth" else self.Lx
 
     def fixed_grains(self):
         """The centres of the scene's fixed grains, ``(F, 2)`` float64

@@ -35,7 +35,7 @@ import numpy as np
 from . import space_np
 
 #: the bin's side (``EngineParams.walls``)
-WALLS = ("periodic", "rough")
+WALLS = ("periodic", "rough", "smooth")
 
 
 #: the rough wall's zigzag: consecutive centres sit ``WALL_OFFSET r`` either
@@ -149,7 +149,7 @@ def scene_error(p, packing_bound: float):
     x, y = pos[:, 0], pos[:, 1]
     for i in range(len(pos)):
         xi, yi = float(pos[i, 0]), float(pos[i, 1])
-        if not 0.0 <= xi < Lx or yi + r > Ly:
+        if not 0.0 <= xi < Lx or yi + r > Ly or (p.walls == "smooth" and not r - eps <= xi <= Lx - r + eps):
             return _blame(p, i), f"the fixed grain at ({xi:g}, {yi:g}) is outside the bin [0, {Lx:g}) x (0, {Ly:g}]"
         if yi < r - eps:
             return _blame(p, i), f"the fixed grain at ({xi:g}, {yi:g}) overlaps the floor (y < r = {r:.6g})"
@@ -158,7 +158,7 @@ def scene_error(p, packing_bound: float):
             return ("obstacle_height" if key == "obstacle_diameter" else key), (
                 f"the fixed grain at ({xi:g}, {yi:g}) closes the hole: it "
                                   f"overhangs the opening less than a grain's diameter above it")
-    pair = space_np.first_overlap(pos, Lx, 2.0 * r - eps)
+    pair = space_np.first_overlap(pos, p.x_period, 2.0 * r - eps)
     if pair is not None:
         i, j, _ = pair
         return _blame(p, j), (f"fixed grains at ({x[i]:g}, {y[i]:g}) and ({x[j]:g}, {y[j]:g}) "

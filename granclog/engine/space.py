@@ -10,7 +10,7 @@ operation, in :mod:`granclog.engine.space_np`.
 import numpy as np
 
 from ._jit import jit
-from .kparams import CELL, EDGE, EDGE_CORNER, EPS, HOLE_R, LX, NCX, NCY, RAD, XC
+from .kparams import CELL, EDGE, EDGE_CORNER, EPS, HOLE_R, NCX, NCY, RAD, XC, XPER
 from .space_np import FLOOR_LEAVE, FLOOR_NONE, FLOOR_REST  # noqa: F401 (the codes are defined once, there)
 
 U1 = np.uint64(1)
@@ -64,7 +64,8 @@ def gather(skip, x, y, cells, fp, ip, reach, bj, bdx, by):
     index) of the centre in that cell, or (EMPTY, EMPTY, -1), so the scan
     reads one contiguous array and an empty cell fails the distance test. A
     ghost column's dx is shifted by -+Lx: (xj - x) - Lx, the same
-    floating-point operations as ``min_image``. Fills bj (index), bdx
+    floating-point operations as ``min_image`` (by ``XPER``, infinite with
+    smooth walls, so that nothing across them is a neighbour). Fills bj (index), bdx
     (min-image dx) and by (absolute y);
     returns the count. Neighbours are listed in stencil order (rows bottom-up,
     columns left-right). The buffers need one spare slot (26 for the 5 x 5
@@ -74,7 +75,7 @@ def gather(skip, x, y, cells, fp, ip, reach, bj, bdx, by):
     """
     ncx = ip[NCX]
     ncy = ip[NCY]
-    Lx = fp[LX]
+    Lx = fp[XPER]          # infinite with smooth walls: a ghost column is out of reach
     r2 = reach * reach
     cx, cy = cell_of(x, y, fp, ip)
     y0 = cy - 2
@@ -111,7 +112,7 @@ def edge_dx(x, side, fp):
         ex = fp[XC] - fp[HOLE_R]
     else:
         ex = fp[XC] + fp[HOLE_R]
-    return min_image(ex - x, fp[LX])
+    return min_image(ex - x, fp[XPER])
 
 
 @jit

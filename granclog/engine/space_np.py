@@ -30,8 +30,11 @@ _PAIR_CHUNK = 128
 
 def min_image(dx, Lx):
     """``space.min_image``: ``dx`` with one ``Lx`` added or subtracted when it lies
-    beyond ``-+Lx/2`` (so for ``|dx| < 1.5 Lx``, e.g. a difference of two x in ``[0, Lx)``)."""
+    beyond ``-+Lx/2`` (so for ``|dx| < 1.5 Lx``, e.g. a difference of two x in ``[0, Lx)``);
+    ``Lx = inf`` (smooth walls, ``EngineParams.x_period``) leaves ``dx`` as it is."""
     dx = np.asarray(dx, dtype=np.float64)
+    if Lx == np.inf:
+        return dx
     return np.where(dx > 0.5 * Lx, dx - Lx, np.where(dx < -0.5 * Lx, dx + Lx, dx))
 
 

@@ -56,7 +56,7 @@ def violation(a: EngineArrays, fp, ip, params, n_deposited: int, brute_force: bo
     st, i = inv.check_grains(a.pos, a.cells, fp, ip, bj, np.empty(bj.size), np.empty(bj.size))
     if st == inv.OK and brute_force:
         st, i = inv.brute_force(a.pos[:n_deposited], p.Lx, p.radius, float(fp[kp.HOLE_R]), p.edge,
-                                p.epsilon, float(fp[kp.ETA]), fixed=a.pos[n:])
+                                p.epsilon, float(fp[kp.ETA]), fixed=a.pos[n:], period=p.x_period)
     if st == inv.OK:
         return None
     x, y = (float(v) for v in a.pos[i])

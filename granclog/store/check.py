@@ -86,7 +86,7 @@ def check_state(data: RunData) -> None:
                               f"and type {copy.dtype}; the engine state has {n_dep} grains deposited")
     geom = dict(Lx=float(c["bin"]["Lx"]), Ly=float(c["bin"]["Ly"]), r=float(c["grains"]["radius"]),
                 R=float(c["hole"]["R"]), edge=str(c["hole"]["edge"]),
-                epsilon=float(c["dynamics"]["epsilon"]))
+                epsilon=float(c["dynamics"]["epsilon"]), walls=str(c.get("scene", {}).get("walls", "periodic")))
     for name, xy in ((where, pos[:n_dep]), ("/granclog/state/positions", copy)):
         xy = xy.astype(np.float64)
         bad = bad_grain(xy, **geom)
@@ -107,7 +107,8 @@ def _check_fixed(data: RunData, pos: np.ndarray, geom: dict) -> None:
                               f"{len(want)} of the file's config")
     if not len(want):
         return
-    pair = first_overlap(np.vstack([pos, want]), geom["Lx"], 2.0 * geom["r"] - geom["epsilon"])
+    per = np.inf if geom["walls"] == "smooth" else geom["Lx"]
+    pair = first_overlap(np.vstack([pos, want]), per, 2.0 * geom["r"] - geom["epsilon"])
     if pair is not None and pair[0] < len(pos):
         i, j, d = pair
         raise FileFormatError(f"{p}: grain {i} at {_xy(pos[i])} overlaps fixed grain {j - len(pos)}: "
@@ -119,7 +120,7 @@ def _xy(v) -> str:
 
 
 def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
-              epsilon: float) -> tuple[int, str] | None:
+              epsilon: float, walls: str = "periodic") -> tuple[int, str] | None:
     """The first grain of a pile that breaks the geometry of the bin, or None.
 
     Parameters
@@ -129,6 +130,9 @@ def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
     Lx, Ly, r, R, edge, epsilon
         The bin's width and height, the grain radius, the hole's half-width
         and edge model (``"corner"`` or ``"line"``), the contact tolerance.
+    walls : str
+        ``scene.walls``: between ``"smooth"`` walls a centre lies within
+        ``[r - epsilon, Lx - r + epsilon]`` and nothing wraps in x.
 
     Returns
     -------
@@ -147,6 +151,9 @@ def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
         tests = [
             (~(np.isfinite(x) & np.isfinite(y)), "is not a finite position"),
             (~((x >= 0.0) & (x < Lx)), f"lies outside the bin: x must be in [0, Lx = {Lx:g})"),
+            ((walls == "smooth") & ~((x >= r - epsilon) & (x <= Lx - r + epsilon)),
+             f"overlaps a smooth wall: x must be in [r - epsilon, Lx - r + epsilon] = "
+             f"[{r - epsilon:.9g}, {Lx - r + epsilon:.9g}]"),
             (~(y > 0.0), "lies below the floor: y must be > 0"),
             (floor_here & (y < r - epsilon), "sinks into the floor: a centre over the floor must have "
              f"y >= r - epsilon = {r - epsilon:.9g} {floor_text}"),
@@ -158,7 +165,7 @@ def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
     if bad_any.any():
         i = int(np.argmax(bad_any))
         return i, next(text for mask, text in tests if mask[i])
-    pair = first_overlap(pos, Lx, 2.0 * r - epsilon)
+    pair = first_overlap(pos, np.inf if walls == "smooth" else Lx, 2.0 * r - epsilon)
     if pair is None:
         return None
     i, j, d = pair
