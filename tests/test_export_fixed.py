@@ -323,3 +323,25 @@ def test_the_papers_bin_exports_byte_for_byte_as_before(runs, tmp_path, fmt):
             assert "fixed" not in text
         if fmt == "lammps":
             assert all((f["type"] == 1).all() and len(f["type"]) == N for f in read_dump(new))
+
+
+#: the same bin between smooth walls (no fixed grains)
+SMOOTH_TOML = SCENE_TOML.replace('walls = "rough"\nhopper.angle_deg = 50.0\n', 'walls = "smooth"\n')
+
+
+def test_smooth_walls_export_a_box_closed_in_x(tmp_path):
+    """Between smooth walls x has no periodic image: the extended XYZ says pbc="F F F",
+    the LAMMPS dump ff ff pp and the GSD file's granclog/pbc [0, 0]; the paper's bin
+    keeps "T F F", pp ff pp and [1, 0]."""
+    for toml, xyz, dump, pbc in ((SMOOTH_TOML, 'pbc="F F F"', "BOX BOUNDS ff ff pp", [0, 0]),
+                                 (PLAIN_TOML, 'pbc="T F F"', "BOX BOUNDS pp ff pp", [1, 0])):
+        run = _run(toml, tmp_path, f"{pbc[0]}.h5")
+        assert load_run(run).config["scene"]["walls"] == ("smooth" if pbc == [0, 0] else "periodic")
+        export(run, tmp_path / f"{pbc[0]}.xyz", "extxyz")
+        export(run, tmp_path / f"{pbc[0]}.dump", "lammps")
+        assert xyz in (tmp_path / f"{pbc[0]}.xyz").read_text().splitlines()[1]
+        assert f"ITEM: {dump}" in (tmp_path / f"{pbc[0]}.dump").read_text()
+        gsd = _reader("gsd.hoomd", "gsd")
+        export(run, tmp_path / f"{pbc[0]}.gsd", "gsd")
+        with gsd.open(str(tmp_path / f"{pbc[0]}.gsd"), "r") as f:
+            assert f[0].log["granclog/pbc"].tolist() == pbc

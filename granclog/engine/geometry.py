@@ -216,7 +216,7 @@ def entry_angle(pdx, pdy, a, ox, oy, c, theta0, sigma, eps, eta, tlim):
     return te
 
 
-@jit_inline
+@jit
 def wall_angle(x, pdx, a, theta0, sigma, fp):
     """Rotation t >= 0 after which a centre at x rolling on the circle about its
     pivot (relative x pdx, radius a) from angle theta0, with sign sigma, reaches a

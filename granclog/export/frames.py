@@ -73,7 +73,7 @@ class Scene:
     radius : float
         Their radius.
     Lx, Ly : float
-        The bin: ``0 <= x < Lx`` periodic, the floor at ``y = 0``, ``Ly`` the top.
+        The bin: ``0 <= x < Lx``, the floor at ``y = 0``, ``Ly`` the top.
     hole : tuple of float
         ``(x0, x1)``: the hole in the floor, ``Lx/2 -+ R``.
     edge : str
@@ -81,6 +81,9 @@ class Scene:
     fixed : ndarray
         ``(F, 2)`` float64: the centres of the fixed grains, written after the
         ``N`` grains in every frame; ``(0, 2)`` in the paper's bin.
+    periodic_x : bool
+        x is periodic (the paper's bin, a rough wall); False between smooth walls
+        (``scene.walls = "smooth"``), where the box is closed at ``x = 0`` and ``Lx``.
     """
 
     source: Path
@@ -93,6 +96,7 @@ class Scene:
     hole: tuple
     edge: str
     fixed: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), compare=False)
+    periodic_x: bool = True
 
     @classmethod
     def of(cls, source, file_type: str, clock: str, cfg, fixed=None) -> "Scene":
@@ -103,7 +107,8 @@ class Scene:
             fixed = cfg.engine_params().fixed_grains()
         fixed = np.ascontiguousarray(np.asarray(fixed, dtype=np.float64).reshape(-1, 2))
         return cls(Path(source), file_type, clock, int(cfg.grains.N), float(cfg.grains.radius), Lx,
-                   float(cfg.bin.Ly), (0.5 * Lx - R, 0.5 * Lx + R), str(cfg.hole.edge), fixed)
+                   float(cfg.bin.Ly), (0.5 * Lx - R, 0.5 * Lx + R), str(cfg.hole.edge), fixed,
+                   cfg.engine_params().walls != "smooth")
 
     @property
     def F(self) -> int:

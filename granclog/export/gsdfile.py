@@ -89,7 +89,7 @@ class GsdWriter:
                       "granclog/time": np.array([frame.time]),
                       "granclog/floor_y": np.array([-self.shift[1]]),
                       "granclog/hole": np.array(s.hole) - self.shift[0],
-                      "granclog/pbc": np.array([1, 0], np.int32)})
+                      "granclog/pbc": np.array([int(self.scene.periodic_x), 0], np.int32)})
         self.traj.append(f)
 
     def close(self) -> None:

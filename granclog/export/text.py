@@ -59,8 +59,9 @@ class ExtxyzWriter(_TextWriter):
     def write(self, frame: Frame) -> None:
         s, r = self.scene, repr(self.scene.radius)
         fixed = f" fixed_grains={s.F}" if s.F else ""
+        pbc = "T" if s.periodic_x else "F"
         head = (f'Lattice="{s.Lx!r} 0 0 0 {s.Ly!r} 0 0 0 {2 * s.radius!r}" Origin="0 0 {-s.radius!r}" '
-                f'pbc="T F F" Properties={XYZ_PROPERTIES} step={frame.step} time={frame.time!r} '
+                f'pbc="{pbc} F F" Properties={XYZ_PROPERTIES} step={frame.step} time={frame.time!r} '
                 f'floor_y=0 hole="{s.hole[0]!r} {s.hole[1]!r}" hole_edge={s.edge}{fixed} '
                 f'file_type="{s.file_type}" granclog_export="{MARK} {__version__}"')
         rows = "".join(f"{TYPES[t]} {x!r} {y!r} 0 {g + 1} {r} {g} {d!r} {m} {p}\n"
@@ -85,5 +86,5 @@ class LammpsWriter(_TextWriter):
         rows = "".join(f"{g + 1} {t + 1} {x!r} {y!r} 0 {r} {g} {d!r} {m} {p}\n"
                        for g, (t, x, y, d, m, p) in _columns(s, frame))
         self.fh.write(f"ITEM: TIMESTEP {note}\n{frame.step}\nITEM: NUMBER OF ATOMS\n{s.count}\n"
-                      f"ITEM: BOX BOUNDS pp ff pp\n0 {s.Lx!r}\n0 {s.Ly!r}\n{-s.radius!r} {s.radius!r}\n"
+                      f"ITEM: BOX BOUNDS {'pp' if s.periodic_x else 'ff'} ff pp\n0 {s.Lx!r}\n0 {s.Ly!r}\n{-s.radius!r} {s.radius!r}\n"
                       f"ITEM: ATOMS {LAMMPS_COLUMNS}\n{rows}")

@@ -37,8 +37,9 @@ def arch_of(positions: np.ndarray, cfg) -> np.ndarray | None:
     (:func:`granclog.engine.arch.find_arch`): its grains, None without one."""
     from granclog.engine.arch import find_arch
 
+    p = cfg.engine_params()
     return find_arch(positions, float(cfg.bin.Lx), float(cfg.grains.radius), float(cfg.hole.R),
-                     float(cfg.dynamics.epsilon), cfg.hole.edge)
+                     float(cfg.dynamics.epsilon), cfg.hole.edge, fixed=p.fixed_grains(), eta=p.shortest_move())
 
 
 
