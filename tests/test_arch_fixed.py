@@ -25,7 +25,10 @@ HOPPER = dict(Lx=16.0, Ly=50.0, N=120, R=1.2, hopper_angle_deg=50.0)
 STEEP = dict(Lx=16.0, Ly=50.0, N=120, R=1.0, hopper_angle_deg=70.0)
 OBSTACLE = dict(Lx=16.0, Ly=50.0, N=120, R=1.5, obstacle_height=4.0, obstacle_diameter=4.0)
 ROUGH = dict(Lx=16.0, Ly=50.0, N=120, R=1.5, walls="rough")
-KINDS = {"hopper": HOPPER, "steep": STEEP, "obstacle": OBSTACLE, "rough": ROUGH}
+#: and between smooth walls (docs/model.md, "Smooth walls"): alone and with the hopper
+SMOOTH = dict(Lx=16.0, Ly=50.0, N=120, R=1.5, walls="smooth")
+KINDS = {"hopper": HOPPER, "steep": STEEP, "obstacle": OBSTACLE, "rough": ROUGH, "smooth": SMOOTH,
+         "smooth-hopper": dict(HOPPER, walls="smooth")}
 
 
 def params(**kw):
