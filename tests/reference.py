@@ -465,3 +465,50 @@ def contact_angle_counts(pos, Lx, r, eps, bin_deg):
                 b = int(((a + 0.5 * bin_deg) % 360.0) / bin_deg)
                 counts[b if b < nb else 0] += 1
     return counts
+
+
+def lowest_chain(x, y, left, right, reach):
+    """The arch's chain by brute force: the lowest chain of grains (centres ``x``, ``y``)
+    touching within ``reach`` from a ``left`` base to a ``right`` base (boolean masks):
+    a dense adjacency matrix and a breadth-first search (fewest grains), bisected over
+    the grain heights for the smallest height limit that still connects. Returns the
+    indices from the left base to the right one, or None."""
+    from collections import deque
+
+    dx = x[:, None] - x[None, :]        # no minimum image: the bin is cut at the seam
+    dy = y[:, None] - y[None, :]
+    adj = dx * dx + dy * dy <= reach ** 2
+    np.fill_diagonal(adj, False)
+    nbrs = [np.flatnonzero(row) for row in adj]
+
+    def bfs(limit):
+        ok = y <= limit
+        prev = np.full(len(x), -2)
+        q = deque()
+        for s in np.flatnonzero(left & ok):
+            prev[s] = -1
+            q.append(s)
+        while q:
+            u = q.popleft()
+            if right[u]:
+                path = [u]
+                while prev[path[-1]] >= 0:
+                    path.append(prev[path[-1]])
+                return path[::-1]
+            for v in nbrs[u]:
+                if ok[v] and prev[v] == -2:
+                    prev[v] = u
+                    q.append(v)
+        return None
+
+    heights = np.unique(y)
+    if bfs(heights[-1]) is None:
+        return None
+    lo, hi = 0, len(heights) - 1          # smallest height limit that still connects
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if bfs(heights[mid]) is None:
+            lo = mid + 1
+        else:
+            hi = mid
+    return bfs(heights[lo])

@@ -6,6 +6,7 @@ import pytest
 
 from granclog.engine.arch import arch_stats, find_arch
 from granclog.engine import Engine, EngineParams, MeasureSpec
+from tests import reference as ref
 
 r = 1 / math.sqrt(2)
 d = 2 * r
@@ -112,11 +113,9 @@ def test_arches_of_real_piles_bridge_the_hole(Lx):
 # ---------------------------------------------------------------- brute-force twin
 
 def _find_arch_dense(pos, Lx, r, R, eps, edge="corner"):
-    """The arch search as it was before the k-d tree / csgraph version: a dense
-    adjacency matrix and a Python breadth-first search, with a bisection over the
-    grain heights. Kept verbatim as the reference for find_arch."""
-    from collections import deque
-
+    """The arch search as it was before the k-d tree / csgraph version: the window and
+    the bases here, the chain by the dense breadth-first search of
+    ``reference.lowest_chain``. The reference for find_arch."""
     from granclog.engine.space_np import min_image
     from granclog.engine.arch import WINDOW_DIAMETERS
 
@@ -138,45 +137,8 @@ def _find_arch_dense(pos, Lx, r, R, eps, edge="corner"):
     right = (on_floor & (x > 0)) | touch_r
     if not left.any() or not right.any():
         return None
-    dx = x[:, None] - x[None, :]        # no minimum image: the bin is cut at the seam
-    dy = y[:, None] - y[None, :]
-    adj = dx * dx + dy * dy <= (d + eps) ** 2
-    np.fill_diagonal(adj, False)
-    nbrs = [np.flatnonzero(row) for row in adj]
-
-    def bfs(limit):
-        """Fewest-grain chain from a left base to a right base using grains with y <= limit."""
-        ok = y <= limit
-        prev = np.full(win.size, -2)
-        q = deque()
-        for s in np.flatnonzero(left & ok):
-            prev[s] = -1
-            q.append(s)
-        while q:
-            u = q.popleft()
-            if right[u]:
-                path = [u]
-                while prev[path[-1]] >= 0:
-                    path.append(prev[path[-1]])
-                return path[::-1]
-            for v in nbrs[u]:
-                if ok[v] and prev[v] == -2:
-                    prev[v] = u
-                    q.append(v)
-        return None
-
-    heights = np.unique(y)
-    if bfs(heights[-1]) is None:
-        return None
-    lo, hi = 0, len(heights) - 1          # smallest height limit that still connects
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if bfs(heights[mid]) is None:
-            lo = mid + 1
-        else:
-            hi = mid
-    path = bfs(heights[lo])
-    return win[np.array(path)]
+    path = ref.lowest_chain(x, y, left, right, d + eps)
+    return None if path is None else win[np.array(path)]
 
 
 def _same_arch(pos, Lx, R, eps, edge="corner"):

@@ -14,6 +14,7 @@ from granclog.engine import arch
 from granclog.engine.arch import WINDOW_DIAMETERS, arch_stats, find_arch
 from granclog.engine.params import eta_of
 from granclog.engine.space_np import first_overlap, min_image
+from tests import reference as ref
 
 R0 = 1.0 / math.sqrt(2.0)
 D0 = 2.0 * R0
@@ -79,8 +80,6 @@ def _dense_arch(pos, fixed, Lx, r, R, eps, eta, edge="corner"):
     Bases: floor, edge, or a fixed grain within 2r + eps more than eta below (all fixed
     grains, minimum image); the window's top 12 diameters above the highest fixed grain's
     top within the window's x range."""
-    from collections import deque
-
     xc, d = 0.5 * Lx, 2.0 * r
     rel = (pos[:, 0] - xc + 0.5 * Lx) % Lx - 0.5 * Lx
     frel = (fixed[:, 0] - xc + 0.5 * Lx) % Lx - 0.5 * Lx
@@ -104,41 +103,8 @@ def _dense_arch(pos, fixed, Lx, r, R, eps, eta, edge="corner"):
     right = ((on_floor | held) & (x > 0)) | touch_r
     if not left.any() or not right.any():
         return None
-    adj = np.hypot(x[:, None] - x[None, :], y[:, None] - y[None, :]) <= d + eps
-    np.fill_diagonal(adj, False)
-    nbrs = [np.flatnonzero(row) for row in adj]
-
-    def bfs(limit):
-        ok = y <= limit
-        prev = np.full(win.size, -2)
-        q = deque()
-        for s in np.flatnonzero(left & ok):
-            prev[s] = -1
-            q.append(s)
-        while q:
-            u = q.popleft()
-            if right[u]:
-                path = [u]
-                while prev[path[-1]] >= 0:
-                    path.append(prev[path[-1]])
-                return path[::-1]
-            for v in nbrs[u]:
-                if ok[v] and prev[v] == -2:
-                    prev[v] = u
-                    q.append(v)
-        return None
-
-    heights = np.unique(y)
-    if bfs(heights[-1]) is None:
-        return None
-    lo, hi = 0, len(heights) - 1
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if bfs(heights[mid]) is None:
-            lo = mid + 1
-        else:
-            hi = mid
-    return win[np.array(bfs(heights[lo]))]
+    path = ref.lowest_chain(x, y, left, right, d + eps)
+    return None if path is None else win[np.array(path)]
 
 
 # ---------------------------------------------------------------- hand-built arches
