@@ -2,7 +2,7 @@
 
 Usage::
 
-    python scripts/silos.py [ROOT] [-o PREFIX]
+    python scripts/silos.py [ROOT] [--flat FOLDER] [--obstacle-flat FOLDER] [-o PREFIX]
 
 ``ROOT`` (default ``/work/runs/walls``) holds ``granclog sweep`` folders (one
 run file ``R=<R>/seed=<k>.h5`` per outlet and seed, each seed its own deposit
@@ -24,7 +24,12 @@ and burn-in), made by::
     # a hopper, for A in 30 45 60 75
     granclog sweep hopper -o runs/walls/hopper_<A> --seeds 8 --set scene.hopper.angle_deg=<A>.0
 
-All of them are N = 700 grains in Lx = 28, Ly = 80, delta = 0.1; the wall
+and, should the obstacle's bin differ from the flat silo's (``silo_obstacle`` is Ly = 110, the silo
+Ly = 80), its baseline in its own bin, given with ``--obstacle-flat runs/walls/obstacle_none``::
+
+    granclog sweep silo_obstacle -o runs/walls/obstacle_none --seeds 8 --set scene.obstacle.diameter=0.0
+
+All of them are N = 700 grains in Lx = 28, delta = 0.1; the wall
 folders have the outlets D/d = R/r = 1.5, 2, 2.5, 3, 3.5 (600 measured
 avalanches a seed) and 4 (the ``*_R4`` folders, 300); the obstacle and hopper
 folders have D/d = 2.5 between rough walls, and their baseline is the flat
@@ -84,6 +89,7 @@ HEIGHTS = ("1.4142135623730951", "2.1213203435596424", "2.8284271247461903", "4.
 ANGLES = ("30", "45", "60", "75")
 #: the outlet of the obstacle and hopper studies, D/d = 2.5: their flat silo is rough/R=<FLAT_R>
 FLAT_R = 1.7677669529663689
+SKIP = " (stage not done: running or failed)"
 COLORS = {"periodic": "C0", "rough": "C1", "smooth": "C2"}
 
 
@@ -97,18 +103,18 @@ def read(folder):
     by_r = scene_runs(folder)
     used = sum(len(v) for v in by_r.values())
     if not by_r:
-        print(f"- `{folder}`: run files {len(files)}: 0 done, {len(files)} skipped (stage not done)")
+        print(f"- `{folder}`: run files {len(files)}: 0 done, {len(files)} skipped{SKIP * bool(files)}")
         return {}
     c = next(iter(by_r.values()))[0].config
     sc, r = c["scene"], float(c["grains"]["radius"])
-    what = [f"walls {sc['walls']}", f"delta {c['dynamics']['delta']:g}"]
+    what = [f"Ly {c['bin']['Ly']:g}", f"walls {sc['walls']}", f"delta {c['dynamics']['delta']:g}"]
     if sc["obstacle"]["diameter"]:
         what.append(f"obstacle H {sc['obstacle']['height']:.4g}, diameter {sc['obstacle']['diameter']:.4g}")
     if sc["hopper"]["angle_deg"]:
         what.append(f"hopper {sc['hopper']['angle_deg']:g} deg")
     holes = ", ".join(f"D/d {R / r:g}: {len(v)}" for R, v in sorted(by_r.items()))
     print(f"- `{folder}`: {scene_name(next(iter(by_r.values()))[0])}, {', '.join(what)}; run files {len(files)}: "
-          f"{used} done, {len(files) - used} skipped (stage not done); seeds per outlet: {holes}")
+          f"{used} done, {len(files) - used} skipped{SKIP * (len(files) > used)}; seeds per outlet: {holes}")
     return {R: dict(hole_stats(runs), config=runs[0].config) for R, runs in by_r.items()}
 
 
@@ -199,7 +205,7 @@ def laws_table(walls):
 
 
 def scene_table(points, flat, label, unit):
-    """points: [(x, stats)] against the flat silo's stats (or None)."""
+    """points: [(x, stats)] against the flat silo's stats (or None); a note below where the bins or outlets differ."""
     rows = [f"| {label} | seeds x aval | `<rho>` | ± % | `P(1)` | tau_int | `<rho>` / flat | Δ`<rho>` vs flat "
             f"| Δ`P(1)` vs flat | wall s/seed |", "|" + "---|" * 10]
     for x, s in [("flat silo", flat)] * (flat is not None) + points:
@@ -212,6 +218,12 @@ def scene_table(points, flat, label, unit):
         xs = x if isinstance(x, str) else f"{x:g}{unit}"
         rows.append(f"| {xs} | {s['seeds']} x {s['aval']} | {pm(s['rho'])} | {100 * h / m:.1f} | {pm(s['p1'])} "
                     f"| {s['tau']:.2f} | {ratio} | {drho} | {dp1} | {s['wall']:.0f} |")
+    if flat is not None and points:
+        for what, key in (("Ly", lambda c: c["bin"]["Ly"]), ("R", lambda c: c["hole"]["R"])):
+            own = sorted({key(s["config"]) for _, s in points})
+            if own != [key(flat["config"])]:
+                rows.append(f"\nnote: {what} differs: the flat silo's {key(flat['config']):g}, these runs' "
+                            + ", ".join(f"{v:g}" for v in own))
     return "\n".join(rows)
 
 
@@ -301,6 +313,11 @@ def fig_scene(points, flat, path, xlabel, title):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("root", nargs="?", default="/work/runs/walls", help="the folder of the sweep folders")
+    ap.add_argument("--flat", default=None, metavar="FOLDER",
+                    help="the flat silo's sweep folder, its outlet R = 1.76777 the baseline (default ROOT/rough)")
+    ap.add_argument("--obstacle-flat", default=None, metavar="FOLDER",
+                    help="the obstacle's baseline folder, if not --flat's (a silo_obstacle sweep with "
+                         "--set scene.obstacle.diameter=0.0, in the obstacle's bin)")
     ap.add_argument("-o", "--out", default="docs/figures/silos", help="figure prefix (PREFIX_walls.png, ...)")
     a = ap.parse_args(argv)
     root = Path(a.root)
@@ -322,14 +339,23 @@ def main(argv=None):
 
     obst_f, hop_f = folders("obstacle_h", HEIGHTS), folders("hopper_", ANGLES)
     obstacle = [s for f in obst_f for s in read(f).values()]
+    if any(not s["config"]["scene"]["obstacle"]["diameter"] for s in obstacle):
+        print("  (runs without an obstacle among the obstacle folders are left out: a baseline, for --obstacle-flat)")
+        obstacle = [s for s in obstacle if s["config"]["scene"]["obstacle"]["diameter"]]
     hopper = [s for f in hop_f for s in read(f).values()]
-    seen = {root / w for w in WALLS} | {root / f"{w}_R4" for w in WALLS} | set(obst_f) | set(hop_f)
+    flats, read_flat = {}, {root / w: walls[w] for w in WALLS}  # a wall folder is not read twice
+    for key, f in (("hopper", a.flat), ("obstacle", a.obstacle_flat or a.flat)):
+        f = Path(f) if f else root / "rough"
+        if f not in read_flat:
+            read_flat[f] = read(f)
+        flats[key] = read_flat[f].get(FLAT_R)
+        if flats[key] is None:
+            print(f"- the flat silo of the {key}, `{f}/R={FLAT_R!r}`: missing (no baseline)")
+    seen = ({root / w for w in WALLS} | {root / f"{w}_R4" for w in WALLS} | set(obst_f) | set(hop_f)
+            | {Path(f) for f in (a.flat, a.obstacle_flat) if f})
     other = sorted(p.name for p in root.iterdir() if p.is_dir() and p not in seen) if root.is_dir() else []
     if other:
         print(f"- not read (not a folder of this study): {', '.join(other)}")
-    flat = walls.get("rough", {}).get(FLAT_R)
-    if flat is None:
-        print(f"\nthe flat silo {root / 'rough'}/R={FLAT_R!r}: missing (no baseline for the obstacle and hopper)")
 
     obstacle = sorted(((s["config"]["scene"]["obstacle"]["height"] / (2 * s["r"]), s) for s in obstacle),
                       key=lambda p: p[0])
@@ -345,25 +371,26 @@ def main(argv=None):
     print("\n(c) The three laws of `<rho>`(D/d) per wall type, weighted by the between-seed intervals "
           "(1 sigma = half-width / t)\n")
     print(laws_table(walls))
-    print("\n(d) An obstacle above the outlet (D/d = 2.5, ring diameter 2R, rough walls) against H/d, d = 2r: "
-          f"the flat silo is rough/R={FLAT_R!r}, the same outlet; Δ: unpaired (Welch), between seeds\n")
-    print(scene_table(obstacle, flat, "H/d", ""))
-    print("\n(e) A hopper (D/d = 2.5, rough walls) against its angle to the horizontal; Δ: unpaired (Welch), "
-          "between seeds, from the flat silo\n")
-    print(scene_table(hopper, flat, "angle", "°"))
+    print("\n(d) An obstacle above the outlet (D/d = 2.5, ring diameter 2R, rough walls) against H/d, d = 2r, "
+          f"against the flat silo `{a.obstacle_flat or a.flat or root / 'rough'}/R={FLAT_R!r}` (the same outlet); "
+          "Δ: unpaired (Welch), between seeds\n")
+    print(scene_table(obstacle, flats["obstacle"], "H/d", ""))
+    print("\n(e) A hopper (D/d = 2.5, rough walls) against its angle to the horizontal, against the flat silo "
+          f"`{a.flat or root / 'rough'}/R={FLAT_R!r}`; Δ: unpaired (Welch), between seeds\n")
+    print(scene_table(hopper, flats["hopper"], "angle", "°"))
 
     if a.out:
         out = Path(a.out)
         out.parent.mkdir(parents=True, exist_ok=True)
         fig_walls(walls, out.with_name(out.name + "_walls.png"))
         fig_shape(walls, out.with_name(out.name + "_shape.png"))
-        fig_scene(obstacle, flat, out.with_name(out.name + "_obstacle.png"), "H/d (gap under the obstacle, d = 2r)",
+        fig_scene(obstacle, flats["obstacle"], out.with_name(out.name + "_obstacle.png"), "H/d (gap under the obstacle, d = 2r)",
                   "obstacle")
-        fig_scene(hopper, flat, out.with_name(out.name + "_hopper.png"), "hopper angle to the horizontal (deg)",
+        fig_scene(hopper, flats["hopper"], out.with_name(out.name + "_hopper.png"), "hopper angle to the horizontal (deg)",
                   "hopper")
         print("\nfigures: " + ", ".join(str(out.with_name(out.name + s)) for s in
                                        ("_walls.png", "_shape.png", "_obstacle.png", "_hopper.png")))
-    return dict(walls=walls, obstacle=obstacle, hopper=hopper, flat=flat)
+    return dict(walls=walls, obstacle=obstacle, hopper=hopper, flat=flats["hopper"], obstacle_flat=flats["obstacle"])
 
 
 if __name__ == "__main__":

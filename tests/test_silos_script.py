@@ -62,9 +62,9 @@ def test_the_tables_and_figures_of_a_tiny_study(silos, root, tmp_path, capsys):
     out = capsys.readouterr().out
     for missing in ("smooth", "smooth_R4", "periodic_R4", "obstacle_h2.8284271247461903", "hopper_30"):
         assert f"`{root / missing}`: missing" in out
-    assert f"`{root / 'rough'}`: N=100 Lx=14, walls rough" in out
-    assert "run files 5: 4 done, 1 skipped (stage not done)" in out
-    assert f"`{root / 'periodic'}`: N=100 Lx=14, walls periodic" in out and "run files 4: 4 done, 0 skipped" in out
+    assert f"`{root / 'rough'}`: N=100 Lx=14, Ly 40, walls rough" in out
+    assert "run files 5: 4 done, 1 skipped (stage not done: running or failed)" in out
+    assert f"`{root / 'periodic'}`: N=100 Lx=14, Ly 40, walls periodic" in out and "run files 4: 4 done, 0 skipped" in out
 
     # the between-seed numbers are those of the run files (the unfinished copy left out)
     runs = [load_run(root / "rough" / f"R={FLAT_R!r}" / f"seed={k}.h5", arrays=False) for k in (0, 1)]
@@ -90,3 +90,19 @@ def test_the_tables_and_figures_of_a_tiny_study(silos, root, tmp_path, capsys):
     for name in ("walls", "shape", "obstacle", "hopper"):
         png = tmp_path / "fig" / f"silos_{name}.png"
         assert png.stat().st_size > 10_000, name
+
+
+def test_another_baseline_for_the_obstacle(silos, root, capsys):
+    """--obstacle-flat: the obstacle against another folder's outlet, the hopper still against ROOT/rough;
+    a baseline in another bin is said below the table."""
+    res = silos.main([str(root), "--obstacle-flat", str(root / "periodic"), "-o", ""])
+    out = capsys.readouterr().out
+    assert res["obstacle_flat"] is res["walls"]["periodic"][FLAT_R] and res["flat"] is res["walls"]["rough"][FLAT_R]
+    assert f"against the flat silo `{root / 'periodic'}/R={FLAT_R!r}`" in out
+    assert "not read" not in out and "figures:" not in out
+
+    ((_, obst),) = res["obstacle"]
+    tall = dict(obst, config={**obst["config"], "bin": {**obst["config"]["bin"], "Ly": 110.0}})
+    table = silos.scene_table([(1.0, tall)], res["flat"], "H/d", "")
+    assert "note: Ly differs: the flat silo's 40, these runs' 110" in table
+    assert "differs" not in silos.scene_table([(1.0, obst)], res["flat"], "H/d", "")
