@@ -24,16 +24,20 @@ and burn-in), made by::
     # a hopper, for A in 30 45 60 75
     granclog sweep hopper -o runs/walls/hopper_<A> --seeds 8 --set scene.hopper.angle_deg=<A>.0
 
-and, should the obstacle's bin differ from the flat silo's (``silo_obstacle`` is Ly = 110, the silo
-Ly = 80), its baseline in its own bin, given with ``--obstacle-flat runs/walls/obstacle_none``::
+and the obstacle's baseline in its own bin (``silo_obstacle`` is Ly = 110, the silo Ly = 80: above a
+high obstacle the pile can lean and fill one side)::
 
     granclog sweep silo_obstacle -o runs/walls/obstacle_none --seeds 8 --set scene.obstacle.diameter=0.0
 
 All of them are N = 700 grains in Lx = 28, delta = 0.1; the wall
 folders have the outlets D/d = R/r = 1.5, 2, 2.5, 3, 3.5 (600 measured
 avalanches a seed) and 4 (the ``*_R4`` folders, 300); the obstacle and hopper
-folders have D/d = 2.5 between rough walls, and their baseline is the flat
-rough silo at the same outlet, ``rough/R=1.7677669529663689``.
+folders have D/d = 2.5 between rough walls.  The hopper's baseline is the
+flat rough silo at the same outlet, ``rough/R=1.7677669529663689`` (``--flat``
+names another folder); the obstacle's is ``obstacle_none/`` where it is
+there (``--obstacle-flat`` names another), else the hopper's, and the other
+flat silo is shown beside it.  A baseline of another Ly or R than the runs
+it is compared with is said below the table.
 
 Only finished runs are used (``stage`` done, :func:`scenes.scene_runs`); every
 folder read is printed with its run files, the runs used and the runs skipped,
@@ -204,13 +208,15 @@ def laws_table(walls):
     return "\n".join(rows + [""] + notes)
 
 
-def scene_table(points, flat, label, unit):
-    """points: [(x, stats)] against the flat silo's stats (or None); a note below where the bins or outlets differ."""
+def scene_table(points, flat, label, unit, extra=(), flat_name=""):
+    """points: [(x, stats)] against the flat silo's stats (or None), after the rows ``extra`` ([(name, stats)],
+    other references, compared with it too); a note below where the bins or outlets of the points differ."""
     rows = [f"| {label} | seeds x aval | `<rho>` | ± % | `P(1)` | tau_int | `<rho>` / flat | Δ`<rho>` vs flat "
             f"| Δ`P(1)` vs flat | wall s/seed |", "|" + "---|" * 10]
-    for x, s in [("flat silo", flat)] * (flat is not None) + points:
+    for x, s in [("flat silo", flat)] * (flat is not None) + list(extra) + points:
         m, h = s["rho"]
         if x == "flat silo":
+            x = f"flat silo (Ly {flat['config']['bin']['Ly']:g}{', ' * bool(flat_name)}{flat_name})"
             ratio, (drho, dp1) = "1", ("(ref)", "(ref)")
         else:
             ratio = f"{m / flat['rho'][0]:.3f}" if flat is not None else "-"
@@ -238,6 +244,7 @@ def fig_walls(walls, path):
     plt = plt_()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
     shift = {"periodic": -0.03, "rough": 0.0, "smooth": 0.03}
+    most = max((s["seeds"] for by_r in walls.values() for s in by_r.values()), default=0)
     for w, by_r in walls.items():
         if not by_r:
             continue
@@ -247,6 +254,10 @@ def fig_walls(walls, path):
         for ax, key in ((a1, "rho"), (a2, "p1")):
             y, h = (np.array([by_r[R][key][i] for R in Rs]) for i in (0, 1))
             ax.errorbar(x + shift.get(w, 0), y, yerr=h, fmt="o", ms=4, capsize=3, color=c, label=w)
+            for xi, yi, R in zip(x, y, Rs):
+                if by_r[R]["seeds"] < most:  # a point of fewer seeds (a study still running) says so
+                    ax.annotate(f"{by_r[R]['seeds']} seeds", (xi, yi), textcoords="offset points", xytext=(-38, 4),
+                                fontsize=7, color=c)
         fits = law_fits(by_r)
         b = best_law(fits)
         if b is not None:
@@ -268,16 +279,16 @@ def fig_shape(walls, path):
     present = [w for w, by_r in walls.items() if by_r]
     fig, axes = plt.subplots(1, max(len(present), 1), figsize=(4.3 * max(len(present), 1), 3.8),
                              squeeze=False, sharey=True)
+    holes = sorted({R for w in present for R in walls[w]})  # one colour per outlet in every panel
+    cmap = plt.get_cmap("viridis")
     for ax, w in zip(axes[0], present):
         by_r = walls[w]
-        cmap = plt.get_cmap("viridis")
-        Rs = sorted(by_r)
-        for i, R in enumerate(Rs):
+        for R in sorted(by_r):
             s = by_r[R]
             m = s["pooled"].mean()
             xs, d, n = an.log_binned_density(s["pooled"])
             ok = n > 0
-            ax.loglog(xs[ok] / m, m * d[ok], "o-", ms=2.5, lw=1, color=cmap(i / max(len(Rs) - 1, 1)),
+            ax.loglog(xs[ok] / m, m * d[ok], "o-", ms=2.5, lw=1, color=cmap(holes.index(R) / max(len(holes) - 1, 1)),
                       label=f"D/d = {R / s['r']:g} ({s['seeds']} x {s['aval']})")
         ax.set(title=f"{w} walls (pooled seeds)", xlabel=r"$\rho / \langle\rho\rangle$")
         ax.legend(fontsize=7)
@@ -287,15 +298,20 @@ def fig_shape(walls, path):
     plt.close(fig)
 
 
-def fig_scene(points, flat, path, xlabel, title):
+def fig_scene(points, refs, path, xlabel, title):
+    """``points`` [(x, stats)] against the reference bands ``refs`` [(label, stats)]: the first grey, the next
+    outlined."""
     plt = plt_()
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     x = np.array([p for p, _ in points], float)
     for ax, key, lab in zip(axes, ("rho", "p1"), (r"$\langle\rho\rangle$", "P(1)")):
-        if flat is not None:
-            m, h = flat[key]
-            ax.axhspan(m - h, m + h, color="0.85", lw=0, label="flat rough silo, D/d = 2.5 (95%)")
-            ax.axhline(m, color="0.5", lw=1)
+        for i, (name, ref) in enumerate(refs):
+            m, h = ref[key]
+            if i == 0:
+                ax.axhspan(m - h, m + h, color="0.85", lw=0, label=f"{name} (95%)")
+                ax.axhline(m, color="0.5", lw=1)
+            else:
+                ax.axhspan(m - h, m + h, fill=False, ec="0.4", ls="--", lw=0.8, label=f"{name} (95%)")
         if points:
             y, h = (np.array([s[key][i] for _, s in points]) for i in (0, 1))
             ax.errorbar(x, y, yerr=h, fmt="o-", color="C1", ms=4, capsize=3, label=f"{title} (95% between seeds)")
@@ -316,8 +332,8 @@ def main(argv=None):
     ap.add_argument("--flat", default=None, metavar="FOLDER",
                     help="the flat silo's sweep folder, its outlet R = 1.76777 the baseline (default ROOT/rough)")
     ap.add_argument("--obstacle-flat", default=None, metavar="FOLDER",
-                    help="the obstacle's baseline folder, if not --flat's (a silo_obstacle sweep with "
-                         "--set scene.obstacle.diameter=0.0, in the obstacle's bin)")
+                    help="the obstacle's baseline folder (default ROOT/obstacle_none if there, else --flat's: "
+                         "a silo_obstacle sweep with --set scene.obstacle.diameter=0.0, in the obstacle's bin)")
     ap.add_argument("-o", "--out", default="docs/figures/silos", help="figure prefix (PREFIX_walls.png, ...)")
     a = ap.parse_args(argv)
     root = Path(a.root)
@@ -344,15 +360,17 @@ def main(argv=None):
         obstacle = [s for s in obstacle if s["config"]["scene"]["obstacle"]["diameter"]]
     hopper = [s for f in hop_f for s in read(f).values()]
     flats, read_flat = {}, {root / w: walls[w] for w in WALLS}  # a wall folder is not read twice
-    for key, f in (("hopper", a.flat), ("obstacle", a.obstacle_flat or a.flat)):
-        f = Path(f) if f else root / "rough"
+    flat_f = {"hopper": Path(a.flat) if a.flat else root / "rough"}
+    flat_f["obstacle"] = (Path(a.obstacle_flat) if a.obstacle_flat else root / "obstacle_none"
+                          if (root / "obstacle_none").is_dir() else flat_f["hopper"])
+    for key, f in flat_f.items():
         if f not in read_flat:
             read_flat[f] = read(f)
         flats[key] = read_flat[f].get(FLAT_R)
         if flats[key] is None:
             print(f"- the flat silo of the {key}, `{f}/R={FLAT_R!r}`: missing (no baseline)")
     seen = ({root / w for w in WALLS} | {root / f"{w}_R4" for w in WALLS} | set(obst_f) | set(hop_f)
-            | {Path(f) for f in (a.flat, a.obstacle_flat) if f})
+            | set(flat_f.values()))
     other = sorted(p.name for p in root.iterdir() if p.is_dir() and p not in seen) if root.is_dir() else []
     if other:
         print(f"- not read (not a folder of this study): {', '.join(other)}")
@@ -372,22 +390,29 @@ def main(argv=None):
           "(1 sigma = half-width / t)\n")
     print(laws_table(walls))
     print("\n(d) An obstacle above the outlet (D/d = 2.5, ring diameter 2R, rough walls) against H/d, d = 2r, "
-          f"against the flat silo `{a.obstacle_flat or a.flat or root / 'rough'}/R={FLAT_R!r}` (the same outlet); "
+          f"against the flat silo `{flat_f['obstacle']}/R={FLAT_R!r}` (the same outlet, no obstacle); "
           "Δ: unpaired (Welch), between seeds\n")
-    print(scene_table(obstacle, flats["obstacle"], "H/d", ""))
+    other_flat = ([(f"flat silo (Ly {flats['hopper']['config']['bin']['Ly']:g}, {flat_f['hopper'].name}/)",
+                    flats["hopper"])] if flat_f["obstacle"] != flat_f["hopper"] and flats["hopper"] else [])
+    print(scene_table(obstacle, flats["obstacle"], "H/d", "", other_flat, f"{flat_f['obstacle'].name}/"))
     print("\n(e) A hopper (D/d = 2.5, rough walls) against its angle to the horizontal, against the flat silo "
-          f"`{a.flat or root / 'rough'}/R={FLAT_R!r}`; Δ: unpaired (Welch), between seeds\n")
-    print(scene_table(hopper, flats["hopper"], "angle", "°"))
+          f"`{flat_f['hopper']}/R={FLAT_R!r}`; Δ: unpaired (Welch), between seeds\n")
+    print(scene_table(hopper, flats["hopper"], "angle", "°", (), f"{flat_f['hopper'].name}/"))
 
     if a.out:
         out = Path(a.out)
         out.parent.mkdir(parents=True, exist_ok=True)
         fig_walls(walls, out.with_name(out.name + "_walls.png"))
         fig_shape(walls, out.with_name(out.name + "_shape.png"))
-        fig_scene(obstacle, flats["obstacle"], out.with_name(out.name + "_obstacle.png"), "H/d (gap under the obstacle, d = 2r)",
-                  "obstacle")
-        fig_scene(hopper, flats["hopper"], out.with_name(out.name + "_hopper.png"), "hopper angle to the horizontal (deg)",
-                  "hopper")
+        def band(k):
+            st = flats[k]
+            return [] if st is None else [(f"flat silo, D/d 2.5, Ly {st['config']['bin']['Ly']:g} "
+                                           f"({flat_f[k].name}/)", st)]
+
+        fig_scene(obstacle, band("obstacle") + (band("hopper") if flat_f["obstacle"] != flat_f["hopper"] else []),
+                  out.with_name(out.name + "_obstacle.png"), "H/d (gap under the obstacle, d = 2r)", "obstacle")
+        fig_scene(hopper, band("hopper"),
+                  out.with_name(out.name + "_hopper.png"), "hopper angle to the horizontal (deg)", "hopper")
         print("\nfigures: " + ", ".join(str(out.with_name(out.name + s)) for s in
                                        ("_walls.png", "_shape.png", "_obstacle.png", "_hopper.png")))
     return dict(walls=walls, obstacle=obstacle, hopper=hopper, flat=flats["hopper"], obstacle_flat=flats["obstacle"])

@@ -99,6 +99,7 @@ def test_another_baseline_for_the_obstacle(silos, root, capsys):
     out = capsys.readouterr().out
     assert res["obstacle_flat"] is res["walls"]["periodic"][FLAT_R] and res["flat"] is res["walls"]["rough"][FLAT_R]
     assert f"against the flat silo `{root / 'periodic'}/R={FLAT_R!r}`" in out
+    assert "| flat silo (Ly 40, periodic/) | 2 x 20 |" in out and "| flat silo (Ly 40, rough/) | 2 x 20 |" in out
     assert "not read" not in out and "figures:" not in out
 
     ((_, obst),) = res["obstacle"]
