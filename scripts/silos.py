@@ -4,7 +4,7 @@ Usage::
 
     python scripts/silos.py [ROOT] [--flat FOLDER] [--obstacle-flat FOLDER] [-o PREFIX]
 
-``ROOT`` (default ``/work/runs/walls``) holds ``granclog sweep`` folders (one
+``ROOT`` (default ``runs/walls``) holds ``granclog sweep`` folders (one
 run file ``R=<R>/seed=<k>.h5`` per outlet and seed, each seed its own deposit
 and burn-in), made by::
 
@@ -320,6 +320,10 @@ def fig_scene(points, refs, path, xlabel, title):
                 if s["seeds"] < most:  # a point of fewer seeds (a study still running) says so
                     ax.annotate(f"{s['seeds']} seeds", (xi, yi), textcoords="offset points", xytext=(5, 5), fontsize=7)
         ax.set(xlabel=xlabel, ylabel=lab, title=f"{title}: {lab}", yscale="log" if key == "rho" else "linear")
+        if key == "rho":  # plain numbers on the log axis (not 3 x 10^1)
+            from matplotlib.ticker import FuncFormatter
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
         ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -328,7 +332,7 @@ def fig_scene(points, refs, path, xlabel, title):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("root", nargs="?", default="/work/runs/walls", help="the folder of the sweep folders")
+    ap.add_argument("root", nargs="?", default="runs/walls", help="the folder of the sweep folders")
     ap.add_argument("--flat", default=None, metavar="FOLDER",
                     help="the flat silo's sweep folder, its outlet R = 1.76777 the baseline (default ROOT/rough)")
     ap.add_argument("--obstacle-flat", default=None, metavar="FOLDER",
