@@ -244,7 +244,10 @@ def fig_walls(walls, path):
     plt = plt_()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
     shift = {"periodic": -0.03, "rough": 0.0, "smooth": 0.03}
-    most = max((s["seeds"] for by_r in walls.values() for s in by_r.values()), default=0)
+    most = {}                      # the most seeds at each outlet, over the sides
+    for by_r in walls.values():
+        for R, s in by_r.items():
+            most[R] = max(most.get(R, 0), s["seeds"])
     for w, by_r in walls.items():
         if not by_r:
             continue
@@ -255,7 +258,7 @@ def fig_walls(walls, path):
             y, h = (np.array([by_r[R][key][i] for R in Rs]) for i in (0, 1))
             ax.errorbar(x + shift.get(w, 0), y, yerr=h, fmt="o", ms=4, capsize=3, color=c, label=w)
             for xi, yi, R in zip(x, y, Rs):
-                if by_r[R]["seeds"] < most:  # a point of fewer seeds (a study still running) says so
+                if by_r[R]["seeds"] < most[R]:  # fewer seeds than another side here (a study still running)
                     ax.annotate(f"{by_r[R]['seeds']} seeds", (xi, yi), textcoords="offset points", xytext=(-38, 4),
                                 fontsize=7, color=c)
         fits = law_fits(by_r)
