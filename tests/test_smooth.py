@@ -187,3 +187,23 @@ def test_the_invariant_check_sees_a_grain_in_a_wall():
     i = int(np.argmin(e.positions[:, 0]))
     e.arrays.pos[i, 0] = 0.5 * R0
     assert "is not a finite position inside the bin" in e.violation()
+
+
+def test_a_stored_pile_with_a_grain_in_a_smooth_wall_is_refused():
+    """The stored-pile check (store.check.bad_grain) and the kernels read one range of the
+    centres (space_np.centre_range, packed as X_LO, X_HI) and one period (x_period)."""
+    from granclog.engine import space_np
+    from granclog.store.check import bad_grain
+
+    geom = dict(Lx=LX, Ly=LY, r=R0, R=1.0, edge="corner", epsilon=EPS)
+    for walls in ("periodic", "smooth"):
+        fp, _ = kp.pack(LX, LY, 1, R0, 1.0, "corner", 0.1, EPS, 1000, walls=walls)
+        assert (fp[kp.X_LO], fp[kp.X_HI]) == space_np.centre_range(LX, R0, EPS, walls)
+        assert fp[kp.XPER] == space_np.x_period(LX, walls)
+    pile = np.array([[R0, 3.0], [LX - R0, 3.0]])          # touching the walls: valid
+    assert bad_grain(pile, walls="smooth", **geom) is None
+    pile[1, 0] = LX - 0.5 * R0
+    # in the periodic bin the two overlap through the seam; between smooth walls the second is in a wall
+    assert bad_grain(pile, walls="periodic", **geom)[1].startswith("overlaps grain 1")
+    i, what = bad_grain(pile, walls="smooth", **geom)
+    assert i == 1 and what.startswith("overlaps a smooth wall")

@@ -5,6 +5,7 @@ lists; the index names below are the only way to read them.
 """
 import numpy as np
 
+from .space_np import centre_range, x_period
 from .params import cover_of, eta_of, gather_of, grid_shape, largest_step_of, reach_of, stencil_of, wake_of
 
 # float parameters
@@ -82,15 +83,13 @@ def pack(Lx, Ly, n_grains, radius, R, edge, delta, epsilon, max_steps, eta=0.0, 
     ip[FUSED] = fused
     fp[DEP_STEP] = largest_step_of(fp[COVER], radius, epsilon)
     ip[EDGE] = EDGE_CORNER if edge == "corner" else EDGE_LINE
+    fp[XPER] = x_period(Lx, walls)
+    fp[X_LO], fp[X_HI] = centre_range(Lx, radius, epsilon, walls)
     if walls == "smooth":
         ip[WALLS] = WALLS_SMOOTH
-        fp[XPER] = np.inf
-        fp[X_LO], fp[X_HI] = radius - epsilon, Lx - radius + epsilon
         fp[DEP_X0], fp[DEP_W] = radius, Lx - 2.0 * radius
     else:
         ip[WALLS] = WALLS_PERIODIC
-        fp[XPER] = Lx
-        fp[X_LO], fp[X_HI] = 0.0, Lx
         fp[DEP_X0], fp[DEP_W] = 0.0, Lx      # 0 + u Lx is u Lx, bit for bit
     ip[MAX_STEPS] = max_steps
     return fp, ip

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 from ..errors import ParamError
 from .scene import WALLS, fixed_grains, scene_error
+from .space_np import x_period
 
 #: Half-width k of the paper's 5 x 5 cell stencil: the largest the kernels serve.
 MAX_STENCIL = 2
@@ -241,7 +242,7 @@ class EngineParams:
     def x_period(self) -> float:
         """The period of x for the minimum image: ``Lx``, or ``inf`` with smooth
         walls, where a grain has no periodic image (``kparams.XPER``)."""
-        return math.inf if self.walls == "smooth" else self.Lx
+        return x_period(self.Lx, self.walls)
 
     def fixed_grains(self):
         """The centres of the scene's fixed grains, ``(F, 2)`` float64

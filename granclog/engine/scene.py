@@ -147,9 +147,10 @@ def scene_error(p, packing_bound: float):
     if not np.all(np.isfinite(pos)):
         return "fixed", "a fixed grain's position is not finite"
     x, y = pos[:, 0], pos[:, 1]
+    lo, hi = space_np.centre_range(Lx, r, eps, p.walls)      # [0, Lx), or clear of smooth walls
     for i in range(len(pos)):
         xi, yi = float(pos[i, 0]), float(pos[i, 1])
-        if not 0.0 <= xi < Lx or yi + r > Ly or (p.walls == "smooth" and not r - eps <= xi <= Lx - r + eps):
+        if not lo <= xi < hi or yi + r > Ly:
             return _blame(p, i), f"the fixed grain at ({xi:g}, {yi:g}) is outside the bin [0, {Lx:g}) x (0, {Ly:g}]"
         if yi < r - eps:
             return _blame(p, i), f"the fixed grain at ({xi:g}, {yi:g}) overlaps the floor (y < r = {r:.6g})"
@@ -158,7 +159,7 @@ def scene_error(p, packing_bound: float):
             return ("obstacle_height" if key == "obstacle_diameter" else key), (
                 f"the fixed grain at ({xi:g}, {yi:g}) closes the hole: it "
                                   f"overhangs the opening less than a grain's diameter above it")
-    pair = space_np.first_overlap(pos, p.x_period, 2.0 * r - eps)
+    pair = space_np.first_overlap(pos, space_np.x_period(Lx, p.walls), 2.0 * r - eps)
     if pair is not None:
         i, j, _ = pair
         return _blame(p, j), (f"fixed grains at ({x[i]:g}, {y[i]:g}) and ({x[j]:g}, {y[j]:g}) "

@@ -1,7 +1,8 @@
 """The numpy twins of the engine's periodic x and its floor and edge tests.
 
 Each function here repeats one numba rule of :mod:`granclog.engine.space`
-operation for operation, elementwise over arrays, for the numpy code that must
+operation for operation (and :func:`x_period` and :func:`centre_range` are the
+one home of the walls' bounds, which ``kparams.pack`` packs for the kernels), elementwise over arrays, for the numpy code that must
 decide as the kernels do (the arch search, the all-pairs invariant check, the
 run-file check, the replay's distances); ``tests/test_space_np.py`` checks
 every twin against its rule on random inputs. Importing this module loads no
@@ -36,6 +37,21 @@ def min_image(dx, Lx):
     if Lx == np.inf:
         return dx
     return np.where(dx > 0.5 * Lx, dx - Lx, np.where(dx < -0.5 * Lx, dx + Lx, dx))
+
+
+def x_period(Lx, walls) -> float:
+    """The period of x (``kparams.XPER``): the bin width ``Lx``, or ``inf`` between
+    smooth walls (``walls = "smooth"``), where a grain has no periodic image."""
+    return np.inf if walls == "smooth" else Lx
+
+
+def centre_range(Lx, r, eps, walls) -> tuple[float, float]:
+    """``(lo, hi)``: where a grain's centre may lie, ``lo <= x < hi`` (``kparams.X_LO``,
+    ``X_HI``): ``[0, Lx)`` in the periodic bin, ``[r - eps, Lx - r + eps)`` between
+    smooth walls (no closer to a wall than ``r - eps``)."""
+    if walls == "smooth":
+        return r - eps, Lx - r + eps
+    return 0.0, Lx
 
 
 def has_edges(R, edge) -> bool:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granclog.engine.space_np import first_overlap, floor_under
+from granclog.engine.space_np import centre_range, first_overlap, floor_under, x_period
 from granclog.errors import FileFormatError
 
 from .data import RunData
@@ -107,8 +107,8 @@ def _check_fixed(data: RunData, pos: np.ndarray, geom: dict) -> None:
                               f"{len(want)} of the file's config")
     if not len(want):
         return
-    per = np.inf if geom["walls"] == "smooth" else geom["Lx"]
-    pair = first_overlap(np.vstack([pos, want]), per, 2.0 * geom["r"] - geom["epsilon"])
+    pair = first_overlap(np.vstack([pos, want]), x_period(geom["Lx"], geom["walls"]),
+                         2.0 * geom["r"] - geom["epsilon"])
     if pair is not None and pair[0] < len(pos):
         i, j, d = pair
         raise FileFormatError(f"{p}: grain {i} at {_xy(pos[i])} overlaps fixed grain {j - len(pos)}: "
@@ -132,7 +132,8 @@ def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
         and edge model (``"corner"`` or ``"line"``), the contact tolerance.
     walls : str
         ``scene.walls``: between ``"smooth"`` walls a centre lies within
-        ``[r - epsilon, Lx - r + epsilon]`` and nothing wraps in x.
+        ``[r - epsilon, Lx - r + epsilon)`` (``space_np.centre_range``) and nothing
+        wraps in x.
 
     Returns
     -------
@@ -146,14 +147,14 @@ def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
     x, y = pos[:, 0], pos[:, 1]
     floor_text = ("(the line model has floor everywhere)" if edge == "line"
                   else f"(there is floor where |x - Lx/2| >= R = {R:g})")
+    lo, hi = centre_range(Lx, r, epsilon, walls)     # [0, Lx) but between smooth walls
     with np.errstate(invalid="ignore"):
         floor_here = floor_under(x, Lx, R, edge)
         tests = [
             (~(np.isfinite(x) & np.isfinite(y)), "is not a finite position"),
             (~((x >= 0.0) & (x < Lx)), f"lies outside the bin: x must be in [0, Lx = {Lx:g})"),
-            ((walls == "smooth") & ~((x >= r - epsilon) & (x <= Lx - r + epsilon)),
-             f"overlaps a smooth wall: x must be in [r - epsilon, Lx - r + epsilon] = "
-             f"[{r - epsilon:.9g}, {Lx - r + epsilon:.9g}]"),
+            (~((x >= lo) & (x < hi)), f"overlaps a smooth wall: x must be in [r - epsilon, "
+             f"Lx - r + epsilon) = [{lo:.9g}, {hi:.9g})"),
             (~(y > 0.0), "lies below the floor: y must be > 0"),
             (floor_here & (y < r - epsilon), "sinks into the floor: a centre over the floor must have "
              f"y >= r - epsilon = {r - epsilon:.9g} {floor_text}"),
@@ -165,7 +166,7 @@ def bad_grain(positions, *, Lx: float, Ly: float, r: float, R: float, edge: str,
     if bad_any.any():
         i = int(np.argmax(bad_any))
         return i, next(text for mask, text in tests if mask[i])
-    pair = first_overlap(pos, np.inf if walls == "smooth" else Lx, 2.0 * r - epsilon)
+    pair = first_overlap(pos, x_period(Lx, walls), 2.0 * r - epsilon)
     if pair is None:
         return None
     i, j, d = pair
