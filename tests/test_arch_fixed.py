@@ -278,6 +278,28 @@ def test_a_base_rests_on_a_fixed_grain_across_the_seam():
     assert arch._on_fixed(pos[:, 0], pos[:, 1], fixed, Lx, R0, EPS, ETA).tolist() == [False]
 
 
+def test_no_fixed_grain_holds_a_base_across_smooth_walls():
+    """A fixed grain touching the left wall and a grain touching the right one, 1e-3
+    higher: 2r + 1.7e-6 apart through the periodic seam, so it rests on it in the
+    periodic bin; between smooth walls there is no image, for the arch's bases as for
+    the engine's feet (feet._on_fixed, through kparams.XPER)."""
+    from granclog.engine import feet, grid
+    from granclog.engine import kparams as kp
+
+    Lx = 10.0
+    fixed = np.array([(R0, 3.0)])
+    pos = np.array([(Lx - R0, 3.001)])
+    for walls, held in (("periodic", True), ("smooth", False)):
+        period = Lx if walls == "periodic" else math.inf
+        assert arch._on_fixed(pos[:, 0], pos[:, 1], fixed, period, R0, EPS, ETA).tolist() == [held]
+        fp, ip = kp.pack(Lx, 20.0, 1, R0, 1.0, "corner", 0.1, EPS, 1000, n_fixed=1, walls=walls)
+        cells = grid.new_grid(ip[kp.NCX], ip[kp.NCY])
+        allpos = np.vstack([pos, fixed])
+        assert grid.grid_build(allpos, 1, cells, np.full(2, -1, np.int64),
+                               np.full(ip[kp.NCX], -1, np.int64), fp, ip) == 0
+        assert feet._on_fixed(pos[0, 0], pos[0, 1], cells, fp, ip) == held
+
+
 # ---------------------------------------------------------------- real piles
 
 
@@ -296,7 +318,7 @@ def test_real_piles_among_fixed_grains_match_the_twin_and_the_feet_are_bases(kin
     found = 0
     for _ in range(10):
         pos = e.positions.copy()
-        chain = find_arch(pos, p.Lx, R0, p.R, EPS, fixed=fixed, eta=p.shortest_move())
+        chain = find_arch(pos, p.Lx, R0, p.R, EPS, fixed=fixed, eta=p.shortest_move(), walls=p.walls)
         twin = _dense_arch(pos, fixed, p.Lx, R0, p.R, EPS, p.shortest_move())
         assert (chain is None) == (twin is None)
         if chain is not None:
@@ -312,7 +334,7 @@ def test_real_piles_among_fixed_grains_match_the_twin_and_the_feet_are_bases(kin
         lf, rf = e.feet()
         assert lf < 0 or (left | (held & (rel <= 0)))[lf]
         assert rf < 0 or (right | (held & (rel > 0)))[rf]
-        want = arch_stats(pos, p.Lx, R0, p.R, EPS, p.edge, fixed, p.shortest_move())
+        want = arch_stats(pos, p.Lx, R0, p.R, EPS, p.edge, fixed, p.shortest_move(), p.walls)
         e.avalanche()
         assert e.last_arch[0] == want[0]
         assert e.last_arch[1] == want[1] or (math.isnan(want[1]) and math.isnan(e.last_arch[1]))

@@ -69,7 +69,7 @@ from .space_np import min_image
 WINDOW_DIAMETERS = 12.0
 
 
-def find_arch(pos, Lx, r, R, eps, edge="corner", fixed=None, eta=None):
+def find_arch(pos, Lx, r, R, eps, edge="corner", fixed=None, eta=None, walls="periodic"):
     """The arch over the hole: the lowest chain of touching mobile grains from a
     left base grain to a right base grain (module docstring).
 
@@ -96,6 +96,9 @@ def find_arch(pos, Lx, r, R, eps, edge="corner", fixed=None, eta=None):
         The engine's shortest move (``EngineParams.shortest_move()``): a fixed
         grain holds a base whose centre lies more than ``eta`` above its own.
         None: derived from ``eps`` (``params.eta_of``). Unused without fixed grains.
+    walls : str
+        ``EngineParams.walls``: between ``"smooth"`` walls no fixed grain holds a base
+        across them (``space_np.x_period``), as for the feet. Unused without fixed grains.
 
     Returns
     -------
@@ -126,7 +129,7 @@ def find_arch(pos, Lx, r, R, eps, edge="corner", fixed=None, eta=None):
     y = pos[win, 1]
     left, right = _bases(pos[win, 0], y, x, Lx, r, R, eps, edge)
     if len(fixed):
-        held = _on_fixed(pos[win, 0], y, fixed, Lx, r, eps, _eta(eps, eta))
+        held = _on_fixed(pos[win, 0], y, fixed, space_np.x_period(Lx, walls), r, eps, _eta(eps, eta))
         left = left | (held & (x <= 0.0))
         right = right | (held & (x > 0.0))
     if not left.any() or not right.any():
@@ -171,23 +174,25 @@ def _bases(x, y, rel, Lx, r, R, eps, edge):
     return left, right
 
 
-def _on_fixed(x, y, fixed, Lx, r, eps, eta):
-    """Which grains at ``(x, y)`` (x in ``[0, Lx)``) rest on a fixed grain of ``fixed``:
-    one within ``2r + eps`` (minimum image in x) whose centre lies more than ``eta``
-    below the grain's, as ``engine.feet._on_fixed`` tests it (mask)."""
+def _on_fixed(x, y, fixed, period, r, eps, eta):
+    """Which grains at ``(x, y)`` rest on a fixed grain of ``fixed``: one within
+    ``2r + eps`` (minimum image in x, of period ``period``: the bin width, or ``inf``
+    between smooth walls) whose centre lies more than ``eta`` below the grain's, as
+    ``engine.feet._on_fixed`` tests it (mask)."""
     from scipy.spatial import cKDTree
 
     F = len(fixed)
     reach = 2.0 * r + eps
-    # the fixed grains and their images one bin to either side: a plain k-d tree then finds
-    # every minimum-image neighbour; the exact test is the kernel's, on the minimum image
+    # the fixed grains and their images one bin to either side (none between smooth walls): a
+    # plain k-d tree then finds every minimum-image neighbour; the exact test is the kernel's
     fx = fixed[:, 0]
-    images = np.column_stack([np.concatenate([fx - Lx, fx, fx + Lx]), np.tile(fixed[:, 1], 3)])
+    shifts = (-period, 0.0, period) if np.isfinite(period) else (0.0,)
+    images = np.column_stack([np.concatenate([fx + s for s in shifts]), np.tile(fixed[:, 1], len(shifts))])
     near = cKDTree(np.column_stack([x, y])).sparse_distance_matrix(
         cKDTree(images), reach * (1.0 + 1e-9), output_type="ndarray")
     i = near["i"].astype(np.int64)
     j = near["j"].astype(np.int64) % F
-    dx = min_image(fixed[j, 0] - x[i], Lx)
+    dx = min_image(fixed[j, 0] - x[i], period)
     dy = fixed[j, 1] - y[i]
     hit = (dy < -eta) & (dx * dx + dy * dy <= reach * reach)
     held = np.zeros(x.size, dtype=bool)
@@ -268,12 +273,12 @@ def _fewest_grain_chain(pi, pj, ok, left, right):
     return np.array(path[::-1])
 
 
-def arch_stats(pos, Lx, r, R, eps, edge="corner", fixed=None, eta=None):
+def arch_stats(pos, Lx, r, R, eps, edge="corner", fixed=None, eta=None, walls="periodic"):
     """Size and span of the arch over the hole (:func:`find_arch`).
 
     Parameters
     ----------
-    pos, Lx, r, R, eps, edge, fixed, eta
+    pos, Lx, r, R, eps, edge, fixed, eta, walls
         As for :func:`find_arch`.
 
     Returns
@@ -284,7 +289,7 @@ def arch_stats(pos, Lx, r, R, eps, edge="corner", fixed=None, eta=None):
         Horizontal distance between the centres of the two end grains,
         measured across the hole; 0.0 for a one-grain arch, nan without an arch.
     """
-    chain = find_arch(pos, Lx, r, R, eps, edge, fixed, eta)
+    chain = find_arch(pos, Lx, r, R, eps, edge, fixed, eta, walls)
     if chain is None:
         return 0, float("nan")
     if len(chain) == 1:

@@ -229,7 +229,8 @@ class Engine:
 
     def _record_arch(self):
         p = self.params
-        size, span = arch_stats(self.positions, p.Lx, p.radius, p.R, p.epsilon, p.edge, self.fixed_positions, p.shortest_move())   # mobile grains only
+        size, span = arch_stats(self.positions, p.Lx, p.radius, p.R, p.epsilon, p.edge,   # mobile grains only
+                                self.fixed_positions, p.shortest_move(), p.walls)
         self.last_arch = (int(size), float(span))
 
     def begin_measurement(self):

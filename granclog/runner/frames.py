@@ -39,7 +39,8 @@ def arch_of(positions: np.ndarray, cfg) -> np.ndarray | None:
 
     p = cfg.engine_params()
     return find_arch(positions, float(cfg.bin.Lx), float(cfg.grains.radius), float(cfg.hole.R),
-                     float(cfg.dynamics.epsilon), cfg.hole.edge, fixed=p.fixed_grains(), eta=p.shortest_move())
+                     float(cfg.dynamics.epsilon), cfg.hole.edge, fixed=p.fixed_grains(), eta=p.shortest_move(),
+                     walls=p.walls)
 
 
 
