@@ -60,25 +60,21 @@ def scene_of_config(cfg) -> Scene:
     return Scene(walls=str(cfg.scene.walls), fixed=fixed)
 
 
-def _has_fixed(scene: dict) -> bool:
-    """Whether a config's ``scene`` table makes fixed grains."""
-    return bool(scene.get("walls", "periodic") == "rough" or scene.get("fixed")
-                or (scene.get("obstacle") or {}).get("diameter", 0) or (scene.get("hopper") or {}).get("angle_deg", 0))
-
-
 def scene_of_run(run) -> Scene:
     """The scene of a run (a :class:`granclog.store.RunData`, or anything with its
     ``config`` dict): the walls of its config's ``scene.walls`` (``"periodic"``
-    without one), the fixed grains of its ``/particles/fixed`` (``run.fixed``), or,
-    when it holds none while its config makes some, those of its config
-    (``run.config_obj()``)."""
+    without one), and the fixed grains of its ``/particles/fixed`` (``run.fixed``;
+    the store's check holds them equal to the config's), or, for an object without
+    them, those of its ``config_obj()`` (:func:`scene_of_config`), or none."""
     cfg = getattr(run, "config", None)
     scene = (cfg.get("scene") if isinstance(cfg, dict) else None) or {}
-    walls = str(scene.get("walls", "periodic"))
-    fixed = np.asarray(getattr(run, "fixed", np.zeros((0, 2))), dtype=np.float64).reshape(-1, 2)
-    if not len(fixed) and _has_fixed(scene) and hasattr(run, "config_obj"):
+    if hasattr(run, "fixed"):
+        fixed = np.asarray(run.fixed, dtype=np.float64).reshape(-1, 2)
+    elif hasattr(run, "config_obj"):
         fixed = scene_of_config(run.config_obj()).fixed
-    return Scene(walls=walls, fixed=fixed)
+    else:
+        fixed = np.zeros((0, 2))
+    return Scene(walls=str(scene.get("walls", "periodic")), fixed=fixed)
 
 
 def periodic_discs(positions: np.ndarray, r: float, Lx: float, walls: str = "periodic"):
